@@ -1,13 +1,13 @@
 //! Physical parameters of the actuator (the `[plant]` section of the config) and the
 //! coefficients derived from them.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the rotary electrohydraulic actuator, SI units.
 ///
 /// Key names follow the paper (and `plant-nominal.toml`); the unit of every key is in its
 /// doc comment. Defaults are the project's documented nominal set.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 #[allow(non_snake_case)]
 pub struct PlantParams {
@@ -111,7 +111,10 @@ impl Invalid {
 /// Checks that `value` is finite and inside `[lo, hi]`.
 pub fn check_range(key: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {
     if !value.is_finite() {
-        return Err(Invalid::new(key, format!("must be a finite number, got {value}")));
+        return Err(Invalid::new(
+            key,
+            format!("must be a finite number, got {value}"),
+        ));
     }
     if value < lo || value > hi {
         return Err(Invalid::new(
@@ -125,10 +128,16 @@ pub fn check_range(key: &'static str, value: f64, lo: f64, hi: f64) -> Result<()
 /// Checks that `value` is finite and strictly positive, at most `hi`.
 pub fn check_positive(key: &'static str, value: f64, hi: f64) -> Result<(), Invalid> {
     if !value.is_finite() {
-        return Err(Invalid::new(key, format!("must be a finite number, got {value}")));
+        return Err(Invalid::new(
+            key,
+            format!("must be a finite number, got {value}"),
+        ));
     }
     if value <= 0.0 || value > hi {
-        return Err(Invalid::new(key, format!("must be in (0, {hi:e}], got {value:e}")));
+        return Err(Invalid::new(
+            key,
+            format!("must be in (0, {hi:e}], got {value:e}"),
+        ));
     }
     Ok(())
 }

@@ -245,10 +245,18 @@ mod tests {
             let pl = d.b * w / d.a1r;
             w = (d.flow_gain * u * (d.ps - pl).sqrt() - d.ctp * pl) / d.a1r;
         }
-        assert!((s.omega_rad_s - w).abs() / w < 1e-6, "{} vs {w}", s.omega_rad_s);
+        assert!(
+            (s.omega_rad_s - w).abs() / w < 1e-6,
+            "{} vs {w}",
+            s.omega_rad_s
+        );
         // Close to half the no-load speed, a little less because of damping.
         let half = 0.5 * d.no_load_speed_rad_s(params.rated_current);
-        assert!(s.omega_rad_s < half && s.omega_rad_s > 0.9 * half, "{}", s.omega_rad_s);
+        assert!(
+            s.omega_rad_s < half && s.omega_rad_s > 0.9 * half,
+            "{}",
+            s.omega_rad_s
+        );
     }
 
     #[test]

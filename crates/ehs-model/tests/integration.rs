@@ -22,7 +22,9 @@ fn run(h: f64) -> StateVector {
 fn scaled_error(a: &StateVector, b: &StateVector) -> f64 {
     // Normalise each state by a typical magnitude: 1 rad, 1 rad/s, 1 MPa.
     let s = [1.0, 1.0, 1.0e6, 1.0];
-    (0..3).map(|i| ((a[i] - b[i]) / s[i]).abs()).fold(0.0, f64::max)
+    (0..3)
+        .map(|i| ((a[i] - b[i]) / s[i]).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]

@@ -1,0 +1,196 @@
+//! The ehsd configuration file: its sections, their validation, and errors that name the
+//! file, the line and the reason.
+//!
+//! Parsing is strict: unknown keys, wrong types and out-of-range or non-finite values
+//! are rejected. Every section has documented defaults, so a file need only name what it
+//! changes.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use ehs_control::ControllerParams;
+use ehs_model::PlantParams;
+use ehs_trajectory::ReferenceParams;
+use serde::Deserialize;
+
+/// The whole configuration.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Nominal plant parameters (the predictor's model; the simulated plant's too).
+    pub plant: PlantParams,
+    /// Control law, gains, predictor and estimator.
+    pub controller: ControllerParams,
+    /// Reference trajectory.
+    pub reference: ReferenceParams,
+}
+
+/// A configuration that could not be loaded: where and why.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub struct ConfigError {
+    /// The file (or `<string>`).
+    pub path: PathBuf,
+    /// 1-based line and column, where known.
+    pub location: Option<(usize, usize)>,
+    /// What is wrong.
+    pub reason: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.location {
+            Some((line, col)) => write!(f, "{}:{line}:{col}: {}", self.path.display(), self.reason),
+            None => write!(f, "{}: {}", self.path.display(), self.reason),
+        }
+    }
+}
+
+impl Config {
+    /// Reads and validates the file at `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            path: path.to_owned(),
+            location: None,
+            reason: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates `text`; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError {
+            path: origin.to_owned(),
+            location: e.span().map(|s| line_col(text, s.start)),
+            reason: e.message().trim().to_owned(),
+        })?;
+        config
+            .validate()
+            .map_err(|(section, key, reason)| ConfigError {
+                path: origin.to_owned(),
+                location: locate(text, section, key),
+                reason: format!("[{section}] {key}: {reason}"),
+            })?;
+        Ok(config)
+    }
+
+    /// Checks every section; on failure returns (section, dotted key, reason).
+    pub fn validate(&self) -> Result<(), (&'static str, &'static str, String)> {
+        self.plant
+            .validate()
+            .map_err(|e| ("plant", e.key, e.reason))?;
+        self.controller
+            .validate()
+            .map_err(|e| ("controller", e.key, e.reason))?;
+        self.reference
+            .validate()
+            .map_err(|e| ("reference", e.key, e.reason))?;
+        Ok(())
+    }
+}
+
+/// 1-based line and column of byte offset `offset` in `text`.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.len(), |nl| before.len() - nl - 1)
+        + 1;
+    (line, col)
+}
+
+/// Where `[section] key` (key possibly dotted, e.g. `smc.K`) is written in `text`: the
+/// value's position if present, else its table header's, else unknown.
+fn locate(text: &str, section: &str, key: &str) -> Option<(usize, usize)> {
+    let doc = toml_edit::Document::parse(text).ok()?;
+    let mut item = doc.as_table().get(section)?;
+    let mut best = item.span();
+    for part in key.split('.') {
+        match item.get(part) {
+            Some(next) => {
+                item = next;
+                best = item.span().or(best);
+            }
+            None => break,
+        }
+    }
+    best.map(|s| line_col(text, s.start))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn empty_file_gives_the_defaults() {
+        assert_eq!(parse("").unwrap(), Config::default());
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_with_line() {
+        let e = parse("[plant]\nJ = 1.0\nbeta = 7e8\n").unwrap_err();
+        assert_eq!(e.location.map(|l| l.0), Some(3), "{e}");
+        assert!(e.reason.contains("unknown field `beta`"), "{e}");
+        assert!(e.to_string().starts_with("test.toml:3:"), "{e}");
+    }
+
+    #[test]
+    fn unknown_sections_are_rejected() {
+        let e = parse("[plantt]\nJ = 1.0\n").unwrap_err();
+        assert!(e.reason.contains("plantt"), "{e}");
+        assert_eq!(e.location.map(|l| l.0), Some(1));
+    }
+
+    #[test]
+    fn out_of_range_values_name_file_line_and_reason() {
+        let e = parse("[plant]\nJ = 1.0\n\nbeta_e = -7e8\n").unwrap_err();
+        assert_eq!(e.location, Some((4, 10)), "{e}");
+        assert!(e.reason.contains("[plant] beta_e"), "{e}");
+        assert!(e.reason.contains("-7e8"), "{e}");
+    }
+
+    #[test]
+    fn non_finite_values_are_rejected() {
+        for v in ["nan", "inf", "-inf"] {
+            let e = parse(&format!("[controller.smc]\nK = {v}\n")).unwrap_err();
+            assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+            assert!(e.reason.contains("smc.K"), "{e}");
+        }
+    }
+
+    #[test]
+    fn wrong_types_are_rejected_with_line() {
+        let e = parse("[controller]\nkind = \"lqr\"\n").unwrap_err();
+        assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+        let e = parse("[plant]\nJ = \"heavy\"\n").unwrap_err();
+        assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_have_a_line() {
+        let e = parse("[plant]\nJ = = 1\n").unwrap_err();
+        assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+    }
+
+    #[test]
+    fn missing_file_is_a_clear_error() {
+        let e = Config::load(Path::new("/nonexistent/ehsd.toml")).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("/nonexistent/ehsd.toml: cannot read"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_shipped_config_is_valid_and_nominal() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ehsd.toml");
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.plant, PlantParams::default());
+        assert_eq!(c.controller, ControllerParams::default());
+    }
+}

@@ -1,0 +1,113 @@
+//! One closed-loop run: controller at the control period, plant with the dead time on its
+//! measurement.
+
+use ehs_control::{ControllerParams, Measurement, build};
+use ehs_model::{DeadTime, Plant, PlantParams, PlantState};
+use ehs_trajectory::Trajectory;
+
+/// Everything that defines one run.
+pub struct Case<'a> {
+    /// The simulated (true) plant, possibly mismatched; its `dead_time_s` is the delay.
+    pub plant: PlantParams,
+    /// The controller's nominal model; its `dead_time_s` is the delay the predictor
+    /// compensates.
+    pub nominal: PlantParams,
+    /// The controller.
+    pub controller: ControllerParams,
+    /// The reference.
+    pub trajectory: &'a dyn Trajectory,
+    /// Simulated time, s.
+    pub duration_s: f64,
+}
+
+/// One control period as recorded.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t_s: f64,
+    /// Reference angle, rad.
+    pub ref_rad: f64,
+    /// True plant angle, rad.
+    pub theta_rad: f64,
+    /// Angle the controller received (delayed), rad.
+    pub measured_rad: f64,
+    /// Angle the law acted on (predicted or estimated), rad.
+    pub used_rad: f64,
+    /// Valve current commanded, A.
+    pub current_a: f64,
+    /// True load pressure, Pa.
+    pub pl_pa: f64,
+}
+
+/// Why a run ended before its duration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outcome {
+    /// Ran the whole duration.
+    Completed,
+    /// The state became non-finite or left any physical range (|theta| > 2 pi rad) at
+    /// this time: the loop diverged.
+    Diverged {
+        /// Time of divergence, s.
+        t_s: f64,
+    },
+}
+
+/// Largest |angle| before a run is declared diverged, rad.
+pub const DIVERGED_ANGLE_RAD: f64 = 2.0 * std::f64::consts::PI;
+
+/// The load pressure that holds gravity at `theta_rad` at rest, Pa.
+pub fn holding_pressure_pa(params: &PlantParams, theta_rad: f64) -> f64 {
+    let d = params.derived();
+    d.load_torque_nm(theta_rad, 0.0) / d.a1r
+}
+
+/// Runs `case`, calling `sink` once per control period. The plant starts at rest on the
+/// reference's initial angle, holding gravity.
+pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
+    let period = case.controller.period_s;
+    let steps = (case.duration_s / period).round() as u64;
+    let mut plant = Plant::new(&case.plant);
+    let theta0 = case.trajectory.sample(0.0).pos_rad;
+    let start = PlantState {
+        theta_rad: theta0,
+        omega_rad_s: 0.0,
+        pl_pa: holding_pressure_pa(&case.plant, theta0),
+        xv_m: 0.0,
+    };
+    plant.set_state(start);
+    let mut delay = DeadTime::from_seconds(case.plant.dead_time_s, period, start);
+    let mut controller = build(&case.controller, &case.nominal);
+    let mut applied = 0.0;
+    controller.reset(&Measurement {
+        theta_rad: start.theta_rad,
+        pl_pa: Some(start.pl_pa),
+        applied_current_a: 0.0,
+    });
+    for k in 0..steps {
+        let t = k as f64 * period;
+        let truth = plant.state();
+        if !truth.is_finite() || truth.theta_rad.abs() > DIVERGED_ANGLE_RAD {
+            return Outcome::Diverged { t_s: t };
+        }
+        let seen = delay.push(truth);
+        let y = Measurement {
+            theta_rad: seen.theta_rad,
+            pl_pa: Some(seen.pl_pa),
+            applied_current_a: applied,
+        };
+        let r = case.trajectory.sample(t);
+        let u = controller.step(&y, &r);
+        sink(&Sample {
+            t_s: t,
+            ref_rad: r.pos_rad,
+            theta_rad: truth.theta_rad,
+            measured_rad: seen.theta_rad,
+            used_rad: controller.state_used().theta_rad,
+            current_a: u,
+            pl_pa: truth.pl_pa,
+        });
+        plant.advance(u, 0.0, period);
+        applied = plant.coeffs().saturate_current(u);
+    }
+    Outcome::Completed
+}

@@ -1,0 +1,228 @@
+//! Outputs of a study: one CSV per run, `metrics.json`, a text table and plots.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use ehs_plot::{Panel, Series, render};
+use serde::Serialize;
+
+use crate::metrics::Metrics;
+use crate::study::RunRecord;
+
+/// Plot size, px.
+const PLOT_SIZE_PX: (u32, u32) = (1200, 1000);
+
+/// Writes `t_s,ref_rad,theta_rad,measured_rad,used_rad,current_a,pl_pa` for one run.
+pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(
+        w,
+        "t_s,ref_rad,theta_rad,measured_rad,used_rad,error_rad,current_a,pl_pa"
+    )?;
+    for s in &run.samples {
+        writeln!(
+            w,
+            "{:.4},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.1}",
+            s.t_s,
+            s.ref_rad,
+            s.theta_rad,
+            s.measured_rad,
+            s.used_rad,
+            s.theta_rad - s.ref_rad,
+            s.current_a,
+            s.pl_pa
+        )?;
+    }
+    w.flush()
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[derive(Serialize)]
+struct JsonRun<'a> {
+    controller: &'a str,
+    trajectory: &'a str,
+    delay_s: f64,
+    #[serde(flatten)]
+    metrics: &'a Metrics,
+}
+
+#[derive(Serialize)]
+struct JsonRuns<'a> {
+    runs: Vec<JsonRun<'a>>,
+}
+
+/// The `metrics.json` document: `{"runs":[{controller, trajectory, delay_s, ...metrics}]}`.
+pub fn metrics_json(runs: &[RunRecord]) -> String {
+    let doc = JsonRuns {
+        runs: runs
+            .iter()
+            .map(|r| JsonRun {
+                controller: r.controller.name(),
+                trajectory: &r.trajectory,
+                delay_s: r.delay_s,
+                metrics: &r.metrics,
+            })
+            .collect(),
+    };
+    serde_json::to_string_pretty(&doc).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+}
+
+fn opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or_else(|| "-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// A fixed-width table of the runs' metrics.
+pub fn table(runs: &[RunRecord]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "{:<8} {:<10} {:>7} {:>10} {:>10} {:>9} {:>8} {:>7} {:>8} {:>9} {:>9} {:>6}",
+        "ctrl",
+        "trajectory",
+        "delay_s",
+        "rmse_deg",
+        "max_deg",
+        "ss_deg",
+        "over_%",
+        "rise_s",
+        "settle_s",
+        "tv_a",
+        "max_i_a",
+        "stable"
+    );
+    for r in runs {
+        let m = &r.metrics;
+        let _ = writeln!(
+            out,
+            "{:<8} {:<10} {:>7.3} {:>10} {:>10} {:>9} {:>8} {:>7} {:>8} {:>9.4} {:>9.5} {:>6}",
+            r.controller.name(),
+            r.trajectory,
+            r.delay_s,
+            opt(m.rmse_deg, 4),
+            opt(m.max_abs_err_deg, 4),
+            opt(m.steady_state_err_deg, 4),
+            opt(m.overshoot_pct, 2),
+            opt(m.rise_time_s, 3),
+            opt(m.settling_time_s, 3),
+            m.control_tv,
+            m.max_abs_current_a,
+            if m.stable { "yes" } else { "NO" }
+        );
+    }
+    out
+}
+
+/// Columns of a group of runs, owned so that the plot can borrow them.
+struct Columns {
+    label: String,
+    t: Vec<f64>,
+    theta_deg: Vec<f64>,
+    err_deg: Vec<f64>,
+    current_ma: Vec<f64>,
+}
+
+fn columns(run: &RunRecord, label: String) -> Columns {
+    Columns {
+        label,
+        t: run.samples.iter().map(|s| s.t_s).collect(),
+        theta_deg: run
+            .samples
+            .iter()
+            .map(|s| s.theta_rad.to_degrees())
+            .collect(),
+        err_deg: run
+            .samples
+            .iter()
+            .map(|s| (s.theta_rad - s.ref_rad).to_degrees())
+            .collect(),
+        current_ma: run.samples.iter().map(|s| s.current_a * 1e3).collect(),
+    }
+}
+
+/// Which panels a figure shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Figure {
+    /// Angle vs reference, tracking error and current.
+    All,
+    /// Angle vs reference only.
+    Angle,
+    /// Tracking error only.
+    Error,
+    /// Current only.
+    Current,
+}
+
+/// Plots `runs` (one line each, labelled by `label_of`) against the first run's
+/// reference into `<stem>.png` and `<stem>.svg`.
+pub fn plot(
+    runs: &[&RunRecord],
+    title: &str,
+    figure: Figure,
+    label_of: impl Fn(&RunRecord) -> String,
+    stem: &Path,
+) -> Result<()> {
+    let Some(first) = runs.first() else {
+        return Ok(());
+    };
+    let cols: Vec<Columns> = runs.iter().map(|r| columns(r, label_of(r))).collect();
+    let t_ref: Vec<f64> = first.samples.iter().map(|s| s.t_s).collect();
+    let ref_deg: Vec<f64> = first
+        .samples
+        .iter()
+        .map(|s| s.ref_rad.to_degrees())
+        .collect();
+
+    let angle_title = format!("{title}: joint angle");
+    // The reference goes last so that each run keeps the same colour in every panel.
+    let mut angle: Vec<Series<'_>> = cols
+        .iter()
+        .map(|c| Series {
+            label: &c.label,
+            x: &c.t,
+            y: &c.theta_deg,
+        })
+        .collect();
+    angle.push(Series {
+        label: "reference",
+        x: &t_ref,
+        y: &ref_deg,
+    });
+    let error_title = format!("{title}: tracking error (true angle - reference)");
+    let error = cols
+        .iter()
+        .map(|c| Series {
+            label: &c.label,
+            x: &c.t,
+            y: &c.err_deg,
+        })
+        .collect();
+    let current_title = format!("{title}: valve current command");
+    let current = cols
+        .iter()
+        .map(|c| Series {
+            label: &c.label,
+            x: &c.t,
+            y: &c.current_ma,
+        })
+        .collect();
+    let panel = |title, y_label, series| Panel {
+        title,
+        x_label: "time [s]",
+        y_label,
+        series,
+    };
+    let a = panel(&angle_title, "angle [deg]", angle);
+    let e = panel(&error_title, "error [deg]", error);
+    let c = panel(&current_title, "current [mA]", current);
+    let (panels, size) = match figure {
+        Figure::All => (vec![a, e, c], PLOT_SIZE_PX),
+        Figure::Angle => (vec![a], (1200, 500)),
+        Figure::Error => (vec![e], (1200, 500)),
+        Figure::Current => (vec![c], (1200, 500)),
+    };
+    render(&panels, stem, size).with_context(|| format!("cannot plot {}", stem.display()))
+}

@@ -1,0 +1,125 @@
+//! Error types and the range checks shared by constructors and config validation.
+
+use thiserror::Error;
+
+use crate::{MAX_ANGLE_DEG, MAX_ANGLE_RAD};
+
+/// A parameter outside its valid range. `key` names the parameter: the config key for
+/// [`crate::ReferenceParams::validate`], the argument name for constructors.
+#[derive(Clone, Debug, PartialEq, Error)]
+#[error("{key}: {reason}")]
+pub struct Invalid {
+    pub key: &'static str,
+    pub reason: String,
+}
+
+/// Why a trajectory could not be built.
+#[derive(Debug, Error)]
+pub enum TrajectoryError {
+    /// A constructor argument or config value is out of range.
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
+    /// Step number `step` (1-based) starts before the previous transition has finished.
+    #[error(
+        "step {step} at {start_s} s starts before the previous transition ends at {previous_end_s} s"
+    )]
+    StepsOverlap {
+        step: usize,
+        start_s: f64,
+        previous_end_s: f64,
+    },
+    /// A trajectory file could not be read.
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
+    /// A CSV line is malformed or out of range (`line` is 1-based).
+    #[error("{file}:{line}: {reason}")]
+    CsvLine {
+        file: String,
+        line: usize,
+        reason: String,
+    },
+    /// A CSV file is unusable as a whole (for example too few rows).
+    #[error("{file}: {reason}")]
+    CsvFile { file: String, reason: String },
+    /// The trajectory name is none of `sine`, `step`, `gait` or a `.csv` path.
+    #[error("unknown trajectory `{0}`: expected sine, step, gait or a path ending in .csv")]
+    UnknownTrajectory(String),
+}
+
+impl Invalid {
+    pub(crate) fn new(key: &'static str, reason: impl Into<String>) -> Self {
+        Self {
+            key,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// `value` if finite.
+pub(crate) fn finite(key: &'static str, value: f64) -> Result<f64, Invalid> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(Invalid::new(key, format!("must be finite, got {value}")))
+    }
+}
+
+/// `value` if finite and `>= min`.
+pub(crate) fn at_least(key: &'static str, value: f64, min: f64) -> Result<f64, Invalid> {
+    if finite(key, value)? >= min {
+        Ok(value)
+    } else {
+        Err(Invalid::new(key, format!("must be >= {min}, got {value}")))
+    }
+}
+
+/// `value` if finite and `> 0`.
+pub(crate) fn positive(key: &'static str, value: f64) -> Result<f64, Invalid> {
+    if finite(key, value)? > 0.0 {
+        Ok(value)
+    } else {
+        Err(Invalid::new(key, format!("must be > 0, got {value}")))
+    }
+}
+
+/// `value` if finite and in `(0, max]`.
+pub(crate) fn in_open_closed(key: &'static str, value: f64, max: f64) -> Result<f64, Invalid> {
+    if positive(key, value)? <= max {
+        Ok(value)
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be in (0, {max}], got {value}"),
+        ))
+    }
+}
+
+/// Whether `|angle_rad|` is within the ±120 deg limit.
+pub(crate) fn angle_within_limit(angle_rad: f64) -> bool {
+    angle_rad.abs() <= MAX_ANGLE_RAD
+}
+
+/// `value` (rad) if finite and within ±120 deg.
+pub(crate) fn angle_rad(key: &'static str, value: f64) -> Result<f64, Invalid> {
+    if angle_within_limit(finite(key, value)?) {
+        Ok(value)
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be within ±{MAX_ANGLE_RAD:.4} rad ({MAX_ANGLE_DEG} deg), got {value}"),
+        ))
+    }
+}
+
+/// `value` (deg) if finite and within ±120 deg; the limit is checked in radians, exactly as
+/// the constructors check the converted value.
+pub(crate) fn angle_deg(key: &'static str, value: f64) -> Result<f64, Invalid> {
+    if angle_within_limit(finite(key, value)?.to_radians()) {
+        Ok(value)
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be within ±{MAX_ANGLE_DEG} deg, got {value}"),
+        ))
+    }
+}

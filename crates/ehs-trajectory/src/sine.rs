@@ -1,0 +1,73 @@
+//! Pure sine reference.
+
+use std::f64::consts::TAU;
+
+use crate::error::{Invalid, angle_rad, angle_within_limit, finite, in_open_closed};
+use crate::{MAX_FREQUENCY_HZ, RefSample, Trajectory, TrajectoryError, domain_time};
+
+/// `theta(t) = offset + amplitude * sin(2 pi f t)` with analytic derivatives; `theta(0)` is
+/// the offset (the sine starts mid-swing, at full velocity; wrap it in [`crate::Blend`] to
+/// start from rest).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sine {
+    offset_rad: f64,
+    amplitude_rad: f64,
+    period_s: f64,
+    omega_rad_s: f64,
+}
+
+impl Sine {
+    /// A sine about `offset_rad` with `amplitude_rad >= 0` and `frequency_hz` in
+    /// (0, 20]; `|offset| + amplitude` must stay within ±120 deg.
+    pub fn new(
+        offset_rad: f64,
+        amplitude_rad: f64,
+        frequency_hz: f64,
+    ) -> Result<Self, TrajectoryError> {
+        angle_rad("offset_rad", offset_rad)?;
+        let amplitude_rad = finite("amplitude_rad", amplitude_rad)?;
+        if amplitude_rad < 0.0 {
+            return Err(Invalid::new(
+                "amplitude_rad",
+                format!("must be >= 0, got {amplitude_rad}"),
+            )
+            .into());
+        }
+        if !angle_within_limit(offset_rad.abs() + amplitude_rad) {
+            return Err(Invalid::new(
+                "amplitude_rad",
+                format!(
+                    "offset {offset_rad} ± amplitude {amplitude_rad} rad exceeds the 120 deg limit"
+                ),
+            )
+            .into());
+        }
+        in_open_closed("frequency_hz", frequency_hz, MAX_FREQUENCY_HZ)?;
+        Ok(Self {
+            offset_rad,
+            amplitude_rad,
+            period_s: 1.0 / frequency_hz,
+            omega_rad_s: TAU * frequency_hz,
+        })
+    }
+}
+
+impl Trajectory for Sine {
+    fn sample(&self, t_s: f64) -> RefSample {
+        // Reduce to one period first (fmod is exact) so the phase stays accurate for long runs.
+        let t_s = domain_time(t_s) % self.period_s;
+        let w = self.omega_rad_s;
+        let a = self.amplitude_rad;
+        let (s, c) = (w * t_s).sin_cos();
+        RefSample {
+            pos_rad: self.offset_rad + a * s,
+            vel_rad_s: a * w * c,
+            acc_rad_s2: -a * w * w * s,
+            jerk_rad_s3: -a * w * w * w * c,
+        }
+    }
+
+    fn nominal_duration_s(&self) -> f64 {
+        self.period_s
+    }
+}

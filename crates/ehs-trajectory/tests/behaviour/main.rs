@@ -1,0 +1,10 @@
+//! Behaviour of every trajectory through the public API.
+
+mod blend;
+mod common;
+mod csv_path;
+mod finite;
+mod gait;
+mod reference_params;
+mod sine;
+mod steps;

@@ -1,0 +1,129 @@
+//! Project tasks, run as `cargo xtask <task>`:
+//!
+//! * `vcan-test`: the tests that need a real vcan interface, on the host if
+//!   its kernel has vcan, otherwise in a QEMU VM booting a stock Debian kernel.
+//! * `ci`: formatting, clippy, the workspace tests, then `vcan-test`.
+
+mod artifacts;
+mod host;
+mod initramfs;
+mod kernel;
+mod lines;
+mod report;
+mod vcan;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+use anyhow::{Context as _, bail};
+use clap::Parser;
+
+#[derive(Debug, Parser)]
+#[command(name = "cargo xtask", about = "ehsd project tasks")]
+enum Task {
+    /// Run the tests that need a real vcan (in a QEMU VM if the host kernel has no CAN).
+    VcanTest(vcan::Options),
+    /// Check formatting, run clippy and the workspace tests, then vcan-test.
+    Ci(vcan::Options),
+}
+
+fn main() -> ExitCode {
+    let result = Workspace::locate().and_then(|workspace| match Task::parse() {
+        Task::VcanTest(options) => vcan::run(&workspace, &options),
+        Task::Ci(options) => ci(&workspace, &options),
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("xtask: error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The cargo workspace this xtask belongs to.
+pub struct Workspace {
+    pub root: PathBuf,
+    pub target_dir: PathBuf,
+    cargo: PathBuf,
+}
+
+impl Workspace {
+    fn locate() -> anyhow::Result<Self> {
+        let manifest_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let root = manifest_dir
+            .join("../..")
+            .canonicalize()
+            .context("cannot find the workspace root")?;
+        let cargo = std::env::var_os("CARGO").map_or_else(|| PathBuf::from("cargo"), PathBuf::from);
+        let mut workspace = Self {
+            target_dir: root.join("target"),
+            root,
+            cargo,
+        };
+        let output = host::run_captured(workspace.cargo().args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+        ]))?;
+        let metadata: serde_json::Value =
+            serde_json::from_slice(&output.stdout).context("cannot parse cargo metadata")?;
+        if let Some(dir) = metadata["target_directory"].as_str() {
+            workspace.target_dir = PathBuf::from(dir);
+        }
+        Ok(workspace)
+    }
+
+    /// A cargo command run in the workspace root.
+    pub fn cargo(&self) -> Command {
+        let mut command = Command::new(&self.cargo);
+        command.current_dir(&self.root);
+        command
+    }
+}
+
+/// The CI steps before the vcan tests, in order.
+const CI_STEPS: &[&[&str]] = &[
+    &["fmt", "--all", "--", "--check"],
+    &[
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ],
+    // The vcan tests are feature-gated, so the step above does not lint them.
+    &[
+        "clippy",
+        "--package",
+        "ehs-vcan-tests",
+        "--features",
+        "vcan",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ],
+    &["test", "--workspace"],
+];
+
+fn ci(workspace: &Workspace, options: &vcan::Options) -> anyhow::Result<()> {
+    for step in CI_STEPS {
+        let text = format!("cargo {}", step.join(" "));
+        println!("ci: {text}");
+        let status = workspace
+            .cargo()
+            .args(*step)
+            .status()
+            .with_context(|| format!("cannot run `{text}`"))?;
+        if !status.success() {
+            bail!("ci: `{text}` failed ({status})");
+        }
+    }
+    println!("ci: cargo xtask vcan-test");
+    vcan::run(workspace, options).context("ci: vcan-test failed")?;
+    println!("ci: all steps passed");
+    Ok(())
+}

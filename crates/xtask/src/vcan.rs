@@ -1,0 +1,240 @@
+//! `cargo xtask vcan-test`: runs the tests that need a real vcan, on the host
+//! when its kernel has vcan, otherwise in a QEMU VM with a stock Debian kernel.
+
+use std::fs;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+
+use crate::Workspace;
+use crate::artifacts::{self, Built, SETUP_ENV};
+use crate::host::{ensure_tools, find_tool};
+use crate::initramfs::{self, Tool};
+use crate::kernel;
+use crate::lines::{self, End};
+use crate::report::{Event, MARKER, Outcome, Report, Summary};
+
+/// Options of `vcan-test`.
+#[derive(Debug, clap::Args)]
+pub struct Options {
+    /// Use the VM even if the host kernel has vcan.
+    #[arg(long)]
+    pub vm: bool,
+    /// Seconds the whole test run (VM boot included) may take.
+    #[arg(long, default_value_t = 240)]
+    pub timeout: u64,
+}
+
+/// The environment variable naming candump for the tests.
+const CANDUMP_ENV: &str = "EHS_CANDUMP";
+
+/// Builds and runs the vcan tests; fails unless every test passed.
+pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let built = artifacts::build(workspace)?;
+    let cache = workspace.target_dir.join("vcan-vm");
+    fs::create_dir_all(&cache).with_context(|| format!("cannot create {}", cache.display()))?;
+    let timeout = Duration::from_secs(options.timeout);
+
+    let host_problem = if options.vm {
+        Some("--vm given".to_owned())
+    } else {
+        host_vcan(built.extra(SETUP_ENV)?).err()
+    };
+    let (summary, log) = match host_problem {
+        None => {
+            println!("vcan-test: host kernel has vcan: running the tests on the host");
+            run_on_host(&built, &cache, timeout)?
+        }
+        Some(reason) => {
+            println!("vcan-test: running the tests in a QEMU VM ({reason})");
+            run_in_vm(&built, &cache, timeout)?
+        }
+    };
+    finish(&summary, &log, start)
+}
+
+/// Ok if vcan0 and vcan1 exist (or could be created) on the host; else why not.
+fn host_vcan(setup: &Path) -> Result<(), String> {
+    if let Some(modprobe) = find_tool("modprobe") {
+        // Best effort: the modules may be built in, or absent.
+        let _ = Command::new(modprobe)
+            .args(["-q", "-a", "can-raw", "vcan"])
+            .output();
+    }
+    let output = Command::new(setup)
+        .output()
+        .map_err(|error| format!("cannot run {}: {error}", setup.display()))?;
+    if output.status.success() {
+        return Ok(());
+    }
+    let errors = String::from_utf8_lossy(&output.stderr);
+    Err(format!("host has no vcan: {}", errors.trim()))
+}
+
+fn run_on_host(
+    built: &Built,
+    cache: &Path,
+    timeout: Duration,
+) -> anyhow::Result<(Summary, PathBuf)> {
+    ensure_tools(&[("candump", "can-utils")])?;
+    let candump = find_tool("candump").context("candump not found")?;
+    let log_path = cache.join("host.log");
+    let mut log = fs::File::create(&log_path)?;
+    let mut report = Report::default();
+    let deadline = Instant::now() + timeout;
+    for test in &built.tests {
+        let mut feed = |line: &str| {
+            // A failed log write must not hide test results.
+            let _ = writeln!(log, "{line}");
+            print_event(report.line(line));
+        };
+        feed(&format!("{MARKER} BEGIN {}", test.name));
+        let mut command = Command::new(&test.path);
+        command
+            .args(["--test-threads=1", "--color=never"])
+            .env(CANDUMP_ENV, &candump)
+            .envs(built.extras.iter().map(|(var, exe)| (var, &exe.path)));
+        let left = deadline.saturating_duration_since(Instant::now());
+        let end = lines::run(&mut command, left, |line| {
+            feed(line);
+            false
+        })?;
+        match end {
+            End::Exited(status) => {
+                feed(&format!(
+                    "{MARKER} END {} {}",
+                    test.name,
+                    status.code().unwrap_or(-1)
+                ));
+            }
+            End::TimedOut => {
+                feed(&format!(
+                    "{MARKER} FATAL {} did not finish within the {} s timeout",
+                    test.name,
+                    timeout.as_secs()
+                ));
+                break;
+            }
+        }
+    }
+    if report.fatal().is_none() {
+        report.line(&format!("{MARKER} DONE"));
+    }
+    Ok((report.finish(), log_path))
+}
+
+fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(Summary, PathBuf)> {
+    ensure_tools(&[
+        ("qemu-system-x86_64", "qemu-system-x86"),
+        ("busybox", "busybox-static"),
+        ("candump", "can-utils"),
+    ])?;
+    let tool = |name: &str| find_tool(name).with_context(|| format!("{name} not found"));
+    let kernel = kernel::ensure(cache)?;
+    let candump = Tool {
+        env: CANDUMP_ENV,
+        path: tool("candump")?,
+    };
+    let initrd = initramfs::build(cache, &kernel, built, &tool("busybox")?, &[candump])?;
+    let size = fs::metadata(&initrd)?.len();
+    println!(
+        "vcan-test: booting VM ({}, TCG, initramfs {} MiB, timeout {} s) ...",
+        kernel.package,
+        size.div_ceil(1 << 20),
+        timeout.as_secs()
+    );
+    let mut qemu = Command::new(tool("qemu-system-x86_64")?);
+    qemu.args([
+        "-accel",
+        "tcg",
+        "-smp",
+        "2",
+        "-m",
+        "1024",
+        "-nographic",
+        "-no-reboot",
+    ])
+    .args(["-nic", "none", "-kernel"])
+    .arg(&kernel.vmlinuz)
+    .arg("-initrd")
+    .arg(&initrd)
+    .args(["-append", "console=ttyS0 quiet panic=-1"]);
+
+    let log_path = cache.join("guest.log");
+    let mut log = fs::File::create(&log_path)?;
+    let mut report = Report::default();
+    let booted = Instant::now();
+    let end = lines::run(&mut qemu, timeout, |line| {
+        // A failed log write must not hide test results.
+        let _ = writeln!(log, "{line}");
+        print_event(report.line(line));
+        report.is_done() || report.fatal().is_some()
+    });
+    let elapsed = booted.elapsed().as_secs_f64();
+    // Remove the archive even if qemu could not run.
+    let removed = fs::remove_file(&initrd);
+    let end = end?;
+    removed.with_context(|| format!("cannot remove {}", initrd.display()))?;
+    let mut summary = report.finish();
+    match end {
+        End::Exited(status) if status.success() => {
+            println!("vcan-test: VM ran and powered off in {elapsed:.1} s");
+        }
+        End::Exited(status) => summary
+            .problems
+            .insert(0, format!("qemu failed ({status})")),
+        End::TimedOut => summary.problems.insert(
+            0,
+            format!(
+                "the VM did not finish within {} s (killed)",
+                timeout.as_secs()
+            ),
+        ),
+    }
+    Ok((summary, log_path))
+}
+
+fn print_event(event: Option<Event>) {
+    match event {
+        Some(Event::Test { name, outcome }) => {
+            let word = match outcome {
+                Outcome::Passed => "ok",
+                Outcome::Failed => "FAILED",
+                Outcome::Ignored => "IGNORED",
+            };
+            println!("vcan-test: {word:<7} {name}");
+        }
+        Some(Event::Fatal(reason)) => println!("vcan-test: FATAL {reason}"),
+        None => {}
+    }
+}
+
+/// Prints the failures and the summary line; fails unless everything passed.
+fn finish(summary: &Summary, log: &Path, start: Instant) -> anyhow::Result<()> {
+    for (binary, output) in &summary.failed_output {
+        println!("vcan-test: ---- output of test binary {binary} ----");
+        for line in output {
+            println!("{line}");
+        }
+    }
+    for problem in &summary.problems {
+        println!("vcan-test: error: {problem}");
+    }
+    println!(
+        "vcan-test: finished in {:.1} s (full log: {})",
+        start.elapsed().as_secs_f64(),
+        log.display()
+    );
+    println!(
+        "vcan-test: {} passed, {} failed",
+        summary.passed, summary.failed
+    );
+    if !summary.success() {
+        bail!("vcan tests failed");
+    }
+    Ok(())
+}
