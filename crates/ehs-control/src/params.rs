@@ -128,10 +128,12 @@ pub struct PredictorParams {
     /// Cut-off of the first-order robustness filter on the correction term, Hz
     /// (0 = the plain Smith predictor of the paper).
     pub filter_hz: f64,
-    /// Extrapolate the correction over the dead time along its estimated rate and
-    /// acceleration (a lead that cancels the filter's lag and the correction's age).
+    /// Extrapolate the angle correction linearly over the dead time along its estimated
+    /// rate (a lead that offsets the correction's age and the filter's lag; needs
+    /// `filter_hz` > 0).
     pub lead: bool,
-    /// RK4 substeps per control period for the internal model.
+    /// RK4 substeps per control period for the internal model (3 at 1 kHz: h = 0.33 ms,
+    /// well inside RK4's stability limit even in the orifice's laminar band).
     pub model_substeps: u32,
 }
 
@@ -140,7 +142,7 @@ impl Default for PredictorParams {
         Self {
             filter_hz: 0.0,
             lead: false,
-            model_substeps: 10,
+            model_substeps: 3,
         }
     }
 }

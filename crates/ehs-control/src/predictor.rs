@@ -1,5 +1,6 @@
 //! The Smith predictor with the nonlinear internal model (paper Eqs. 19-20), with an
-//! optional first-order robustness filter on the correction (filtered Smith predictor).
+//! optional filter on the correction (filtered Smith predictor): a linear extrapolation
+//! of the correction over the dead time followed by a first-order low-pass.
 
 use ehs_model::{DeadTime, Plant, PlantParams, PlantState};
 
@@ -99,15 +100,13 @@ impl SmithPredictor {
             pl_pa: d_pl,
             xv_m: 0.0,
         };
-        // The correction is the model error one dead time ago; with `lead`, extrapolate
-        // it over the dead time along its estimated rate and acceleration.
-        let lead = PlantState {
-            theta_rad: k.theta_rad
-                + self.lead_s * (k.omega_rad_s + 0.5 * self.lead_s * k.alpha_rad_s2),
-            omega_rad_s: k.omega_rad_s + self.lead_s * k.alpha_rad_s2,
+        // The correction is the model error one dead time ago; with `lead`, the angle
+        // correction is extrapolated linearly over the dead time along its estimated
+        // rate (a second-order extrapolation was tried and rang: docs/model.md).
+        let target = PlantState {
+            theta_rad: self.raw.theta_rad + self.lead_s * k.omega_rad_s,
             ..self.raw
         };
-        let target = if self.lead_s > 0.0 { lead } else { self.raw };
 
         let a = self.filter_gain;
         let f = &mut self.filtered;
@@ -154,24 +153,50 @@ fn filter_gain(hz: f64, period_s: f64) -> f64 {
 mod tests {
     use super::*;
 
-    fn setup(delay_s: f64) -> (PlantParams, SmithPredictor) {
+    fn setup(delay_s: f64, substeps: u32) -> (PlantParams, SmithPredictor) {
         let plant = PlantParams {
             dead_time_s: delay_s,
             ..PlantParams::default()
         };
-        let sp = SmithPredictor::new(
-            &plant,
-            &PredictorParams::default(),
-            &EstimatorParams::default(),
-            1e-3,
-            true,
-        );
+        let options = PredictorParams {
+            model_substeps: substeps,
+            ..PredictorParams::default()
+        };
+        let sp = SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true);
         (plant, sp)
+    }
+
+    /// Runs a plant and a predictor side by side for 1 s of a varying current; returns
+    /// the worst |predicted - true| angle.
+    fn worst_prediction_error(substeps: u32) -> f64 {
+        let (params, mut sp) = setup(0.1, substeps);
+        let mut plant = Plant::new(&params);
+        let mut delay = DeadTime::from_seconds(0.1, 1e-3, PlantState::default());
+        sp.reset(PlantState::default());
+        let (mut u, mut worst) = (0.0, 0.0f64);
+        for k in 0..1000 {
+            let measured = delay.push(plant.state());
+            let y = Measurement {
+                theta_rad: measured.theta_rad,
+                pl_pa: Some(measured.pl_pa),
+                applied_current_a: u,
+            };
+            worst = worst.max((sp.update(&y).theta_rad - plant.state().theta_rad).abs());
+            u = 0.004 * (k as f64 * 0.01).sin();
+            plant.advance(u, 0.0, 1e-3);
+        }
+        worst
+    }
+
+    #[test]
+    fn the_default_model_substep_predicts_as_well_as_the_plants_own() {
+        let default = PredictorParams::default().model_substeps;
+        assert!(worst_prediction_error(default) < 1e-9);
     }
 
     #[test]
     fn with_an_exact_model_the_prediction_is_the_true_current_state() {
-        let (params, mut sp) = setup(0.1);
+        let (params, mut sp) = setup(0.1, 10);
         let mut plant = Plant::new(&params);
         let mut delay = DeadTime::from_seconds(0.1, 1e-3, PlantState::default());
         sp.reset(PlantState::default());
@@ -199,7 +224,7 @@ mod tests {
 
     #[test]
     fn a_constant_offset_is_corrected_and_reported() {
-        let (_, mut sp) = setup(0.05);
+        let (_, mut sp) = setup(0.05, 4);
         sp.reset(PlantState::default());
         let mut last = PlantState::default();
         for _ in 0..500 {

@@ -34,12 +34,18 @@ pub struct LawOutput {
 pub struct SlidingModeLaw {
     m: Derived,
     gains: SmcGains,
+    /// (phi2 H)^-1, precomputed.
+    inv_phi2_h: f64,
 }
 
 impl SlidingModeLaw {
     /// The law for nominal coefficients `model` and `gains`.
     pub fn new(model: Derived, gains: SmcGains) -> Self {
-        Self { m: model, gains }
+        Self {
+            m: model,
+            gains,
+            inv_phi2_h: 1.0 / (model.phi2() * model.h()),
+        }
     }
 
     /// Replaces the gains (takes effect on the next evaluation).
@@ -66,7 +72,7 @@ impl SlidingModeLaw {
         let m = &self.m;
         let g = &self.gains;
         let (x1, x2, x3) = (x.theta_rad, x.omega_rad_s, x.pl_pa);
-        let (phi1, phi2, psi1, psi2, h) = (m.phi1(), m.phi2(), m.psi1(), m.psi2(), m.h());
+        let (phi1, phi2, psi1, psi2) = (m.phi1(), m.phi2(), m.psi1(), m.psi2());
         let tl = m.load_torque_nm(x1, 0.0);
         let tl_dot = m.gravity_torque * x1.cos() * x2;
         let x2_dot = -phi1 * x2 + phi2 * x3 - tl / m.j;
@@ -85,7 +91,7 @@ impl SlidingModeLaw {
             - g.lambda2 * e2
             - g.lambda1 * e1
             - g.K * switching(surface, g.phi))
-            / (phi2 * h);
+            * self.inv_phi2_h;
         // Eq. 18: u = u0 / sqrt(Ps - sgn(u0) P_L), kept away from zero by the laminar band.
         let dp = if u0 >= 0.0 { m.ps - x3 } else { m.ps + x3 };
         let u = u0 / dp.max(m.laminar_band).sqrt();

@@ -37,7 +37,10 @@ impl<T: Copy> DeadTime<T> {
             return x;
         }
         let out = std::mem::replace(&mut self.buf[self.head], x);
-        self.head = (self.head + 1) % self.buf.len();
+        self.head += 1;
+        if self.head == self.buf.len() {
+            self.head = 0;
+        }
         out
     }
 

@@ -202,6 +202,8 @@ impl PlantParams {
             ctp,
             cts,
             j: self.J,
+            inv_j: 1.0 / self.J,
+            flow_per_xv: self.Cd * self.w / self.rho.sqrt(),
             b: self.B,
             ps: self.Ps,
             flow_gain: self.Cd * self.w * self.Kv / self.rho.sqrt(),
@@ -228,6 +230,10 @@ pub struct Derived {
     pub cts: f64,
     /// Inertia, kg m^2.
     pub j: f64,
+    /// 1/J, 1/(kg m^2) (a multiplication on the integration's critical path).
+    pub(crate) inv_j: f64,
+    /// Cd*w/sqrt(rho): flow per spool opening and sqrt(Pa), m^2/(s sqrt(Pa)).
+    pub(crate) flow_per_xv: f64,
     /// Damping, N m s/rad.
     pub b: f64,
     /// Supply pressure, Pa.

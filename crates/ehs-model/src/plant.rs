@@ -76,7 +76,7 @@ impl Derived {
         } else {
             self.ps + pl_pa
         };
-        self.flow_gain / self.kv * xv_m * regularised_sqrt(dp, self.laminar_band)
+        self.flow_per_xv * xv_m * regularised_sqrt(dp, self.laminar_band)
     }
 
     /// Time derivative of the state for valve current `current_a` (already saturated)
@@ -89,7 +89,7 @@ impl Derived {
             self.kv * current_a
         };
         let tl = self.load_torque_nm(theta, disturbance_nm);
-        let alpha = (self.a1r * pl - self.b * omega - tl) / self.j;
+        let alpha = (self.a1r * pl - self.b * omega - tl) * self.inv_j;
         let ql = self.load_flow_m3_s(xv, pl);
         let pl_dot = self.kh * (-self.a1r * omega - self.ctp * pl - self.cts * self.ps + ql);
         let xv_dot = if self.valve_lag {

@@ -162,7 +162,7 @@ pub fn generate(out: &Path, progress: &(dyn Fn(usize, usize, &RunRecord) + Sync)
     );
     fig(
         f6.iter().collect(),
-        "Fig. 6: sine tracking error",
+        "Fig. 6: sine",
         Figure::Error,
         &name_delay,
         "fig6_sine_error",
@@ -170,7 +170,7 @@ pub fn generate(out: &Path, progress: &(dyn Fn(usize, usize, &RunRecord) + Sync)
     let f6b = sel(&sine, &[(SmcSp, 0.0), (SmcSp, 0.05), (SmcSp, 0.1)]);
     fig(
         f6b.iter().collect(),
-        "Fig. 6 (detail): SMC-SP tracking error",
+        "Fig. 6 (detail): sine, SMC-SP",
         Figure::Error,
         &name_delay,
         "fig6b_sine_error_smc_sp",
@@ -210,7 +210,7 @@ pub fn generate(out: &Path, progress: &(dyn Fn(usize, usize, &RunRecord) + Sync)
     let robust_label = |r: &RunRecord| format!("{} {} s", r.trajectory, r.delay_s);
     fig(
         robust.iter().collect(),
-        "Mismatched plant: SMC-SP tracking error",
+        "Mismatched plant, SMC-SP plain vs filtered predictor",
         Figure::Error,
         &robust_label,
         "fig10_mismatch_error",
@@ -247,7 +247,7 @@ pub fn generate(out: &Path, progress: &(dyn Fn(usize, usize, &RunRecord) + Sync)
     );
     let _ = writeln!(
         md,
-        "## Robustness to model mismatch\n\nThe simulated plant is changed with `--mismatch {MISMATCH}` (bulk modulus -30 %, inertia +20 %, leakage x3, gravity +20 %, damping +50 %); the controller keeps the nominal model. Plain Smith predictor versus the filtered one (the correction extrapolated over the dead time, then a first-order filter at {FILTER_HZ} Hz: `[controller.predictor] lead = true, filter_hz = {FILTER_HZ}`).\n"
+        "## Robustness to model mismatch\n\nThe simulated plant is changed with `--mismatch {MISMATCH}` (bulk modulus -30 %, inertia +20 %, leakage x3, gravity +20 %, damping +50 %); the controller keeps the nominal model. Plain Smith predictor versus the filtered one (the angle correction extrapolated linearly over the dead time, then a first-order filter at {FILTER_HZ} Hz: `[controller.predictor] lead = true, filter_hz = {FILTER_HZ}`).\n"
     );
     let rows: Vec<(&str, &RunRecord)> = plain
         .iter()

@@ -1,0 +1,17 @@
+//! Fuzzes decoding and receiver checks of the four EStop streams.
+#![no_main]
+
+use ehs_protocol::Stream;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    ehs_protocol_fuzz::run(
+        &[
+            Stream::EStopButton,
+            Stream::EStopOperator,
+            Stream::EStopController,
+            Stream::EStopJoint,
+        ],
+        data,
+    );
+});

@@ -1,0 +1,9 @@
+//! Fuzzes decoding and receiver checks of ValveCommand frames.
+#![no_main]
+
+use ehs_protocol::Stream;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    ehs_protocol_fuzz::run(&[Stream::ValveCommand], data);
+});

@@ -1,0 +1,50 @@
+//! CAN wire protocol of `ehsd`, the hydraulic hip exoskeleton controller.
+//!
+//! A pure, allocation-free codec for classic CAN frames (8 data bytes,
+//! standard IDs, little-endian signals), each protected AUTOSAR E2E
+//! Profile 2 style: byte 0 is a CRC-8/AUTOSAR over bytes 1..=7 and a
+//! per-stream data ID chosen by the 4-bit alive counter in byte 1.
+//!
+//! - [`encode`] / [`decode`] convert between [`Message`]s in physical units
+//!   (A, rad, Pa) and [`RawFrame`]s.
+//! - [`Receiver`] checks one stream: kind, ID, length, CRC, content and the
+//!   alive-counter sequence, and counts every [`Classification`].
+//! - [`ProtocolConfig`] is the daemon's `[bus]` TOML section; call
+//!   [`ProtocolConfig::validate`] after loading it.
+//!
+//! The wire format is specified in `docs/protocol.md` and `config/ehs.dbc`.
+//!
+//! ```
+//! use ehs_protocol::{decode, encode, Message, NodeState, ProtocolConfig, ValveCommand, ValveMode};
+//!
+//! let cfg = ProtocolConfig::new(0.05); // 50 mA rated valve current
+//! cfg.validate()?;
+//! let cmd = Message::ValveCommand(ValveCommand {
+//!     mode: ValveMode::Active,
+//!     current_a: 0.0125,
+//!     ttl_ms: cfg.command_ttl_ms(),
+//!     supervisor: NodeState::Running,
+//! });
+//! let frame = encode(&cmd, 7, &cfg)?;
+//! assert_eq!(decode(frame.view(), &cfg)?, (cmd, 7));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+mod codec;
+mod config;
+mod crc;
+mod message;
+mod receiver;
+
+pub use codec::{DecodeError, EncodeError, FRAME_LEN, FrameView, RawFrame, decode, encode};
+pub use config::{
+    DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, ProtocolConfig, Stream, Timing,
+};
+pub use message::{
+    EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Message, Node, NodeState,
+    SensorFrame, SensorStatus, ValveCommand, ValveMode,
+};
+pub use receiver::{Classification, Receiver, Reception, RxCounters};

@@ -1,0 +1,241 @@
+//! Per-stream receive state machine (AUTOSAR E2E Profile 2 semantics).
+
+use crate::codec::{self, FrameView, PayloadError};
+use crate::config::{ProtocolConfig, Stream};
+use crate::message::Message;
+
+/// How a received frame was classified.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Classification {
+    /// First valid frame since creation or `reset`; sets the reference
+    /// counter. Usable.
+    Initial,
+    /// Counter advanced by exactly 1 (15 -> 0 included). Usable.
+    Ok,
+    /// Counter advanced by 2..=`max_delta_counter`: `lost` frames are
+    /// missing. Usable.
+    OkSomeLost {
+        /// Frames missing before this one.
+        lost: u8,
+    },
+    /// Same counter as the last accepted frame: stale copy, not usable.
+    Repeated,
+    /// Counter jumped by more than `max_delta_counter` (or backwards): not
+    /// usable. The counter becomes the new reference and the stream
+    /// re-synchronises.
+    WrongSequence,
+    /// In sequence, but still within the `resync_frames` frames that must
+    /// follow a `WrongSequence`: not usable yet.
+    Resync,
+    /// E2E CRC mismatch (corruption, or a frame of another stream put on
+    /// this ID). Sequence state unchanged.
+    BadCrc,
+    /// Not 8 data bytes. Sequence state unchanged.
+    BadLength,
+    /// Valid CRC but a rejected value (reserved value, inverse mismatch,
+    /// inconsistent fields). Sequence state unchanged.
+    Invalid {
+        /// DBC signal at fault.
+        signal: &'static str,
+    },
+    /// Another CAN ID than this stream's. Sequence state unchanged.
+    UnknownId,
+    /// Extended (29-bit) or remote frame. Sequence state unchanged.
+    Foreign,
+}
+
+impl Classification {
+    /// Whether the frame's data may be used as fresh data.
+    pub const fn is_usable(self) -> bool {
+        matches!(self, Self::Initial | Self::Ok | Self::OkSomeLost { .. })
+    }
+}
+
+/// Result of [`Receiver::check`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reception {
+    /// The classification.
+    pub class: Classification,
+    /// The decoded message whenever ID, length, CRC and content were valid
+    /// (also for `Repeated`, `WrongSequence` and `Resync`, so that e.g. an
+    /// out-of-sequence e-stop can still be acted on). Use it as fresh data
+    /// only if `class.is_usable()`.
+    pub message: Option<Message>,
+}
+
+/// Frames seen per classification since creation (never reset).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct RxCounters {
+    /// `Initial` frames.
+    pub initial: u64,
+    /// `Ok` frames.
+    pub ok: u64,
+    /// `OkSomeLost` frames.
+    pub ok_some_lost: u64,
+    /// Frames reported missing by `OkSomeLost` and by in-window steps
+    /// during re-synchronisation.
+    pub lost_frames: u64,
+    /// `Repeated` frames.
+    pub repeated: u64,
+    /// `WrongSequence` frames.
+    pub wrong_sequence: u64,
+    /// `Resync` frames.
+    pub resync: u64,
+    /// `BadCrc` frames.
+    pub bad_crc: u64,
+    /// `BadLength` frames.
+    pub bad_length: u64,
+    /// `Invalid` frames.
+    pub invalid: u64,
+    /// `UnknownId` frames.
+    pub unknown_id: u64,
+    /// `Foreign` frames.
+    pub foreign: u64,
+}
+
+/// Sequence state of a stream.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Sequence {
+    /// No valid frame yet.
+    WaitFirst,
+    /// Trusted; `last` is the counter of the last accepted frame.
+    Synced { last: u8 },
+    /// After a `WrongSequence`: `remaining` in-window frames still needed.
+    Resync { last: u8, remaining: u8 },
+}
+
+/// Receive-side checker of one stream: frame kind, ID, length, E2E CRC,
+/// content, then the alive counter. See `docs/protocol.md`.
+#[derive(Clone, Debug)]
+pub struct Receiver {
+    stream: Stream,
+    cfg: ProtocolConfig,
+    sequence: Sequence,
+    counters: RxCounters,
+}
+
+impl Receiver {
+    /// A receiver for `stream`, waiting for its first frame. Keeps a copy of
+    /// `cfg`.
+    pub fn new(stream: Stream, cfg: &ProtocolConfig) -> Self {
+        Self {
+            stream,
+            cfg: *cfg,
+            sequence: Sequence::WaitFirst,
+            counters: RxCounters::default(),
+        }
+    }
+
+    /// The stream this receiver checks.
+    pub fn stream(&self) -> Stream {
+        self.stream
+    }
+
+    /// Forgets the sequence state (the next valid frame is `Initial`), e.g.
+    /// after the peer rebooted. Counters are kept.
+    pub fn reset(&mut self) {
+        self.sequence = Sequence::WaitFirst;
+    }
+
+    /// Per-class frame counts.
+    pub fn counters(&self) -> RxCounters {
+        self.counters
+    }
+
+    /// Checks one received frame and updates the sequence state.
+    pub fn check(&mut self, frame: FrameView<'_>) -> Reception {
+        let (class, message) = self.classify(frame);
+        let c = &mut self.counters;
+        let slot = match class {
+            Classification::Initial => &mut c.initial,
+            Classification::Ok => &mut c.ok,
+            Classification::OkSomeLost { lost } => {
+                c.lost_frames = c.lost_frames.wrapping_add(u64::from(lost));
+                &mut c.ok_some_lost
+            }
+            Classification::Repeated => &mut c.repeated,
+            Classification::WrongSequence => &mut c.wrong_sequence,
+            Classification::Resync => &mut c.resync,
+            Classification::BadCrc => &mut c.bad_crc,
+            Classification::BadLength => &mut c.bad_length,
+            Classification::Invalid { .. } => &mut c.invalid,
+            Classification::UnknownId => &mut c.unknown_id,
+            Classification::Foreign => &mut c.foreign,
+        };
+        *slot = slot.wrapping_add(1);
+        Reception { class, message }
+    }
+
+    fn classify(&mut self, frame: FrameView<'_>) -> (Classification, Option<Message>) {
+        if frame.extended || frame.remote {
+            return (Classification::Foreign, None);
+        }
+        if frame.id != u32::from(self.cfg.id(self.stream)) {
+            return (Classification::UnknownId, None);
+        }
+        let (message, counter) = match codec::decode_payload(self.stream, frame.data, &self.cfg) {
+            Ok(ok) => ok,
+            Err(e) => {
+                let class = match e {
+                    PayloadError::BadLength(_) => Classification::BadLength,
+                    PayloadError::BadCrc => Classification::BadCrc,
+                    PayloadError::InverseMismatch => Classification::Invalid {
+                        signal: "SetPointInv",
+                    },
+                    PayloadError::Invalid(v) => Classification::Invalid { signal: v.signal },
+                };
+                return (class, None);
+            }
+        };
+        (self.sequence_step(counter), Some(message))
+    }
+
+    /// Alive-counter rules; see `docs/protocol.md` ("Receiver").
+    fn sequence_step(&mut self, counter: u8) -> Classification {
+        let max_delta = self.cfg.max_delta_counter;
+        let resync = |sequence: &mut Sequence, resync_frames: u8| {
+            *sequence = match resync_frames {
+                0 => Sequence::Synced { last: counter },
+                n => Sequence::Resync {
+                    last: counter,
+                    remaining: n,
+                },
+            };
+            Classification::WrongSequence
+        };
+        match self.sequence {
+            Sequence::WaitFirst => {
+                self.sequence = Sequence::Synced { last: counter };
+                Classification::Initial
+            }
+            Sequence::Synced { last } => match counter.wrapping_sub(last) & 0x0F {
+                0 => Classification::Repeated,
+                1 => {
+                    self.sequence = Sequence::Synced { last: counter };
+                    Classification::Ok
+                }
+                delta if delta <= max_delta => {
+                    self.sequence = Sequence::Synced { last: counter };
+                    Classification::OkSomeLost { lost: delta - 1 }
+                }
+                _ => resync(&mut self.sequence, self.cfg.resync_frames),
+            },
+            Sequence::Resync { last, remaining } => match counter.wrapping_sub(last) & 0x0F {
+                0 => Classification::Repeated,
+                delta if delta <= max_delta => {
+                    self.counters.lost_frames =
+                        self.counters.lost_frames.wrapping_add(u64::from(delta - 1));
+                    self.sequence = match remaining.saturating_sub(1) {
+                        0 => Sequence::Synced { last: counter },
+                        left => Sequence::Resync {
+                            last: counter,
+                            remaining: left,
+                        },
+                    };
+                    Classification::Resync
+                }
+                _ => resync(&mut self.sequence, self.cfg.resync_frames),
+            },
+        }
+    }
+}

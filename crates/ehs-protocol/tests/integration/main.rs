@@ -1,0 +1,9 @@
+//! Integration tests of ehs-protocol (one test binary).
+
+mod bitflip;
+mod cantools;
+mod common;
+mod config;
+mod dbc;
+mod receiver;
+mod roundtrip;
