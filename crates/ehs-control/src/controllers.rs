@@ -148,7 +148,7 @@ impl Controller for SmcSp {
 
     fn retune(&mut self, params: &ControllerParams) {
         self.law.set_gains(params.smc);
-        self.predictor.set_filter_hz(params.predictor.filter_hz);
+        self.predictor.set_filter(&params.predictor);
     }
 
     fn name(&self) -> &'static str {
@@ -221,7 +221,7 @@ impl Controller for PidSp {
 
     fn retune(&mut self, params: &ControllerParams) {
         self.gains = params.pid;
-        self.predictor.set_filter_hz(params.predictor.filter_hz);
+        self.predictor.set_filter(&params.predictor);
     }
 
     fn name(&self) -> &'static str {

@@ -47,24 +47,32 @@ impl SmithPredictor {
             rk4_step_s: period_s / f64::from(options.model_substeps.max(1)),
             ..plant.clone()
         };
-        Self {
+        let history = DeadTime::from_seconds(plant.dead_time_s, period_s, PlantState::default());
+        let mut predictor = Self {
             model: Plant::new(&model_params),
-            history: DeadTime::from_seconds(plant.dead_time_s, period_s, PlantState::default()),
+            history,
             correction_kf: KalmanEstimator::new(estimator, period_s),
-            filter_gain: filter_gain(options.filter_hz, period_s),
+            filter_gain: 1.0,
             filtered: PlantState::default(),
             raw: PlantState::default(),
             period_s,
-            lead_s: if options.lead { plant.dead_time_s } else { 0.0 },
+            lead_s: 0.0,
             use_pressure,
             primed: false,
-        }
+        };
+        predictor.set_filter(options);
+        predictor
     }
 
-    /// Changes the robustness filter's cut-off (0 Hz = plain predictor) without touching
-    /// the model or its history.
-    pub fn set_filter_hz(&mut self, filter_hz: f64) {
-        self.filter_gain = filter_gain(filter_hz, self.period_s);
+    /// Applies the filter options (cut-off and lead) without touching the model or its
+    /// history. The lead horizon is the dead time actually compensated (whole periods).
+    pub fn set_filter(&mut self, options: &PredictorParams) {
+        self.filter_gain = filter_gain(options.filter_hz, self.period_s);
+        self.lead_s = if options.lead {
+            self.history.samples() as f64 * self.period_s
+        } else {
+            0.0
+        };
     }
 
     /// Re-seeds model, history and correction from a measured state (bumpless start).
@@ -92,7 +100,12 @@ impl SmithPredictor {
         let m = self.model.coeffs();
         let d_pl = match (self.use_pressure, y.pl_pa) {
             (true, Some(pl)) => pl - then.pl_pa,
-            _ => (m.j * k.alpha_rad_s2 + m.b * k.omega_rad_s) / m.a1r,
+            // From the mechanical equation: the pressure gap that explains the
+            // correction's acceleration, speed and gravity-torque gap.
+            _ => {
+                let d_gravity = m.gravity_torque * (y.theta_rad.sin() - then.theta_rad.sin());
+                (m.j * k.alpha_rad_s2 + m.b * k.omega_rad_s + d_gravity) / m.a1r
+            }
         };
         self.raw = PlantState {
             theta_rad: d_theta,
@@ -237,6 +250,36 @@ mod tests {
         }
         assert!((last.theta_rad - 0.02).abs() < 1e-9);
         assert!((sp.divergence().theta_rad - 0.02).abs() < 1e-9);
+    }
+
+    #[test]
+    fn retuning_to_the_plain_predictor_drops_filter_and_lead() {
+        let plant = PlantParams {
+            dead_time_s: 0.05,
+            ..PlantParams::default()
+        };
+        let filtered = PredictorParams {
+            filter_hz: 5.0,
+            lead: true,
+            ..PredictorParams::default()
+        };
+        let mut sp =
+            SmithPredictor::new(&plant, &filtered, &EstimatorParams::default(), 1e-3, true);
+        sp.reset(PlantState::default());
+        sp.set_filter(&PredictorParams::default());
+        // A correction ramp: with a lead it would be extrapolated; plain passes it as is.
+        for k in 0..200 {
+            let y = Measurement {
+                theta_rad: 1e-4 * f64::from(k),
+                pl_pa: Some(0.0),
+                applied_current_a: 0.0,
+            };
+            let predicted = sp.update(&y).theta_rad;
+            assert!(
+                (predicted - y.theta_rad).abs() < 1e-12,
+                "k={k}: {predicted}"
+            );
+        }
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //!
 //! * `vcan-test`: the tests that need a real vcan interface, on the host if
 //!   its kernel has vcan, otherwise in a QEMU VM booting a stock Debian kernel.
-//! * `ci`: formatting, clippy, the workspace tests, then `vcan-test`.
+//! * `ci`: installs the Python packages the tests use, checks formatting, runs clippy and
+//!   the workspace tests, then `vcan-test`.
 
 mod artifacts;
 mod host;
@@ -109,7 +110,39 @@ const CI_STEPS: &[&[&str]] = &[
     &["test", "--workspace"],
 ];
 
+/// Python packages the tests use: cantools (independent DBC decoding and AUTOSAR E2E
+/// checks) and scipy (the independent integration of the plant model).
+const PYTHON_PACKAGES: &[(&str, &str)] = &[("cantools", "cantools"), ("scipy", "scipy")];
+
+/// Installs the missing [`PYTHON_PACKAGES`] with pip.
+fn ensure_python_packages() -> anyhow::Result<()> {
+    let missing: Vec<&str> = PYTHON_PACKAGES
+        .iter()
+        .filter(|(module, _)| {
+            !Command::new("python3")
+                .args(["-c", &format!("import {module}")])
+                .status()
+                .is_ok_and(|s| s.success())
+        })
+        .map(|(_, package)| *package)
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    println!("ci: pip install {}", missing.join(" "));
+    let status = Command::new("python3")
+        .args(["-m", "pip", "install", "--quiet"])
+        .args(&missing)
+        .status()
+        .context("cannot run python3 -m pip (install python3 and pip)")?;
+    if !status.success() {
+        bail!("ci: pip install {} failed ({status})", missing.join(" "));
+    }
+    Ok(())
+}
+
 fn ci(workspace: &Workspace, options: &vcan::Options) -> anyhow::Result<()> {
+    ensure_python_packages()?;
     for step in CI_STEPS {
         let text = format!("cargo {}", step.join(" "));
         println!("ci: {text}");

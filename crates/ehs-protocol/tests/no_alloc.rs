@@ -1,0 +1,87 @@
+//! A counting global allocator proves that encode, decode and the receiver allocate
+//! nothing (they run on the 1 kHz real-time thread).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use ehs_protocol::{
+    EStop, EStopCause, EStopSource, Message, NodeState, ProtocolConfig, Receiver, SensorFrame,
+    SensorStatus, Stream, ValveCommand, ValveMode, decode, encode,
+};
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    let before = allocations();
+    let v = std::hint::black_box(vec![0u8; 8]);
+    assert!(allocations() > before);
+    drop(v);
+}
+
+#[test]
+fn encode_decode_and_receive_allocate_nothing() {
+    let cfg = ProtocolConfig::new(0.01);
+    let mut commands = Receiver::new(Stream::ValveCommand, &cfg);
+    let mut sensors = Receiver::new(Stream::Sensor, &cfg);
+    let before = allocations();
+    let mut usable = 0u32;
+    for k in 0..2000u32 {
+        let counter = (k % 16) as u8;
+        let command = Message::ValveCommand(ValveCommand {
+            mode: ValveMode::Active,
+            current_a: 0.004 * f64::from(k % 7) / 7.0,
+            ttl_ms: 3,
+            supervisor: NodeState::Running,
+        });
+        let sensor = Message::Sensor(SensorFrame {
+            status: SensorStatus::default(),
+            angle_rad: Some(0.1),
+            p1_pa: Some(5.0e6),
+            p2_pa: Some(4.0e6),
+        });
+        let estop = Message::EStop(EStop {
+            source: EStopSource::Controller,
+            cause: EStopCause::ALL[0],
+            engaged: true,
+        });
+        for msg in [&command, &sensor, &estop] {
+            let frame = encode(msg, counter, &cfg).expect("valid message");
+            let (decoded, c) = decode(frame.view(), &cfg).expect("own frame decodes");
+            assert_eq!(c, counter);
+            assert_eq!(decoded.stream(), msg.stream());
+        }
+        let c = encode(&command, counter, &cfg).expect("valid");
+        let s = encode(&sensor, counter, &cfg).expect("valid");
+        usable += u32::from(commands.check(c.view()).class.is_usable());
+        usable += u32::from(sensors.check(s.view()).class.is_usable());
+    }
+    let used = allocations() - before;
+    assert_eq!(used, 0, "the protocol path allocated {used} times");
+    assert_eq!(usable, 4000);
+}
