@@ -1,0 +1,221 @@
+//! Fault kinds, their codes, stop categories and reasons.
+
+use serde::Serialize;
+
+/// How the valve is brought to rest (IEC 60204-1 stop categories).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum StopCategory {
+    /// Remove energy at once: zero current, spool to its fail-safe position. Used when
+    /// feedback or timing cannot be trusted.
+    Cat0,
+    /// Controlled stop: ramp the current to zero, then remove energy. Used on a limit
+    /// trip with healthy sensors.
+    Cat1,
+}
+
+/// Everything that can stop the joint. Each kind has a fixed code, category and reason.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum FaultKind {
+    /// No usable sensor frame for longer than the sensor timeout.
+    SensorTimeout,
+    /// A sensor value is NaN, out of range, or changes faster than physically possible.
+    SensorImplausible,
+    /// Several consecutive sensor frames failed the CRC or sequence check.
+    SensorCorrupt,
+    /// The joint node reports a latched fault (deadman, sensor or valve fault).
+    JointFault,
+    /// The joint node's heartbeat stopped.
+    JointHeartbeatLost,
+    /// The CAN controller went bus-off or the interface went down.
+    BusOff,
+    /// The CAN controller went error-passive.
+    BusErrorPassive,
+    /// Consecutive control deadlines were missed.
+    Overrun,
+    /// The Smith predictor's model no longer matches the measurement.
+    PredictorDivergence,
+    /// The tracking error exceeded its bound.
+    TrackingError,
+    /// The angle crossed a hard limit.
+    AngleLimit,
+    /// The speed exceeded its limit.
+    VelocityLimit,
+    /// A chamber pressure exceeded its limit.
+    PressureLimit,
+    /// The hydraulic torque exceeded its limit.
+    TorqueLimit,
+    /// Emergency stop requested by the operator (`ehsctl estop`).
+    EStopOperator,
+    /// Emergency stop frame received on the bus.
+    EStopBus,
+    /// The daemon is shutting down (SIGTERM/SIGINT): a controlled stop.
+    Shutdown,
+}
+
+impl FaultKind {
+    /// All kinds (for tables and tests).
+    pub const ALL: &'static [Self] = &[
+        Self::SensorTimeout,
+        Self::SensorImplausible,
+        Self::SensorCorrupt,
+        Self::JointFault,
+        Self::JointHeartbeatLost,
+        Self::BusOff,
+        Self::BusErrorPassive,
+        Self::Overrun,
+        Self::PredictorDivergence,
+        Self::TrackingError,
+        Self::AngleLimit,
+        Self::VelocityLimit,
+        Self::PressureLimit,
+        Self::TorqueLimit,
+        Self::EStopOperator,
+        Self::EStopBus,
+        Self::Shutdown,
+    ];
+
+    /// The stable numeric code, as logged and reported (`E1xx` sensing and bus, `E2xx`
+    /// timing and model, `E3xx` limits, `E4xx` emergency stops and shutdown).
+    pub const fn code(self) -> u16 {
+        match self {
+            Self::SensorTimeout => 101,
+            Self::SensorImplausible => 102,
+            Self::SensorCorrupt => 103,
+            Self::JointFault => 104,
+            Self::JointHeartbeatLost => 105,
+            Self::BusOff => 106,
+            Self::BusErrorPassive => 107,
+            Self::Overrun => 201,
+            Self::PredictorDivergence => 202,
+            Self::TrackingError => 203,
+            Self::AngleLimit => 301,
+            Self::VelocityLimit => 302,
+            Self::PressureLimit => 303,
+            Self::TorqueLimit => 304,
+            Self::EStopOperator => 401,
+            Self::EStopBus => 402,
+            Self::Shutdown => 403,
+        }
+    }
+
+    /// The stop category: 0 when feedback or timing cannot be trusted, 1 when the
+    /// sensors are healthy and a controlled ramp is safe.
+    pub const fn category(self) -> StopCategory {
+        match self {
+            Self::SensorTimeout
+            | Self::SensorImplausible
+            | Self::SensorCorrupt
+            | Self::JointFault
+            | Self::JointHeartbeatLost
+            | Self::BusOff
+            | Self::BusErrorPassive
+            | Self::Overrun
+            | Self::EStopOperator
+            | Self::EStopBus => StopCategory::Cat0,
+            Self::PredictorDivergence
+            | Self::TrackingError
+            | Self::AngleLimit
+            | Self::VelocityLimit
+            | Self::PressureLimit
+            | Self::TorqueLimit
+            | Self::Shutdown => StopCategory::Cat1,
+        }
+    }
+
+    /// True for emergency stops (latched as e-stopped rather than faulted).
+    pub const fn is_estop(self) -> bool {
+        matches!(self, Self::EStopOperator | Self::EStopBus)
+    }
+
+    /// A one-line reason for logs and `ehsctl status`.
+    pub const fn reason(self) -> &'static str {
+        match self {
+            Self::SensorTimeout => "no valid sensor frame within the sensor timeout",
+            Self::SensorImplausible => "implausible sensor value (NaN, out of range or too fast)",
+            Self::SensorCorrupt => "consecutive corrupted or out-of-sequence sensor frames",
+            Self::JointFault => "the joint node reports a latched fault",
+            Self::JointHeartbeatLost => "the joint node's heartbeat stopped",
+            Self::BusOff => "CAN bus-off or interface down",
+            Self::BusErrorPassive => "CAN controller error-passive",
+            Self::Overrun => "consecutive control deadlines missed",
+            Self::PredictorDivergence => "Smith predictor diverged from the measurement",
+            Self::TrackingError => "tracking error beyond its bound",
+            Self::AngleLimit => "joint angle beyond a hard limit",
+            Self::VelocityLimit => "joint speed beyond its limit",
+            Self::PressureLimit => "chamber pressure beyond its limit",
+            Self::TorqueLimit => "hydraulic torque beyond its limit",
+            Self::EStopOperator => "emergency stop by the operator",
+            Self::EStopBus => "emergency stop frame on the bus",
+            Self::Shutdown => "daemon shutting down",
+        }
+    }
+}
+
+/// A detected fault: its kind and the value that tripped it (SI units: rad, rad/s, Pa,
+/// N m, s, or a count; NaN where no single value applies).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Fault {
+    /// What happened.
+    pub kind: FaultKind,
+    /// The offending value.
+    pub value: f64,
+}
+
+impl Fault {
+    /// A fault of `kind` with the offending `value`.
+    pub const fn new(kind: FaultKind, value: f64) -> Self {
+        Self { kind, value }
+    }
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let cat = match self.kind.category() {
+            StopCategory::Cat0 => 0,
+            StopCategory::Cat1 => 1,
+        };
+        write!(
+            f,
+            "E{} {:?} (category {cat}): {}",
+            self.kind.code(),
+            self.kind,
+            self.kind.reason()
+        )?;
+        if self.value.is_finite() {
+            write!(f, " [value {}]", self.value)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_are_unique_and_every_kind_has_a_reason() {
+        let mut codes: Vec<u16> = FaultKind::ALL.iter().map(|k| k.code()).collect();
+        codes.sort_unstable();
+        codes.dedup();
+        assert_eq!(codes.len(), FaultKind::ALL.len());
+        assert!(FaultKind::ALL.iter().all(|k| !k.reason().is_empty()));
+    }
+
+    #[test]
+    fn untrusted_feedback_is_category_0_and_limits_category_1() {
+        assert_eq!(FaultKind::SensorTimeout.category(), StopCategory::Cat0);
+        assert_eq!(FaultKind::Overrun.category(), StopCategory::Cat0);
+        assert_eq!(FaultKind::BusOff.category(), StopCategory::Cat0);
+        assert_eq!(FaultKind::AngleLimit.category(), StopCategory::Cat1);
+        assert_eq!(FaultKind::TorqueLimit.category(), StopCategory::Cat1);
+    }
+
+    #[test]
+    fn display_names_code_category_and_value() {
+        let s = Fault::new(FaultKind::VelocityLimit, 4.5).to_string();
+        assert_eq!(
+            s,
+            "E302 VelocityLimit (category 1): joint speed beyond its limit [value 4.5]"
+        );
+    }
+}
