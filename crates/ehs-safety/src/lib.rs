@@ -5,7 +5,9 @@
 mod fault;
 mod limits;
 mod machine;
+mod params;
 
 pub use fault::{Fault, FaultKind, StopCategory};
 pub use limits::{JointReading, Limits, LimitsParams};
 pub use machine::{Drive, Machine, MachineParams, Refusal, Request, State};
+pub use params::SafetyParams;
