@@ -10,8 +10,15 @@ use std::path::{Path, PathBuf};
 
 use ehs_control::ControllerParams;
 use ehs_model::PlantParams;
+use ehs_protocol::ProtocolConfig;
+use ehs_rt::RtConfig;
+use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::ReferenceParams;
 use serde::Deserialize;
+
+mod sections;
+
+pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
 
 /// The whole configuration.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -23,6 +30,18 @@ pub struct Config {
     pub controller: ControllerParams,
     /// Reference trajectory.
     pub reference: ReferenceParams,
+    /// CAN backend and protocol.
+    pub bus: BusParams,
+    /// Trip limits, soft band and current limiter.
+    pub limits: LimitsParams,
+    /// Safety monitoring.
+    pub safety: SafetyParams,
+    /// Real-time settings of the control thread.
+    pub realtime: RtConfig,
+    /// Telemetry outputs.
+    pub telemetry: TelemetryParams,
+    /// Control socket and daemon settings.
+    pub daemon: DaemonParams,
 }
 
 /// A configuration that could not be loaded: where and why.
@@ -84,7 +103,49 @@ impl Config {
         self.reference
             .validate()
             .map_err(|e| ("reference", e.key, e.reason))?;
+        self.bus
+            .validate(&self.plant)
+            .map_err(|(k, r)| ("bus", k, r))?;
+        self.limits
+            .validate()
+            .map_err(|e| ("limits", e.key, e.reason))?;
+        self.safety
+            .validate()
+            .map_err(|e| ("safety", e.key, e.reason))?;
+        self.realtime
+            .validate()
+            .map_err(|e| ("realtime", e.key, e.reason))?;
+        if self.realtime.period_s != self.controller.period_s {
+            return Err((
+                "realtime",
+                "period_s",
+                format!(
+                    "must equal [controller] period_s ({} s), got {} s",
+                    self.controller.period_s, self.realtime.period_s
+                ),
+            ));
+        }
+        if self.limits.current_max_a > self.plant.current_limit {
+            return Err((
+                "limits",
+                "current_max_a",
+                format!(
+                    "must not exceed [plant] current_limit ({} A), got {} A",
+                    self.plant.current_limit, self.limits.current_max_a
+                ),
+            ));
+        }
+        self.telemetry
+            .validate()
+            .map_err(|(k, r)| ("telemetry", k, r))?;
+        self.daemon.validate().map_err(|(k, r)| ("daemon", k, r))?;
         Ok(())
+    }
+
+    /// The protocol settings: `[bus.protocol]`, or the defaults with the rated current
+    /// of `[plant]`.
+    pub fn protocol(&self) -> ProtocolConfig {
+        self.bus.protocol(&self.plant)
     }
 }
 
@@ -184,6 +245,40 @@ mod tests {
                 .starts_with("/nonexistent/ehsd.toml: cannot read"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn daemon_sections_are_checked_with_their_keys() {
+        let e = parse("[realtime]\npriority = 0\n").unwrap_err();
+        assert!(e.reason.contains("[realtime] priority"), "{e}");
+        assert_eq!(e.location.map(|l| l.0), Some(2));
+        let e = parse("[realtime]\nperiod_s = 0.002\n").unwrap_err();
+        assert!(e.reason.contains("must equal [controller] period_s"), "{e}");
+        let e = parse("[limits]\nangle_hard_max_deg = 10.0\n").unwrap_err();
+        assert!(e.reason.contains("[limits] angle_hard_max_deg"), "{e}");
+        let e = parse("[bus]\nbackend = \"socketcan\"\ninterface = \"\"\n").unwrap_err();
+        assert!(e.reason.contains("[bus] interface"), "{e}");
+        let e = parse("[bus]\nbackend = \"ethercat\"\n").unwrap_err();
+        assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+        let e = parse("[safety]\nramp_s = nan\n").unwrap_err();
+        assert!(e.reason.contains("[safety] ramp_s"), "{e}");
+    }
+
+    #[test]
+    fn protocol_defaults_take_the_plants_rated_current() {
+        let c = parse("[plant]\nrated_current = 0.02\ncurrent_limit = 0.02\n").unwrap();
+        assert_eq!(c.protocol().rated_current_a, 0.02);
+        let e = parse("[bus.protocol]\nrated_current_a = 0.015\n").unwrap_err();
+        assert!(e.reason.contains("must equal [plant] rated_current"), "{e}");
+        assert_eq!(e.location.map(|l| l.0), Some(2));
+    }
+
+    #[test]
+    fn the_sim_config_is_valid() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/sim.toml");
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.bus.backend, Backend::Sim);
+        assert_eq!(c.plant.dead_time_s, 0.1);
     }
 
     #[test]

@@ -46,6 +46,18 @@ impl FromStr for TrajectorySpec {
     }
 }
 
+impl std::fmt::Display for TrajectorySpec {
+    /// The name as written in the config: `sine`, `step`, `gait` or the CSV path.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sine => f.write_str("sine"),
+            Self::Step => f.write_str("step"),
+            Self::Gait => f.write_str("gait"),
+            Self::Csv(path) => write!(f, "{}", path.display()),
+        }
+    }
+}
+
 impl TryFrom<String> for TrajectorySpec {
     type Error = TrajectoryError;
 

@@ -1,0 +1,181 @@
+//! Human-readable output: status as aligned `key: value` lines, telemetry as columns.
+
+use std::fmt::Write as _;
+
+use ehs_ctl::{FaultInfo, Status, Summary, TelemetryLine};
+
+/// Column titles for [`telemetry_row`].
+pub const TELEMETRY_HEADER: &str =
+    "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  exec_us";
+
+/// One telemetry sample under [`TELEMETRY_HEADER`].
+pub fn telemetry_row(t: &TelemetryLine) -> String {
+    format!(
+        "{:>9}  {:<10} {:>10} {:>10} {:>11} {:>8} {:>11} {:>8}",
+        num(t.t_s, 3),
+        t.state,
+        num(t.theta_deg, 3),
+        num(t.ref_deg, 3),
+        num(t.current_ma, 2),
+        num(t.pl_mpa, 3),
+        num(t.latency_us, 1),
+        num(t.exec_us, 1),
+    )
+}
+
+/// The status report, one `key: value` line per field, values aligned.
+pub fn status(s: &Status) -> String {
+    let rows = [
+        ("state", s.state.clone()),
+        (
+            "fault",
+            s.fault.as_ref().map_or_else(|| "none".into(), fault),
+        ),
+        (
+            "degraded",
+            if s.degraded {
+                "yes (see the ehsd log)"
+            } else {
+                "no"
+            }
+            .into(),
+        ),
+        ("uptime", measure(s.uptime_s, 1, "s")),
+        ("cycles", s.cycles.to_string()),
+        ("overruns", s.overruns.to_string()),
+        ("trajectory", s.trajectory.clone()),
+        ("config", s.config_path.clone()),
+        (
+            "last reload",
+            s.last_reload.clone().unwrap_or_else(|| "never".into()),
+        ),
+        ("wakeup latency", summary(&s.wakeup_latency_us)),
+        ("exec time", summary(&s.exec_time_us)),
+        ("angle", measure(s.theta_deg, 2, "deg")),
+        ("reference", measure(s.ref_deg, 2, "deg")),
+        ("current", measure(s.current_ma, 2, "mA")),
+    ];
+    let width = rows.iter().map(|(key, _)| key.len() + 1).max().unwrap_or(0);
+    let mut text = String::new();
+    for (key, value) in rows {
+        // Writing to a String cannot fail.
+        let _ = writeln!(text, "{:<width$} {value}", format!("{key}:"));
+    }
+    text
+}
+
+/// `E302 VelocityLimit (category 1): joint speed beyond its limit [value 4.5]`.
+fn fault(f: &FaultInfo) -> String {
+    let mut text = format!(
+        "E{} {} (category {}): {}",
+        f.code, f.kind, f.category, f.reason
+    );
+    if let Some(value) = f.value.filter(|v| v.is_finite()) {
+        let _ = write!(text, " [value {value}]");
+    }
+    text
+}
+
+fn summary(s: &Summary) -> String {
+    format!(
+        "p50 {}  p99 {}  p99.9 {}  max {} us",
+        num(s.p50, 1),
+        num(s.p99, 1),
+        num(s.p999, 1),
+        num(s.max, 1)
+    )
+}
+
+/// `x` with `decimals` decimals and its unit, or `n/a` when it is not finite.
+fn measure(x: f64, decimals: usize, unit: &str) -> String {
+    if x.is_finite() {
+        format!("{x:.decimals$} {unit}")
+    } else {
+        "n/a".into()
+    }
+}
+
+/// `x` with `decimals` decimals, or `n/a` when it is not finite (unavailable).
+fn num(x: f64, decimals: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.decimals$}")
+    } else {
+        "n/a".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_status() -> Status {
+        let summary = Summary {
+            p50: 8.3,
+            p99: 21.0,
+            p999: 35.5,
+            max: 60.0,
+        };
+        Status {
+            state: "faulted".into(),
+            fault: Some(FaultInfo {
+                code: 302,
+                kind: "VelocityLimit".into(),
+                category: 1,
+                reason: "joint speed beyond its limit".into(),
+                value: Some(4.5),
+            }),
+            degraded: false,
+            uptime_s: 3600.04,
+            cycles: 3_600_040,
+            overruns: 2,
+            trajectory: "gait".into(),
+            config_path: "/etc/ehsd/ehsd.toml".into(),
+            last_reload: None,
+            wakeup_latency_us: summary,
+            exec_time_us: summary,
+            theta_deg: 12.345,
+            ref_deg: f64::NAN,
+            current_ma: -1.5,
+        }
+    }
+
+    #[test]
+    fn status_is_aligned_key_value_lines() {
+        let text = status(&sample_status());
+        let expected = "\
+state:          faulted
+fault:          E302 VelocityLimit (category 1): joint speed beyond its limit [value 4.5]
+degraded:       no
+uptime:         3600.0 s
+cycles:         3600040
+overruns:       2
+trajectory:     gait
+config:         /etc/ehsd/ehsd.toml
+last reload:    never
+wakeup latency: p50 8.3  p99 21.0  p99.9 35.5  max 60.0 us
+exec time:      p50 8.3  p99 21.0  p99.9 35.5  max 60.0 us
+angle:          12.35 deg
+reference:      n/a
+current:        -1.50 mA
+";
+        assert_eq!(text, expected);
+    }
+
+    #[test]
+    fn telemetry_rows_line_up_with_the_header() {
+        let row = telemetry_row(&TelemetryLine {
+            t_s: 1.5,
+            state: "running".into(),
+            theta_deg: 10.0,
+            ref_deg: 10.25,
+            current_ma: 3.5,
+            pl_mpa: f64::NAN,
+            latency_us: 7.0,
+            exec_us: 30.0,
+        });
+        assert_eq!(row.len(), TELEMETRY_HEADER.len());
+        assert!(row.contains("running"));
+        assert!(row.contains("n/a"));
+        assert!(row.trim_start().starts_with("1.500"));
+    }
+}

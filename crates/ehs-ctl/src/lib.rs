@@ -1,0 +1,57 @@
+//! The ehsd control socket: operators drive the daemon with `ehsctl` over a Unix
+//! socket, one JSON request per line, one JSON response per line (`docs/ehsctl.md`).
+//!
+//! * [`Request`], [`Response`], [`Status`], [`TelemetryLine`]: the protocol, as plain
+//!   serde types with no dependency on the daemon.
+//! * [`Server`]: binds the socket (mode, group, stale-file handling) and serves it on a
+//!   non-real-time thread through a [`Handler`] the daemon implements.
+//! * [`Client`]: the blocking client `ehsctl` uses.
+//!
+//! ```no_run
+//! use std::sync::atomic::AtomicBool;
+//!
+//! use ehs_ctl::{DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Handler, Request, Response, Server};
+//! use ehs_ctl::TelemetryLine;
+//!
+//! struct Supervisor; // holds the RT thread's command queue and status snapshots
+//!
+//! impl Handler for Supervisor {
+//!     fn handle(&self, req: Request) -> Response {
+//!         match req {
+//!             // Push to the control thread's queue before anything else.
+//!             Request::Estop => Response::message("e-stopped"),
+//!             _ => Response::error("not in this example"),
+//!         }
+//!     }
+//!
+//!     fn telemetry(&self) -> Option<TelemetryLine> {
+//!         None
+//!     }
+//! }
+//!
+//! let server = Server::bind(DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Some("ehsd".into()))?;
+//! let shutdown = AtomicBool::new(false); // set from the SIGTERM handler
+//! server.serve(Supervisor, &shutdown)?; // on its own non-real-time thread
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! The socket is a convenience for operators, not a safety function: its `estop` is
+//! executed as fast as the supervisor can forward it, but it does not replace the
+//! hard-wired emergency stop.
+
+mod client;
+mod io;
+mod protocol;
+mod server;
+
+pub use client::{Client, ClientError, MAX_RESPONSE_BYTES, REPLY_TIMEOUT};
+pub use protocol::{
+    DEFAULT_TELEMETRY_HZ, FaultInfo, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, Request, RequestError,
+    Response, Status, Summary, TelemetryLine, is_csv_path,
+};
+pub use server::{BindError, CLIENT_TIMEOUT, Handler, MAX_CLIENTS, MAX_TELEMETRY_STREAMS, Server};
+
+/// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).
+pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";
+/// The socket's default permission bits: owner and group may connect.
+pub const DEFAULT_SOCKET_MODE: u32 = 0o660;

@@ -1,0 +1,201 @@
+//! A real server on a temporary socket with a fake daemon behind it.
+
+#![allow(dead_code)] // each test binary uses a different subset
+
+use std::io::{self, Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use ehs_ctl::{
+    CLIENT_TIMEOUT, FaultInfo, Handler, Request, Response, Server, Status, Summary, TelemetryLine,
+};
+
+pub const ARM_REFUSAL: &str =
+    "Arm refused while faulted: arm needs the disabled state (reset a latched fault first)";
+
+/// Answers like a daemon whose joint is running, and records every request.
+#[derive(Default)]
+pub struct Fake {
+    requests: Mutex<Vec<Request>>,
+    ticks: AtomicU64,
+}
+
+pub fn status() -> Status {
+    Status {
+        state: "running".into(),
+        fault: None,
+        degraded: false,
+        uptime_s: 42.0,
+        cycles: 42_000,
+        overruns: 1,
+        trajectory: "sine".into(),
+        config_path: "/etc/ehsd/ehsd.toml".into(),
+        last_reload: None,
+        wakeup_latency_us: Summary {
+            p50: 5.0,
+            p99: 12.0,
+            p999: 20.0,
+            max: 31.0,
+        },
+        exec_time_us: Summary {
+            p50: 40.0,
+            p99: 55.0,
+            p999: 61.0,
+            max: 70.0,
+        },
+        theta_deg: 10.5,
+        ref_deg: 10.75,
+        current_ma: 3.25,
+    }
+}
+
+pub fn velocity_fault() -> FaultInfo {
+    FaultInfo {
+        code: 302,
+        kind: "VelocityLimit".into(),
+        category: 1,
+        reason: "joint speed beyond its limit".into(),
+        value: Some(4.5),
+    }
+}
+
+impl Handler for Fake {
+    fn handle(&self, req: Request) -> Response {
+        self.requests.lock().unwrap().push(req.clone());
+        match req {
+            Request::Status => Response::status(status()),
+            Request::Arm => Response::error(ARM_REFUSAL),
+            Request::Estop => Response::message("e-stopped"),
+            Request::Reload => panic!("simulated handler bug"),
+            Request::Trajectory { name } => Response::message(format!("trajectory {name}")),
+            Request::Telemetry { .. } => panic!("telemetry must not reach the handler"),
+            Request::Start { .. } | Request::Stop | Request::Reset => Response::done(),
+        }
+    }
+
+    fn telemetry(&self) -> Option<TelemetryLine> {
+        let n = self.ticks.fetch_add(1, Ordering::Relaxed);
+        // Every third tick has no fresh sample.
+        (n % 3 != 2).then(|| TelemetryLine {
+            t_s: n as f64 * 0.001,
+            state: "running".into(),
+            theta_deg: 10.0,
+            ref_deg: 10.5,
+            current_ma: 3.0,
+            pl_mpa: 2.0,
+            latency_us: 6.0,
+            exec_us: 41.0,
+        })
+    }
+}
+
+/// A server thread; stopped and joined on drop.
+pub struct TestServer {
+    pub dir: tempfile::TempDir,
+    pub path: PathBuf,
+    pub fake: Arc<Fake>,
+    shutdown: Arc<AtomicBool>,
+    thread: Option<JoinHandle<io::Result<()>>>,
+}
+
+impl TestServer {
+    pub fn start() -> Self {
+        Self::start_with(CLIENT_TIMEOUT)
+    }
+
+    pub fn start_with(timeout: Duration) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ehsd.sock");
+        let server = Server::bind(&path, 0o660, None)
+            .unwrap()
+            .with_client_timeout(timeout);
+        let fake = Arc::new(Fake::default());
+        let shutdown = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let (fake, shutdown) = (fake.clone(), shutdown.clone());
+            std::thread::spawn(move || server.serve(&*fake, &shutdown))
+        };
+        Self {
+            dir,
+            path,
+            fake,
+            shutdown,
+            thread: Some(thread),
+        }
+    }
+
+    pub fn requests(&self) -> Vec<Request> {
+        self.fake.requests.lock().unwrap().clone()
+    }
+
+    /// Raises the shutdown flag and waits for `serve` to return; how long it took.
+    pub fn stop(&mut self) -> Duration {
+        let start = Instant::now();
+        self.shutdown.store(true, Ordering::Release);
+        if let Some(thread) = self.thread.take() {
+            thread.join().unwrap().unwrap();
+        }
+        start.elapsed()
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        self.shutdown.store(true, Ordering::Release);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// A raw connection with a 5 s read timeout.
+pub fn connect(server: &TestServer) -> UnixStream {
+    let stream = UnixStream::connect(&server.path).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    stream
+}
+
+/// Reads one line (without the newline) byte by byte, so nothing after it is consumed.
+pub fn read_line(stream: &mut UnixStream) -> String {
+    let mut line = Vec::new();
+    let mut byte = [0u8; 1];
+    loop {
+        match stream.read(&mut byte) {
+            Ok(0) => break,
+            Ok(_) if byte[0] == b'\n' => break,
+            Ok(_) => line.push(byte[0]),
+            Err(e) => panic!("reading a line: {e}"),
+        }
+    }
+    String::from_utf8(line).unwrap()
+}
+
+/// True once the server has closed `stream` (end of file or reset).
+pub fn is_closed(stream: &mut UnixStream) -> bool {
+    let mut buf = [0u8; 64];
+    match stream.read(&mut buf) {
+        Ok(0) => true,
+        Ok(_) => false,
+        Err(e) => e.kind() == io::ErrorKind::ConnectionReset,
+    }
+}
+
+/// Sends `bytes` on a new connection and returns the first line of the answer.
+pub fn exchange(server: &TestServer, bytes: &[u8]) -> (String, UnixStream) {
+    let mut stream = connect(server);
+    stream.write_all(bytes).unwrap();
+    let line = read_line(&mut stream);
+    (line, stream)
+}
+
+/// A status request on a new connection succeeds.
+pub fn status_works(server: &TestServer) -> bool {
+    let (line, _) = exchange(server, b"{\"cmd\":\"status\"}\n");
+    matches!(serde_json::from_str(&line), Ok(Response::Status(_)))
+}
