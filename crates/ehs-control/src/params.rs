@@ -172,7 +172,7 @@ impl Default for EstimatorParams {
     fn default() -> Self {
         Self {
             kind: EstimatorKind::Kalman,
-            jerk_psd: 1.0e8,
+            jerk_psd: 1.0e6,
             angle_noise_rad: 2.9e-5,
         }
     }

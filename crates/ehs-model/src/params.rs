@@ -57,6 +57,12 @@ pub struct PlantParams {
     pub dead_time_s: f64,
     /// RK4 substep, s (the 1 ms tick is split into substeps of this length).
     pub rk4_step_s: f64,
+    /// Resolution of the angle measurement, rad (0: ideal). The CAN protocol carries
+    /// 1e-4 rad.
+    pub angle_resolution_rad: f64,
+    /// Resolution of the pressure measurement, Pa (0: ideal). The CAN protocol carries
+    /// 1 kPa.
+    pub pressure_resolution_pa: f64,
 }
 
 impl Default for PlantParams {
@@ -85,6 +91,8 @@ impl Default for PlantParams {
             current_limit: 0.010,
             dead_time_s: 0.0,
             rk4_step_s: 1.0e-4,
+            angle_resolution_rad: 0.0,
+            pressure_resolution_pa: 0.0,
         }
     }
 }
@@ -177,7 +185,25 @@ impl PlantParams {
         check_positive("current_limit", self.current_limit, 10.0)?;
         check_range("dead_time_s", self.dead_time_s, 0.0, 1.0)?;
         check_positive("rk4_step_s", self.rk4_step_s, 1.0e-3)?;
+        check_range("angle_resolution_rad", self.angle_resolution_rad, 0.0, 0.1)?;
+        check_range(
+            "pressure_resolution_pa",
+            self.pressure_resolution_pa,
+            0.0,
+            1.0e6,
+        )?;
         Ok(())
+    }
+
+    /// What a sensor with the configured resolutions reports for `state` (angle and
+    /// load pressure rounded to their resolutions; unchanged where a resolution is 0).
+    pub fn measured(&self, state: &crate::PlantState) -> crate::PlantState {
+        let round = |x: f64, q: f64| if q > 0.0 { (x / q).round() * q } else { x };
+        crate::PlantState {
+            theta_rad: round(state.theta_rad, self.angle_resolution_rad),
+            pl_pa: round(state.pl_pa, self.pressure_resolution_pa),
+            ..*state
+        }
     }
 
     /// Piston area A1 = pi/4 (D^2 - d^2), m^2.
@@ -311,6 +337,26 @@ mod tests {
         // eta = 1: Ctp = Ci + Ce/2, Cts = 0.
         assert!(rel(d.ctp, 2.0e-13) < 1e-12);
         assert_eq!(d.cts, 0.0);
+    }
+
+    #[test]
+    fn measurement_is_rounded_to_the_resolution() {
+        let p = PlantParams {
+            angle_resolution_rad: 1e-4,
+            pressure_resolution_pa: 1e3,
+            ..PlantParams::default()
+        };
+        let s = crate::PlantState {
+            theta_rad: 0.123_456,
+            omega_rad_s: 1.0,
+            pl_pa: 12_345.6,
+            xv_m: 0.0,
+        };
+        let m = p.measured(&s);
+        assert!((m.theta_rad - 0.1235).abs() < 1e-12);
+        assert!((m.pl_pa - 12_000.0).abs() < 1e-9);
+        assert_eq!(m.omega_rad_s, 1.0);
+        assert_eq!(PlantParams::default().measured(&s), s);
     }
 
     #[test]

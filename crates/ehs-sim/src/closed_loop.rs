@@ -89,7 +89,7 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         if !truth.is_finite() || truth.theta_rad.abs() > DIVERGED_ANGLE_RAD {
             return Outcome::Diverged { t_s: t };
         }
-        let seen = delay.push(truth);
+        let seen = case.plant.measured(&delay.push(truth));
         let y = Measurement {
             theta_rad: seen.theta_rad,
             pl_pa: Some(seen.pl_pa),
