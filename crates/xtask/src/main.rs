@@ -3,7 +3,7 @@
 //! * `vcan-test`: the tests that need a real vcan interface, on the host if
 //!   its kernel has vcan, otherwise in a QEMU VM booting a stock Debian kernel.
 //! * `ci`: installs the Python packages the tests use, checks formatting, runs clippy and
-//!   the workspace tests, then `vcan-test`.
+//!   the workspace tests, verifies the systemd units, then `vcan-test`.
 
 mod artifacts;
 mod host;
@@ -154,6 +154,16 @@ fn ci(workspace: &Workspace, options: &vcan::Options) -> anyhow::Result<()> {
         if !status.success() {
             bail!("ci: `{text}` failed ({status})");
         }
+    }
+    println!("ci: systemd/verify.sh");
+    host::ensure_tools(&[("systemd-analyze", "systemd")])?;
+    let verify = workspace.root.join("systemd/verify.sh");
+    let status = Command::new("bash")
+        .arg(&verify)
+        .status()
+        .with_context(|| format!("cannot run {}", verify.display()))?;
+    if !status.success() {
+        bail!("ci: systemd/verify.sh failed ({status})");
     }
     println!("ci: cargo xtask vcan-test");
     vcan::run(workspace, options).context("ci: vcan-test failed")?;
