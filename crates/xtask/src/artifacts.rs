@@ -27,13 +27,22 @@ pub struct ExtraBin {
 
 /// Extra binaries: add one line per binary a test needs, e.g.
 /// `ExtraBin { env: "EHS_PLANT_BIN", package: "ehs-plant", bin: "ehs-plant", features: "", release: true }`.
-pub const EXTRA_BINS: &[ExtraBin] = &[ExtraBin {
-    env: SETUP_ENV,
-    package: TEST_PACKAGE,
-    bin: "ehs-vcan-setup",
-    features: TEST_FEATURE,
-    release: false,
-}];
+pub const EXTRA_BINS: &[ExtraBin] = &[
+    ExtraBin {
+        env: SETUP_ENV,
+        package: TEST_PACKAGE,
+        bin: "ehs-vcan-setup",
+        features: TEST_FEATURE,
+        release: false,
+    },
+    ExtraBin {
+        env: "EHS_PLANT_BIN",
+        package: "ehs-plant",
+        bin: "ehs-plant",
+        features: "",
+        release: true,
+    },
+];
 
 /// The variable naming the helper that creates vcan0 and vcan1.
 pub const SETUP_ENV: &str = "EHS_VCAN_SETUP_BIN";
@@ -74,6 +83,9 @@ pub fn build(workspace: &Workspace) -> anyhow::Result<Built> {
         "--features",
         TEST_FEATURE,
         "--no-run",
+        // Optimised: under the VM's software emulation an unoptimised
+        // SMC-SP cycle takes 0.6-1.3 ms, too close to its 1 ms period.
+        "--release",
         "--message-format=json-render-diagnostics",
     ]);
     let artifacts = cargo_artifacts(&mut command)?;

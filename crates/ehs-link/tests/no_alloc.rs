@@ -1,0 +1,120 @@
+//! The per-cycle calls of both links must not touch the heap.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::time::Duration;
+
+use ehs_can::{BusState, MemoryBus};
+use ehs_link::{ControllerLink, JointNodeLink};
+use ehs_protocol::{
+    EStopCause, FaultCode, NodeState, ProtocolConfig, SensorFrame, SensorStatus, ValveMode,
+};
+
+/// Counts allocations made by the current thread, so that other test threads
+/// cannot disturb a measurement.
+struct CountingAllocator;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count_one() {
+    // `try_with` fails only while the thread is being torn down.
+    let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+fn allocations_during(work: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.with(Cell::get);
+    work();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+#[test]
+fn counting_allocator_sees_allocations() {
+    assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+}
+
+#[test]
+fn poll_and_send_do_not_allocate() {
+    let cfg = ProtocolConfig::new(0.01);
+    let (a, b) = MemoryBus::pair(64);
+    let node_state = b.state_handle();
+    let mut controller = ControllerLink::new(a, &cfg).expect("valid");
+    let mut node = JointNodeLink::new(b, &cfg).expect("valid");
+    let sensor = SensorFrame {
+        status: SensorStatus::default(),
+        angle_rad: Some(0.1),
+        p1_pa: Some(5e6),
+        p2_pa: Some(5e6),
+    };
+    let mut usable = 0u64;
+    let allocations = allocations_during(|| {
+        for cycle in 0..5_000u64 {
+            let now = Duration::from_micros(cycle * 1000);
+            let current = 0.001 * (cycle % 7) as f64;
+            controller
+                .send_command(current, ValveMode::Active, NodeState::Running)
+                .expect("room");
+            if node.poll(now).command.is_some() {
+                usable += 1;
+            }
+            node.send_sensor(&sensor).expect("room");
+            controller.poll(now);
+            if cycle % 20 == 0 {
+                controller
+                    .send_heartbeat(NodeState::Running, FaultCode::NONE)
+                    .expect("room");
+                node.send_heartbeat(NodeState::Running, FaultCode::NONE)
+                    .expect("room");
+                node.send_emergency(FaultCode::JOINT_VALVE_OUTPUT, [0; 4])
+                    .expect("room");
+                controller
+                    .send_estop(EStopCause::OperatorRequest, false)
+                    .expect("room");
+            }
+            // Error paths must not allocate either.
+            if cycle % 1000 == 0 {
+                assert!(
+                    controller
+                        .send_command(1.0, ValveMode::Active, NodeState::Running)
+                        .is_err()
+                );
+                node_state.set(BusState::BusOff);
+                assert!(node.send_sensor(&sensor).is_err());
+                node_state.set(BusState::ErrorActive);
+            }
+        }
+    });
+    assert_eq!(allocations, 0);
+    assert_eq!(usable, 5_000);
+    assert!(controller.latest_sensor().is_some());
+}

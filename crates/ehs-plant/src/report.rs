@@ -1,0 +1,182 @@
+//! The end-of-run summary: printed lines and the `--stats` JSON.
+
+use ehs_can::CanBus;
+use ehs_link::{ControllerLink, JointNodeLink, LinkCounters};
+use ehs_protocol::{RxCounters, Stream};
+use serde_json::{Map, Value, json};
+
+use crate::clock::Ticker;
+use crate::controller::LoopController;
+use crate::node::JointNode;
+use crate::run::Tracking;
+
+fn rx_json(c: &RxCounters) -> Value {
+    json!({
+        "initial": c.initial, "ok": c.ok, "ok_some_lost": c.ok_some_lost,
+        "lost_frames": c.lost_frames, "repeated": c.repeated,
+        "wrong_sequence": c.wrong_sequence, "resync": c.resync, "bad_crc": c.bad_crc,
+        "bad_length": c.bad_length, "invalid": c.invalid, "unknown_id": c.unknown_id,
+        "foreign": c.foreign,
+    })
+}
+
+fn link_json(c: &LinkCounters) -> Value {
+    json!({
+        "frames": c.frames, "extended": c.extended, "unknown_id": c.unknown_id,
+        "other_stream": c.other_stream, "bus_errors": c.bus_errors,
+        "truncated_polls": c.truncated_polls,
+    })
+}
+
+/// Per-stream receive counters and sent counts of a link, by DBC name.
+fn streams_json(
+    counters: impl Fn(Stream) -> Option<RxCounters>,
+    sent: impl Fn(Stream) -> Option<u64>,
+) -> (Value, Value) {
+    let mut rx = Map::new();
+    let mut tx = Map::new();
+    for stream in Stream::ALL {
+        if let Some(c) = counters(stream) {
+            rx.insert(stream.name().into(), rx_json(&c));
+        }
+        if let Some(n) = sent(stream) {
+            tx.insert(stream.name().into(), n.into());
+        }
+    }
+    (Value::Object(rx), Value::Object(tx))
+}
+
+/// The node's part of the stats.
+pub fn node_json<B: CanBus>(node: &JointNode, link: &JointNodeLink<B>) -> Value {
+    let s = node.stats();
+    let f = node.fault_stats();
+    let (rx, sent) = streams_json(|st| link.counters(st), |st| link.sent(st));
+    json!({
+        "state": format!("{:?}", node.node_state()),
+        "fault_code": node.fault().0,
+        "fault": node.fault().name(),
+        "deadman_latched": node.deadman_latched(),
+        "steps": s.steps, "commands": s.commands, "deadman_trips": s.deadman_trips,
+        "estops": s.estops, "fault_resets": s.fault_resets, "tx_errors": s.tx_errors,
+        "encode_errors": s.encode_errors,
+        "first_tx_error": s.first_tx_error.map(|e| e.to_string()),
+        "faults": {
+            "dropped": f.dropped, "corrupted": f.corrupted, "frozen": f.frozen,
+            "delayed": f.delayed, "bad_values": f.bad_values, "silenced": f.silenced,
+        },
+        "rx": rx,
+        "link": link_json(&link.link_counters()),
+        "sent": sent,
+    })
+}
+
+/// The stand-in controller's part of the stats.
+pub fn controller_json<B: CanBus>(controller: &LoopController, link: &ControllerLink<B>) -> Value {
+    let s = controller.stats();
+    let (rx, sent) = streams_json(|st| link.counters(st), |st| link.sent(st));
+    json!({
+        "state": format!("{:?}", controller.state()),
+        "fault_code": controller.fault().0,
+        "fault": controller.fault().name(),
+        "cycles": s.cycles, "active_commands": s.active_commands,
+        "send_errors": s.send_errors,
+        "first_send_error": s.first_send_error.map(|e| e.to_string()),
+        "rx": rx,
+        "link": link_json(&link.link_counters()),
+        "sent": sent,
+    })
+}
+
+/// Loop timing.
+pub fn timing_json(ticker: &Ticker) -> Value {
+    json!({
+        "steps": ticker.ticks(),
+        "late_steps": ticker.late_ticks(),
+        "max_late_us": ticker.max_late().as_micros() as u64,
+    })
+}
+
+/// Tracking error of the closed loop.
+pub fn tracking_json(t: &Tracking) -> Value {
+    json!({ "samples": t.samples, "rms_error_deg": t.rms_deg(), "peak_error_deg": t.peak_deg() })
+}
+
+/// Short human-readable lines for a stats object built from the parts above.
+pub fn summary_lines(stats: &Value) -> Vec<String> {
+    let mut lines = Vec::new();
+    let n = |v: &Value| v.as_u64().unwrap_or(0);
+    if let Some(t) = stats.get("timing") {
+        lines.push(format!(
+            "ran {} steps of 100 us, {} late by more than a step, max wake-up delay {} us",
+            n(&t["steps"]),
+            n(&t["late_steps"]),
+            n(&t["max_late_us"])
+        ));
+    }
+    for side in ["node", "controller"] {
+        let Some(s) = stats.get(side) else {
+            continue;
+        };
+        lines.push(format!(
+            "{side}: state {}, fault {}",
+            s["state"].as_str().unwrap_or("?"),
+            s["fault"].as_str().unwrap_or("NONE")
+        ));
+        let sent: Vec<String> = s["sent"]
+            .as_object()
+            .into_iter()
+            .flatten()
+            .map(|(k, v)| format!("{k} {}", n(v)))
+            .collect();
+        lines.push(format!("{side}: sent {}", sent.join(", ")));
+        for (stream, c) in s["rx"].as_object().into_iter().flatten() {
+            let usable = n(&c["initial"]) + n(&c["ok"]) + n(&c["ok_some_lost"]);
+            let rejected: Vec<String> = c
+                .as_object()
+                .into_iter()
+                .flatten()
+                .filter(|(k, v)| {
+                    !matches!(k.as_str(), "initial" | "ok" | "ok_some_lost") && n(v) > 0
+                })
+                .map(|(k, v)| format!("{k} {}", n(v)))
+                .collect();
+            if usable > 0 || !rejected.is_empty() {
+                lines.push(format!(
+                    "{side}: received {stream}: {usable} usable{}{}",
+                    if rejected.is_empty() { "" } else { ", " },
+                    rejected.join(", ")
+                ));
+            }
+        }
+        let l = &s["link"];
+        let other = n(&l["extended"]) + n(&l["unknown_id"]) + n(&l["other_stream"]);
+        if other > 0 {
+            lines.push(format!(
+                "{side}: not for it: {} extended, {} unknown ID, {} other streams",
+                n(&l["extended"]),
+                n(&l["unknown_id"]),
+                n(&l["other_stream"])
+            ));
+        }
+    }
+    if let Some(t) = stats.get("tracking") {
+        match (t["rms_error_deg"].as_f64(), t["peak_error_deg"].as_f64()) {
+            (Some(rms), Some(peak)) => lines.push(format!(
+                "tracking error of the true angle (t >= 1 s): rms {rms:.4} deg, peak {peak:.4} deg, {} samples",
+                n(&t["samples"])
+            )),
+            _ => lines.push("tracking error: no samples (shorter than 1 s?)".into()),
+        }
+    }
+    for output in ["record", "trace"] {
+        if let Some(r) = stats.get(output) {
+            lines.push(format!(
+                "{output} {}: {} lines, {} lost",
+                r["path"].as_str().unwrap_or("?"),
+                n(&r["written"]),
+                n(&r["lost"])
+            ));
+        }
+    }
+    lines
+}

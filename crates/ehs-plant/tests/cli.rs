@@ -1,0 +1,269 @@
+//! The `ehs-plant` binary: the memory-bus closed loop and its candump record
+//! checked by cantools, and clear errors for bad input. The cantools checks
+//! fail (they do not skip) when python3 or cantools is missing.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_ehs-plant");
+const DBC: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/ehs.dbc");
+const CHECK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/check_record.py");
+const INSTALL: &str = "install Python 3 and cantools (`pip install cantools`)";
+
+fn tmp(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("ehs-plant-cli-{name}"))
+}
+
+fn plant(args: &[&str]) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {BIN}: {e}"))
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+fn python(args: &[&str], stdin: Option<&Path>) -> Output {
+    let mut command = Command::new("python3");
+    command.args(args);
+    if let Some(path) = stdin {
+        let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        command.stdin(Stdio::from(file));
+    }
+    command
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run python3 ({e}): {INSTALL}"))
+}
+
+/// Runs check_record.py on `log` for the default sine (10 ± 20 deg) with
+/// 0.5 deg of margin and Ps = 10 MPa.
+fn check_record(log: &Path) -> Output {
+    let min = (-10.5f64).to_radians().to_string();
+    let max = 30.5f64.to_radians().to_string();
+    let log = log.to_str().expect("utf-8 path");
+    python(&[CHECK, log, DBC, &min, &max, "10e6"], None)
+}
+
+#[test]
+fn memory_run_records_a_log_that_cantools_decodes_with_valid_crcs() {
+    let log = tmp("memory.log");
+    let stats = tmp("memory.json");
+    let out = plant(&[
+        "--bus",
+        "memory",
+        "--duration",
+        "2",
+        "--record",
+        log.to_str().expect("utf-8"),
+        "--stats",
+        stats.to_str().expect("utf-8"),
+    ]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", text(&out.stderr));
+    assert!(
+        stdout.contains("tracking error of the true angle"),
+        "{stdout}"
+    );
+
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).expect("stats")).expect("json");
+    assert_eq!(json["node"]["sent"]["Sensor"], 2000);
+    assert_eq!(json["controller"]["sent"]["ValveCommand"], 2000);
+    assert_eq!(json["node"]["deadman_trips"], 0);
+    assert_eq!(json["record"]["lost"], 0);
+    let rms = json["tracking"]["rms_error_deg"].as_f64().expect("rms");
+    assert!(rms < 0.03, "rms {rms} deg");
+
+    // cantools' own decoder, exactly as a user would run it.
+    let decoded = python(
+        &["-m", "cantools", "decode", "--single-line", DBC],
+        Some(&log),
+    );
+    let decoded_text = text(&decoded.stdout);
+    assert!(
+        decoded.status.success(),
+        "cantools decode failed: {}\n{INSTALL}",
+        text(&decoded.stderr)
+    );
+    let lines: Vec<&str> = decoded_text.lines().collect();
+    let recorded = std::fs::read_to_string(&log).expect("log").lines().count();
+    assert_eq!(lines.len(), recorded);
+    assert!(recorded > 4000, "{recorded} frames");
+    for line in &lines {
+        let (_, message) = line
+            .split_once(" :: ")
+            .unwrap_or_else(|| panic!("undecoded: {line}"));
+        assert!(
+            [
+                "ValveCommand(",
+                "Sensor(",
+                "HeartbeatController(",
+                "HeartbeatJoint("
+            ]
+            .iter()
+            .any(|m| message.starts_with(m)),
+            "unexpected: {line}"
+        );
+    }
+
+    let checked = check_record(&log);
+    let report = text(&checked.stdout);
+    assert!(
+        checked.status.success(),
+        "{report}\n{}\n{INSTALL}",
+        text(&checked.stderr)
+    );
+    assert!(report.contains(", 0 errors"), "{report}");
+
+    // The check is not vacuous: one flipped data bit fails it.
+    let original = std::fs::read_to_string(&log).expect("log");
+    let line = original
+        .lines()
+        .find(|l| l.contains(" 101#"))
+        .expect("a sensor frame");
+    let hash = line.find('#').expect("#");
+    let mut bad_line = line.to_owned();
+    let digit = &line[hash + 5..hash + 6];
+    let flipped = u8::from_str_radix(digit, 16).expect("hex") ^ 0x1;
+    bad_line.replace_range(hash + 5..hash + 6, &format!("{flipped:X}"));
+    let corrupted = tmp("corrupted.log");
+    std::fs::write(&corrupted, original.replacen(line, &bad_line, 1)).expect("write");
+    let checked = check_record(&corrupted);
+    assert!(
+        !checked.status.success(),
+        "a corrupted frame passed:\n{}",
+        text(&checked.stdout)
+    );
+    assert!(text(&checked.stdout).contains("fails its Profile 2 CRC"));
+}
+
+#[test]
+fn fast_memory_runs_are_deterministic() {
+    let run = || {
+        let stats = tmp("fast.json");
+        let out = plant(&[
+            "--bus",
+            "memory",
+            "--fast",
+            "--duration",
+            "3",
+            "--drop-fraction",
+            "0.01",
+            "--stats",
+            stats.to_str().expect("utf-8"),
+        ]);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).expect("stats")).expect("json");
+        json
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a["tracking"], b["tracking"]);
+    assert_eq!(
+        a["node"]["faults"]["dropped"],
+        b["node"]["faults"]["dropped"]
+    );
+    let dropped = a["node"]["faults"]["dropped"].as_u64().expect("count");
+    assert!((10..=60).contains(&dropped), "{dropped} of 3000");
+    assert_eq!(a["controller"]["rx"]["Sensor"]["lost_frames"], dropped);
+}
+
+#[test]
+fn a_memory_run_reports_a_stopped_loop_as_an_error() {
+    let out = plant(&[
+        "--bus",
+        "memory",
+        "--fast",
+        "--duration",
+        "2",
+        "--bad-angle",
+        "invalid",
+        "--bad-angle-after",
+        "1",
+    ]);
+    assert!(!out.status.success());
+    let stderr = text(&out.stderr);
+    assert!(
+        stderr.contains("the closed loop stopped: controller Fault (CTRL_SENSOR_IMPLAUSIBLE)"),
+        "{stderr}"
+    );
+}
+
+/// One error line on stderr, no panic, exit status 1.
+fn assert_clear_error(out: &Output, needles: &[&str]) {
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.starts_with("ehs-plant: error: "), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "{needle:?} missing from {stderr}");
+    }
+}
+
+#[test]
+fn interface_errors_name_the_interface_and_the_cause() {
+    for iface in ["vcan0", "nosuchcan7"] {
+        let out = plant(&["--iface", iface, "--duration", "0.1"]);
+        let stderr = text(&out.stderr);
+        // The cause depends on the kernel: this project's machines have no
+        // CAN at all; elsewhere the interface is missing or down.
+        let cause = [
+            "this kernel has no CAN support",
+            "no such CAN interface",
+            "is down",
+        ]
+        .into_iter()
+        .find(|c| stderr.contains(c));
+        if iface == "vcan0" && out.status.success() {
+            continue; // a host with vcan0 up
+        }
+        assert!(cause.is_some(), "no cause in {stderr}");
+        assert_clear_error(&out, &[iface]);
+    }
+    let out = plant(&["--iface", "bad/name"]);
+    assert_clear_error(&out, &["invalid CAN interface name \"bad/name\""]);
+}
+
+#[test]
+fn usage_and_config_errors_are_one_clear_line() {
+    assert_clear_error(&plant(&[]), &["give --iface IFACE"]);
+    assert_clear_error(
+        &plant(&["--bus", "memory"]),
+        &["--bus memory needs --duration"],
+    );
+    assert_clear_error(
+        &plant(&["--bus", "memory", "--iface", "vcan0", "--duration", "1"]),
+        &["exclude each other"],
+    );
+    assert_clear_error(
+        &plant(&["--bus", "memory", "--duration", "1", "--deadman-ms", "40"]),
+        &["bus.timing.valve_deadman_us", "--deadman-ms"],
+    );
+    assert_clear_error(
+        &plant(&["--bus", "memory", "--duration", "1", "--jitter-us", "1000"]),
+        &["--jitter-us: must be at most the sensor period less one node step"],
+    );
+    let config = tmp("bad.toml");
+    std::fs::write(&config, "[plant]\nJ = 1.0\nbeta_e = -7e8\n").expect("write");
+    let out = plant(&[
+        "--bus",
+        "memory",
+        "--duration",
+        "1",
+        "--config",
+        config.to_str().expect("utf-8"),
+    ]);
+    assert_clear_error(&out, &["bad.toml:3:", "[plant] beta_e"]);
+    let missing = plant(&[
+        "--bus",
+        "memory",
+        "--duration",
+        "1",
+        "--config",
+        "/nonexistent/ehsd.toml",
+    ]);
+    assert_clear_error(&missing, &["/nonexistent/ehsd.toml: cannot read"]);
+}

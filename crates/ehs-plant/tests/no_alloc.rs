@@ -1,0 +1,120 @@
+//! The per-step paths of the node, the stand-in controller, the recording
+//! bus and the trace must not touch the heap.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::AtomicBool;
+
+use ehs_can::MemoryBus;
+use ehs_config::Config;
+use ehs_link::{ControllerLink, JointNodeLink};
+use ehs_plant::clock::Ticker;
+use ehs_plant::controller::LoopController;
+use ehs_plant::faults::FaultConfig;
+use ehs_plant::node::{JointNode, NodeOptions, STEP};
+use ehs_plant::record::{Logged, RecordingBus};
+use ehs_plant::run::{TraceRow, TraceSink, Until, run_closed_loop};
+use ehs_protocol::{NodeState, ProtocolConfig};
+
+/// Counts allocations made by the current thread only.
+struct CountingAllocator;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count_one() {
+    // `try_with` fails only while the thread is being torn down.
+    let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count_one();
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+#[test]
+fn counting_allocator_sees_allocations() {
+    let before = ALLOCATIONS.with(Cell::get);
+    drop(std::hint::black_box(vec![1u8; 16]));
+    assert!(ALLOCATIONS.with(Cell::get) > before);
+}
+
+#[test]
+fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
+    let config = Config::default();
+    let cfg = ProtocolConfig::new(config.plant.rated_current);
+    let options = NodeOptions {
+        faults: FaultConfig {
+            drop_fraction: 0.01,
+            jitter: STEP * 3,
+            ..FaultConfig::default()
+        },
+        ..NodeOptions::new(&cfg, 0.1745)
+    };
+    let mut node = JointNode::new(&config.plant, &cfg, &options).expect("valid");
+    let mut controller = LoopController::new(&config, &cfg).expect("valid");
+    let (a, b) = MemoryBus::pair(1024);
+    let (frames, mut frame_ring) = rtrb::RingBuffer::<Logged>::new(1 << 16);
+    let (rows, mut row_ring) = rtrb::RingBuffer::<TraceRow>::new(1 << 12);
+    let mut node_link =
+        JointNodeLink::new(RecordingBus::new(b, Some(frames)), &cfg).expect("valid");
+    let mut controller_link = ControllerLink::new(a, &cfg).expect("valid");
+    let mut trace = TraceSink::new(Some(rows));
+    let mut ticker = Ticker::simulated(STEP);
+    let stop = AtomicBool::new(false);
+    let until = Until {
+        steps: Some(30_000),
+        stop: &stop,
+    };
+    let before = ALLOCATIONS.with(Cell::get);
+    let tracking = run_closed_loop(
+        &mut node,
+        &mut node_link,
+        &mut controller,
+        &mut controller_link,
+        10,
+        &mut ticker,
+        until,
+        &mut trace,
+    )
+    .expect("simulated time");
+    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    assert_eq!(allocations, 0, "allocations in 3 s of closed loop");
+    assert_eq!(controller.state(), NodeState::Running);
+    assert!(tracking.samples >= 1999);
+    assert_eq!(node_link.bus().lost(), 0);
+    // 3000 commands, ~2970 sensor frames (1 % dropped), 2 x 150 heartbeats.
+    assert!(
+        frame_ring.slots() > 6_200,
+        "{} frames recorded",
+        frame_ring.slots()
+    );
+    assert_eq!(row_ring.slots(), 3000);
+    assert!(frame_ring.pop().is_ok() && row_ring.pop().is_ok());
+    assert!(node.fault_stats().delayed > 0);
+}

@@ -1,0 +1,60 @@
+//! The `ehsctl` socket's handler: e-stops go straight to the control thread's e-stop
+//! flag; every other request is forwarded to the supervisor loop, which answers it.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use ehs_ctl::{Handler, Request, Response, TelemetryLine};
+
+/// A request waiting for the supervisor, with the channel for its answer.
+pub type Pending = (Request, Sender<Response>);
+
+/// How long a socket request waits for the supervisor.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// The handler the socket server calls.
+pub struct SocketHandler {
+    estop: Arc<AtomicBool>,
+    requests: Sender<Pending>,
+    telemetry: Arc<Mutex<Option<TelemetryLine>>>,
+}
+
+impl SocketHandler {
+    /// A handler and the supervisor's end of its request channel.
+    pub fn new(
+        estop: Arc<AtomicBool>,
+        telemetry: Arc<Mutex<Option<TelemetryLine>>>,
+    ) -> (Self, Receiver<Pending>) {
+        let (requests, rx) = channel();
+        (
+            Self {
+                estop,
+                requests,
+                telemetry,
+            },
+            rx,
+        )
+    }
+}
+
+impl Handler for SocketHandler {
+    fn handle(&self, req: Request) -> Response {
+        if req == Request::Estop {
+            // Seen by the control thread at its next check, at most half a period away.
+            self.estop.store(true, Ordering::Release);
+            return Response::message("e-stop requested: valve de-energised");
+        }
+        let (tx, rx) = channel();
+        if self.requests.send((req, tx)).is_err() {
+            return Response::error("ehsd is shutting down");
+        }
+        rx.recv_timeout(ANSWER_TIMEOUT)
+            .unwrap_or_else(|_| Response::error("ehsd did not answer in time"))
+    }
+
+    fn telemetry(&self) -> Option<TelemetryLine> {
+        self.telemetry.lock().ok()?.clone()
+    }
+}

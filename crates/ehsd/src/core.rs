@@ -1,0 +1,637 @@
+//! The control core: what the real-time thread does each period, allocation-free.
+//!
+//! Order within a period: apply operator commands; drain the bus; validate the sensor
+//! frame (protocol class, age, plausibility, joint status, bus state, e-stop frames);
+//! run the SMC-SP law on the trajectory; check predictor divergence, tracking error and
+//! trip limits; let the safety machine decide what the valve gets; saturate the current
+//! (limit and slew); send the valve command. Faults found in a period take effect in the
+//! same period's command. A mid-period [`Core::estop_check`] bounds the e-stop latency to
+//! half a period.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use ehs_can::{BusState, CanBus};
+use ehs_control::{Controller, ControllerParams, Measurement, build};
+use ehs_link::ControllerLink;
+use ehs_model::{DeadTime, PlantParams};
+use ehs_protocol::{EStopCause, FaultCode, NodeState, SensorFrame, ValveMode};
+use ehs_safety::{
+    Drive, Fault, FaultKind, JointReading, Limits, Machine, MachineParams, Refusal, Request,
+    SafetyParams, State,
+};
+use ehs_trajectory::{Blend, RefSample, Trajectory};
+
+use crate::telemetry::{CycleRecord, StateCode};
+
+/// A trajectory shared between the supervisor (which builds and finally frees it) and
+/// the control thread (which samples it): cloning it never allocates.
+#[derive(Clone)]
+pub struct SharedTrajectory(pub Arc<dyn Trajectory>);
+
+impl Trajectory for SharedTrajectory {
+    fn sample(&self, t_s: f64) -> RefSample {
+        self.0.sample(t_s)
+    }
+
+    fn nominal_duration_s(&self) -> f64 {
+        self.0.nominal_duration_s()
+    }
+}
+
+/// An operator command for the control thread.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Command {
+    /// Arm (count valid frames).
+    Arm,
+    /// Start the trajectory from the measured position.
+    Start,
+    /// Controlled stop.
+    Stop,
+    /// Clear a latched fault (never re-energises).
+    Reset,
+    /// Emergency stop (category 0).
+    EStop,
+}
+
+/// What the core needs to know, in SI units; built once off the control thread.
+#[derive(Clone, Debug)]
+pub struct CoreConfig {
+    /// Control period, s.
+    pub period_s: f64,
+    /// Nominal plant; its `dead_time_s` is the delay the predictor compensates.
+    pub plant: PlantParams,
+    /// Control law, gains, predictor, estimator.
+    pub controller: ControllerParams,
+    /// Trip limits, soft band, current limiter.
+    pub limits: Limits,
+    /// Monitoring bounds.
+    pub safety: SafetyParams,
+    /// Smooth start from the measured angle, s.
+    pub blend_s: f64,
+}
+
+/// Per-period timing, measured by the caller's timer.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timing {
+    /// Monotonic time of this period's wake-up, s.
+    pub now_s: f64,
+    /// Wake-up latency, s.
+    pub latency_s: f64,
+    /// Execution time of the previous period, s.
+    pub exec_s: f64,
+    /// Consecutive overruns up to this period.
+    pub consecutive_overruns: u32,
+}
+
+/// The control core.
+pub struct Core<B: CanBus> {
+    link: ControllerLink<B>,
+    controller: Box<dyn Controller>,
+    machine: Machine,
+    cfg: CoreConfig,
+    max_overruns: u32,
+    sensor_timeout_s: f64,
+    heartbeat_period_s: f64,
+    heartbeat_timeout_s: f64,
+    trajectory: SharedTrajectory,
+    active: Option<Blend<SharedTrajectory>>,
+    started_at_s: f64,
+    hold_ref: RefSample,
+    ref_history: DeadTime<f64>,
+    sensor: Option<SensorFrame>,
+    sensor_at_s: Option<f64>,
+    early_sensor: Option<SensorFrame>,
+    early_rejected: usize,
+    last_theta_rad: Option<f64>,
+    corrupt_streak: u32,
+    applied_a: f64,
+    last_reference: RefSample,
+    last_heartbeat_s: f64,
+    reported_fault: Option<Fault>,
+    estop_requested: Arc<AtomicBool>,
+    arm_allowed: bool,
+    cycle: u64,
+}
+
+/// What a [`Core`] can be asked that it refuses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CoreRefusal {
+    /// The safety machine refused the request.
+    Safety(Refusal),
+    /// Start refused: the measured angle is outside the soft band or unknown.
+    NotAtAValidPosition,
+    /// Arm refused: the real-time start-up gate failed and the policy is `refuse`.
+    GateRefused,
+}
+
+impl std::fmt::Display for CoreRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Safety(r) => r.fmt(f),
+            Self::NotAtAValidPosition => {
+                write!(f, "start refused: no valid angle inside the soft limits")
+            }
+            Self::GateRefused => write!(
+                f,
+                "arm refused: the real-time start-up gate failed (see the start-up report; \
+                 [realtime] on_gate_failure = \"degraded\" allows arming on a bench)"
+            ),
+        }
+    }
+}
+
+/// The protocol's fault code for a fault kind (what the emergency and heartbeat frames
+/// carry).
+pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
+    match kind {
+        FaultKind::SensorTimeout => FaultCode::CTRL_SENSOR_TIMEOUT,
+        FaultKind::SensorImplausible => FaultCode::CTRL_SENSOR_IMPLAUSIBLE,
+        FaultKind::SensorCorrupt => FaultCode::CTRL_SENSOR_CRC,
+        FaultKind::JointHeartbeatLost => FaultCode::CTRL_HEARTBEAT_LOST,
+        FaultKind::BusOff | FaultKind::BusErrorPassive => FaultCode::CTRL_BUS_FAULT,
+        FaultKind::Overrun => FaultCode::CTRL_DEADLINE_MISS,
+        FaultKind::TrackingError | FaultKind::PredictorDivergence => FaultCode::CTRL_TRACKING_ERROR,
+        FaultKind::AngleLimit
+        | FaultKind::VelocityLimit
+        | FaultKind::PressureLimit
+        | FaultKind::TorqueLimit => FaultCode::CTRL_LIMIT_TRIP,
+        FaultKind::EStopOperator | FaultKind::EStopBus => FaultCode::CTRL_ESTOP,
+        FaultKind::JointFault | FaultKind::Shutdown => FaultCode::NONE,
+    }
+}
+
+fn state_code(s: &State) -> StateCode {
+    match s {
+        State::Disabled => StateCode::Disabled,
+        State::Arming { .. } => StateCode::Arming,
+        State::Armed => StateCode::Armed,
+        State::Running => StateCode::Running,
+        State::Holding => StateCode::Holding,
+        State::Stopping { .. } => StateCode::Stopping,
+        State::Faulted(_) => StateCode::Faulted,
+        State::EStopped(_) => StateCode::EStopped,
+    }
+}
+
+fn node_state(s: &State) -> NodeState {
+    match s {
+        State::Disabled | State::Armed => NodeState::Disarmed,
+        State::Arming { .. } => NodeState::Arming,
+        State::Running => NodeState::Running,
+        State::Holding => NodeState::Holding,
+        State::Stopping { .. } => NodeState::Stopping,
+        State::Faulted(_) => NodeState::Fault,
+        State::EStopped(_) => NodeState::EStop,
+    }
+}
+
+impl<B: CanBus> Core<B> {
+    /// A core in `Disabled`. Allocates (controller, histories): call before the
+    /// control thread enters its loop.
+    pub fn new(
+        link: ControllerLink<B>,
+        cfg: CoreConfig,
+        trajectory: SharedTrajectory,
+        max_overruns: u32,
+        estop_requested: Arc<AtomicBool>,
+    ) -> Self {
+        let timing = link.config().timing;
+        let us = |v: u32| f64::from(v) * 1e-6;
+        let machine = Machine::new(MachineParams {
+            arm_valid_frames: cfg.safety.arm_valid_frames,
+            ramp_s: cfg.safety.ramp_s,
+            period_s: cfg.period_s,
+        });
+        Self {
+            controller: build(&cfg.controller, &cfg.plant),
+            machine,
+            max_overruns,
+            sensor_timeout_s: us(timing.sensor_timeout_us),
+            heartbeat_period_s: us(timing.heartbeat_period_us),
+            heartbeat_timeout_s: us(timing.heartbeat_timeout_us),
+            trajectory,
+            active: None,
+            started_at_s: 0.0,
+            hold_ref: RefSample::default(),
+            ref_history: DeadTime::from_seconds(cfg.plant.dead_time_s, cfg.period_s, 0.0),
+            sensor: None,
+            sensor_at_s: None,
+            early_sensor: None,
+            early_rejected: 0,
+            last_theta_rad: None,
+            corrupt_streak: 0,
+            applied_a: 0.0,
+            last_reference: RefSample::default(),
+            last_heartbeat_s: f64::NEG_INFINITY,
+            reported_fault: None,
+            estop_requested,
+            arm_allowed: true,
+            cycle: 0,
+            link,
+            cfg,
+        }
+    }
+
+    /// Whether `Arm` is allowed (false after a failed start-up gate under `refuse`).
+    pub fn set_arm_allowed(&mut self, allowed: bool) {
+        self.arm_allowed = allowed;
+    }
+
+    /// The safety state.
+    pub fn state(&self) -> State {
+        self.machine.state()
+    }
+
+    /// The link (counters, bus).
+    pub fn link(&self) -> &ControllerLink<B> {
+        &self.link
+    }
+
+    /// The link, mutably.
+    pub fn link_mut(&mut self) -> &mut ControllerLink<B> {
+        &mut self.link
+    }
+
+    /// Applies an operator command at `now_s`.
+    pub fn command(&mut self, cmd: Command, now_s: f64) -> Result<(), CoreRefusal> {
+        let request = match cmd {
+            Command::EStop => {
+                self.machine.fault(
+                    Fault::new(FaultKind::EStopOperator, f64::NAN),
+                    self.applied_a,
+                );
+                return Ok(());
+            }
+            Command::Arm if !self.arm_allowed => return Err(CoreRefusal::GateRefused),
+            Command::Arm => Request::Arm,
+            Command::Stop => Request::Stop,
+            Command::Reset => Request::Reset,
+            Command::Start => Request::Start,
+        };
+        if request == Request::Start {
+            let theta = self
+                .fresh_angle(now_s)
+                .ok_or(CoreRefusal::NotAtAValidPosition)?;
+            if self.cfg.limits.outside_soft_band(theta) {
+                return Err(CoreRefusal::NotAtAValidPosition);
+            }
+            let blend = Blend::new(theta, self.cfg.blend_s, self.trajectory.clone())
+                .map_err(|_| CoreRefusal::NotAtAValidPosition)?;
+            self.machine
+                .request(request, self.applied_a)
+                .map_err(CoreRefusal::Safety)?;
+            // Bumpless start: re-seed estimator and predictor from the measurement.
+            let pl = self.sensor.and_then(|s| self.load_pressure(&s));
+            self.controller.reset(&Measurement {
+                theta_rad: theta,
+                pl_pa: pl,
+                applied_current_a: 0.0,
+            });
+            self.ref_history.fill(theta);
+            self.active = Some(blend);
+            self.started_at_s = now_s;
+            return Ok(());
+        }
+        self.machine
+            .request(request, self.applied_a)
+            .map_err(CoreRefusal::Safety)?;
+        if request == Request::Reset {
+            self.reported_fault = None;
+        }
+        Ok(())
+    }
+
+    /// Replaces the trajectory used by the next `Start`; returns the previous one so
+    /// that the caller frees it off the control thread. Refused while driving the valve.
+    pub fn set_trajectory(
+        &mut self,
+        trajectory: SharedTrajectory,
+    ) -> Result<SharedTrajectory, SharedTrajectory> {
+        if matches!(
+            self.machine.state(),
+            State::Running | State::Holding | State::Stopping { .. }
+        ) {
+            return Err(trajectory);
+        }
+        self.active = None;
+        Ok(std::mem::replace(&mut self.trajectory, trajectory))
+    }
+
+    /// Applies new gains and filter settings at the next period.
+    pub fn retune(&mut self, params: &ControllerParams) {
+        self.controller.retune(params);
+        self.cfg.controller = params.clone();
+    }
+
+    /// Mid-period check: an operator e-stop request or an engaged e-stop frame stops
+    /// the valve now instead of at the next period. Returns true if it stopped.
+    pub fn estop_check(&mut self, now_s: f64) -> bool {
+        let requested = self.estop_requested.swap(false, Ordering::AcqRel);
+        let poll = self.link.poll(Duration::from_secs_f64(now_s.max(0.0)));
+        if poll.sensor.is_some() {
+            // Validated and counted by the next period, as if it had arrived then.
+            self.early_sensor = poll.sensor;
+        }
+        self.early_rejected += poll.rejected;
+        let bus = poll.estop.filter(|e| e.engaged).is_some();
+        if !requested && !bus {
+            return false;
+        }
+        let kind = if requested {
+            FaultKind::EStopOperator
+        } else {
+            FaultKind::EStopBus
+        };
+        let already = self.machine.state().latched().is_some();
+        self.machine
+            .fault(Fault::new(kind, f64::NAN), self.applied_a);
+        if !already {
+            self.send(0.0, ValveMode::Disabled);
+        }
+        true
+    }
+
+    /// The measured angle if the newest sensor frame is fresh and has one.
+    fn fresh_angle(&self, now_s: f64) -> Option<f64> {
+        let at = self.sensor_at_s?;
+        if now_s - at > self.sensor_timeout_s {
+            return None;
+        }
+        self.sensor?.angle_rad
+    }
+
+    fn load_pressure(&self, s: &SensorFrame) -> Option<f64> {
+        match (s.p1_pa, s.p2_pa) {
+            (Some(p1), Some(p2)) => Some(p1 - self.cfg.plant.eta * p2),
+            _ => None,
+        }
+    }
+
+    /// Plausibility of a sensor frame: angle present and physical, pressures within the
+    /// sensor's range, no joint fault bit, no impossible jump.
+    fn implausible(&self, s: &SensorFrame) -> Option<Fault> {
+        let Some(theta) = s.angle_rad else {
+            return Some(Fault::new(FaultKind::SensorImplausible, f64::NAN));
+        };
+        if !theta.is_finite() || theta.abs() > std::f64::consts::PI {
+            return Some(Fault::new(FaultKind::SensorImplausible, theta));
+        }
+        let ps = self.cfg.plant.Ps;
+        for p in [s.p1_pa, s.p2_pa].into_iter().flatten() {
+            if !p.is_finite() || !(-0.05 * ps..=1.5 * ps).contains(&p) {
+                return Some(Fault::new(FaultKind::SensorImplausible, p));
+            }
+        }
+        if let Some(last) = self.last_theta_rad {
+            let step = (theta - last).abs();
+            if step > self.cfg.safety.angle_step_max_deg.to_radians() {
+                return Some(Fault::new(FaultKind::SensorImplausible, step));
+            }
+        }
+        None
+    }
+
+    fn send(&mut self, current_a: f64, mode: ValveMode) {
+        let state = node_state(&self.machine.state());
+        // A refused send shows up as a missing command at the valve node, whose
+        // deadman then de-energises: the safe outcome. Bus faults are read from
+        // the bus state each period.
+        let _ = self.link.send_command(current_a, mode, state);
+        self.applied_a = current_a;
+    }
+
+    /// Runs one period.
+    pub fn cycle(&mut self, timing: Timing) -> CycleRecord {
+        let now = timing.now_s;
+        self.cycle += 1;
+        if self.estop_requested.swap(false, Ordering::AcqRel) {
+            self.machine.fault(
+                Fault::new(FaultKind::EStopOperator, f64::NAN),
+                self.applied_a,
+            );
+        }
+        let mut poll = self.link.poll(Duration::from_secs_f64(now.max(0.0)));
+        poll.sensor = poll.sensor.or(self.early_sensor.take());
+        poll.rejected += std::mem::take(&mut self.early_rejected);
+        let mut fault: Option<Fault> = None;
+
+        // Sensor frame: protocol class (done by the link), plausibility, joint status.
+        let mut valid_frame = false;
+        if let Some(s) = poll.sensor {
+            self.corrupt_streak = 0;
+            match self.implausible(&s) {
+                Some(f) => note(f, &mut fault),
+                None => {
+                    let st = s.status;
+                    if st.deadman_latched || st.angle_fault || st.pressure_fault || st.valve_fault {
+                        if self.machine.state().is_active()
+                            && !matches!(self.machine.state(), State::Arming { .. })
+                        {
+                            note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);
+                        }
+                    } else {
+                        valid_frame = true;
+                    }
+                    self.sensor = Some(s);
+                    self.sensor_at_s = Some(now);
+                    self.last_theta_rad = s.angle_rad;
+                }
+            }
+        } else if poll.rejected > 0 {
+            self.corrupt_streak += u32::try_from(poll.rejected).unwrap_or(u32::MAX);
+            if self.corrupt_streak >= self.cfg.safety.corrupt_frames_max {
+                note(
+                    Fault::new(FaultKind::SensorCorrupt, f64::from(self.corrupt_streak)),
+                    &mut fault,
+                );
+            }
+        }
+        let sensor_age = self.sensor_at_s.map_or(f64::INFINITY, |at| now - at);
+        if sensor_age > self.sensor_timeout_s {
+            note(Fault::new(FaultKind::SensorTimeout, sensor_age), &mut fault);
+        }
+
+        // Bus, e-stop frames, joint heartbeat, timing.
+        match self.link.bus().state() {
+            BusState::BusOff | BusState::Down => {
+                note(Fault::new(FaultKind::BusOff, f64::NAN), &mut fault)
+            }
+            BusState::ErrorPassive if self.cfg.safety.error_passive_is_fault => {
+                note(Fault::new(FaultKind::BusErrorPassive, f64::NAN), &mut fault)
+            }
+            _ => {}
+        }
+        if poll.estop.is_some_and(|e| e.engaged) {
+            self.machine
+                .fault(Fault::new(FaultKind::EStopBus, f64::NAN), self.applied_a);
+        }
+        if let Some(hb) = self.link.joint_heartbeat() {
+            let age = now - hb.received_at.as_secs_f64();
+            if age > self.heartbeat_timeout_s {
+                note(Fault::new(FaultKind::JointHeartbeatLost, age), &mut fault);
+            }
+            if matches!(hb.value.state, NodeState::Fault | NodeState::EStop)
+                && matches!(self.machine.state(), State::Running | State::Holding)
+            {
+                note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);
+            }
+        }
+        if timing.consecutive_overruns >= self.max_overruns {
+            note(
+                Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
+                &mut fault,
+            );
+        }
+        self.machine.sensor_frame(valid_frame);
+
+        // The law, and the checks that need it.
+        let theta_meas = self.sensor.and_then(|s| s.angle_rad).unwrap_or(f64::NAN);
+        let pl = self.sensor.and_then(|s| self.load_pressure(&s));
+        let mut desired = 0.0;
+        let driving = matches!(self.machine.state(), State::Running | State::Holding);
+        if driving && fault.is_none() {
+            let t = now - self.started_at_s;
+            let r = match (self.machine.state(), &self.active) {
+                (State::Holding, _) => self.hold_ref,
+                (_, Some(blend)) => blend.sample(t),
+                (_, None) => RefSample::at_rest(theta_meas),
+            };
+            let y = Measurement {
+                theta_rad: theta_meas,
+                pl_pa: pl,
+                applied_current_a: self.applied_a,
+            };
+            desired = self.controller.step(&y, &r);
+            self.last_reference = r;
+            let used = self.controller.state_used();
+            let divergence = self.controller.divergence().theta_rad;
+            let delayed_ref = self.ref_history.push(r.pos_rad);
+            if divergence.abs() > self.cfg.safety.divergence_max_deg.to_radians() {
+                note(
+                    Fault::new(FaultKind::PredictorDivergence, divergence),
+                    &mut fault,
+                );
+            }
+            let tracking = theta_meas - delayed_ref;
+            if tracking.abs() > self.cfg.safety.tracking_error_max_deg.to_radians() {
+                note(Fault::new(FaultKind::TrackingError, tracking), &mut fault);
+            }
+            let a1r = self.cfg.plant.piston_area_m2() * self.cfg.plant.R;
+            let s = self.sensor.unwrap_or(SensorFrame {
+                status: Default::default(),
+                angle_rad: None,
+                p1_pa: None,
+                p2_pa: None,
+            });
+            for theta in [theta_meas, used.theta_rad] {
+                let reading = JointReading {
+                    theta_rad: theta,
+                    omega_rad_s: used.omega_rad_s,
+                    p1_pa: s.p1_pa,
+                    p2_pa: s.p2_pa,
+                    torque_nm: pl.map(|p| a1r * p),
+                };
+                if let Some(f) = self.cfg.limits.trip(&reading) {
+                    note(f, &mut fault);
+                }
+            }
+            if fault.is_none()
+                && self.machine.state() == State::Running
+                && self.cfg.limits.outside_soft_band(used.theta_rad)
+            {
+                self.hold_ref =
+                    RefSample::at_rest(self.cfg.limits.clamp_to_soft_band(used.theta_rad));
+                self.machine.set_hold(true);
+            }
+        }
+        if let Some(f) = fault {
+            self.machine.fault(f, self.applied_a);
+        }
+
+        // What the valve gets.
+        let (current, mode) = match self.machine.tick() {
+            Drive::Off => {
+                let mode = if matches!(self.machine.state(), State::Arming { .. }) {
+                    // Clears a latched deadman at the node; never energises.
+                    ValveMode::FaultReset
+                } else {
+                    ValveMode::Disabled
+                };
+                (0.0, mode)
+            }
+            Drive::Control | Drive::Hold => (
+                self.cfg
+                    .limits
+                    .limit_current(desired, self.applied_a, self.cfg.period_s),
+                ValveMode::Active,
+            ),
+            Drive::Ramp(u) => (u, ValveMode::Active),
+        };
+        if mode != ValveMode::Active {
+            self.active = self
+                .active
+                .take()
+                .filter(|_| self.machine.state().is_active());
+        }
+        self.send(current, mode);
+        self.housekeeping(now);
+
+        let state = self.machine.state();
+        CycleRecord {
+            cycle: self.cycle,
+            t_s: now,
+            state: state_code(&state),
+            fault_code: state.latched().map_or(0, |f| f.kind.code()),
+            theta_meas_rad: theta_meas,
+            theta_true_rad: f64::NAN,
+            theta_used_rad: self.controller.state_used().theta_rad,
+            ref_rad: self.last_reference.pos_rad,
+            current_a: current,
+            pl_pa: pl.unwrap_or(f64::NAN),
+            divergence_rad: self.controller.divergence().theta_rad,
+            sensor_age_s: sensor_age,
+            latency_s: timing.latency_s,
+            exec_s: timing.exec_s,
+            overruns: timing.consecutive_overruns,
+            rejected_frames: u32::try_from(self.link.rx_totals().bad_crc).unwrap_or(u32::MAX),
+        }
+    }
+
+    /// Heartbeat at its period; one emergency frame (and, for e-stops, one e-stop
+    /// frame) when a fault latches.
+    fn housekeeping(&mut self, now: f64) {
+        let state = self.machine.state();
+        let latched = state.latched();
+        if latched.is_some() && self.reported_fault.is_none() {
+            self.reported_fault = latched;
+            if let Some(f) = latched {
+                let _ = self
+                    .link
+                    .send_emergency(wire_fault_code(f.kind), fault_data(f.kind.code()));
+                if f.kind == FaultKind::EStopOperator {
+                    let _ = self.link.send_estop(EStopCause::OperatorRequest, true);
+                }
+            }
+        }
+        if now - self.last_heartbeat_s >= self.heartbeat_period_s {
+            self.last_heartbeat_s = now;
+            let code = latched.map_or(FaultCode::NONE, |f| wire_fault_code(f.kind));
+            let _ = self.link.send_heartbeat(node_state(&state), code);
+        }
+    }
+}
+
+/// Keeps the first fault found in a period.
+fn note(f: Fault, slot: &mut Option<Fault>) {
+    if slot.is_none() {
+        *slot = Some(f);
+    }
+}
+
+/// Emergency frame data: the daemon's own fault code, little-endian, then zeros.
+fn fault_data(code: u16) -> [u8; 4] {
+    let [a, b] = code.to_le_bytes();
+    [a, b, 0, 0]
+}

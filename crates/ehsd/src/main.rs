@@ -1,0 +1,136 @@
+//! `ehsd`: the SMC-SP controller daemon of the hip actuator.
+//!
+//! `ehsd --config FILE [--duration S] [--summary FILE.json]` runs the daemon; with
+//! `--duration` it arms, starts the configured trajectory, runs that long, stops cleanly
+//! and writes the summary. `ehsd selftest` runs the real-time loop without I/O and
+//! reports latency like cyclictest.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use ehs_config::Config;
+use ehsd::supervisor::{Daemon, RunOptions};
+use tracing::{error, info};
+
+#[derive(Parser)]
+#[command(
+    name = "ehsd",
+    version,
+    about = "SMC-SP controller daemon of the hydraulic hip actuator"
+)]
+struct Cli {
+    /// Configuration file.
+    #[arg(long, default_value = "/etc/ehsd/ehsd.toml", global = true)]
+    config: PathBuf,
+    /// Run the configured trajectory this long (s), stop and exit.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Write the run's summary (JSON) here.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Option<Sub>,
+}
+
+#[derive(Subcommand)]
+enum Sub {
+    /// Run the real-time loop without I/O at the configured priority and period and
+    /// report the wake-up latency and the start-up report (like cyclictest).
+    Selftest {
+        /// Seconds to run.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn init_logging() {
+    use tracing_subscriber::prelude::*;
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let journald = std::env::var_os("JOURNAL_STREAM").and_then(|_| tracing_journald::layer().ok());
+    let fmt = journald.is_none().then(|| {
+        tracing_subscriber::fmt::layer()
+            .with_writer(std::io::stderr)
+            .with_target(false)
+    });
+    tracing_subscriber::registry()
+        .with(filter)
+        .with(journald)
+        .with(fmt)
+        .init();
+}
+
+fn check_duration(d: f64) -> Result<f64> {
+    if !(d.is_finite() && d > 0.0 && d <= 86_400.0) {
+        bail!("--duration must be in (0, 86400] s, got {d}");
+    }
+    Ok(d)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let config = Config::load(&cli.config)?;
+    if let Some(Sub::Selftest { duration, json }) = cli.command {
+        let duration = check_duration(duration)?;
+        let result = ehs_rt::selftest(&config.realtime, Duration::from_secs_f64(duration))?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&result)?);
+        } else {
+            println!("{result}");
+        }
+        return Ok(());
+    }
+    let duration_s = cli.duration.map(check_duration).transpose()?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let reload = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(signal, stop.clone())
+            .context("cannot install signal handlers")?;
+    }
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, reload.clone())
+        .context("cannot install signal handlers")?;
+    info!(config = %cli.config.display(), "starting");
+    let mut daemon = Daemon::start(
+        config,
+        RunOptions {
+            config_path: cli.config.clone(),
+            duration_s,
+            live: std::io::stderr().is_terminal(),
+        },
+    )?;
+    let summary = daemon.run(&stop, &reload)?;
+    let json = serde_json::to_string_pretty(&summary)?;
+    if let Some(path) = &cli.summary {
+        std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if duration_s.is_some() {
+        println!("{json}");
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let line = e
+                .chain()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(": ");
+            error!("{line}");
+            eprintln!("ehsd: error: {line}");
+            ExitCode::FAILURE
+        }
+    }
+}

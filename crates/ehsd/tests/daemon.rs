@@ -1,0 +1,202 @@
+//! The `ehsd` binary end to end on the sim backend, driven through its control socket:
+//! arm and start, reloads (invalid, then a gain change) while running, e-stop, reset,
+//! and a clean SIGTERM stop.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ehs_ctl::{Client, Request, Response, Status};
+
+/// A config for the sim backend in `dir`. Deadline faults are relaxed: these tests are
+/// about the socket and reloads, and this shared VM stalls for milliseconds at times
+/// (the deadline fault itself is tested in the core's tests).
+fn config(dir: &Path, extra: &str) -> String {
+    format!(
+        r#"[plant]
+dead_time_s = 0.1
+
+[reference]
+trajectory = "sine"
+blend_s = 0.5
+
+[bus]
+backend = "sim"
+
+[safety]
+black_box_dir = "{bb}"
+
+[realtime]
+on_gate_failure = "degraded"
+max_consecutive_overruns = 1000
+
+[daemon]
+socket_path = "{sock}"
+{extra}
+"#,
+        bb = dir.join("blackbox").display(),
+        sock = dir.join("ehsd.sock").display(),
+    )
+}
+
+struct Daemon {
+    child: Child,
+    socket: PathBuf,
+}
+
+impl Daemon {
+    fn start(config_path: &Path, socket: PathBuf) -> Self {
+        let child = Command::new(env!("CARGO_BIN_EXE_ehsd"))
+            .arg("--config")
+            .arg(config_path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("ehsd starts");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !socket.exists() {
+            assert!(Instant::now() < deadline, "ehsd did not open its socket");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Self { child, socket }
+    }
+
+    fn request(&self, req: Request) -> Response {
+        let mut client = Client::connect(&self.socket).expect("connects");
+        client.request(&req).expect("answers").0
+    }
+
+    fn status(&self) -> Status {
+        match self.request(Request::Status) {
+            Response::Status(s) => *s,
+            other => panic!("not a status: {other:?}"),
+        }
+    }
+
+    fn wait_state(&self, state: &str) -> Status {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let s = self.status();
+            if s.state == state {
+                return s;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "state {} instead of {state}",
+                s.state
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    fn ok(&self, req: Request) {
+        let r = self.request(req.clone());
+        assert!(r.is_ok(), "{req:?}: {r:?}");
+    }
+
+    fn terminate(mut self) -> std::process::ExitStatus {
+        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("signal");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait") {
+                return status;
+            }
+            assert!(Instant::now() < deadline, "ehsd did not stop on SIGTERM");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+#[test]
+fn runs_reloads_estops_and_stops_through_its_socket() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("ehsd.toml");
+    std::fs::write(&cfg, config(dir.path(), "")).unwrap();
+    let d = Daemon::start(&cfg, dir.path().join("ehsd.sock"));
+    assert_eq!(d.wait_state("disabled").state, "disabled");
+
+    d.ok(Request::Arm);
+    d.wait_state("armed");
+    d.ok(Request::Start { trajectory: None });
+    d.wait_state("running");
+    std::thread::sleep(Duration::from_millis(500));
+    let running = d.status();
+    assert!(running.current_ma.abs() > 0.0, "{running:?}");
+
+    // An invalid file is rejected with its line; the daemon keeps running on the old one.
+    std::fs::write(
+        &cfg,
+        config(dir.path(), "").replace("dead_time_s = 0.1", "dead_time_s = -1"),
+    )
+    .unwrap();
+    match d.request(Request::Reload) {
+        Response::Error(e) => assert!(
+            e.contains("ehsd.toml:2:") && e.contains("dead_time_s"),
+            "{e}"
+        ),
+        other => panic!("invalid config accepted: {other:?}"),
+    }
+    assert_eq!(d.status().state, "running");
+
+    // A gain change is applied while running.
+    std::fs::write(
+        &cfg,
+        config(
+            dir.path(),
+            "[controller.smc]\nlambda1 = 1600.0\nlambda2 = 80.0\n",
+        ),
+    )
+    .unwrap();
+    d.ok(Request::Reload);
+    let after = d.status();
+    assert_eq!(after.state, "running");
+    assert!(after.last_reload.is_some());
+
+    // A change that is unsafe while running is refused.
+    std::fs::write(
+        &cfg,
+        config(dir.path(), "[limits]\nvelocity_max_rad_s = 4.0\n"),
+    )
+    .unwrap();
+    assert!(!d.request(Request::Reload).is_ok());
+
+    d.ok(Request::Estop);
+    let stopped = d.wait_state("e-stopped");
+    assert_eq!(stopped.current_ma, 0.0);
+    assert_eq!(stopped.fault.map(|f| f.code), Some(401));
+    assert!(
+        !d.request(Request::Start { trajectory: None }).is_ok(),
+        "start while e-stopped"
+    );
+    d.ok(Request::Reset);
+    let reset = d.wait_state("disabled");
+    assert_eq!(reset.current_ma, 0.0);
+
+    let exit = d.terminate();
+    assert!(exit.success(), "{exit:?}");
+    assert!(!dir.path().join("ehsd.sock").exists(), "socket left behind");
+}
+
+#[test]
+fn a_bad_config_is_a_one_line_error_naming_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("bad.toml");
+    std::fs::write(&cfg, "[controller]\nkind = \"smc-sp\"\nperiod = 0.001\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ehsd"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("ehsd: error:"))
+        .expect("error line");
+    assert!(
+        line.contains("bad.toml:3:") && line.contains("unknown field `period`"),
+        "{line}"
+    );
+    assert!(!err.contains("panicked"));
+}

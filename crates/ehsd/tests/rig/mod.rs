@@ -1,0 +1,164 @@
+//! A deterministic in-process rig: the control core and a simulated joint node on a
+//! memory bus, stepped period by period (no real time), for the core's tests.
+
+#![allow(dead_code)]
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use ehs_can::{MemoryBus, MemoryBusEnd};
+use ehs_control::ControllerParams;
+use ehs_link::{ControllerLink, JointNodeLink};
+use ehs_model::{DeadTime, Plant, PlantParams, PlantState, chamber_pressures_pa};
+use ehs_protocol::{FaultCode, NodeState, ProtocolConfig, SensorFrame, SensorStatus, ValveMode};
+use ehs_safety::{LimitsParams, SafetyParams};
+use ehs_trajectory::{Sine, Trajectory};
+use ehsd::core::{Core, CoreConfig, SharedTrajectory, Timing};
+use ehsd::telemetry::CycleRecord;
+
+pub const PERIOD_S: f64 = 1e-3;
+
+pub struct Rig {
+    pub core: Core<MemoryBusEnd>,
+    pub node: JointNodeLink<MemoryBusEnd>,
+    pub plant: Plant,
+    pub delay: DeadTime<PlantState>,
+    pub params: PlantParams,
+    pub now_s: f64,
+    pub estop: Arc<AtomicBool>,
+    /// The joint stops sending sensor frames.
+    pub silent: bool,
+    /// Overrides the next sensor frame.
+    pub next_sensor: Option<SensorFrame>,
+    pub overruns: u32,
+    pub current_a: f64,
+    pub records: Vec<CycleRecord>,
+}
+
+pub fn sine() -> SharedTrajectory {
+    let s: Arc<dyn Trajectory> =
+        Arc::new(Sine::new(10f64.to_radians(), 20f64.to_radians(), 1.0).expect("valid sine"));
+    SharedTrajectory(s)
+}
+
+impl Rig {
+    pub fn new(dead_time_s: f64) -> Self {
+        Self::with(
+            dead_time_s,
+            SafetyParams::default(),
+            LimitsParams::default(),
+        )
+    }
+
+    pub fn with(dead_time_s: f64, safety: SafetyParams, limits: LimitsParams) -> Self {
+        let params = PlantParams {
+            dead_time_s,
+            ..PlantParams::default()
+        };
+        let protocol = ProtocolConfig::new(params.rated_current);
+        let (a, b) = MemoryBus::pair(256);
+        let link = ControllerLink::new(a, &protocol).expect("valid protocol");
+        let node = JointNodeLink::new(b, &protocol).expect("valid protocol");
+        let cfg = CoreConfig {
+            period_s: PERIOD_S,
+            plant: params.clone(),
+            controller: ControllerParams::default(),
+            limits: limits.si(),
+            safety,
+            blend_s: 0.5,
+        };
+        let estop = Arc::new(AtomicBool::new(false));
+        let core = Core::new(link, cfg, sine(), 2, estop.clone());
+        let mut plant = Plant::new(&params);
+        let start = PlantState {
+            theta_rad: 0.1,
+            pl_pa: params.gravity_torque * 0.1f64.sin() / (params.piston_area_m2() * params.R),
+            ..PlantState::default()
+        };
+        plant.set_state(start);
+        // The node sends its frame in the same step, before the core runs: the core sees
+        // exactly the dead time.
+        let samples = ehs_model::samples_for(dead_time_s, PERIOD_S);
+        Self {
+            core,
+            node,
+            plant,
+            delay: DeadTime::new(samples, start),
+            params,
+            now_s: 0.0,
+            estop,
+            silent: false,
+            next_sensor: None,
+            overruns: 0,
+            current_a: 0.0,
+            records: Vec::new(),
+        }
+    }
+
+    /// One period: the node sends its (delayed) sensor frame, the core runs, the node
+    /// applies the command it received, the plant integrates.
+    pub fn step(&mut self) -> CycleRecord {
+        let seen = self.delay.push(self.plant.state());
+        if !self.silent {
+            let (p1, p2) = chamber_pressures_pa(seen.pl_pa, self.params.Ps, self.params.eta);
+            let frame = self.next_sensor.take().unwrap_or(SensorFrame {
+                status: SensorStatus::default(),
+                angle_rad: Some(seen.theta_rad),
+                p1_pa: Some(p1.max(0.0)),
+                p2_pa: Some(p2.max(0.0)),
+            });
+            self.node.send_sensor(&frame).expect("sensor frame fits");
+            if ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
+                let _ = self
+                    .node
+                    .send_heartbeat(NodeState::Running, FaultCode::NONE);
+            }
+        }
+        let record = self.core.cycle(Timing {
+            now_s: self.now_s,
+            latency_s: 0.0,
+            exec_s: 0.0,
+            consecutive_overruns: self.overruns,
+        });
+        self.node_receive();
+        self.plant.advance(self.current_a, 0.0, PERIOD_S);
+        self.now_s += PERIOD_S;
+        self.records.push(record);
+        record
+    }
+
+    /// The node takes the newest command: active commands drive the valve, anything
+    /// else de-energises it.
+    pub fn node_receive(&mut self) {
+        self.node.poll(Duration::from_secs_f64(self.now_s));
+        if let Some(cmd) = self.node.latest_command() {
+            self.current_a = if cmd.value.mode == ValveMode::Active {
+                cmd.value.current_a
+            } else {
+                0.0
+            };
+        }
+    }
+
+    pub fn run(&mut self, periods: usize) {
+        for _ in 0..periods {
+            self.step();
+        }
+    }
+
+    /// Arms (100 valid frames) and starts.
+    pub fn arm_and_start(&mut self) {
+        self.core
+            .command(ehsd::core::Command::Arm, self.now_s)
+            .expect("arm");
+        self.run(110);
+        self.core
+            .command(ehsd::core::Command::Start, self.now_s)
+            .expect("start");
+    }
+
+    pub fn true_angle(&self) -> f64 {
+        self.plant.state().theta_rad
+    }
+}
