@@ -1,8 +1,6 @@
 //! The per-step paths of the node, the stand-in controller, the recording
 //! bus and the trace must not touch the heap.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::atomic::AtomicBool;
 
 use ehs_can::MemoryBus;
@@ -16,52 +14,14 @@ use ehs_plant::record::{Logged, RecordingBus};
 use ehs_plant::run::{TraceRow, TraceSink, Until, run_closed_loop};
 use ehs_protocol::{NodeState, ProtocolConfig};
 
-/// Counts allocations made by the current thread only.
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count_one() {
-    // `try_with` fails only while the thread is being torn down.
-    let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
 
 #[test]
 fn counting_allocator_sees_allocations() {
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = ehs_alloc_count::allocations();
     drop(std::hint::black_box(vec![1u8; 16]));
-    assert!(ALLOCATIONS.with(Cell::get) > before);
+    assert!(ehs_alloc_count::allocations() > before);
 }
 
 #[test]
@@ -91,7 +51,7 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
         steps: Some(30_000),
         stop: &stop,
     };
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = ehs_alloc_count::allocations();
     let tracking = run_closed_loop(
         &mut node,
         &mut node_link,
@@ -103,7 +63,7 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
         &mut trace,
     )
     .expect("simulated time");
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    let allocations = ehs_alloc_count::allocations() - before;
     assert_eq!(allocations, 0, "allocations in 3 s of closed loop");
     assert_eq!(controller.state(), NodeState::Running);
     assert!(tracking.samples >= 1999);

@@ -1,40 +1,15 @@
 //! A counting global allocator proves that encode, decode and the receiver allocate
 //! nothing (they run on the 1 kHz real-time thread).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use ehs_alloc_count::allocations;
 
 use ehs_protocol::{
     EStop, EStopCause, EStopSource, Message, NodeState, ProtocolConfig, Receiver, SensorFrame,
     SensorStatus, Stream, ValveCommand, ValveMode, decode, encode,
 };
 
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+static GLOBAL: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
 
 #[test]
 fn the_counter_sees_allocations() {

@@ -3,8 +3,6 @@
 //! classified) on a real SocketCAN stack, without allocating.
 //! Run with `cargo xtask vcan-test`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::time::{Duration, Instant};
 
 use ehs_can::SocketCanBus;
@@ -12,46 +10,8 @@ use ehs_link::{ControllerLink, JointNodeLink, controller_receive_ids, joint_rece
 use ehs_protocol::{NodeState, ProtocolConfig, SensorFrame, SensorStatus, Stream, ValveMode};
 use ehs_vcan_tests::VCAN0;
 
-/// Counts allocations made by the current thread only.
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count_one() {
-    // `try_with` fails only while the thread is being torn down.
-    let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
 
 const CYCLES: u32 = 2000;
 /// How long one frame may take to arrive over vcan, even under emulation.
@@ -72,7 +32,7 @@ fn link_cycles_over_socketcan_are_all_usable_and_allocate_nothing() {
         p2_pa: Some(4.83e6),
     };
     let start = Instant::now();
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = ehs_alloc_count::allocations();
     for cycle in 0..CYCLES {
         let now = Duration::from_millis(u64::from(cycle));
         let current_a = 1e-4 * f64::from(cycle % 50);
@@ -92,7 +52,7 @@ fn link_cycles_over_socketcan_are_all_usable_and_allocate_nothing() {
             assert!(Instant::now() < deadline, "cycle {cycle}: no sensor frame");
         }
     }
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    let allocations = ehs_alloc_count::allocations() - before;
     let elapsed = start.elapsed();
     println!(
         "{CYCLES} link cycles over {VCAN0} in {elapsed:?}: {:?} per cycle (functional under emulation)",

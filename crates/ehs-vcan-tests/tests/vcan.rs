@@ -1,8 +1,6 @@
 //! `SocketCanBus` against the kernel's CAN stack on vcan0/vcan1.
 //! Run with `cargo xtask vcan-test`.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::io::Read as _;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -326,46 +324,8 @@ fn error_frames_on_the_bus_set_the_bus_state() {
     assert_eq!(recv_within(&mut bus), frame);
 }
 
-/// Counts allocations made by the current thread only.
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count_one() {
-    // `try_with` fails only while the thread is being torn down.
-    let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded with the caller's guarantees.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
 
 #[test]
 fn send_and_try_recv_do_not_allocate() {
@@ -375,7 +335,7 @@ fn send_and_try_recv_do_not_allocate() {
     let _restore = BringUpOnDrop(VCAN1);
     set_link_up(VCAN1, false).expect("set vcan1 down");
     let mut exchanged = 0;
-    let before = ALLOCATIONS.with(Cell::get);
+    let before = ehs_alloc_count::allocations();
     for seq in 0..500u32 {
         let command = data_frame(std_id(0x100), &seq.to_le_bytes());
         controller.send(&command).expect("send");
@@ -388,7 +348,7 @@ fn send_and_try_recv_do_not_allocate() {
         assert!(down.send(&command).is_err());
         exchanged += 1;
     }
-    let allocations = ALLOCATIONS.with(Cell::get) - before;
+    let allocations = ehs_alloc_count::allocations() - before;
     assert_eq!(exchanged, 500);
     assert_eq!(allocations, 0, "allocations during 500 cycles");
 }
