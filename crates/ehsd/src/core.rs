@@ -112,6 +112,8 @@ pub struct Core<B: CanBus> {
     reported_fault: Option<Fault>,
     estop_requested: Arc<AtomicBool>,
     arm_allowed: bool,
+    /// Displacement per radian A1*R of the nominal plant, m^3/rad (torque from P_L).
+    a1r_m3_rad: f64,
     cycle: u64,
 }
 
@@ -228,6 +230,7 @@ impl<B: CanBus> Core<B> {
             reported_fault: None,
             estop_requested,
             arm_allowed: true,
+            a1r_m3_rad: cfg.plant.piston_area_m2() * cfg.plant.R,
             cycle: 0,
             link,
             cfg,
@@ -518,7 +521,7 @@ impl<B: CanBus> Core<B> {
             if tracking.abs() > self.cfg.safety.tracking_error_max_deg.to_radians() {
                 note(Fault::new(FaultKind::TrackingError, tracking), &mut fault);
             }
-            let a1r = self.cfg.plant.piston_area_m2() * self.cfg.plant.R;
+            let a1r = self.a1r_m3_rad;
             let s = self.sensor.unwrap_or(SensorFrame {
                 status: Default::default(),
                 angle_rad: None,

@@ -89,7 +89,7 @@ pub struct CycleRecord {
     pub exec_s: f64,
     /// Consecutive overruns so far.
     pub overruns: u32,
-    /// Sensor frames rejected by the protocol so far.
+    /// Received frames (all streams) that failed the E2E CRC check so far.
     pub rejected_frames: u32,
 }
 
