@@ -297,11 +297,18 @@ impl<B: CanBus> Core<B> {
             self.started_at_s = now_s;
             return Ok(());
         }
+        let latched = self.machine.state().latched();
         self.machine
             .request(request, self.applied_a)
             .map_err(CoreRefusal::Safety)?;
         if request == Request::Reset {
             self.reported_fault = None;
+            if latched.is_some_and(|f| f.kind == FaultKind::EStopOperator) {
+                // Release our e-stop request, so that the node's next fault reset
+                // (sent while arming) may clear its e-stop latch. Releasing never
+                // energises anything: the node stays off until an active command.
+                let _ = self.link.send_estop(EStopCause::OperatorRequest, false);
+            }
         }
         Ok(())
     }
@@ -354,6 +361,13 @@ impl<B: CanBus> Core<B> {
             self.send(0.0, ValveMode::Disabled);
         }
         true
+    }
+
+    /// Whether the joint's newest heartbeat reports a latched fault or e-stop.
+    fn joint_reports_fault(&self) -> bool {
+        self.link
+            .joint_heartbeat()
+            .is_some_and(|hb| matches!(hb.value.state, NodeState::Fault | NodeState::EStop))
     }
 
     /// The measured angle if the newest sensor frame is fresh and has one.
@@ -435,7 +449,9 @@ impl<B: CanBus> Core<B> {
                             note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);
                         }
                     } else {
-                        valid_frame = true;
+                        // Arming also waits for the joint to report itself clear
+                        // (its deadman and e-stop latches reset by our fault reset).
+                        valid_frame = !self.joint_reports_fault();
                     }
                     self.sensor = Some(s);
                     self.sensor_at_s = Some(now);

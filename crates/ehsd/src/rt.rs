@@ -7,6 +7,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
 
+use ehs_can::CanBus;
 use ehs_control::ControllerParams;
 use ehs_rt::{
     Clock, CycleCounters, CycleSample, CycleStats, MonotonicClock, PeriodicTimer, RtConfig,
@@ -14,7 +15,6 @@ use ehs_rt::{
 };
 use rtrb::{Consumer, Producer};
 
-use crate::bus::DaemonBus;
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing};
 use crate::sim::SimJoint;
 use crate::telemetry::CycleRecord;
@@ -81,8 +81,8 @@ pub struct Exit {
 
 /// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
 /// `ehs_rt::apply_current_thread`.
-pub fn run(
-    mut core: Core<DaemonBus>,
+pub fn run<B: CanBus>(
+    mut core: Core<B>,
     mut sim: Option<SimJoint>,
     rt: &RtConfig,
     mut ch: Channels,

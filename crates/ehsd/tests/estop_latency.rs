@@ -1,0 +1,475 @@
+//! E-stop latency: the real control loop (`ehsd::rt::run` on its own thread, at
+//! SCHED_FIFO where permitted) on the simulated joint, 1000 e-stops per path at random
+//! points of the control cycle, through the `ehsctl` socket and as an e-stop button
+//! frame arriving on the bus. A bus wrapper timestamps every frame the loop sends and
+//! every check (the end of each bus drain); each trial measures request -> first
+//! zero-current command.
+//!
+//! The bound asserted is one control period, stretched only by what the machine itself
+//! took from the loop: a check that came later than its schedule (a VM stall) adds its
+//! lateness, measured from the loop's own check times in the same trial.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBusEnd};
+use ehs_control::ControllerParams;
+use ehs_ctl::{Client, Request, Server};
+use ehs_link::{ControllerLink, frame_view, to_can_frame};
+use ehs_model::PlantParams;
+use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ProtocolConfig, ValveMode, decode};
+use ehs_rt::{Clock, MonotonicClock, RtConfig, sample_channel};
+use ehs_safety::{LimitsParams, SafetyParams};
+use ehs_trajectory::{Sine, Trajectory};
+use ehsd::control_socket::SocketHandler;
+use ehsd::core::{Command, Core, CoreConfig, SharedTrajectory};
+use ehsd::rt::{Channels, Shared, run};
+use ehsd::sim::SimJoint;
+use ehsd::telemetry::StateCode;
+use rtrb::{Consumer, Producer, RingBuffer};
+
+const PERIOD_S: f64 = 1e-3;
+const PERIOD_NS: u64 = 1_000_000;
+const TRIALS: usize = 1000;
+/// A lateness worth naming in the report, ns.
+const STALL_NS: u64 = 100_000;
+
+/// What the loop did on the bus, with monotonic timestamps.
+#[derive(Clone, Copy, Debug)]
+enum Event {
+    /// A bus drain ended (the loop polled the bus: one per check).
+    Drained(u64),
+    /// A frame went out.
+    Sent(u64, Frame),
+}
+
+/// The controller's end of the simulated joint's bus, plus an injection queue (frames
+/// that "arrive" at the controller, e.g. from an e-stop button node) and an event log.
+struct RecordingBus {
+    inner: MemoryBusEnd,
+    inject: Consumer<Frame>,
+    events: Producer<Event>,
+}
+
+fn now_ns() -> u64 {
+    MonotonicClock.now_ns().expect("CLOCK_MONOTONIC")
+}
+
+impl CanBus for RecordingBus {
+    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
+        if let Ok(f) = self.inject.pop() {
+            return Ok(Some(f));
+        }
+        let r = self.inner.try_recv()?;
+        if r.is_none() {
+            let _ = self.events.push(Event::Drained(now_ns()));
+        }
+        Ok(r)
+    }
+
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.inner.send(frame)?;
+        let _ = self.events.push(Event::Sent(now_ns(), *frame));
+        Ok(())
+    }
+
+    fn state(&self) -> BusState {
+        self.inner.state()
+    }
+}
+
+/// Witnesses of the machine's own stalls: one thread per CPU, pinned, waking every
+/// 200 us at SCHED_FIFO (where permitted) and logging every wake-up more than 200 us
+/// late as a stall interval. A stall of a CPU delays whatever runs there, the test's
+/// requester and the socket server included; cyclictest sees the same stalls.
+struct Witness {
+    stalls: Arc<std::sync::Mutex<Vec<(u64, u64)>>>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    threads: Vec<thread::JoinHandle<()>>,
+}
+
+impl Witness {
+    const TICK_NS: u64 = 200_000;
+
+    fn start() -> Self {
+        let stalls = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let cpus = thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = (0..cpus)
+            .map(|cpu| {
+                let (stalls, stop) = (stalls.clone(), stop.clone());
+                thread::spawn(move || {
+                    let _ = ehs_rt::apply_current_thread(&RtConfig {
+                        priority: 79,
+                        cpu: Some(cpu),
+                        ..RtConfig::default()
+                    });
+                    let mut next = now_ns() + Self::TICK_NS;
+                    while !stop.load(Ordering::Acquire) {
+                        let _ = MonotonicClock.sleep_until_ns(next);
+                        let woke = now_ns();
+                        if woke > next + Self::TICK_NS {
+                            stalls.lock().expect("not poisoned").push((next, woke));
+                        }
+                        next = woke.max(next) + Self::TICK_NS;
+                    }
+                })
+            })
+            .collect();
+        Self {
+            stalls,
+            stop,
+            threads,
+        }
+    }
+
+    /// The longest witnessed stall overlapping `[from, to]`, ns.
+    fn stall_within(&self, from: u64, to: u64) -> u64 {
+        let stalls = self.stalls.lock().expect("not poisoned");
+        stalls
+            .iter()
+            .filter(|(a, b)| *b >= from && *a <= to)
+            .map(|(a, b)| b - a)
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+impl Drop for Witness {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A small deterministic PRNG (xorshift64*): random points in the cycle.
+struct Rng(u64);
+
+impl Rng {
+    fn below(&mut self, n: u64) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
+    }
+}
+
+struct Loop {
+    shared: Arc<Shared>,
+    commands: Producer<(u64, Command)>,
+    inject: Producer<Frame>,
+    events: Consumer<Event>,
+    protocol: ProtocolConfig,
+    thread: Option<thread::JoinHandle<()>>,
+    // Kept alive: the loop's other rings.
+    _replies: Consumer<ehsd::rt::Reply>,
+    _telemetry: Consumer<ehsd::telemetry::CycleRecord>,
+    _samples: ehs_rt::SampleRecorder,
+    seq: u64,
+}
+
+impl Loop {
+    fn start() -> Self {
+        let plant = PlantParams {
+            dead_time_s: 0.1,
+            ..PlantParams::default()
+        };
+        let protocol = ProtocolConfig::new(plant.rated_current);
+        let (joint, end) = SimJoint::new(&plant, &protocol, PERIOD_S, 0.0).expect("joint");
+        let (inject, inject_rx) = RingBuffer::new(16);
+        let (events_tx, events) = RingBuffer::new(1 << 16);
+        let bus = RecordingBus {
+            inner: end,
+            inject: inject_rx,
+            events: events_tx,
+        };
+        let link = ControllerLink::new(bus, &protocol).expect("protocol");
+        let shared = Arc::new(Shared::default());
+        let sine: Arc<dyn Trajectory> =
+            Arc::new(Sine::new(0.0, 20f64.to_radians(), 1.0).expect("sine"));
+        let core = Core::new(
+            link,
+            CoreConfig {
+                period_s: PERIOD_S,
+                plant: plant.clone(),
+                controller: ControllerParams::default(),
+                limits: LimitsParams::default().si(),
+                // Few frames to arm: the trials measure the e-stop, not the arming.
+                safety: SafetyParams {
+                    arm_valid_frames: 5,
+                    ..SafetyParams::default()
+                },
+                blend_s: 0.05,
+            },
+            SharedTrajectory(sine),
+            // Deadline faults off: a VM stall must not end a trial before its e-stop.
+            u32::MAX,
+            shared.estop.clone(),
+        );
+        let (commands, commands_rx) = RingBuffer::new(16);
+        let (replies_tx, replies) = RingBuffer::new(16);
+        let (_updates_tx, updates_rx) = RingBuffer::new(1);
+        let (retired_tx, _retired) = RingBuffer::new(1);
+        let (telemetry_tx, telemetry) = RingBuffer::new(16);
+        let (sink, samples) = sample_channel(16).expect("sample channel");
+        let channels = Channels {
+            commands: commands_rx,
+            replies: replies_tx,
+            updates: updates_rx,
+            retired: retired_tx,
+            telemetry: telemetry_tx,
+            samples: sink,
+        };
+        let thread_shared = shared.clone();
+        let thread = thread::Builder::new()
+            .name("estop-test-rt".into())
+            .spawn(move || {
+                // SCHED_FIFO and mlockall where permitted; the test runs either way.
+                let rt = RtConfig {
+                    max_consecutive_overruns: u32::MAX,
+                    ..RtConfig::default()
+                };
+                let _report = ehs_rt::apply_current_thread(&rt);
+                run(core, Some(joint), &rt, channels, &thread_shared).expect("control loop");
+                drop((_updates_tx, _retired));
+            })
+            .expect("spawn");
+        // Arm only once sensor frames flow (as the daemon waits for them).
+        while shared.heartbeat.load(Ordering::Acquire) < 10 {
+            thread::sleep(Duration::from_millis(1));
+        }
+        Self {
+            shared,
+            commands,
+            inject,
+            events,
+            protocol,
+            thread: Some(thread),
+            _replies: replies,
+            _telemetry: telemetry,
+            _samples: samples,
+            seq: 0,
+        }
+    }
+
+    fn state(&self) -> StateCode {
+        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
+    }
+
+    fn wait_for(&self, want: StateCode) {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while self.state() != want {
+            assert!(
+                Instant::now() < deadline,
+                "state {:?} (fault E{}) instead of {want:?}",
+                self.state(),
+                self.shared.fault_code.load(Ordering::Acquire)
+            );
+            thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    fn command(&mut self, c: Command) {
+        self.seq += 1;
+        self.commands.push((self.seq, c)).expect("command ring");
+    }
+
+    /// Arms, starts and lets the loop drive the valve for a few periods. Clears the
+    /// event log first.
+    fn drive(&mut self) {
+        self.events();
+        self.command(Command::Arm);
+        self.wait_for(StateCode::Armed);
+        self.command(Command::Start);
+        self.wait_for(StateCode::Running);
+        thread::sleep(Duration::from_millis(3));
+    }
+
+    fn reset(&mut self) {
+        self.command(Command::Reset);
+        self.wait_for(StateCode::Disabled);
+    }
+
+    fn events(&mut self) -> Vec<Event> {
+        let mut v = Vec::new();
+        while let Ok(e) = self.events.pop() {
+            v.push(e);
+        }
+        v
+    }
+
+    /// The valve command a frame carries, if it is one.
+    fn command_mode(&self, f: &Frame) -> Option<(ValveMode, f64)> {
+        match decode(frame_view(f), &self.protocol) {
+            Ok((Message::ValveCommand(c), _)) => Some((c.mode, c.current_a)),
+            _ => None,
+        }
+    }
+}
+
+impl Drop for Loop {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// One trial's result, ns.
+struct Trial {
+    latency_ns: u64,
+    /// How far the loop's checks around the request fell behind their half-period
+    /// schedule (0 when the machine gave the loop its time).
+    stall_ns: u64,
+}
+
+/// Measures request -> first non-active (zero-current) command from the events of one
+/// trial, and the machine's stalls in the same window: the loop's own lateness and
+/// what the witnesses saw.
+fn measure(lp: &Loop, witness: &Witness, events: &[Event], t_req: u64) -> Trial {
+    let active_before = events.iter().any(|e| {
+        matches!(e, Event::Sent(t, f) if *t < t_req
+            && lp.command_mode(f).is_some_and(|(m, i)| m == ValveMode::Active && i != 0.0))
+    });
+    assert!(active_before, "the valve was not driven before the e-stop");
+    let (t_zero, zero) = events
+        .iter()
+        .find_map(|e| match e {
+            Event::Sent(t, f) if *t >= t_req => lp
+                .command_mode(f)
+                .filter(|(m, _)| *m != ValveMode::Active)
+                .map(|c| (*t, c)),
+            _ => None,
+        })
+        .expect("a zero-current command after the e-stop");
+    assert_eq!(zero.1, 0.0, "the stop command carries zero current");
+    // Never re-energised after it.
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, Event::Sent(t, f) if *t > t_zero
+        && lp.command_mode(f).is_some_and(|(m, _)| m == ValveMode::Active)))
+    );
+    // Checks are half a period apart: any longer gap in [t_req - T, t_zero] is time
+    // the machine took from the loop.
+    let drains: Vec<u64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Drained(t) => Some(*t),
+            _ => None,
+        })
+        .filter(|t| *t + PERIOD_NS >= t_req && *t <= t_zero)
+        .collect();
+    let stall_ns = drains
+        .windows(2)
+        .map(|w| (w[1] - w[0]).saturating_sub(PERIOD_NS / 2))
+        .max()
+        .unwrap_or(0);
+    Trial {
+        latency_ns: t_zero - t_req,
+        stall_ns: stall_ns.max(witness.stall_within(t_req, t_zero)),
+    }
+}
+
+fn report(path: &str, trials: &[Trial]) {
+    let mut l: Vec<u64> = trials.iter().map(|t| t.latency_ns).collect();
+    l.sort_unstable();
+    let q = |p: f64| l[((l.len() - 1) as f64 * p).round() as usize] as f64 * 1e-3;
+    let within = trials.iter().filter(|t| t.latency_ns <= PERIOD_NS).count();
+    let stalled = trials.iter().filter(|t| t.stall_ns > STALL_NS).count();
+    eprintln!(
+        "e-stop via {path}: {} trials, latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; \
+         {within} within one period; {stalled} with the machine stalling the test for \
+         over {} us",
+        trials.len(),
+        q(0.5),
+        q(0.99),
+        q(1.0),
+        STALL_NS / 1000,
+    );
+    for (i, t) in trials.iter().enumerate() {
+        assert!(
+            t.latency_ns <= PERIOD_NS + t.stall_ns,
+            "trial {i} via {path}: zero current {} us after the e-stop, more than one \
+             period plus the {} us the machine stalled the test",
+            t.latency_ns / 1000,
+            t.stall_ns / 1000
+        );
+    }
+}
+
+/// Waits a random time within two periods: the request lands anywhere in the cycle.
+fn random_phase(rng: &mut Rng) {
+    thread::sleep(Duration::from_nanos(rng.below(2 * PERIOD_NS)));
+}
+
+#[test]
+fn an_ehsctl_estop_zeroes_the_current_within_one_period_at_any_point_of_the_cycle() {
+    let witness = Witness::start();
+    let mut lp = Loop::start();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("ehsd.sock");
+    let server = Server::bind(&path, 0o600, None).expect("bind");
+    let (handler, _requests) =
+        SocketHandler::new(lp.shared.estop.clone(), Arc::new(Default::default()));
+    let server_stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop = server_stop.clone();
+    let server = thread::spawn(move || server.serve(handler, &stop).expect("serve"));
+    let mut client = Client::connect(&path).expect("connect");
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut trials = Vec::with_capacity(TRIALS);
+    for _ in 0..TRIALS {
+        lp.drive();
+        random_phase(&mut rng);
+        let t_req = now_ns();
+        let (response, _) = client.request(&Request::Estop).expect("estop request");
+        assert!(response.is_ok(), "{response:?}");
+        lp.wait_for(StateCode::EStopped);
+        thread::sleep(Duration::from_millis(1));
+        let events = lp.events();
+        trials.push(measure(&lp, &witness, &events, t_req));
+        lp.reset();
+    }
+    server_stop.store(true, Ordering::Release);
+    drop(client);
+    server.join().expect("server");
+    report("ehsctl", &trials);
+}
+
+#[test]
+fn an_estop_button_frame_zeroes_the_current_within_one_period_at_any_point_of_the_cycle() {
+    let witness = Witness::start();
+    let mut lp = Loop::start();
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let mut trials = Vec::with_capacity(TRIALS);
+    for i in 0..TRIALS {
+        lp.drive();
+        let frame = to_can_frame(
+            &ehs_protocol::encode(
+                &Message::EStop(EStop {
+                    source: EStopSource::ExternalButton,
+                    cause: EStopCause::ButtonPressed,
+                    engaged: true,
+                }),
+                (i % 16) as u8,
+                &lp.protocol,
+            )
+            .expect("encode"),
+        )
+        .expect("frame");
+        random_phase(&mut rng);
+        let t_req = now_ns();
+        lp.inject.push(frame).expect("inject");
+        lp.wait_for(StateCode::EStopped);
+        thread::sleep(Duration::from_millis(1));
+        let events = lp.events();
+        trials.push(measure(&lp, &witness, &events, t_req));
+        lp.reset();
+    }
+    report("CAN e-stop frame", &trials);
+}
