@@ -158,6 +158,16 @@ impl Machine {
         }
     }
 
+    /// Replaces the settings; refused (false) while the machine is active, so that a
+    /// ramp or an arming count never changes under way.
+    pub fn set_params(&mut self, params: MachineParams) -> bool {
+        if self.state.is_active() {
+            return false;
+        }
+        self.params = params;
+        true
+    }
+
     /// The current state.
     pub fn state(&self) -> State {
         self.state
@@ -269,6 +279,25 @@ mod tests {
         ramp_s: 0.02,
         period_s: 0.001,
     };
+
+    #[test]
+    fn settings_change_only_while_inactive() {
+        let fewer = MachineParams {
+            arm_valid_frames: 3,
+            ..P
+        };
+        let mut m = running();
+        assert!(!m.set_params(fewer), "refused while running");
+        m.fault(Fault::new(FaultKind::EStopOperator, 0.0), 0.0);
+        assert!(m.set_params(fewer), "accepted while e-stopped");
+        assert!(m.state().latched().is_some(), "the latch stays");
+        m.request(Request::Reset, 0.0).unwrap();
+        m.request(Request::Arm, 0.0).unwrap();
+        for _ in 0..3 {
+            m.sensor_frame(true);
+        }
+        assert_eq!(m.state(), State::Armed, "the new count applies");
+    }
 
     fn running() -> Machine {
         let mut m = Machine::new(P);

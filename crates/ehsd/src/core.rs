@@ -329,6 +329,23 @@ impl<B: CanBus> Core<B> {
         Ok(std::mem::replace(&mut self.trajectory, trajectory))
     }
 
+    /// Swaps in new trip limits and monitoring bounds (`update` gets the old ones back,
+    /// for freeing off the control thread). Refused (false, nothing changed) while the
+    /// machine is active: limits change only while the valve cannot be driven.
+    pub fn set_safety(&mut self, limits: &mut Limits, safety: &mut SafetyParams) -> bool {
+        let params = MachineParams {
+            arm_valid_frames: safety.arm_valid_frames,
+            ramp_s: safety.ramp_s,
+            period_s: self.cfg.period_s,
+        };
+        if !self.machine.set_params(params) {
+            return false;
+        }
+        std::mem::swap(&mut self.cfg.limits, limits);
+        std::mem::swap(&mut self.cfg.safety, safety);
+        true
+    }
+
     /// Applies new gains and filter settings at the next period.
     pub fn retune(&mut self, params: &ControllerParams) {
         self.controller.retune(params);

@@ -9,6 +9,7 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
 
 use ehs_can::CanBus;
 use ehs_control::ControllerParams;
+use ehs_safety::{Limits, SafetyParams};
 use ehs_rt::{
     Clock, CycleCounters, CycleSample, CycleStats, MonotonicClock, PeriodicTimer, RtConfig,
     SampleSink,
@@ -26,6 +27,20 @@ pub enum Update {
     Retune(Box<ControllerParams>),
     /// A new trajectory for the next start (the old one comes back in its place).
     Trajectory(SharedTrajectory),
+    /// New `[limits]` and `[safety]`, applied only while the joint is not active (the
+    /// old ones come back in their place, or the new ones unapplied).
+    Safety(Box<SafetyUpdate>),
+}
+
+/// Trip limits and monitoring bounds for [`Update::Safety`].
+#[derive(Debug)]
+pub struct SafetyUpdate {
+    /// Trip limits, soft band, current limiter.
+    pub limits: Limits,
+    /// Monitoring bounds.
+    pub safety: SafetyParams,
+    /// Set by the control thread: whether they were applied.
+    pub applied: bool,
 }
 
 /// The answer to one operator command.
@@ -123,6 +138,10 @@ pub fn run<B: CanBus>(
                 Update::Trajectory(t) => match core.set_trajectory(t) {
                     Ok(previous) | Err(previous) => Update::Trajectory(previous),
                 },
+                Update::Safety(mut u) => {
+                    u.applied = core.set_safety(&mut u.limits, &mut u.safety);
+                    Update::Safety(u)
+                }
             };
             retire_later = ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u);
         }

@@ -28,7 +28,7 @@ use ehs_ctl::{FaultInfo, Request, Response, Server, Status, TelemetryLine};
 use crate::bus::DaemonBus;
 use crate::control_socket::{Pending, SocketHandler};
 use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
-use crate::rt::{self, Channels, Reply, Shared, Update};
+use crate::rt::{self, Channels, Reply, SafetyUpdate, Shared, Update};
 use crate::sim::SimJoint;
 use crate::telemetry::{CycleRecord, StateCode};
 
@@ -167,6 +167,8 @@ pub struct Daemon {
     server_stop: Arc<AtomicBool>,
     server: Option<std::thread::JoinHandle<()>>,
     last_reload: Option<String>,
+    /// Set when the control thread hands back a safety update: whether it applied it.
+    safety_applied: Option<bool>,
 }
 
 fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
@@ -312,6 +314,7 @@ impl Daemon {
             server_stop,
             server: Some(server),
             last_reload: None,
+            safety_applied: None,
         })
     }
 
@@ -485,14 +488,26 @@ impl Daemon {
                 "reload refused: [plant], [bus], [realtime], the control law and the period need a restart of ehsd"
             );
         }
-        if armed && (new.limits != self.config.limits || new.safety != self.config.safety) {
+        let safety_changed = new.limits != self.config.limits || new.safety != self.config.safety;
+        if armed && safety_changed {
             bail!(
                 "reload refused while {}: [limits] and [safety] change only when disabled",
                 self.state().name()
             );
         }
-        if new.limits != self.config.limits || new.safety != self.config.safety {
-            bail!("reload refused: [limits] and [safety] changes need a restart of ehsd");
+        if safety_changed {
+            // First, so that a refusal (armed meanwhile) leaves everything as it was.
+            self.push_update(Update::Safety(Box::new(SafetyUpdate {
+                limits: new.limits.si(),
+                safety: new.safety.clone(),
+                applied: false,
+            })))?;
+            if !self.wait_for_safety_update()? {
+                bail!(
+                    "reload refused: the joint was armed before the new [limits] and [safety] \
+                     could be applied"
+                );
+            }
         }
         if new.controller != self.config.controller {
             self.push_update(Update::Retune(Box::new(new.controller.clone())))?;
@@ -509,6 +524,20 @@ impl Daemon {
             self.started.elapsed().as_secs_f64()
         ));
         Ok(())
+    }
+
+    /// Pumps until the control thread hands a [`Update::Safety`] back: whether it was
+    /// applied.
+    fn wait_for_safety_update(&mut self) -> Result<bool> {
+        let deadline = Instant::now() + Duration::from_secs_f64(STATE_WAIT_S);
+        while Instant::now() < deadline {
+            self.pump()?;
+            if let Some(applied) = self.safety_applied.take() {
+                return Ok(applied);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        bail!("the control thread did not take the new [limits] and [safety]")
     }
 
     fn push_update(&mut self, update: Update) -> Result<()> {
@@ -537,6 +566,9 @@ impl Daemon {
             });
         }
         while let Ok(old) = self.rings.retired.pop() {
+            if let Update::Safety(u) = &old {
+                self.safety_applied = Some(u.applied);
+            }
             if let Update::Trajectory(t) = &old
                 && !Arc::ptr_eq(&t.0, &self.trajectory.0)
             {

@@ -264,3 +264,31 @@ fn a_gain_retuned_while_running_takes_effect_on_the_next_period() {
     b.run(2000);
     assert_eq!(b.core.state(), State::Running);
 }
+
+#[test]
+fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_the_joint() {
+    use ehs_protocol::{EStopSource, NodeState};
+    let mut rig = Rig::new(0.0);
+    rig.arm_and_start();
+    rig.run(50);
+    rig.core.command(Command::EStop, rig.now_s).unwrap();
+    rig.step();
+    let engaged = |rig: &Rig| {
+        rig.node
+            .estop(EStopSource::Controller)
+            .map(|e| e.value.engaged)
+    };
+    assert_eq!(engaged(&rig), Some(true));
+    rig.core.command(Command::Reset, rig.now_s).unwrap();
+    rig.node_receive();
+    assert_eq!(engaged(&rig), Some(false), "reset releases the e-stop request");
+
+    // A joint that still reports its e-stop latch keeps the core arming.
+    rig.joint_state = NodeState::EStop;
+    rig.core.command(Command::Arm, rig.now_s).unwrap();
+    rig.run(300);
+    assert_eq!(rig.records.last().unwrap().state, StateCode::Arming);
+    rig.joint_state = NodeState::Arming;
+    rig.run(130);
+    assert_eq!(rig.core.state(), State::Armed);
+}

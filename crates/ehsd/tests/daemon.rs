@@ -1,6 +1,6 @@
 //! The `ehsd` binary end to end on the sim backend, driven through its control socket:
 //! arm and start, reloads (invalid, then a gain change) while running, e-stop, reset,
-//! and a clean SIGTERM stop.
+//! a reload of limits while disabled, and a clean SIGTERM stop.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -172,6 +172,20 @@ fn runs_reloads_estops_and_stops_through_its_socket() {
     d.ok(Request::Reset);
     let reset = d.wait_state("disabled");
     assert_eq!(reset.current_ma, 0.0);
+
+    // While disabled, [limits] and [safety] reload, and take effect: arming now needs
+    // 1000 valid frames (1 s) instead of 100.
+    std::fs::write(
+        &cfg,
+        config(dir.path(), "[limits]\nvelocity_max_rad_s = 4.0\n")
+            .replace("[safety]\n", "[safety]\narm_valid_frames = 1000\n"),
+    )
+    .unwrap();
+    d.ok(Request::Reload);
+    d.ok(Request::Arm);
+    std::thread::sleep(Duration::from_millis(400));
+    assert_eq!(d.status().state, "arming", "the new arm_valid_frames applies");
+    d.wait_state("armed");
 
     let exit = d.terminate();
     assert!(exit.success(), "{exit:?}");

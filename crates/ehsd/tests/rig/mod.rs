@@ -33,6 +33,8 @@ pub struct Rig {
     pub next_sensor: Option<SensorFrame>,
     pub overruns: u32,
     pub current_a: f64,
+    /// What the joint's heartbeats report.
+    pub joint_state: NodeState,
     pub records: Vec<CycleRecord>,
 }
 
@@ -92,6 +94,7 @@ impl Rig {
             next_sensor: None,
             overruns: 0,
             current_a: 0.0,
+            joint_state: NodeState::Running,
             records: Vec::new(),
         }
     }
@@ -112,7 +115,7 @@ impl Rig {
             if ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
                 let _ = self
                     .node
-                    .send_heartbeat(NodeState::Running, FaultCode::NONE);
+                    .send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
         let record = self.core.cycle(Timing {
