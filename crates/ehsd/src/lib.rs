@@ -4,6 +4,7 @@
 pub mod bus;
 pub mod control_socket;
 pub mod core;
+pub mod plots;
 pub mod rt;
 pub mod sim;
 pub mod supervisor;

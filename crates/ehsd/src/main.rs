@@ -2,7 +2,7 @@
 //!
 //! `ehsd --config FILE [--duration S] [--summary FILE.json]` runs the daemon; with
 //! `--duration` it arms, starts the configured trajectory, runs that long, stops cleanly
-//! and writes the summary. `ehsd selftest` runs the real-time loop without I/O and
+//! and writes the summary; `--plots DIR` plots the run. `ehsd selftest` runs the real-time loop without I/O and
 //! reports latency like cyclictest.
 
 use std::io::IsTerminal;
@@ -34,6 +34,10 @@ struct Cli {
     /// Write the run's summary (JSON) here.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Write plots of the run (angle, error, current, latency) to DIR/ehsd-run.{png,svg}
+    /// when it ends.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
     #[command(subcommand)]
     command: Option<Sub>,
 }
@@ -104,6 +108,7 @@ fn run(cli: Cli) -> Result<()> {
             config_path: cli.config.clone(),
             duration_s,
             live: std::io::stderr().is_terminal(),
+            keep_history: cli.plots.is_some(),
         },
     )?;
     let summary = daemon.run(&stop, &reload)?;
@@ -113,6 +118,10 @@ fn run(cli: Cli) -> Result<()> {
     }
     if duration_s.is_some() {
         println!("{json}");
+    }
+    if let (Some(dir), Some(history)) = (&cli.plots, daemon.history()) {
+        let png = history.render(dir)?;
+        info!(path = %png.display(), "plots written");
     }
     Ok(())
 }

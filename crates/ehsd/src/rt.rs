@@ -9,11 +9,11 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
 
 use ehs_can::CanBus;
 use ehs_control::ControllerParams;
-use ehs_safety::{Limits, SafetyParams};
 use ehs_rt::{
     Clock, CycleCounters, CycleSample, CycleStats, MonotonicClock, PeriodicTimer, RtConfig,
     SampleSink,
 };
+use ehs_safety::{Limits, SafetyParams};
 use rtrb::{Consumer, Producer};
 
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing};
@@ -111,10 +111,20 @@ pub fn run<B: CanBus>(
     let mut retire_later: Option<Update> = None;
     let mut exec_ns = 0u64;
     let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
+    // The simulated joint runs in lock-step on simulated time: one period per cycle.
+    // A stall of this thread pauses plant, reference and monitors together (the
+    // deadline monitor still counts it, on the wall clock).
+    let period_s = rt.period_s;
+    let mut sim_cycles = 0u64;
     while !shared.stop.load(Ordering::Acquire) {
         let wake = timer.wait()?;
         stats.record(&wake);
-        let now_s = seconds(wake.woke_ns);
+        let now_s = if sim.is_some() {
+            sim_cycles += 1;
+            sim_cycles as f64 * period_s
+        } else {
+            seconds(wake.woke_ns)
+        };
 
         while let Ok((seq, command)) = ch.commands.pop() {
             let result = core.command(command, now_s);
@@ -175,7 +185,12 @@ pub fn run<B: CanBus>(
 
         // Half a period later: act on an e-stop without waiting for the next period.
         clock.sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
-        core.estop_check(seconds(clock.now_ns()?));
+        let check_s = if sim.is_some() {
+            now_s + 0.5 * period_s
+        } else {
+            seconds(clock.now_ns()?)
+        };
+        core.estop_check(check_s);
     }
     Ok(Exit {
         counters: stats.counters(),

@@ -28,6 +28,7 @@ use ehs_ctl::{FaultInfo, Request, Response, Server, Status, TelemetryLine};
 use crate::bus::DaemonBus;
 use crate::control_socket::{Pending, SocketHandler};
 use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
+use crate::plots::History;
 use crate::rt::{self, Channels, Reply, SafetyUpdate, Shared, Update};
 use crate::sim::SimJoint;
 use crate::telemetry::{CycleRecord, StateCode};
@@ -85,6 +86,12 @@ pub struct Summary {
     pub cycles: u64,
     /// Periods that overran their deadline.
     pub overruns: u64,
+    /// Deadlines skipped in total (an overrun skips one or more).
+    pub missed_deadlines: u64,
+    /// The longest run of consecutive missed deadlines.
+    pub worst_consecutive_missed: u32,
+    /// The configured dead time the predictor compensates, s.
+    pub dead_time_s: f64,
     /// Wake-up latency, µs.
     pub wakeup_latency_us: Percentiles,
     /// Execution time per period, µs.
@@ -107,6 +114,8 @@ pub struct RunOptions {
     pub duration_s: Option<f64>,
     /// Print a live status line on the terminal.
     pub live: bool,
+    /// Keep a history of the run for plots.
+    pub keep_history: bool,
 }
 
 struct Rings {
@@ -169,6 +178,7 @@ pub struct Daemon {
     last_reload: Option<String>,
     /// Set when the control thread hands back a safety update: whether it applied it.
     safety_applied: Option<bool>,
+    history: Option<History>,
 }
 
 fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
@@ -185,6 +195,7 @@ impl Daemon {
     /// Opens the backend, starts the control thread and waits for its start-up report.
     pub fn start(config: Config, options: RunOptions) -> Result<Self> {
         let protocol = config.protocol();
+        let keep_history = options.keep_history;
         let trajectory = build_trajectory(&config)?;
         let period_s = config.controller.period_s;
         let (bus, sim) = match config.bus.backend {
@@ -315,6 +326,7 @@ impl Daemon {
             server: Some(server),
             last_reload: None,
             safety_applied: None,
+            history: keep_history.then(History::new),
         })
     }
 
@@ -417,6 +429,11 @@ impl Daemon {
             ref_deg: r.ref_rad.to_degrees(),
             current_ma: r.current_a * 1e3,
         }
+    }
+
+    /// The run's history, if `keep_history` was asked for.
+    pub fn history(&self) -> Option<&History> {
+        self.history.as_ref()
     }
 
     /// The shared status (heartbeat, state, e-stop flag).
@@ -591,6 +608,15 @@ impl Daemon {
     }
 
     fn on_record(&mut self, r: CycleRecord) -> Result<()> {
+        // The last `black_box_cycles` records (a reload may change the count).
+        let keep = (self.config.safety.black_box_cycles as usize).max(1);
+        while self.black_box.len() >= keep {
+            self.black_box.pop_front();
+        }
+        self.black_box.push_back(r);
+        if let Some(h) = self.history.as_mut() {
+            h.push(&r);
+        }
         if r.state != self.last.state {
             match r.state {
                 StateCode::Faulted | StateCode::EStopped => {
@@ -609,10 +635,6 @@ impl Daemon {
                         code: r.fault_code,
                         state: r.state.name().into(),
                     });
-                    if self.black_box.len() == self.black_box.capacity() {
-                        self.black_box.pop_front();
-                    }
-                    self.black_box.push_back(r);
                     self.write_black_box(&r);
                 }
                 s => info!(state = s.name(), "state"),
@@ -630,10 +652,6 @@ impl Daemon {
             };
             self.tracking.add(e);
         }
-        if self.black_box.len() == self.black_box.capacity() {
-            self.black_box.pop_front();
-        }
-        self.black_box.push_back(r);
         if let Some(csv) = self.csv.as_mut() {
             writeln!(csv, "{}", r.csv_row()).context("cannot write the telemetry CSV")?;
         }
@@ -776,6 +794,9 @@ impl Daemon {
             max_abs_err_deg: self.tracking.peak_deg(),
             cycles: exit.counters.cycles,
             overruns: exit.counters.overruns,
+            missed_deadlines: exit.counters.missed_deadlines,
+            worst_consecutive_missed: exit.counters.worst_consecutive_missed,
+            dead_time_s: self.config.plant.dead_time_s,
             wakeup_latency_us: self.rings.samples.latency().into(),
             exec_time_us: self.rings.samples.exec_time().into(),
             faults: self.faults.clone(),

@@ -27,6 +27,11 @@ pub enum StateCode {
 }
 
 impl StateCode {
+    /// Whether the valve may be energised in this state.
+    pub fn drives_valve(self) -> bool {
+        matches!(self, Self::Running | Self::Holding | Self::Stopping)
+    }
+
     /// The state's name as `ehsctl status` prints it.
     pub fn name(self) -> &'static str {
         match self {

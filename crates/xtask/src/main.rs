@@ -2,10 +2,13 @@
 //!
 //! * `vcan-test`: the tests that need a real vcan interface, on the host if
 //!   its kernel has vcan, otherwise in a QEMU VM booting a stock Debian kernel.
+//! * `daemon-check`: the daemon on the simulated joint against cyclictest and the
+//!   offline simulation in the same minute (a measurement, not part of `ci`).
 //! * `ci`: installs the Python packages the tests use, checks formatting, runs clippy and
 //!   the workspace tests, verifies the systemd units, then `vcan-test`.
 
 mod artifacts;
+mod daemon_check;
 mod host;
 mod initramfs;
 mod kernel;
@@ -26,12 +29,16 @@ enum Task {
     VcanTest(vcan::Options),
     /// Check formatting, run clippy and the workspace tests, then vcan-test.
     Ci(vcan::Options),
+    /// Measure the daemon on the simulated joint against cyclictest and the offline
+    /// simulation, in the same minute.
+    DaemonCheck(daemon_check::Options),
 }
 
 fn main() -> ExitCode {
     let result = Workspace::locate().and_then(|workspace| match Task::parse() {
         Task::VcanTest(options) => vcan::run(&workspace, &options),
         Task::Ci(options) => ci(&workspace, &options),
+        Task::DaemonCheck(options) => daemon_check::run(&workspace, &options),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
