@@ -71,6 +71,11 @@ if sh -n "$here/ehsd-rt-budget"; then
 else
     status=1
 fi
+if bash -n "$here/install.sh"; then
+    echo "ok   install.sh (bash -n)"
+else
+    status=1
+fi
 
 # `udevadm verify` exists from systemd 254 on; older hosts skip the rules check.
 if udevadm verify --help >/dev/null 2>&1; then
