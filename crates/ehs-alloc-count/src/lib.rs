@@ -16,6 +16,7 @@ use std::cell::Cell;
 
 thread_local! {
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    static DEALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }
 
 fn count_one() {
@@ -23,8 +24,12 @@ fn count_one() {
     let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
 }
 
-/// Forwards to the system allocator and counts every allocation and reallocation made
-/// by the calling thread.
+fn count_free() {
+    let _ = DEALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+}
+
+/// Forwards to the system allocator and counts every allocation and reallocation, and
+/// every free, made by the calling thread.
 pub struct CountingAllocator;
 
 // SAFETY: every call is forwarded unchanged to the system allocator.
@@ -48,6 +53,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        count_free();
         // SAFETY: forwarded with the caller's guarantees.
         unsafe { System.dealloc(ptr, layout) }
     }
@@ -57,6 +63,11 @@ unsafe impl GlobalAlloc for CountingAllocator {
 /// installed as the global allocator).
 pub fn allocations() -> u64 {
     ALLOCATIONS.with(Cell::get)
+}
+
+/// Frees made by this thread so far (old data must be freed off the real-time thread).
+pub fn deallocations() -> u64 {
+    DEALLOCATIONS.with(Cell::get)
 }
 
 /// Allocations made by this thread while running `work`.

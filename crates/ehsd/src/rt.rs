@@ -87,11 +87,19 @@ pub struct Channels {
     pub samples: SampleSink,
 }
 
-/// How the loop ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Exit {
+/// How the loop ended, and everything it owned: handed back so that the caller frees
+/// it, not the control thread (whose stack ends with the loop).
+pub struct Exit<B: CanBus> {
     /// Deadline counters.
     pub counters: CycleCounters,
+    /// The control core.
+    pub core: Core<B>,
+    /// The simulated joint, if any.
+    pub sim: Option<SimJoint>,
+    /// The loop's ends of the rings.
+    pub channels: Channels,
+    /// An update (or what it replaced) the retired ring had no room for.
+    pub unretired: Option<Update>,
 }
 
 /// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
@@ -102,7 +110,7 @@ pub fn run<B: CanBus>(
     rt: &RtConfig,
     mut ch: Channels,
     shared: &Shared,
-) -> Result<Exit, nix::errno::Errno> {
+) -> Result<Exit<B>, nix::errno::Errno> {
     let period_ns = rt.period_ns();
     let clock = MonotonicClock;
     let t0_ns = clock.now_ns()?;
@@ -194,5 +202,9 @@ pub fn run<B: CanBus>(
     }
     Ok(Exit {
         counters: stats.counters(),
+        core,
+        sim,
+        channels: ch,
+        unretired: retire_later,
     })
 }

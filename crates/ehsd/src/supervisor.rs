@@ -159,7 +159,7 @@ pub struct Daemon {
     options: RunOptions,
     shared: Arc<Shared>,
     rings: Rings,
-    thread: Option<std::thread::JoinHandle<Result<rt::Exit, String>>>,
+    thread: Option<std::thread::JoinHandle<Result<rt::Exit<DaemonBus>, String>>>,
     trajectory: SharedTrajectory,
     seq: u64,
     black_box: VecDeque<CycleRecord>,

@@ -281,7 +281,11 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
     assert_eq!(engaged(&rig), Some(true));
     rig.core.command(Command::Reset, rig.now_s).unwrap();
     rig.node_receive();
-    assert_eq!(engaged(&rig), Some(false), "reset releases the e-stop request");
+    assert_eq!(
+        engaged(&rig),
+        Some(false),
+        "reset releases the e-stop request"
+    );
 
     // A joint that still reports its e-stop latch keeps the core arming.
     rig.joint_state = NodeState::EStop;

@@ -184,7 +184,11 @@ fn runs_reloads_estops_and_stops_through_its_socket() {
     d.ok(Request::Reload);
     d.ok(Request::Arm);
     std::thread::sleep(Duration::from_millis(400));
-    assert_eq!(d.status().state, "arming", "the new arm_valid_frames applies");
+    assert_eq!(
+        d.status().state,
+        "arming",
+        "the new arm_valid_frames applies"
+    );
     d.wait_state("armed");
 
     let exit = d.terminate();

@@ -11,79 +11,26 @@
 //! (seen by witness threads on every CPU) disturbed for more than 100 us is held only to
 //! a loose bound; such trials must stay under 5 %.
 
+mod rig;
+
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::thread;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBusEnd};
-use ehs_control::ControllerParams;
 use ehs_ctl::{Client, Request, Server};
-use ehs_link::{ControllerLink, frame_view, to_can_frame};
-use ehs_model::PlantParams;
-use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ProtocolConfig, ValveMode, decode};
-use ehs_rt::{Clock, MonotonicClock, RtConfig, sample_channel};
-use ehs_safety::{LimitsParams, SafetyParams};
-use ehs_trajectory::{Sine, Trajectory};
+use ehs_link::to_can_frame;
+use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
+use ehs_rt::{Clock, MonotonicClock, RtConfig};
 use ehsd::control_socket::SocketHandler;
-use ehsd::core::{Command, Core, CoreConfig, SharedTrajectory};
-use ehsd::rt::{Channels, Shared, run};
-use ehsd::sim::SimJoint;
 use ehsd::telemetry::StateCode;
-use rtrb::{Consumer, Producer, RingBuffer};
-
-const PERIOD_S: f64 = 1e-3;
-const PERIOD_NS: u64 = 1_000_000;
+use rig::live::{Event, Loop, PERIOD_NS, now_ns};
 const TRIALS: usize = 1000;
 /// The two paths are measured one after the other: two real-time loops and their
 /// witnesses at once would take the CPUs from the socket thread under test.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 /// A lateness worth naming in the report, ns.
 const STALL_NS: u64 = 100_000;
-
-/// What the loop did on the bus, with monotonic timestamps.
-#[derive(Clone, Copy, Debug)]
-enum Event {
-    /// A bus drain ended (the loop polled the bus: one per check).
-    Drained(u64),
-    /// A frame went out.
-    Sent(u64, Frame),
-}
-
-/// The controller's end of the simulated joint's bus, plus an injection queue (frames
-/// that "arrive" at the controller, e.g. from an e-stop button node) and an event log.
-struct RecordingBus {
-    inner: MemoryBusEnd,
-    inject: Consumer<Frame>,
-    events: Producer<Event>,
-}
-
-fn now_ns() -> u64 {
-    MonotonicClock.now_ns().expect("CLOCK_MONOTONIC")
-}
-
-impl CanBus for RecordingBus {
-    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
-        if let Ok(f) = self.inject.pop() {
-            return Ok(Some(f));
-        }
-        let r = self.inner.try_recv()?;
-        if r.is_none() {
-            let _ = self.events.push(Event::Drained(now_ns()));
-        }
-        Ok(r)
-    }
-
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        self.inner.send(frame)?;
-        let _ = self.events.push(Event::Sent(now_ns(), *frame));
-        Ok(())
-    }
-
-    fn state(&self) -> BusState {
-        self.inner.state()
-    }
-}
 
 /// Witnesses of the machine's own stalls: one thread per CPU, pinned, waking every
 /// 200 us at SCHED_FIFO (where permitted) and logging every wake-up more than 200 us
@@ -160,170 +107,6 @@ impl Rng {
         self.0 ^= self.0 << 25;
         self.0 ^= self.0 >> 27;
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
-    }
-}
-
-struct Loop {
-    shared: Arc<Shared>,
-    commands: Producer<(u64, Command)>,
-    inject: Producer<Frame>,
-    events: Consumer<Event>,
-    protocol: ProtocolConfig,
-    thread: Option<thread::JoinHandle<()>>,
-    // Kept alive: the loop's other rings.
-    _replies: Consumer<ehsd::rt::Reply>,
-    _telemetry: Consumer<ehsd::telemetry::CycleRecord>,
-    _samples: ehs_rt::SampleRecorder,
-    seq: u64,
-}
-
-impl Loop {
-    fn start() -> Self {
-        let plant = PlantParams {
-            dead_time_s: 0.1,
-            ..PlantParams::default()
-        };
-        let protocol = ProtocolConfig::new(plant.rated_current);
-        let (joint, end) = SimJoint::new(&plant, &protocol, PERIOD_S, 0.0).expect("joint");
-        let (inject, inject_rx) = RingBuffer::new(16);
-        let (events_tx, events) = RingBuffer::new(1 << 16);
-        let bus = RecordingBus {
-            inner: end,
-            inject: inject_rx,
-            events: events_tx,
-        };
-        let link = ControllerLink::new(bus, &protocol).expect("protocol");
-        let shared = Arc::new(Shared::default());
-        let sine: Arc<dyn Trajectory> =
-            // Gentle: a thousand category-0 stops in motion must not leave load
-            // pressure (torque) beyond the limits for the next start.
-            Arc::new(Sine::new(0.0, 2f64.to_radians(), 0.5).expect("sine"));
-        let core = Core::new(
-            link,
-            CoreConfig {
-                period_s: PERIOD_S,
-                plant: plant.clone(),
-                controller: ControllerParams::default(),
-                limits: LimitsParams::default().si(),
-                // Few frames to arm: the trials measure the e-stop, not the arming.
-                safety: SafetyParams {
-                    arm_valid_frames: 5,
-                    ..SafetyParams::default()
-                },
-                blend_s: 0.2,
-            },
-            SharedTrajectory(sine),
-            // Deadline faults off: a VM stall must not end a trial before its e-stop.
-            u32::MAX,
-            shared.estop.clone(),
-        );
-        let (commands, commands_rx) = RingBuffer::new(16);
-        let (replies_tx, replies) = RingBuffer::new(16);
-        let (_updates_tx, updates_rx) = RingBuffer::new(1);
-        let (retired_tx, _retired) = RingBuffer::new(1);
-        let (telemetry_tx, telemetry) = RingBuffer::new(16);
-        let (sink, samples) = sample_channel(16).expect("sample channel");
-        let channels = Channels {
-            commands: commands_rx,
-            replies: replies_tx,
-            updates: updates_rx,
-            retired: retired_tx,
-            telemetry: telemetry_tx,
-            samples: sink,
-        };
-        let thread_shared = shared.clone();
-        let thread = thread::Builder::new()
-            .name("estop-test-rt".into())
-            .spawn(move || {
-                // SCHED_FIFO and mlockall where permitted; the test runs either way.
-                let rt = RtConfig {
-                    max_consecutive_overruns: u32::MAX,
-                    ..RtConfig::default()
-                };
-                let _report = ehs_rt::apply_current_thread(&rt);
-                run(core, Some(joint), &rt, channels, &thread_shared).expect("control loop");
-                drop((_updates_tx, _retired));
-            })
-            .expect("spawn");
-        // Arm only once sensor frames flow (as the daemon waits for them).
-        while shared.heartbeat.load(Ordering::Acquire) < 10 {
-            thread::sleep(Duration::from_millis(1));
-        }
-        Self {
-            shared,
-            commands,
-            inject,
-            events,
-            protocol,
-            thread: Some(thread),
-            _replies: replies,
-            _telemetry: telemetry,
-            _samples: samples,
-            seq: 0,
-        }
-    }
-
-    fn state(&self) -> StateCode {
-        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
-    }
-
-    fn wait_for(&self, want: StateCode) {
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while self.state() != want {
-            assert!(
-                Instant::now() < deadline,
-                "state {:?} (fault E{}) instead of {want:?}",
-                self.state(),
-                self.shared.fault_code.load(Ordering::Acquire)
-            );
-            thread::sleep(Duration::from_micros(200));
-        }
-    }
-
-    fn command(&mut self, c: Command) {
-        self.seq += 1;
-        self.commands.push((self.seq, c)).expect("command ring");
-    }
-
-    /// Arms, starts and lets the loop drive the valve for a few periods. Clears the
-    /// event log first.
-    fn drive(&mut self) {
-        self.events();
-        self.command(Command::Arm);
-        self.wait_for(StateCode::Armed);
-        self.command(Command::Start);
-        self.wait_for(StateCode::Running);
-        thread::sleep(Duration::from_millis(3));
-    }
-
-    fn reset(&mut self) {
-        self.command(Command::Reset);
-        self.wait_for(StateCode::Disabled);
-    }
-
-    fn events(&mut self) -> Vec<Event> {
-        let mut v = Vec::new();
-        while let Ok(e) = self.events.pop() {
-            v.push(e);
-        }
-        v
-    }
-
-    /// The valve command a frame carries, if it is one.
-    fn command_mode(&self, f: &Frame) -> Option<(ValveMode, f64)> {
-        match decode(frame_view(f), &self.protocol) {
-            Ok((Message::ValveCommand(c), _)) => Some((c.mode, c.current_a)),
-            _ => None,
-        }
-    }
-}
-
-impl Drop for Loop {
-    fn drop(&mut self) {
-        self.shared.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
     }
 }
 

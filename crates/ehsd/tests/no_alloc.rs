@@ -1,5 +1,7 @@
 //! A counting global allocator proves that the control core's period allocates nothing
-//! after start-up: running, stopping, faulting, e-stop checks.
+//! after start-up (running, stopping, faulting, e-stop checks), and that the control
+//! thread's whole loop (`ehsd::rt::run`: timer, rings, updates, the simulated joint)
+//! neither allocates nor frees: old data goes back to another thread.
 
 mod rig;
 
@@ -68,4 +70,72 @@ fn a_period_allocates_nothing_in_any_state() {
         total += counted_period(&mut rig);
     }
     assert_eq!(total, 0, "the control period allocated {total} times");
+}
+
+/// Sends `update` and waits until the loop hands back what it replaced.
+fn exchange(lp: &mut rig::live::Loop, update: ehsd::rt::Update) -> ehsd::rt::Update {
+    lp.updates.push(update).expect("update ring");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+    loop {
+        if let Ok(old) = lp.retired.pop() {
+            return old;
+        }
+        assert!(std::time::Instant::now() < deadline, "no update came back");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+}
+
+#[test]
+fn the_control_thread_allocates_and_frees_nothing_after_start_up() {
+    use ehsd::rt::{SafetyUpdate, Update};
+    use ehsd::telemetry::StateCode;
+    use std::sync::atomic::Ordering;
+
+    // Counted on the control thread itself, over the whole of `rt::run`: arm, run, a
+    // retune, stop, a new trajectory, new limits, e-stop (flag), reset, the mid-period
+    // checks and every telemetry push.
+    let mut lp = rig::live::Loop::start();
+    lp.drive();
+    let mut gains = ehs_control::ControllerParams::default();
+    gains.smc.lambda1 *= 1.1;
+    assert!(matches!(
+        exchange(&mut lp, Update::Retune(Box::new(gains))),
+        Update::Retune(_)
+    ));
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    lp.command(Command::Stop);
+    lp.wait_for(StateCode::Disabled);
+    let sine: std::sync::Arc<dyn ehs_trajectory::Trajectory> =
+        std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
+    let old = exchange(
+        &mut lp,
+        Update::Trajectory(ehsd::core::SharedTrajectory(sine)),
+    );
+    assert!(matches!(old, Update::Trajectory(_)));
+    let back = exchange(
+        &mut lp,
+        Update::Safety(Box::new(SafetyUpdate {
+            limits: ehs_safety::LimitsParams::default().si(),
+            safety: ehs_safety::SafetyParams {
+                arm_valid_frames: 7,
+                ..ehs_safety::SafetyParams::default()
+            },
+            applied: false,
+        })),
+    );
+    assert!(matches!(back, Update::Safety(ref u) if u.applied));
+    lp.drive();
+    lp.shared.estop.store(true, Ordering::Release);
+    lp.wait_for(StateCode::EStopped);
+    lp.reset();
+    // What came back is freed here, on the test thread.
+    drop((old, back));
+    let counts = lp.finish();
+    assert_eq!(
+        (counts.allocations, counts.deallocations),
+        (0, 0),
+        "the control thread allocated {} and freed {} times after start-up",
+        counts.allocations,
+        counts.deallocations
+    );
 }

@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod live;
+
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -113,9 +115,7 @@ impl Rig {
             });
             self.node.send_sensor(&frame).expect("sensor frame fits");
             if ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
-                let _ = self
-                    .node
-                    .send_heartbeat(self.joint_state, FaultCode::NONE);
+                let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
         let record = self.core.cycle(Timing {
