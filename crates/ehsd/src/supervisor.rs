@@ -38,6 +38,10 @@ const STATE_WAIT_S: f64 = 5.0;
 /// Supervisor loop period.
 const TICK: Duration = Duration::from_millis(10);
 
+/// The control thread's heartbeat standing still this long ends the daemon (the VM this
+/// was developed on stalls everything for up to ~30 ms at times).
+const HEARTBEAT_STALL: Duration = Duration::from_millis(500);
+
 /// The latency figures of a run, µs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Percentiles {
@@ -170,6 +174,7 @@ pub struct Daemon {
     faults: Vec<FaultEntry>,
     degraded: bool,
     last_heartbeat: u64,
+    heartbeat_seen: Instant,
     started: Instant,
     requests: Receiver<Pending>,
     snapshot: Arc<Mutex<Option<TelemetryLine>>>,
@@ -319,6 +324,7 @@ impl Daemon {
             faults: Vec::new(),
             degraded,
             last_heartbeat: 0,
+            heartbeat_seen: Instant::now(),
             started: Instant::now(),
             requests,
             snapshot,
@@ -597,7 +603,15 @@ impl Daemon {
         let heartbeat = self.shared.heartbeat.load(Ordering::Acquire);
         if heartbeat != self.last_heartbeat {
             self.last_heartbeat = heartbeat;
+            self.heartbeat_seen = Instant::now();
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+        } else if self.heartbeat_seen.elapsed() > HEARTBEAT_STALL {
+            // The valve node's deadman has zeroed the current long ago; end the process
+            // (its CAN socket closes) so that systemd restarts it, disabled.
+            bail!(
+                "the control thread stalled: no heartbeat for {} ms",
+                self.heartbeat_seen.elapsed().as_millis()
+            );
         }
         if let Some(thread) = &self.thread
             && thread.is_finished()
