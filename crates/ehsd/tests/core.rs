@@ -296,3 +296,113 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
     rig.run(130);
     assert_eq!(rig.core.state(), State::Armed);
 }
+
+/// How a fault source is provoked on a running rig.
+type Provoke = fn(&mut Rig);
+
+/// Runs `provoke` on a running joint and checks the reaction in the period that finds
+/// the fault: category 0 commands zero current at once; category 1 starts the ramp at
+/// once (never more current than the period before) and reaches zero within `ramp_s`.
+fn check_reaction(name: &str, kind: FaultKind, safety: SafetyParams, provoke: Provoke) {
+    let ramp_periods = (safety.ramp_s / rig::PERIOD_S).ceil() as usize;
+    let mut rig = Rig::with(0.0, safety, LimitsParams::default());
+    rig.arm_and_start();
+    rig.run(300);
+    assert_eq!(rig.core.state(), State::Running, "{name}: not running");
+    provoke(&mut rig);
+    let mut before = *rig.records.last().unwrap();
+    for _ in 0..500 {
+        let r = rig.step();
+        let reacted = r.state != StateCode::Running;
+        if !reacted {
+            before = r;
+            continue;
+        }
+        match kind.category() {
+            ehs_safety::StopCategory::Cat0 => {
+                assert_eq!(r.current_a, 0.0, "{name}: current in the detecting period");
+                assert_eq!(r.fault_code, kind.code(), "{name}: {r:?}");
+            }
+            ehs_safety::StopCategory::Cat1 => {
+                assert_eq!(r.state, StateCode::Stopping, "{name}: {r:?}");
+                assert!(
+                    r.current_a.abs() <= before.current_a.abs() + 1e-12,
+                    "{name}: the ramp starts from the last current"
+                );
+                rig.run(ramp_periods + 1);
+                let last = rig.records.last().unwrap();
+                assert_eq!(last.current_a, 0.0, "{name}: zero after the ramp");
+                assert_eq!(last.fault_code, kind.code(), "{name}: {last:?}");
+            }
+        }
+        return;
+    }
+    panic!("{name}: no reaction in 500 periods");
+}
+
+#[test]
+fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
+    let d = SafetyParams::default;
+    let cases: [(&str, FaultKind, SafetyParams, Provoke); 7] = [
+        ("bus-off", FaultKind::BusOff, d(), |r| {
+            r.bus_state.set(ehs_can::BusState::BusOff)
+        }),
+        ("error-passive", FaultKind::BusErrorPassive, d(), |r| {
+            r.bus_state.set(ehs_can::BusState::ErrorPassive)
+        }),
+        ("joint fault bit", FaultKind::JointFault, d(), |r| {
+            r.next_sensor = Some(ehs_protocol::SensorFrame {
+                status: ehs_protocol::SensorStatus {
+                    valve_fault: true,
+                    ..Default::default()
+                },
+                angle_rad: Some(r.plant.state().theta_rad),
+                p1_pa: None,
+                p2_pa: None,
+            })
+        }),
+        (
+            "joint heartbeat lost",
+            FaultKind::JointHeartbeatLost,
+            d(),
+            |r| r.heartbeats = false,
+        ),
+        ("joint reports e-stop", FaultKind::JointFault, d(), |r| {
+            r.joint_state = ehs_protocol::NodeState::EStop
+        }),
+        (
+            "tracking error",
+            FaultKind::TrackingError,
+            SafetyParams {
+                tracking_error_max_deg: 10.0,
+                angle_step_max_deg: 90.0,
+                divergence_max_deg: 90.0,
+                ..d()
+            },
+            |r| {
+                // The joint is pushed off the reference by an outside torque.
+                let mut s = r.plant.state();
+                s.theta_rad += 15f64.to_radians();
+                r.plant.set_state(s);
+            },
+        ),
+        (
+            "predictor divergence",
+            FaultKind::PredictorDivergence,
+            SafetyParams {
+                divergence_max_deg: 5.0,
+                tracking_error_max_deg: 90.0,
+                angle_step_max_deg: 90.0,
+                ..d()
+            },
+            |r| {
+                let mut s = r.plant.state();
+                s.theta_rad -= 8f64.to_radians();
+                r.plant.set_state(s);
+            },
+        ),
+    ];
+    for (name, kind, safety, provoke) in cases {
+        check_reaction(name, kind, safety, provoke);
+    }
+}

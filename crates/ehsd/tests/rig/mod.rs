@@ -37,6 +37,10 @@ pub struct Rig {
     pub current_a: f64,
     /// What the joint's heartbeats report.
     pub joint_state: NodeState,
+    /// The joint sends heartbeats.
+    pub heartbeats: bool,
+    /// The controller end's bus state, as the CAN controller would report it.
+    pub bus_state: ehs_can::StateHandle,
     pub records: Vec<CycleRecord>,
 }
 
@@ -62,6 +66,7 @@ impl Rig {
         };
         let protocol = ProtocolConfig::new(params.rated_current);
         let (a, b) = MemoryBus::pair(256);
+        let bus_state = a.state_handle();
         let link = ControllerLink::new(a, &protocol).expect("valid protocol");
         let node = JointNodeLink::new(b, &protocol).expect("valid protocol");
         let cfg = CoreConfig {
@@ -97,6 +102,8 @@ impl Rig {
             overruns: 0,
             current_a: 0.0,
             joint_state: NodeState::Running,
+            heartbeats: true,
+            bus_state,
             records: Vec::new(),
         }
     }
@@ -114,7 +121,7 @@ impl Rig {
                 p2_pa: Some(p2.max(0.0)),
             });
             self.node.send_sensor(&frame).expect("sensor frame fits");
-            if ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
+            if self.heartbeats && ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
                 let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
