@@ -42,6 +42,22 @@ pub const EXTRA_BINS: &[ExtraBin] = &[
         features: "",
         release: true,
     },
+    // The daemon and its operator tool, for tests/daemon.rs (kill, stop and
+    // restart of a running ehsd against ehs-plant).
+    ExtraBin {
+        env: "EHSD_BIN",
+        package: "ehsd",
+        bin: "ehsd",
+        features: "",
+        release: true,
+    },
+    ExtraBin {
+        env: "EHSCTL_BIN",
+        package: "ehs-ctl",
+        bin: "ehsctl",
+        features: "",
+        release: true,
+    },
 ];
 
 /// The variable naming the helper that creates vcan0 and vcan1.
