@@ -438,6 +438,14 @@ impl<B: CanBus> Core<B> {
 
     /// Runs one period.
     pub fn cycle(&mut self, timing: Timing) -> CycleRecord {
+        self.cycle_checked(timing, || true)
+    }
+
+    /// Runs one period; `on_time` is asked just before an energising command goes out.
+    /// If the period's time is up (the thread was preempted or the process stopped
+    /// between computing the command and sending it), the command is stale: the period
+    /// becomes a deadline fault (category 0) and the valve gets zero instead.
+    pub fn cycle_checked(&mut self, timing: Timing, on_time: impl FnOnce() -> bool) -> CycleRecord {
         let now = timing.now_s;
         self.cycle += 1;
         if self.estop_requested.swap(false, Ordering::AcqRel) {
@@ -604,6 +612,15 @@ impl<B: CanBus> Core<B> {
                 ValveMode::Active,
             ),
             Drive::Ramp(u) => (u, ValveMode::Active),
+        };
+        let (current, mode) = if mode == ValveMode::Active && !on_time() {
+            self.machine.fault(
+                Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
+                self.applied_a,
+            );
+            (0.0, ValveMode::Disabled)
+        } else {
+            (current, mode)
         };
         if mode != ValveMode::Active {
             self.active = self

@@ -406,3 +406,26 @@ fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
         check_reaction(name, kind, safety, provoke);
     }
 }
+
+#[test]
+fn a_command_gone_stale_before_it_is_sent_is_replaced_by_zero_and_a_deadline_fault() {
+    let mut rig = Rig::new(0.0);
+    rig.arm_and_start();
+    rig.run(300);
+    assert!(rig.current_a != 0.0);
+    // As when the process is stopped (SIGSTOP) between computing and sending.
+    rig.on_time = false;
+    let r = rig.step();
+    assert_eq!(r.current_a, 0.0);
+    assert_eq!(rig.current_a, 0.0, "the node got zero");
+    assert_eq!(r.fault_code, FaultKind::Overrun.code());
+    rig.on_time = true;
+    rig.run(100);
+    assert!(
+        rig.records
+            .iter()
+            .rev()
+            .take(100)
+            .all(|r| r.current_a == 0.0)
+    );
+}

@@ -39,6 +39,8 @@ pub struct Rig {
     pub joint_state: NodeState,
     /// The joint sends heartbeats.
     pub heartbeats: bool,
+    /// The next command is still on time when it is ready to be sent.
+    pub on_time: bool,
     /// The controller end's bus state, as the CAN controller would report it.
     pub bus_state: ehs_can::StateHandle,
     pub records: Vec<CycleRecord>,
@@ -103,6 +105,7 @@ impl Rig {
             current_a: 0.0,
             joint_state: NodeState::Running,
             heartbeats: true,
+            on_time: true,
             bus_state,
             records: Vec::new(),
         }
@@ -125,12 +128,14 @@ impl Rig {
                 let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
-        let record = self.core.cycle(Timing {
+        let on_time = self.on_time;
+        let timing = Timing {
             now_s: self.now_s,
             latency_s: 0.0,
             exec_s: 0.0,
             consecutive_overruns: self.overruns,
-        });
+        };
+        let record = self.core.cycle_checked(timing, || on_time);
         self.node_receive();
         self.plant.advance(self.current_a, 0.0, PERIOD_S);
         self.now_s += PERIOD_S;
