@@ -167,15 +167,18 @@ pub fn run<B: CanBus>(
         // A command still unsent a period after this cycle read the bus is stale (the
         // thread was preempted, or the process stopped, while computing it): it is
         // never sent.
+        // (The lock-step simulated joint waits for it, so there it cannot be stale.)
         let stale_at_ns = wake.woke_ns + period_ns;
+        let lock_step = sim.is_some();
         let timing = Timing {
             now_s,
             latency_s: wake.latency_ns as f64 * 1e-9,
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
         };
-        let mut record =
-            core.cycle_checked(timing, || clock.now_ns().is_ok_and(|t| t < stale_at_ns));
+        let mut record = core.cycle_checked(timing, || {
+            lock_step || clock.now_ns().is_ok_and(|t| t < stale_at_ns)
+        });
         if let Some(joint) = sim.as_mut() {
             // The node's sensor tick at the start of its period is the plant at now_s.
             joint.step_period(now_s);
