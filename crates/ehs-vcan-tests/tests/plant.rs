@@ -567,10 +567,14 @@ fn the_plant_deadman_zeroes_the_current_within_3_ms_of_the_last_command() {
             spoiled.push(gap);
             continue;
         }
-        // The step that polled the last command ran at most a step after it.
-        let late_poll = window
+        // The step that polled the last command ran at most a step after it, or, if
+        // the node stalled, late: the first trace row after the send carries that
+        // lateness, whenever it was written (after a stall the node runs its steps
+        // back to back, so the row may fall well after the send).
+        let from = window.partition_point(|r| r.at_ms < last.0 - step_ms);
+        let after = window.partition_point(|r| r.at_ms <= last.1 + 2.0 * step_ms);
+        let late_poll = window[from..(after + 1).min(window.len())]
             .iter()
-            .filter(|r| r.at_ms >= last.0 - step_ms && r.at_ms <= last.1 + 2.0 * step_ms)
             .map(|r| r.late_ms)
             .fold(0.0, f64::max);
         // The current is zero from the start of the trip step on.

@@ -438,14 +438,19 @@ impl<B: CanBus> Core<B> {
 
     /// Runs one period.
     pub fn cycle(&mut self, timing: Timing) -> CycleRecord {
-        self.cycle_checked(timing, || true)
+        self.cycle_checked(timing, || 0.0)
     }
 
-    /// Runs one period; `on_time` is asked just before an energising command goes out.
-    /// If the period's time is up (the thread was preempted or the process stopped
-    /// between computing the command and sending it), the command is stale: the period
-    /// becomes a deadline fault (category 0) and the valve gets zero instead.
-    pub fn cycle_checked(&mut self, timing: Timing, on_time: impl FnOnce() -> bool) -> CycleRecord {
+    /// Runs one period; `elapsed_s` (seconds since this period read the bus) is asked
+    /// just before an energising command goes out. A command computed from data older
+    /// than the sensor timeout (the thread was preempted, or the process stopped, between
+    /// reading and sending) is stale: the period becomes a deadline fault (category 0)
+    /// and the valve gets zero instead.
+    pub fn cycle_checked(
+        &mut self,
+        timing: Timing,
+        elapsed_s: impl FnOnce() -> f64,
+    ) -> CycleRecord {
         let now = timing.now_s;
         self.cycle += 1;
         if self.estop_requested.swap(false, Ordering::AcqRel) {
@@ -613,7 +618,7 @@ impl<B: CanBus> Core<B> {
             ),
             Drive::Ramp(u) => (u, ValveMode::Active),
         };
-        let (current, mode) = if mode == ValveMode::Active && !on_time() {
+        let (current, mode) = if mode == ValveMode::Active && elapsed_s() > self.sensor_timeout_s {
             self.machine.fault(
                 Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
                 self.applied_a,

@@ -164,11 +164,10 @@ pub fn run<B: CanBus>(
             retire_later = ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u);
         }
 
-        // A command still unsent a period after this cycle read the bus is stale (the
-        // thread was preempted, or the process stopped, while computing it): it is
-        // never sent.
-        // (The lock-step simulated joint waits for it, so there it cannot be stale.)
-        let stale_at_ns = wake.woke_ns + period_ns;
+        // A command computed from data older than the sensor timeout is stale (the
+        // thread was preempted, or the process stopped, after this period read the
+        // bus): it is never sent. (The lock-step simulated joint waits for it.)
+        let woke_ns = wake.woke_ns;
         let lock_step = sim.is_some();
         let timing = Timing {
             now_s,
@@ -176,8 +175,10 @@ pub fn run<B: CanBus>(
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
         };
-        let mut record = core.cycle_checked(timing, || {
-            lock_step || clock.now_ns().is_ok_and(|t| t < stale_at_ns)
+        let mut record = core.cycle_checked(timing, || match clock.now_ns() {
+            _ if lock_step => 0.0,
+            Ok(t) => t.saturating_sub(woke_ns) as f64 * 1e-9,
+            Err(_) => f64::INFINITY,
         });
         if let Some(joint) = sim.as_mut() {
             // The node's sensor tick at the start of its period is the plant at now_s.

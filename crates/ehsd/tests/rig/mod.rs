@@ -128,14 +128,14 @@ impl Rig {
                 let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
-        let on_time = self.on_time;
+        let elapsed_s = if self.on_time { 0.0 } else { 1.0 };
         let timing = Timing {
             now_s: self.now_s,
             latency_s: 0.0,
             exec_s: 0.0,
             consecutive_overruns: self.overruns,
         };
-        let record = self.core.cycle_checked(timing, || on_time);
+        let record = self.core.cycle_checked(timing, || elapsed_s);
         self.node_receive();
         self.plant.advance(self.current_a, 0.0, PERIOD_S);
         self.now_s += PERIOD_S;
