@@ -93,6 +93,20 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     let duration_s = cli.duration.map(check_duration).transpose()?;
+    // Where the results go must exist before the run, not be found missing after it.
+    if let Some(dir) = cli
+        .summary
+        .as_deref()
+        .and_then(std::path::Path::parent)
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--summary: cannot create {}", dir.display()))?;
+    }
+    if let Some(dir) = &cli.plots {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--plots: cannot create {}", dir.display()))?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let reload = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
@@ -113,11 +127,11 @@ fn run(cli: Cli) -> Result<()> {
     )?;
     let summary = daemon.run(&stop, &reload)?;
     let json = serde_json::to_string_pretty(&summary)?;
-    if let Some(path) = &cli.summary {
-        std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
-    }
     if duration_s.is_some() {
         println!("{json}");
+    }
+    if let Some(path) = &cli.summary {
+        std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let (Some(dir), Some(history)) = (&cli.plots, daemon.history()) {
         let png = history.render(dir)?;

@@ -218,3 +218,33 @@ fn a_bad_config_is_a_one_line_error_naming_file_and_line() {
     );
     assert!(!err.contains("panicked"));
 }
+
+#[test]
+fn a_timed_run_writes_its_summary_and_plots_into_new_directories() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("ehsd.toml");
+    std::fs::write(&cfg, config(dir.path(), "")).unwrap();
+    let summary = dir.path().join("new/dir/summary.json");
+    let plots = dir.path().join("plots");
+    let out = Command::new(env!("CARGO_BIN_EXE_ehsd"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--duration", "1.5", "--summary"])
+        .arg(&summary)
+        .arg("--plots")
+        .arg(&plots)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
+    assert_eq!(s["final_state"], "disabled", "{s}");
+    assert!(s["cycles"].as_u64().unwrap() > 1000, "{s}");
+    assert!(s["rmse_deg"].as_f64().is_some_and(|e| e < 0.1), "{s}");
+    // The summary is printed too.
+    assert!(String::from_utf8_lossy(&out.stdout).contains("\"rmse_deg\""));
+    assert!(plots.join("ehsd-run.png").exists() && plots.join("ehsd-run.svg").exists());
+}
