@@ -82,13 +82,7 @@ impl LineReader {
             match (&mut &*stream).read(&mut chunk) {
                 Ok(0) => self.eof = true,
                 Ok(n) => self.pending.extend_from_slice(&chunk[..n]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock
-                            | io::ErrorKind::TimedOut
-                            | io::ErrorKind::Interrupted
-                    ) => {}
+                Err(e) if is_transient(&e) => {}
                 Err(e) => return Err(ReadError::Io(e)),
             }
         }
@@ -98,6 +92,14 @@ impl LineReader {
 /// Writes all of `bytes` with `MSG_NOSIGNAL`: a peer that went away is an `EPIPE`
 /// error, never a SIGPIPE that kills the process. Blocks at most for the stream's
 /// write timeout per `send`.
+/// A read that timed out, would block or was interrupted: try again.
+pub(crate) fn is_transient(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
+    )
+}
+
 pub(crate) fn send_all(stream: &UnixStream, mut bytes: &[u8]) -> io::Result<()> {
     while !bytes.is_empty() {
         match send(stream.as_raw_fd(), bytes, MsgFlags::MSG_NOSIGNAL) {

@@ -18,7 +18,7 @@ use nix::unistd::{Group, chown};
 use serde::Serialize;
 use tracing::{debug, error, warn};
 
-use crate::io::{LineReader, POLL_SLICE, ReadError, describe, send_all};
+use crate::io::{LineReader, POLL_SLICE, ReadError, describe, is_transient, send_all};
 use crate::protocol::{MAX_REQUEST_BYTES, Request, RequestError, Response, TelemetryLine};
 
 /// How long a client may take to send a complete request, and the write timeout.
@@ -600,13 +600,7 @@ fn wait_until<H>(
             match io::Read::read(&mut &*stream, &mut scratch) {
                 Ok(0) => *eof = true,
                 Ok(_) => {}
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        io::ErrorKind::WouldBlock
-                            | io::ErrorKind::TimedOut
-                            | io::ErrorKind::Interrupted
-                    ) => {}
+                Err(e) if is_transient(&e) => {}
                 Err(_) => return false,
             }
         }

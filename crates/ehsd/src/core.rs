@@ -521,7 +521,7 @@ impl<B: CanBus> Core<B> {
             if age > self.heartbeat_timeout_s {
                 note(Fault::new(FaultKind::JointHeartbeatLost, age), &mut fault);
             }
-            if matches!(hb.value.state, NodeState::Fault | NodeState::EStop)
+            if self.joint_reports_fault()
                 && matches!(self.machine.state(), State::Running | State::Holding)
             {
                 note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);

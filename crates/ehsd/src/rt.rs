@@ -123,11 +123,12 @@ pub fn run<B: CanBus>(
     // A stall of this thread pauses plant, reference and monitors together (the
     // deadline monitor still counts it, on the wall clock).
     let period_s = rt.period_s;
+    let lock_step = sim.is_some();
     let mut sim_cycles = 0u64;
     while !shared.stop.load(Ordering::Acquire) {
         let wake = timer.wait()?;
         stats.record(&wake);
-        let now_s = if sim.is_some() {
+        let now_s = if lock_step {
             sim_cycles += 1;
             sim_cycles as f64 * period_s
         } else {
@@ -168,7 +169,6 @@ pub fn run<B: CanBus>(
         // thread was preempted, or the process stopped, after this period read the
         // bus): it is never sent. (The lock-step simulated joint waits for it.)
         let woke_ns = wake.woke_ns;
-        let lock_step = sim.is_some();
         let timing = Timing {
             now_s,
             latency_s: wake.latency_ns as f64 * 1e-9,
@@ -203,7 +203,7 @@ pub fn run<B: CanBus>(
 
         // Half a period later: act on an e-stop without waiting for the next period.
         clock.sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
-        let check_s = if sim.is_some() {
+        let check_s = if lock_step {
             now_s + 0.5 * period_s
         } else {
             seconds(clock.now_ns()?)

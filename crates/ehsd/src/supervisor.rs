@@ -463,28 +463,40 @@ impl Daemon {
         if self.rings.commands.push((seq, command)).is_err() {
             bail!("the control thread is not taking commands");
         }
-        let deadline = Instant::now() + Duration::from_secs(1);
+        let reply = self.pump_until(1.0, |d| {
+            std::iter::from_fn(|| d.rings.replies.pop().ok()).find(|r| r.seq == seq)
+        })?;
+        match reply {
+            Some(reply) => reply.result.map_err(|r| anyhow::anyhow!("{r}")),
+            None => bail!("no reply from the control thread within 1 s"),
+        }
+    }
+
+    /// Pumps the rings every millisecond until `done` gives a value, or `wait_s` passes
+    /// (`None`).
+    fn pump_until<T>(
+        &mut self,
+        wait_s: f64,
+        mut done: impl FnMut(&mut Self) -> Option<T>,
+    ) -> Result<Option<T>> {
+        let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
         while Instant::now() < deadline {
             self.pump()?;
-            while let Ok(reply) = self.rings.replies.pop() {
-                if reply.seq == seq {
-                    return reply.result.map_err(|r| anyhow::anyhow!("{r}"));
-                }
+            if let Some(value) = done(self) {
+                return Ok(Some(value));
             }
             std::thread::sleep(Duration::from_millis(1));
         }
-        bail!("no reply from the control thread within 1 s")
+        Ok(None)
     }
 
     /// Waits until the control thread reports `want`.
     pub fn wait_for(&mut self, want: StateCode) -> Result<()> {
-        let deadline = Instant::now() + Duration::from_secs_f64(STATE_WAIT_S);
-        while Instant::now() < deadline {
-            self.pump()?;
-            if self.state() == want {
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_millis(2));
+        if self
+            .pump_until(STATE_WAIT_S, |d| (d.state() == want).then_some(()))?
+            .is_some()
+        {
+            return Ok(());
         }
         bail!(
             "timed out waiting for {} (state {})",
@@ -552,15 +564,8 @@ impl Daemon {
     /// Pumps until the control thread hands a [`Update::Safety`] back: whether it was
     /// applied.
     fn wait_for_safety_update(&mut self) -> Result<bool> {
-        let deadline = Instant::now() + Duration::from_secs_f64(STATE_WAIT_S);
-        while Instant::now() < deadline {
-            self.pump()?;
-            if let Some(applied) = self.safety_applied.take() {
-                return Ok(applied);
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        bail!("the control thread did not take the new [limits] and [safety]")
+        self.pump_until(STATE_WAIT_S, |d| d.safety_applied.take())?
+            .context("the control thread did not take the new [limits] and [safety]")
     }
 
     fn push_update(&mut self, update: Update) -> Result<()> {
@@ -757,16 +762,12 @@ impl Daemon {
     }
 
     fn wait_for_sensor(&mut self) -> Result<()> {
-        let deadline = Instant::now() + Duration::from_secs_f64(STATE_WAIT_S);
-        while Instant::now() < deadline {
-            self.pump()?;
-            let r = &self.last;
-            if r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01 {
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        bail!("no sensor frames from the joint within {STATE_WAIT_S} s")
+        let fresh = |d: &mut Self| {
+            let r = &d.last;
+            (r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01).then_some(())
+        };
+        self.pump_until(STATE_WAIT_S, fresh)?
+            .with_context(|| format!("no sensor frames from the joint within {STATE_WAIT_S} s"))
     }
 
     /// Controlled stop (valve ramped to zero), then ends the control thread.
