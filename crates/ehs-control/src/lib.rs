@@ -31,6 +31,24 @@ pub struct Measurement {
     pub applied_current_a: f64,
 }
 
+/// What a controller estimates online about the plant (NaN where it estimates nothing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimates {
+    /// The dead time it compensates, s.
+    pub dead_time_s: f64,
+    /// The flow gain, relative to the nominal model's (1: as configured).
+    pub flow_gain: f64,
+}
+
+impl Default for Estimates {
+    fn default() -> Self {
+        Self {
+            dead_time_s: f64::NAN,
+            flow_gain: f64::NAN,
+        }
+    }
+}
+
 /// A control law: one call per period, allocation-free.
 pub trait Controller: Send {
     /// Computes the valve current (A, within the valve's limit) for this period.
@@ -46,6 +64,11 @@ pub trait Controller: Send {
     /// The predictor's unfiltered measured-minus-model gap (zero without a predictor).
     fn divergence(&self) -> PlantState {
         PlantState::default()
+    }
+
+    /// The online estimates of the plant (none by default).
+    fn estimates(&self) -> Estimates {
+        Estimates::default()
     }
 
     /// Applies new gains and filter settings at the next step, keeping internal state.

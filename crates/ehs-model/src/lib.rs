@@ -7,7 +7,7 @@ mod dead_time;
 mod params;
 mod plant;
 
-pub use dead_time::{DeadTime, samples_for};
+pub use dead_time::{DeadTime, FractionalDeadTime, samples_for};
 pub use params::{Derived, Invalid, PlantParams, check_positive, check_range};
 pub use plant::{Plant, PlantState, StateVector, regularised_sqrt};
 

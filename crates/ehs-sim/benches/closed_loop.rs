@@ -4,6 +4,8 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use ehs_control::ControllerParams;
 use ehs_model::PlantParams;
 use ehs_sim::closed_loop::{Case, run};
+use ehs_sim::disturbance::Disturbance;
+use ehs_sim::noise::NoiseSpec;
 use ehs_trajectory::Sine;
 use std::hint::black_box;
 
@@ -13,17 +15,20 @@ fn closed_loop_second(c: &mut Criterion) {
         ..PlantParams::default()
     };
     let sine = Sine::new(10f64.to_radians(), 20f64.to_radians(), 1.0).expect("valid sine");
+    let no_push = Disturbance::default();
     let case = Case {
         plant: plant.clone(),
         nominal: plant,
         controller: ControllerParams::default(),
         trajectory: &sine,
         duration_s: 1.0,
+        noise: NoiseSpec::default(),
+        disturbance: &no_push,
     };
     c.bench_function("closed_loop_smc_sp_1s", |b| {
         b.iter(|| {
             let mut last = 0.0;
-            let outcome = run(&case, |s| last = s.theta_rad);
+            let outcome = run(&case, |s| last = s.theta_true_rad);
             black_box((outcome, last))
         })
     });

@@ -1,16 +1,20 @@
 //! One closed-loop run: controller at the control period, plant with the dead time on its
-//! measurement.
+//! measurement, and what a rig adds: measurement noise and an external torque.
 
 use ehs_control::{ControllerParams, Measurement, build};
-use ehs_model::{DeadTime, Plant, PlantParams, PlantState};
+use ehs_model::{FractionalDeadTime, Plant, PlantParams, PlantState};
 use ehs_trajectory::Trajectory;
+
+use crate::disturbance::Disturbance;
+use crate::noise::NoiseSpec;
 
 /// Everything that defines one run.
 pub struct Case<'a> {
-    /// The simulated (true) plant, possibly mismatched; its `dead_time_s` is the delay.
+    /// The simulated (true) plant, possibly mismatched; its `dead_time_s` (any value,
+    /// not only whole periods) is the delay on what the controller measures.
     pub plant: PlantParams,
-    /// The controller's nominal model; its `dead_time_s` is the delay the predictor
-    /// compensates.
+    /// The controller's nominal model; its `dead_time_s` (whole periods) is the delay
+    /// the predictor compensates.
     pub nominal: PlantParams,
     /// The controller.
     pub controller: ControllerParams,
@@ -18,6 +22,10 @@ pub struct Case<'a> {
     pub trajectory: &'a dyn Trajectory,
     /// Simulated time, s.
     pub duration_s: f64,
+    /// Noise on the measured angle and load pressure.
+    pub noise: NoiseSpec,
+    /// External torque on the joint.
+    pub disturbance: &'a Disturbance,
 }
 
 /// One control period as recorded.
@@ -28,15 +36,23 @@ pub struct Sample {
     /// Reference angle, rad.
     pub ref_rad: f64,
     /// True plant angle, rad.
-    pub theta_rad: f64,
-    /// Angle the controller received (delayed), rad.
-    pub measured_rad: f64,
+    pub theta_true_rad: f64,
+    /// Angle the controller received (delayed, quantised, noisy), rad.
+    pub theta_meas_rad: f64,
     /// Angle the law acted on (predicted or estimated), rad.
-    pub used_rad: f64,
-    /// Valve current commanded, A.
+    pub theta_used_rad: f64,
+    /// Valve current applied over this period (after the valve's saturation), A.
     pub current_a: f64,
+    /// Load pressure the controller received (delayed, quantised, noisy), Pa.
+    pub pl_meas_pa: f64,
     /// True load pressure, Pa.
-    pub pl_pa: f64,
+    pub pl_true_pa: f64,
+    /// External torque on the joint over this period, N m.
+    pub disturbance_nm: f64,
+    /// The controller's estimate of the dead time, s (NaN if it has none).
+    pub dead_time_est_s: f64,
+    /// The controller's estimate of the flow gain, relative to the model's (NaN if none).
+    pub flow_gain_est: f64,
 }
 
 /// Why a run ended before its duration.
@@ -75,7 +91,8 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         xv_m: 0.0,
     };
     plant.set_state(start);
-    let mut delay = DeadTime::from_seconds(case.plant.dead_time_s, period, start);
+    let mut delay = FractionalDeadTime::new(case.plant.dead_time_s, period, start);
+    let mut noise = case.noise.source();
     let mut controller = build(&case.controller, &case.nominal);
     let mut applied = 0.0;
     controller.reset(&Measurement {
@@ -89,7 +106,13 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         if !truth.is_finite() || truth.theta_rad.abs() > DIVERGED_ANGLE_RAD {
             return Outcome::Diverged { t_s: t };
         }
-        let seen = case.plant.measured(&delay.push(truth));
+        let (angle_noise, pressure_noise) = noise.next_pair();
+        let delayed = delay.push(truth);
+        let seen = case.plant.measured(&PlantState {
+            theta_rad: delayed.theta_rad + angle_noise,
+            pl_pa: delayed.pl_pa + pressure_noise,
+            ..delayed
+        });
         let y = Measurement {
             theta_rad: seen.theta_rad,
             pl_pa: Some(seen.pl_pa),
@@ -97,17 +120,25 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         };
         let r = case.trajectory.sample(t);
         let u = controller.step(&y, &r);
+        applied = plant.coeffs().saturate_current(u);
+        // Positive external torque pushes towards positive angles; the model's
+        // disturbance adds to the load torque, which opposes them.
+        let push_nm = case.disturbance.torque_nm(t);
+        let estimates = controller.estimates();
         sink(&Sample {
             t_s: t,
             ref_rad: r.pos_rad,
-            theta_rad: truth.theta_rad,
-            measured_rad: seen.theta_rad,
-            used_rad: controller.state_used().theta_rad,
-            current_a: u,
-            pl_pa: truth.pl_pa,
+            theta_true_rad: truth.theta_rad,
+            theta_meas_rad: seen.theta_rad,
+            theta_used_rad: controller.state_used().theta_rad,
+            current_a: applied,
+            pl_meas_pa: seen.pl_pa,
+            pl_true_pa: truth.pl_pa,
+            disturbance_nm: push_nm,
+            dead_time_est_s: estimates.dead_time_s,
+            flow_gain_est: estimates.flow_gain,
         });
-        plant.advance(u, 0.0, period);
-        applied = plant.coeffs().saturate_current(u);
+        plant.advance(applied, -push_nm, period);
     }
     Outcome::Completed
 }

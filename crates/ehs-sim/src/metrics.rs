@@ -9,10 +9,8 @@ use crate::closed_loop::{Outcome, Sample};
 pub const SETTLE_IN_S: f64 = 1.0;
 /// Fraction of the current limit counted as "at the limit".
 const AT_LIMIT: f64 = 0.999;
-/// Saturated for more than this fraction of the evaluated time: not stable.
-const MAX_SATURATED_FRACTION: f64 = 0.2;
-/// Saturated without a break for longer than this: not stable, s.
-const MAX_SATURATED_RUN_S: f64 = 0.5;
+/// At the limit for more than this fraction of the evaluated time: not stable.
+const MAX_SATURATED_FRACTION: f64 = 0.02;
 /// Settling band, fraction of the step size.
 const SETTLING_BAND: f64 = 0.02;
 
@@ -37,9 +35,20 @@ pub struct Metrics {
     pub control_tv: f64,
     /// Peak |current command|, A.
     pub max_abs_current_a: f64,
-    /// The run completed with finite, bounded states and the current was not held at its
-    /// limit persistently.
+    /// Share of the evaluated time (t >= 1 s) with the current at its limit, %.
+    pub saturated_pct: f64,
+    /// The run completed with finite, bounded states, its peak error stayed within the
+    /// tracking-error trip, and the current sat at its limit for at most 2 % of the time.
     pub stable: bool,
+}
+
+/// What a run must stay within to count as stable.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// The valve's current limit, A.
+    pub current_limit_a: f64,
+    /// The tracking-error trip (`[safety] tracking_error_max_deg`), deg.
+    pub tracking_error_max_deg: f64,
 }
 
 fn finite(x: f64) -> Option<f64> {
@@ -47,13 +56,13 @@ fn finite(x: f64) -> Option<f64> {
 }
 
 /// Computes the metrics of `samples`; `steps` selects the step-response figures.
-pub fn compute(samples: &[Sample], outcome: Outcome, current_limit_a: f64, steps: bool) -> Metrics {
+pub fn compute(samples: &[Sample], outcome: Outcome, bounds: Bounds, steps: bool) -> Metrics {
     let period = match samples {
         [a, b, ..] => b.t_s - a.t_s,
         _ => 1.0e-3,
     };
     let late: Vec<&Sample> = samples.iter().filter(|s| s.t_s >= SETTLE_IN_S).collect();
-    let err_deg = |s: &Sample| (s.theta_rad - s.ref_rad).to_degrees();
+    let err_deg = |s: &Sample| (s.theta_true_rad - s.ref_rad).to_degrees();
     let (rmse, max_err) = if late.is_empty() {
         (None, None)
     } else {
@@ -71,18 +80,18 @@ pub fn compute(samples: &[Sample], outcome: Outcome, current_limit_a: f64, steps
         .map(|s| s.current_a.abs())
         .fold(0.0, f64::max);
 
-    let at_limit = |s: &Sample| s.current_a.abs() >= AT_LIMIT * current_limit_a;
+    let at_limit = |s: &Sample| s.current_a.abs() >= AT_LIMIT * bounds.current_limit_a;
     let saturated = late.iter().filter(|s| at_limit(s)).count();
-    let mut longest_run = 0usize;
-    let mut run = 0usize;
-    for s in &late {
-        run = if at_limit(s) { run + 1 } else { 0 };
-        longest_run = longest_run.max(run);
-    }
-    let persistently_saturated = !late.is_empty()
-        && (saturated as f64 / late.len() as f64 > MAX_SATURATED_FRACTION
-            || longest_run as f64 * period > MAX_SATURATED_RUN_S);
-    let stable = outcome == Outcome::Completed && !persistently_saturated && rmse.is_some();
+    let saturated_fraction = if late.is_empty() {
+        0.0
+    } else {
+        saturated as f64 / late.len() as f64
+    };
+    let within_trip = max_err.is_some_and(|e| e <= bounds.tracking_error_max_deg);
+    let stable = outcome == Outcome::Completed
+        && saturated_fraction <= MAX_SATURATED_FRACTION
+        && within_trip
+        && rmse.is_some();
 
     let mut m = Metrics {
         rmse_deg: rmse,
@@ -93,6 +102,7 @@ pub fn compute(samples: &[Sample], outcome: Outcome, current_limit_a: f64, steps
         settling_time_s: None,
         control_tv,
         max_abs_current_a,
+        saturated_pct: 100.0 * saturated_fraction,
         stable,
     };
     if steps {
@@ -146,7 +156,7 @@ fn step_figures(samples: &[Sample], period: f64, m: &mut Metrics) {
         let start = before.end;
         let span = &samples[start..hold.end];
         let t0 = samples[start].t_s;
-        let progress = |s: &Sample| (s.theta_rad - before.value) / size;
+        let progress = |s: &Sample| (s.theta_true_rad - before.value) / size;
         let over = span.iter().map(|s| progress(s) - 1.0).fold(0.0, f64::max);
         overshoot = overshoot.max(100.0 * over);
         let t10 = span.iter().find(|s| progress(s) >= 0.1).map(|s| s.t_s);
@@ -158,7 +168,7 @@ fn step_figures(samples: &[Sample], period: f64, m: &mut Metrics) {
         let band = SETTLING_BAND * size.abs();
         let last_out = span
             .iter()
-            .rposition(|s| (s.theta_rad - hold.value).abs() > band);
+            .rposition(|s| (s.theta_true_rad - hold.value).abs() > band);
         settle = match (settle, last_out) {
             (Some(best), Some(i)) if i + 1 < span.len() => Some(best.max(span[i + 1].t_s - t0)),
             (Some(best), None) => Some(best),
@@ -167,7 +177,11 @@ fn step_figures(samples: &[Sample], period: f64, m: &mut Metrics) {
         let tail_len = ((0.1 * (hold.end - hold.begin) as f64).max(0.1 / period) as usize)
             .min(hold.end - hold.begin);
         let tail = &samples[hold.end - tail_len..hold.end];
-        let mean = tail.iter().map(|s| s.theta_rad - hold.value).sum::<f64>() / tail_len as f64;
+        let mean = tail
+            .iter()
+            .map(|s| s.theta_true_rad - hold.value)
+            .sum::<f64>()
+            / tail_len as f64;
         sse = sse.max(mean.abs().to_degrees());
     }
     if any {
@@ -182,11 +196,16 @@ fn step_figures(samples: &[Sample], period: f64, m: &mut Metrics) {
 mod tests {
     use super::*;
 
+    const BOUNDS: Bounds = Bounds {
+        current_limit_a: 0.01,
+        tracking_error_max_deg: 10.0,
+    };
+
     fn sample(t: f64, r: f64, y: f64, u: f64) -> Sample {
         Sample {
             t_s: t,
             ref_rad: r,
-            theta_rad: y,
+            theta_true_rad: y,
             current_a: u,
             ..Sample::default()
         }
@@ -200,7 +219,7 @@ mod tests {
                 sample(t, t.sin(), t.sin(), 0.0)
             })
             .collect();
-        let m = compute(&s, Outcome::Completed, 0.01, false);
+        let m = compute(&s, Outcome::Completed, BOUNDS, false);
         assert_eq!(m.rmse_deg, Some(0.0));
         assert!(m.stable);
         assert_eq!(m.overshoot_pct, None);
@@ -211,11 +230,32 @@ mod tests {
         let s: Vec<_> = (0..3000)
             .map(|k| sample(k as f64 * 1e-3, 0.0, 0.01, 0.001))
             .collect();
-        let m = compute(&s, Outcome::Completed, 0.01, false);
+        let m = compute(&s, Outcome::Completed, BOUNDS, false);
         let e = 0.01f64.to_degrees();
         assert!((m.rmse_deg.unwrap() - e).abs() < 1e-12);
         assert!((m.max_abs_err_deg.unwrap() - e).abs() < 1e-12);
         assert_eq!(m.max_abs_current_a, 0.001);
+    }
+
+    #[test]
+    fn an_error_past_the_trip_or_saturation_over_2_pct_is_unstable() {
+        let run = |err: f64, saturated_every: usize| {
+            let s: Vec<_> = (0..3000)
+                .map(|k| {
+                    let u = if k % saturated_every == 0 { 0.01 } else { 0.0 };
+                    sample(k as f64 * 1e-3, 0.0, err, u)
+                })
+                .collect();
+            compute(&s, Outcome::Completed, BOUNDS, false)
+        };
+        assert!(run(0.1, 100).stable, "1 % saturated, 5.7 deg error");
+        assert!(
+            !run(0.2, 100).stable,
+            "11.5 deg error is past the 10 deg trip"
+        );
+        let m = run(0.0, 25);
+        assert!((m.saturated_pct - 4.0).abs() < 0.1, "{}", m.saturated_pct);
+        assert!(!m.stable, "4 % saturated");
     }
 
     #[test]
@@ -230,10 +270,10 @@ mod tests {
                 )
             })
             .collect();
-        let m = compute(&s, Outcome::Completed, 0.01, false);
+        let m = compute(&s, Outcome::Completed, BOUNDS, false);
         assert!(!m.stable);
         assert!((m.control_tv - 0.02 * 2999.0).abs() < 1e-9);
-        let m = compute(&s, Outcome::Diverged { t_s: 2.0 }, 0.01, false);
+        let m = compute(&s, Outcome::Diverged { t_s: 2.0 }, BOUNDS, false);
         assert!(!m.stable);
     }
 
@@ -254,7 +294,7 @@ mod tests {
                 sample(t, r, y, 0.0)
             })
             .collect();
-        let m = compute(&s, Outcome::Completed, 0.01, true);
+        let m = compute(&s, Outcome::Completed, BOUNDS, true);
         assert!(
             (m.rise_time_s.unwrap() - tau * 9f64.ln()).abs() < 2e-3,
             "{m:?}"

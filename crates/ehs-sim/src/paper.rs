@@ -10,9 +10,11 @@ use ehs_control::ControllerKind;
 use ehs_model::PlantParams;
 use ehs_trajectory::TrajectorySpec;
 
+use crate::disturbance::Disturbance;
 use crate::mismatch;
+use crate::noise::NoiseSpec;
 use crate::report::{self, Figure};
-use crate::study::{Plan, RunRecord};
+use crate::study::{Plan, PlantDeadTime, RunRecord};
 
 /// The mismatch of the robustness study (the simulated plant only).
 pub const MISMATCH: &str = "beta_e=0.7,J=1.2,Ci=3,Ce=3,gravity_torque=1.2,B=1.5";
@@ -31,9 +33,13 @@ fn study(
     progress: &(dyn Fn(usize, usize, &RunRecord) + Sync),
 ) -> Result<Vec<RunRecord>> {
     let trajectory = spec.build(&config.reference)?;
+    let no_push = Disturbance::default();
     let plan = Plan {
         config,
         true_plant,
+        plant_dead_time: PlantDeadTime::Delay { factor: 1.0 },
+        noise: NoiseSpec::default(),
+        disturbance: &no_push,
         trajectory: trajectory.as_ref(),
         spec,
         delays_s: delays,

@@ -1,7 +1,6 @@
 //! Outputs of a study: one CSV per run, `metrics.json`, a text table and plots.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
@@ -14,28 +13,46 @@ use crate::study::RunRecord;
 /// Plot size, px.
 const PLOT_SIZE_PX: (u32, u32) = (1200, 1000);
 
-/// Writes `t_s,ref_rad,theta_rad,measured_rad,used_rad,current_a,pl_pa` for one run.
+/// One row of a run's CSV. Column names are those of ehsd's telemetry CSV for the same
+/// quantities (`theta_meas_rad`, `pl_pa` measured, `current_a` applied), so that
+/// `ehs-sim identify` reads both.
+#[derive(Serialize)]
+struct CsvRow {
+    t_s: f64,
+    ref_rad: f64,
+    theta_true_rad: f64,
+    theta_meas_rad: f64,
+    theta_used_rad: f64,
+    error_rad: f64,
+    current_a: f64,
+    pl_pa: f64,
+    pl_true_pa: f64,
+    disturbance_nm: f64,
+    dead_time_est_s: f64,
+    flow_gain_est: f64,
+}
+
+/// Writes one run's periods as CSV (columns of [`CsvRow`]: times s, angles rad, current
+/// A, pressures Pa, torque N m).
 pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(
-        w,
-        "t_s,ref_rad,theta_rad,measured_rad,used_rad,error_rad,current_a,pl_pa"
-    )?;
+    let mut w = csv::Writer::from_path(path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
     for s in &run.samples {
-        writeln!(
-            w,
-            "{:.4},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.1}",
-            s.t_s,
-            s.ref_rad,
-            s.theta_rad,
-            s.measured_rad,
-            s.used_rad,
-            s.theta_rad - s.ref_rad,
-            s.current_a,
-            s.pl_pa
-        )?;
+        w.serialize(CsvRow {
+            t_s: s.t_s,
+            ref_rad: s.ref_rad,
+            theta_true_rad: s.theta_true_rad,
+            theta_meas_rad: s.theta_meas_rad,
+            theta_used_rad: s.theta_used_rad,
+            error_rad: s.theta_true_rad - s.ref_rad,
+            current_a: s.current_a,
+            pl_pa: s.pl_meas_pa,
+            pl_true_pa: s.pl_true_pa,
+            disturbance_nm: s.disturbance_nm,
+            dead_time_est_s: s.dead_time_est_s,
+            flow_gain_est: s.flow_gain_est,
+        })
+        .with_context(|| format!("cannot write {}", path.display()))?;
     }
     w.flush()
         .with_context(|| format!("cannot write {}", path.display()))
@@ -132,12 +149,12 @@ fn columns(run: &RunRecord, label: String) -> Columns {
         theta_deg: run
             .samples
             .iter()
-            .map(|s| s.theta_rad.to_degrees())
+            .map(|s| s.theta_true_rad.to_degrees())
             .collect(),
         err_deg: run
             .samples
             .iter()
-            .map(|s| (s.theta_rad - s.ref_rad).to_degrees())
+            .map(|s| (s.theta_true_rad - s.ref_rad).to_degrees())
             .collect(),
         current_ma: run.samples.iter().map(|s| s.current_a * 1e3).collect(),
     }

@@ -8,7 +8,9 @@ use ehs_model::PlantParams;
 use ehs_trajectory::{Trajectory, TrajectorySpec};
 
 use crate::closed_loop::{Case, Sample, run};
-use crate::metrics::{self, Metrics};
+use crate::disturbance::Disturbance;
+use crate::metrics::{self, Bounds, Metrics};
+use crate::noise::NoiseSpec;
 
 /// One finished run.
 #[derive(Clone, Debug)]
@@ -49,12 +51,41 @@ pub fn trajectory_name(spec: &TrajectorySpec) -> String {
     }
 }
 
+/// Where the simulated plant's dead time comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantDeadTime {
+    /// Each run's `--delays` value (the controller's too) times this factor.
+    Delay {
+        /// `--mismatch dead_time_s=FACTOR` (1: none).
+        factor: f64,
+    },
+    /// This value, whatever the controller assumes (`--plant FILE`), s.
+    Fixed(f64),
+}
+
+impl PlantDeadTime {
+    /// The simulated plant's dead time when the controller assumes `delay_s`, s.
+    pub fn for_delay(self, delay_s: f64) -> f64 {
+        match self {
+            Self::Delay { factor } => delay_s * factor,
+            Self::Fixed(s) => s,
+        }
+    }
+}
+
 /// What to run.
 pub struct Plan<'a> {
     /// Nominal configuration (the controller's model and gains).
     pub config: &'a Config,
-    /// The simulated plant before the dead time is set (nominal, or mismatched).
+    /// The simulated plant (nominal, from a file, and/or mismatched); its dead time is
+    /// set per run from `plant_dead_time`.
     pub true_plant: &'a PlantParams,
+    /// The simulated plant's dead time.
+    pub plant_dead_time: PlantDeadTime,
+    /// Measurement noise.
+    pub noise: NoiseSpec,
+    /// External torque on the joint.
+    pub disturbance: &'a Disturbance,
     /// The trajectory and its spec.
     pub trajectory: &'a dyn Trajectory,
     /// Its spec (for naming and step figures).
@@ -122,7 +153,7 @@ impl Plan<'_> {
     /// One run: `kind` at dead time `delay_s`.
     pub fn run_one(&self, kind: ControllerKind, delay_s: f64) -> RunRecord {
         let plant = PlantParams {
-            dead_time_s: delay_s,
+            dead_time_s: self.plant_dead_time.for_delay(delay_s),
             ..self.true_plant.clone()
         };
         let nominal = PlantParams {
@@ -137,12 +168,18 @@ impl Plan<'_> {
             controller,
             trajectory: self.trajectory,
             duration_s: self.duration_s,
+            noise: self.noise,
+            disturbance: self.disturbance,
         };
         let mut samples =
             Vec::with_capacity((self.duration_s / case.controller.period_s) as usize + 1);
         let outcome = run(&case, |s| samples.push(*s));
         let is_step = matches!(self.spec, TrajectorySpec::Step);
-        let metrics = metrics::compute(&samples, outcome, case.plant.current_limit, is_step);
+        let bounds = Bounds {
+            current_limit_a: case.plant.current_limit,
+            tracking_error_max_deg: self.config.safety.tracking_error_max_deg,
+        };
+        let metrics = metrics::compute(&samples, outcome, bounds, is_step);
         RunRecord {
             controller: kind,
             trajectory: trajectory_name(self.spec),

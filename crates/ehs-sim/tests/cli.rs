@@ -84,7 +84,7 @@ fn sine_smc_sp_compensates_the_dead_time_and_smc_does_not() {
         assert!(dir.path().join(name).is_file(), "{name} missing");
     }
     let csv = std::fs::read_to_string(dir.path().join("smc_sine_d0.050.csv")).unwrap();
-    assert!(csv.starts_with("t_s,ref_rad,theta_rad,"));
+    assert!(csv.starts_with("t_s,ref_rad,theta_true_rad,theta_meas_rad,"));
     assert_eq!(csv.lines().count(), 5001);
 }
 
