@@ -3,11 +3,11 @@
 use ehs_model::{PlantParams, PlantState};
 use ehs_trajectory::RefSample;
 
+use crate::adaptive::AdaptivePredictor;
 use crate::estimator::KalmanEstimator;
 use crate::params::{ControllerKind, ControllerParams, PidGains};
-use crate::predictor::SmithPredictor;
 use crate::smc::SlidingModeLaw;
-use crate::{Controller, Measurement};
+use crate::{Controller, Estimates, Measurement};
 
 /// Builds the controller `params.kind` for the nominal plant `plant` (whose
 /// `dead_time_s` the predictor compensates). Allocates once, here.
@@ -17,16 +17,6 @@ pub fn build(params: &ControllerParams, plant: &PlantParams) -> Box<dyn Controll
         ControllerKind::SmcSp => Box::new(SmcSp::new(params, plant)),
         ControllerKind::PidSp => Box::new(PidSp::new(params, plant)),
     }
-}
-
-fn predictor(params: &ControllerParams, plant: &PlantParams) -> SmithPredictor {
-    SmithPredictor::new(
-        plant,
-        &params.predictor,
-        &params.estimator,
-        params.period_s,
-        params.use_pressure,
-    )
 }
 
 /// Sliding mode control on the measured angle, the estimated speed and the measured (or
@@ -105,7 +95,7 @@ fn rest_state(law: &SlidingModeLaw, y: &Measurement, use_pressure: bool) -> Plan
 #[derive(Clone, Debug)]
 pub struct SmcSp {
     law: SlidingModeLaw,
-    predictor: SmithPredictor,
+    predictor: AdaptivePredictor,
     use_pressure: bool,
     used: PlantState,
 }
@@ -115,14 +105,14 @@ impl SmcSp {
     pub fn new(params: &ControllerParams, plant: &PlantParams) -> Self {
         Self {
             law: SlidingModeLaw::new(plant.derived(), params.smc),
-            predictor: predictor(params, plant),
+            predictor: AdaptivePredictor::new(params, plant),
             use_pressure: params.use_pressure,
             used: PlantState::default(),
         }
     }
 
     /// The predictor (for inspection).
-    pub fn predictor(&self) -> &SmithPredictor {
+    pub fn predictor(&self) -> &AdaptivePredictor {
         &self.predictor
     }
 }
@@ -130,6 +120,8 @@ impl SmcSp {
 impl Controller for SmcSp {
     fn step(&mut self, y: &Measurement, r: &RefSample) -> f64 {
         self.used = self.predictor.update(y);
+        let (model, external_torque_nm) = self.predictor.model();
+        self.law.set_model(model, external_torque_nm);
         self.law.evaluate(&self.used, r).current_a
     }
 
@@ -143,12 +135,16 @@ impl Controller for SmcSp {
     }
 
     fn divergence(&self) -> PlantState {
-        self.predictor.divergence()
+        self.predictor.predictor().divergence()
+    }
+
+    fn estimates(&self) -> Estimates {
+        self.predictor.estimates()
     }
 
     fn retune(&mut self, params: &ControllerParams) {
         self.law.set_gains(params.smc);
-        self.predictor.set_filter(&params.predictor);
+        self.predictor.predictor_mut().set_filter(&params.predictor);
     }
 
     fn name(&self) -> &'static str {
@@ -162,7 +158,7 @@ impl Controller for SmcSp {
 pub struct PidSp {
     gains: PidGains,
     law: SlidingModeLaw,
-    predictor: SmithPredictor,
+    predictor: AdaptivePredictor,
     integral_a: f64,
     period_s: f64,
     current_limit_a: f64,
@@ -176,7 +172,7 @@ impl PidSp {
         Self {
             gains: params.pid,
             law: SlidingModeLaw::new(plant.derived(), params.smc),
-            predictor: predictor(params, plant),
+            predictor: AdaptivePredictor::new(params, plant),
             integral_a: 0.0,
             period_s: params.period_s,
             current_limit_a: plant.current_limit,
@@ -216,12 +212,16 @@ impl Controller for PidSp {
     }
 
     fn divergence(&self) -> PlantState {
-        self.predictor.divergence()
+        self.predictor.predictor().divergence()
+    }
+
+    fn estimates(&self) -> Estimates {
+        self.predictor.estimates()
     }
 
     fn retune(&mut self, params: &ControllerParams) {
         self.gains = params.pid;
-        self.predictor.set_filter(&params.predictor);
+        self.predictor.predictor_mut().set_filter(&params.predictor);
     }
 
     fn name(&self) -> &'static str {

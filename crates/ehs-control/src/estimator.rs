@@ -67,6 +67,25 @@ impl KalmanEstimator {
         }
     }
 
+    /// The same predict/correct structure with its gains placing all three poles at
+    /// exp(-2 pi `bandwidth_hz` T) (a critically damped alpha-beta-gamma tracker): a
+    /// filter of that bandwidth, computed in closed form (no Riccati iteration), so it
+    /// may be built on the control thread.
+    pub fn critically_damped(bandwidth_hz: f64, period_s: f64) -> Self {
+        let t = period_s;
+        let f = Matrix3::new(1.0, t, 0.5 * t * t, 0.0, 1.0, t, 0.0, 0.0, 1.0);
+        let p = (-2.0 * std::f64::consts::PI * bandwidth_hz * t).exp();
+        // det(zI - (I - K H) F) = (z - p)^3 for K = [alpha, beta/T, gamma/(2 T^2)].
+        let alpha = 1.0 - p * p * p;
+        let beta = 1.5 * (1.0 - p).powi(2) * (1.0 + p);
+        let gamma = 2.0 * (1.0 - p).powi(3);
+        Self {
+            f,
+            gain: Vector3::new(alpha, beta / t, gamma / (2.0 * t * t)),
+            x: Vector3::zeros(),
+        }
+    }
+
     /// Resets the estimate to rest at `theta_rad`.
     pub fn reset(&mut self, theta_rad: f64) {
         self.x = Vector3::new(theta_rad, 0.0, 0.0);
@@ -146,6 +165,21 @@ mod tests {
             }
         }
         assert!(worst < 0.05, "speed noise {worst}");
+    }
+
+    #[test]
+    fn the_critically_damped_tracker_has_its_three_poles_where_asked() {
+        let kf = KalmanEstimator::critically_damped(2.0, 1e-3);
+        let a = (Matrix3::identity() - kf.gain * RowVector3::new(1.0, 0.0, 0.0)) * kf.f;
+        let p = (-2.0 * std::f64::consts::PI * 2.0 * 1e-3f64).exp();
+        // det(zI - A) = (z - p)^3: check the characteristic polynomial's coefficients.
+        let c2 = -a.trace();
+        let c0 = -a.determinant();
+        assert!((c2 + 3.0 * p).abs() < 1e-9, "{c2}");
+        assert!((c0 + p * p * p).abs() < 1e-9, "{c0}");
+        for e in a.complex_eigenvalues().iter() {
+            assert!((e.norm() - p).abs() < 1e-4, "{e}");
+        }
     }
 
     #[test]

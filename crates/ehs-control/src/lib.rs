@@ -2,17 +2,26 @@
 //! SMC with a Smith predictor (SMC-SP, the paper's scheme), PID with the same predictor
 //! (PID-SP), and the Kalman estimator they use for speed. Every `step` is allocation-free.
 
+mod adaptive;
 mod controllers;
+mod correction;
+mod delay_gain;
 mod estimator;
+mod history;
+mod mechanics;
 mod params;
 mod predictor;
 mod smc;
 
+pub use adaptive::AdaptivePredictor;
 pub use controllers::{PidSp, Smc, SmcSp, build};
+pub use correction::{CorrectionFilter, Gap};
+pub use delay_gain::{DelayGain, DelayGainBank};
 pub use estimator::{KalmanEstimator, Kinematics};
+pub use mechanics::{Mechanics, MechanicsEstimator};
 pub use params::{
-    ControllerKind, ControllerParams, EstimatorKind, EstimatorParams, PidGains, PredictorParams,
-    SmcGains,
+    AdaptationParams, ControllerKind, ControllerParams, EstimatorKind, EstimatorParams, PidGains,
+    PredictorParams, SmcGains,
 };
 pub use predictor::SmithPredictor;
 pub use smc::{LawOutput, SlidingModeLaw};
@@ -31,6 +40,28 @@ pub struct Measurement {
     pub applied_current_a: f64,
 }
 
+/// An online estimate that left its plausible range: the joint is broken (a reversed,
+/// stuck or disconnected valve, a lost link), not to be adapted to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Implausible {
+    /// The flow gain, relative to the model's.
+    FlowGain(f64),
+    /// The inertia, relative to the model's.
+    Inertia(f64),
+    /// The leakage, relative to the model's.
+    Leakage(f64),
+}
+
+impl std::fmt::Display for Implausible {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::FlowGain(g) => write!(f, "flow gain {g:.3} of the model's"),
+            Self::Inertia(r) => write!(f, "inertia {r:.3} of the model's"),
+            Self::Leakage(r) => write!(f, "leakage {r:.3} of the model's"),
+        }
+    }
+}
+
 /// What a controller estimates online about the plant (NaN where it estimates nothing).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimates {
@@ -38,6 +69,22 @@ pub struct Estimates {
     pub dead_time_s: f64,
     /// The flow gain, relative to the nominal model's (1: as configured).
     pub flow_gain: f64,
+    /// The leakage, relative to the nominal model's.
+    pub leakage: f64,
+    /// Inertia, kg m^2.
+    pub inertia_kg_m2: f64,
+    /// Damping, N m s/rad.
+    pub damping_nm_s_rad: f64,
+    /// Gravity torque amplitude, N m.
+    pub gravity_torque_nm: f64,
+    /// Constant external torque, N m (positive towards positive angles).
+    pub external_torque_nm: f64,
+    /// The dead time estimate sits at an end of its search band: the true one may be
+    /// beyond it.
+    pub dead_time_at_limit: bool,
+    /// An estimate outside its plausible range (the model in use keeps the last
+    /// plausible one).
+    pub implausible: Option<Implausible>,
 }
 
 impl Default for Estimates {
@@ -45,6 +92,13 @@ impl Default for Estimates {
         Self {
             dead_time_s: f64::NAN,
             flow_gain: f64::NAN,
+            leakage: f64::NAN,
+            inertia_kg_m2: f64::NAN,
+            damping_nm_s_rad: f64::NAN,
+            gravity_torque_nm: f64::NAN,
+            external_torque_nm: f64::NAN,
+            dead_time_at_limit: false,
+            implausible: None,
         }
     }
 }

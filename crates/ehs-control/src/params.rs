@@ -51,6 +51,8 @@ pub struct ControllerParams {
     pub predictor: PredictorParams,
     /// Velocity (and P_L) estimator.
     pub estimator: EstimatorParams,
+    /// Online estimation of the dead time and the flow gain (the robust SMC-SP).
+    pub adaptation: AdaptationParams,
 }
 
 impl Default for ControllerParams {
@@ -63,6 +65,7 @@ impl Default for ControllerParams {
             pid: PidGains::default(),
             predictor: PredictorParams::default(),
             estimator: EstimatorParams::default(),
+            adaptation: AdaptationParams::default(),
         }
     }
 }
@@ -125,13 +128,11 @@ impl Default for PidGains {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictorParams {
-    /// Cut-off of the first-order robustness filter on the correction term, Hz
-    /// (0 = the plain Smith predictor of the paper).
-    pub filter_hz: f64,
-    /// Extrapolate the angle correction linearly over the dead time along its estimated
-    /// rate (a lead that offsets the correction's age and the filter's lag; needs
-    /// `filter_hz` > 0).
-    pub lead: bool,
+    /// Bandwidth of the correction, Hz (0: the measured correction as it is, the
+    /// paper's plain predictor). The correction is the model's error one dead time ago:
+    /// with a model adapted online it changes slowly, and smoothing it keeps sensor
+    /// noise and quantisation out of the valve command.
+    pub correction_hz: f64,
     /// RK4 substeps per control period for the internal model (3 at 1 kHz: h = 0.33 ms,
     /// well inside RK4's stability limit even in the orifice's laminar band).
     pub model_substeps: u32,
@@ -140,9 +141,84 @@ pub struct PredictorParams {
 impl Default for PredictorParams {
     fn default() -> Self {
         Self {
-            filter_hz: 0.0,
-            lead: false,
+            correction_hz: 4.0,
             model_substeps: 3,
+        }
+    }
+}
+
+/// Online estimation of the dead time and the valve's flow gain from the delayed
+/// measurements, feeding the predictor's model and the law (`docs/robust-control.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptationParams {
+    /// Estimate online (false: the paper's fixed model).
+    pub enabled: bool,
+    /// Candidate dead times span this far either side of `[plant] dead_time_s`, s.
+    pub dead_time_search_s: f64,
+    /// Window of the load-pressure equation, samples.
+    pub window_samples: usize,
+    /// RLS forgetting factor per period (0.999: a memory of about 1 s at 1 kHz).
+    pub forgetting: f64,
+    /// Prior standard deviation of the relative flow gain: the weight that keeps it at
+    /// the model's value where the data do not say otherwise.
+    pub flow_gain_prior_std: f64,
+    /// Prior standard deviation of the relative leakage.
+    pub leakage_prior_std: f64,
+    /// Prior standard deviation of the relative compliance (1/kh: volume over bulk
+    /// modulus).
+    pub compliance_prior_std: f64,
+    /// Time constant of the residuals that choose the dead time, s.
+    pub residual_time_constant_s: f64,
+    /// A candidate dead time takes over when its residual has been the smallest for
+    /// this much excited time, s.
+    pub dead_time_dwell_s: f64,
+    /// The estimators learn only while the valve's flow moves the joint by at least this
+    /// mean speed over the window, rad/s (a hold or a closed valve teaches nothing).
+    pub min_excitation: f64,
+    /// Smallest plausible flow gain, relative to the model's: below it the valve is
+    /// taken as broken (fault), not adapted to.
+    pub flow_gain_min: f64,
+    /// Largest plausible flow gain, relative to the model's.
+    pub flow_gain_max: f64,
+    /// Largest plausible leakage, relative to the model's.
+    pub leakage_max: f64,
+    /// The inertia is plausible within this factor of the model's either way.
+    pub inertia_ratio_max: f64,
+    /// Excited time before the estimates are applied, s.
+    pub converge_after_s: f64,
+    /// Half-length of the mechanics estimator's triangular filter, samples.
+    pub mechanics_window_samples: usize,
+    /// Prior standard deviations of the relative inertia, damping and gravity (1/J,
+    /// B/J, g/J relative to the model's) and of the external torque (N m): how far the
+    /// estimates may wander where the motion does not excite them.
+    pub mechanics_prior_std: [f64; 4],
+    /// Bandwidth of the observer of external torques the learnt mechanics do not
+    /// explain (a push), Hz (0: off).
+    pub push_observer_hz: f64,
+}
+
+impl Default for AdaptationParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dead_time_search_s: 0.012,
+            window_samples: 20,
+            forgetting: 0.999,
+            flow_gain_prior_std: 0.5,
+            leakage_prior_std: 3.0,
+            compliance_prior_std: 0.5,
+            residual_time_constant_s: 0.5,
+            dead_time_dwell_s: 0.3,
+            min_excitation: 0.05,
+            flow_gain_min: 0.5,
+            flow_gain_max: 2.0,
+            leakage_max: 10.0,
+            inertia_ratio_max: 2.0,
+            converge_after_s: 0.1,
+            mechanics_window_samples: 40,
+            mechanics_prior_std: [0.5, 1.0, 0.5, 20.0],
+            push_observer_hz: 10.0,
         }
     }
 }
@@ -206,19 +282,14 @@ impl ControllerParams {
         check_range("pid.kd_a_s_per_rad", p.kd_a_s_per_rad, 0.0, 1.0)?;
         check_range("pid.kff_a_s_per_rad", p.kff_a_s_per_rad, 0.0, 1.0)?;
         check_range("pid.integral_limit_a", p.integral_limit_a, 0.0, 10.0)?;
+        // The smoothing's post stage runs at 5x the bandwidth: keep it below Nyquist.
         let nyquist = 0.5 / self.period_s;
         check_range(
-            "predictor.filter_hz",
-            self.predictor.filter_hz,
+            "predictor.correction_hz",
+            self.predictor.correction_hz,
             0.0,
-            nyquist,
+            nyquist / 5.0,
         )?;
-        if self.predictor.lead && self.predictor.filter_hz == 0.0 {
-            return Err(Invalid::new(
-                "predictor.lead",
-                "needs a filter (predictor.filter_hz > 0, ~5 Hz): an unfiltered lead destabilises the loop",
-            ));
-        }
         if !(1..=100).contains(&self.predictor.model_substeps) {
             return Err(Invalid::new(
                 "predictor.model_substeps",
@@ -250,8 +321,8 @@ mod tests {
         p.smc.K = f64::INFINITY;
         assert_eq!(p.validate().unwrap_err().key, "smc.K");
         let mut p = ControllerParams::default();
-        p.predictor.filter_hz = 900.0;
-        assert_eq!(p.validate().unwrap_err().key, "predictor.filter_hz");
+        p.predictor.correction_hz = 900.0;
+        assert_eq!(p.validate().unwrap_err().key, "predictor.correction_hz");
         let mut p = ControllerParams::default();
         p.smc.lambda2 = 10.0;
         assert_eq!(p.validate().unwrap_err().key, "smc.lambda2");

@@ -1,32 +1,35 @@
-//! The Smith predictor with the nonlinear internal model (paper Eqs. 19-20), with an
-//! optional filter on the correction (filtered Smith predictor): a linear extrapolation
-//! of the correction over the dead time followed by a first-order low-pass.
+//! The Smith predictor with the nonlinear internal model (paper Eqs. 19-20), whose
+//! correction may be smoothed to a bandwidth ([`CorrectionFilter`]).
 
-use ehs_model::{DeadTime, Plant, PlantParams, PlantState};
+use ehs_model::{Derived, Plant, PlantParams, PlantState, samples_for};
 
 use crate::Measurement;
-use crate::estimator::KalmanEstimator;
+use crate::correction::CorrectionFilter;
+use crate::history::StateHistory;
 use crate::params::{EstimatorParams, PredictorParams};
 
-/// Y(t) = y_model(t) + F(s) [y_measured(t) - y_model(t - tau)] for every state the law uses.
+/// Y(t) = y_model(t) + F [y_measured(t) - y_model(t - tau)] for every state the law uses.
 ///
-/// The internal model is the plant model itself with the nominal parameters, driven by
-/// the current actually applied; its past states are kept for the dead time in a ring
-/// buffer allocated at construction. Speed has no sensor: its correction is the speed
-/// of the angle correction, estimated by a Kalman filter run on the correction signal
-/// (zero when the model is exact, whatever the filter's lag). Without a pressure sensor
-/// the P_L correction follows from the correction's acceleration.
+/// The internal model is the plant model itself (nominal, or adapted online), driven by
+/// the current actually applied; its past states are kept in a ring buffer allocated at
+/// construction, long enough for the largest dead time it may be asked to compensate.
+/// Speed has no sensor: its correction is the speed of the angle correction. Without a
+/// pressure sensor the P_L correction follows from the correction's acceleration.
 #[derive(Clone, Debug)]
 pub struct SmithPredictor {
     model: Plant,
-    history: DeadTime<PlantState>,
-    correction_kf: KalmanEstimator,
-    filter_gain: f64,
-    filtered: PlantState,
+    /// The model's coefficients before any adaptation.
+    nominal: Derived,
+    history: StateHistory,
+    /// The dead time compensated, samples.
+    delay: usize,
+    /// External torque the model assumes, opposing positive angles, N m.
+    external_torque_nm: f64,
+    correction: CorrectionFilter,
+    estimator: EstimatorParams,
+    /// The measured-minus-model gap of the last update, unfiltered.
     raw: PlantState,
     period_s: f64,
-    /// Horizon over which the correction is extrapolated, s (0: none).
-    lead_s: f64,
     use_pressure: bool,
     /// False until the first update after a reset: the model state is then already the
     /// state at that update's sampling instant and must not be advanced.
@@ -35,52 +38,68 @@ pub struct SmithPredictor {
 
 impl SmithPredictor {
     /// A predictor for the nominal plant `plant` (its `dead_time_s` is the delay to
-    /// compensate), control period `period_s`.
+    /// compensate), control period `period_s`, that may later be asked to compensate
+    /// dead times up to `max_delay_samples`.
     pub fn new(
         plant: &PlantParams,
         options: &PredictorParams,
         estimator: &EstimatorParams,
         period_s: f64,
         use_pressure: bool,
+        max_delay_samples: usize,
     ) -> Self {
         let model_params = PlantParams {
             rk4_step_s: period_s / f64::from(options.model_substeps.max(1)),
             ..plant.clone()
         };
-        let history = DeadTime::from_seconds(plant.dead_time_s, period_s, PlantState::default());
-        let mut predictor = Self {
-            model: Plant::new(&model_params),
+        let delay = samples_for(plant.dead_time_s, period_s);
+        let history = StateHistory::new(max_delay_samples.max(delay), PlantState::default());
+        let model = Plant::new(&model_params);
+        Self {
+            nominal: *model.coeffs(),
+            model,
             history,
-            correction_kf: KalmanEstimator::new(estimator, period_s),
-            filter_gain: 1.0,
-            filtered: PlantState::default(),
+            delay,
+            external_torque_nm: 0.0,
+            correction: CorrectionFilter::new(options, estimator, period_s),
+            estimator: *estimator,
             raw: PlantState::default(),
             period_s,
-            lead_s: 0.0,
             use_pressure,
             primed: false,
-        };
-        predictor.set_filter(options);
-        predictor
+        }
     }
 
-    /// Applies the filter options (cut-off and lead) without touching the model or its
-    /// history. The lead horizon is the dead time actually compensated (whole periods).
+    /// Applies new correction settings without touching the model or its history (the
+    /// correction restarts from zero: bumpless while the model is right). Allocates
+    /// nothing.
     pub fn set_filter(&mut self, options: &PredictorParams) {
-        self.filter_gain = filter_gain(options.filter_hz, self.period_s);
-        self.lead_s = if options.lead {
-            self.history.samples() as f64 * self.period_s
-        } else {
-            0.0
-        };
+        self.correction = CorrectionFilter::new(options, &self.estimator, self.period_s);
+    }
+
+    /// Compensates `samples` of dead time from the next update on (at most the
+    /// largest dead time given at construction).
+    pub fn set_delay(&mut self, samples: usize) {
+        self.delay = samples.min(self.history.max_age());
+    }
+
+    /// The model's coefficients before any adaptation.
+    pub fn nominal(&self) -> &Derived {
+        &self.nominal
+    }
+
+    /// Replaces the model's coefficients and the external torque it assumes (N m,
+    /// opposing positive angles) from the next update on: an adapted model.
+    pub fn set_model(&mut self, coeffs: Derived, external_torque_nm: f64) {
+        self.model.set_coeffs(coeffs);
+        self.external_torque_nm = external_torque_nm;
     }
 
     /// Re-seeds model, history and correction from a measured state (bumpless start).
     pub fn reset(&mut self, state: PlantState) {
         self.model.set_state(state);
         self.history.fill(state);
-        self.correction_kf.reset(0.0);
-        self.filtered = PlantState::default();
+        self.correction.reset();
         self.raw = PlantState::default();
         self.primed = false;
     }
@@ -89,14 +108,16 @@ impl SmithPredictor {
     /// returns the delay-compensated state for the law.
     pub fn update(&mut self, y: &Measurement) -> PlantState {
         if self.primed {
-            self.model.advance(y.applied_current_a, 0.0, self.period_s);
+            self.model
+                .advance(y.applied_current_a, self.external_torque_nm, self.period_s);
         }
         self.primed = true;
         let now = self.model.state();
-        let then = self.history.push(now);
+        self.history.push(now);
+        let then = self.history.ago(self.delay);
 
         let d_theta = y.theta_rad - then.theta_rad;
-        let k = self.correction_kf.update(d_theta);
+        let gap = self.correction.angle(d_theta);
         let m = self.model.coeffs();
         let d_pl = match (self.use_pressure, y.pl_pa) {
             (true, Some(pl)) => pl - then.pl_pa,
@@ -104,32 +125,20 @@ impl SmithPredictor {
             // correction's acceleration, speed and gravity-torque gap.
             _ => {
                 let d_gravity = m.gravity_torque * (y.theta_rad.sin() - then.theta_rad.sin());
-                (m.j * k.alpha_rad_s2 + m.b * k.omega_rad_s + d_gravity) / m.a1r
+                (m.j * gap.alpha_rad_s2 + m.b * gap.omega_rad_s + d_gravity) / m.a1r
             }
         };
         self.raw = PlantState {
             theta_rad: d_theta,
-            omega_rad_s: k.omega_rad_s,
+            omega_rad_s: gap.omega_rad_s,
             pl_pa: d_pl,
             xv_m: 0.0,
         };
-        // The correction is the model error one dead time ago; with `lead`, the angle
-        // correction is extrapolated linearly over the dead time along its estimated
-        // rate (a second-order extrapolation was tried and rang: docs/model.md).
-        let target = PlantState {
-            theta_rad: self.raw.theta_rad + self.lead_s * k.omega_rad_s,
-            ..self.raw
-        };
-
-        let a = self.filter_gain;
-        let f = &mut self.filtered;
-        f.theta_rad += a * (target.theta_rad - f.theta_rad);
-        f.omega_rad_s += a * (target.omega_rad_s - f.omega_rad_s);
-        f.pl_pa += a * (target.pl_pa - f.pl_pa);
+        let pl_gap = self.correction.pressure(d_pl);
         PlantState {
-            theta_rad: now.theta_rad + f.theta_rad,
-            omega_rad_s: now.omega_rad_s + f.omega_rad_s,
-            pl_pa: now.pl_pa + f.pl_pa,
+            theta_rad: now.theta_rad + gap.theta_rad,
+            omega_rad_s: now.omega_rad_s + gap.omega_rad_s,
+            pl_pa: now.pl_pa + pl_gap,
             xv_m: now.xv_m,
         }
     }
@@ -148,23 +157,14 @@ impl SmithPredictor {
 
     /// The dead time compensated, in samples.
     pub fn delay_samples(&self) -> usize {
-        self.history.samples()
-    }
-}
-
-/// Discrete first-order low-pass gain for cut-off `hz` at period `period_s`; 1 (no
-/// filtering) for a zero cut-off.
-fn filter_gain(hz: f64, period_s: f64) -> f64 {
-    if hz > 0.0 {
-        1.0 - (-2.0 * std::f64::consts::PI * hz * period_s).exp()
-    } else {
-        1.0
+        self.delay
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ehs_model::DeadTime;
 
     fn setup(delay_s: f64, substeps: u32) -> (PlantParams, SmithPredictor) {
         let plant = PlantParams {
@@ -173,9 +173,9 @@ mod tests {
         };
         let options = PredictorParams {
             model_substeps: substeps,
-            ..PredictorParams::default()
+            correction_hz: 0.0,
         };
-        let sp = SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true);
+        let sp = SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true, 0);
         (plant, sp)
     }
 
@@ -253,21 +253,22 @@ mod tests {
     }
 
     #[test]
-    fn retuning_to_the_plain_predictor_drops_filter_and_lead() {
+    fn retuning_to_the_plain_predictor_passes_a_correction_ramp_as_it_is() {
         let plant = PlantParams {
             dead_time_s: 0.05,
             ..PlantParams::default()
         };
-        let filtered = PredictorParams {
-            filter_hz: 5.0,
-            lead: true,
+        let smooth = PredictorParams {
+            correction_hz: 2.0,
             ..PredictorParams::default()
         };
         let mut sp =
-            SmithPredictor::new(&plant, &filtered, &EstimatorParams::default(), 1e-3, true);
+            SmithPredictor::new(&plant, &smooth, &EstimatorParams::default(), 1e-3, true, 0);
         sp.reset(PlantState::default());
-        sp.set_filter(&PredictorParams::default());
-        // A correction ramp: with a lead it would be extrapolated; plain passes it as is.
+        sp.set_filter(&PredictorParams {
+            correction_hz: 0.0,
+            ..smooth
+        });
         for k in 0..200 {
             let y = Measurement {
                 theta_rad: 1e-4 * f64::from(k),
@@ -283,13 +284,14 @@ mod tests {
     }
 
     #[test]
-    fn the_filter_smooths_a_correction_step() {
+    fn a_smoothed_correction_settles_on_a_step_with_little_overshoot() {
         let plant = PlantParams::default();
         let options = PredictorParams {
-            filter_hz: 5.0,
+            correction_hz: 2.0,
             ..PredictorParams::default()
         };
-        let mut sp = SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true);
+        let mut sp =
+            SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true, 0);
         sp.reset(PlantState::default());
         let y = Measurement {
             theta_rad: 0.01,
@@ -297,12 +299,16 @@ mod tests {
             applied_current_a: 0.0,
         };
         let first = sp.update(&y).theta_rad;
-        // One step of a 5 Hz first-order filter at 1 kHz passes ~3 % of the step.
-        assert!(first > 0.0 && first < 0.001, "{first}");
+        assert!((0.0..1e-4).contains(&first), "{first}");
         let mut x = first;
-        for _ in 0..1000 {
+        for _ in 0..3000 {
             x = sp.update(&y).theta_rad;
+            assert!(x <= 0.01 * 1.2, "{x}");
         }
-        assert!((x - 0.01).abs() < 1e-6);
+        assert!((x - 0.01).abs() < 1e-5, "{x}");
+        assert!(
+            (sp.divergence().theta_rad - 0.01).abs() < 1e-12,
+            "the gap is reported raw"
+        );
     }
 }

@@ -33,6 +33,8 @@ pub struct LawOutput {
 #[derive(Clone, Copy, Debug)]
 pub struct SlidingModeLaw {
     m: Derived,
+    /// External torque assumed, opposing positive angles, N m.
+    external_torque_nm: f64,
     gains: SmcGains,
     /// (phi2 H)^-1, precomputed.
     inv_phi2_h: f64,
@@ -43,9 +45,18 @@ impl SlidingModeLaw {
     pub fn new(model: Derived, gains: SmcGains) -> Self {
         Self {
             m: model,
+            external_torque_nm: 0.0,
             gains,
             inv_phi2_h: 1.0 / (model.phi2() * model.h()),
         }
+    }
+
+    /// Replaces the model's coefficients and the external torque it assumes (N m,
+    /// opposing positive angles): online estimates.
+    pub fn set_model(&mut self, coeffs: Derived, external_torque_nm: f64) {
+        self.m = coeffs;
+        self.external_torque_nm = external_torque_nm;
+        self.inv_phi2_h = 1.0 / (self.m.phi2() * self.m.h());
     }
 
     /// Replaces the gains (takes effect on the next evaluation).
@@ -63,7 +74,10 @@ impl SlidingModeLaw {
     /// Pa: the estimate used where no pressure sensor is read.
     pub fn pressure_for(&self, theta_rad: f64, omega_rad_s: f64, alpha_rad_s2: f64) -> f64 {
         let m = &self.m;
-        (m.j * alpha_rad_s2 + m.b * omega_rad_s + m.load_torque_nm(theta_rad, 0.0)) / m.a1r
+        (m.j * alpha_rad_s2
+            + m.b * omega_rad_s
+            + m.load_torque_nm(theta_rad, self.external_torque_nm))
+            / m.a1r
     }
 
     /// Evaluates the law for state `x` (theta, omega, P_L; the spool state is ignored)
@@ -73,7 +87,7 @@ impl SlidingModeLaw {
         let g = &self.gains;
         let (x1, x2, x3) = (x.theta_rad, x.omega_rad_s, x.pl_pa);
         let (phi1, phi2, psi1, psi2) = (m.phi1(), m.phi2(), m.psi1(), m.psi2());
-        let tl = m.load_torque_nm(x1, 0.0);
+        let tl = m.load_torque_nm(x1, self.external_torque_nm);
         let tl_dot = m.gravity_torque * x1.cos() * x2;
         let x2_dot = -phi1 * x2 + phi2 * x3 - tl / m.j;
 

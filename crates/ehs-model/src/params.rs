@@ -281,6 +281,31 @@ pub struct Derived {
 }
 
 impl Derived {
+    /// The same actuator with the valve's flow gain scaled by `scale` (the spool opening
+    /// per current, `Kv`, and everything that follows from it).
+    pub fn with_flow_scale(mut self, scale: f64) -> Self {
+        self.kv *= scale;
+        self.flow_gain *= scale;
+        self
+    }
+
+    /// The same actuator with its leakage coefficients scaled by `scale`.
+    pub fn with_leakage_scale(mut self, scale: f64) -> Self {
+        self.ctp *= scale;
+        self.cts *= scale;
+        self
+    }
+
+    /// The same actuator with the mechanics replaced: inertia `j` (kg m^2), damping `b`
+    /// (N m s/rad) and gravity torque amplitude `gravity_torque` (N m).
+    pub fn with_mechanics(mut self, j: f64, b: f64, gravity_torque: f64) -> Self {
+        self.j = j;
+        self.inv_j = 1.0 / j;
+        self.b = b;
+        self.gravity_torque = gravity_torque;
+        self
+    }
+
     /// phi1 = B/J, 1/s (Eq. 17).
     pub fn phi1(&self) -> f64 {
         self.b / self.j

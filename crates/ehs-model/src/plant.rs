@@ -165,6 +165,11 @@ impl Plant {
         &self.coeffs
     }
 
+    /// Replaces the coefficients (an adapted model), keeping the state.
+    pub fn set_coeffs(&mut self, coeffs: Derived) {
+        self.coeffs = coeffs;
+    }
+
     /// The current state.
     pub fn state(&self) -> PlantState {
         PlantState::from_vector(&self.x)

@@ -1,7 +1,7 @@
 //! One closed-loop run: controller at the control period, plant with the dead time on its
 //! measurement, and what a rig adds: measurement noise and an external torque.
 
-use ehs_control::{ControllerParams, Measurement, build};
+use ehs_control::{ControllerParams, Estimates, Measurement, build};
 use ehs_model::{FractionalDeadTime, Plant, PlantParams, PlantState};
 use ehs_trajectory::Trajectory;
 
@@ -49,10 +49,8 @@ pub struct Sample {
     pub pl_true_pa: f64,
     /// External torque on the joint over this period, N m.
     pub disturbance_nm: f64,
-    /// The controller's estimate of the dead time, s (NaN if it has none).
-    pub dead_time_est_s: f64,
-    /// The controller's estimate of the flow gain, relative to the model's (NaN if none).
-    pub flow_gain_est: f64,
+    /// The controller's online estimates (NaN where it has none).
+    pub estimates: Estimates,
 }
 
 /// Why a run ended before its duration.
@@ -124,7 +122,6 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         // Positive external torque pushes towards positive angles; the model's
         // disturbance adds to the load torque, which opposes them.
         let push_nm = case.disturbance.torque_nm(t);
-        let estimates = controller.estimates();
         sink(&Sample {
             t_s: t,
             ref_rad: r.pos_rad,
@@ -135,8 +132,7 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
             pl_meas_pa: seen.pl_pa,
             pl_true_pa: truth.pl_pa,
             disturbance_nm: push_nm,
-            dead_time_est_s: estimates.dead_time_s,
-            flow_gain_est: estimates.flow_gain,
+            estimates: controller.estimates(),
         });
         plant.advance(applied, -push_nm, period);
     }

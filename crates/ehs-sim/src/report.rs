@@ -30,6 +30,11 @@ struct CsvRow {
     disturbance_nm: f64,
     dead_time_est_s: f64,
     flow_gain_est: f64,
+    leakage_est: f64,
+    inertia_est_kg_m2: f64,
+    damping_est_nm_s_rad: f64,
+    gravity_torque_est_nm: f64,
+    external_torque_est_nm: f64,
 }
 
 /// Writes one run's periods as CSV (columns of [`CsvRow`]: times s, angles rad, current
@@ -49,8 +54,13 @@ pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
             pl_pa: s.pl_meas_pa,
             pl_true_pa: s.pl_true_pa,
             disturbance_nm: s.disturbance_nm,
-            dead_time_est_s: s.dead_time_est_s,
-            flow_gain_est: s.flow_gain_est,
+            dead_time_est_s: s.estimates.dead_time_s,
+            flow_gain_est: s.estimates.flow_gain,
+            leakage_est: s.estimates.leakage,
+            inertia_est_kg_m2: s.estimates.inertia_kg_m2,
+            damping_est_nm_s_rad: s.estimates.damping_nm_s_rad,
+            gravity_torque_est_nm: s.estimates.gravity_torque_nm,
+            external_torque_est_nm: s.estimates.external_torque_nm,
         })
         .with_context(|| format!("cannot write {}", path.display()))?;
     }

@@ -112,53 +112,50 @@ fn step_smc_sp_at_the_largest_delay_has_small_overshoot_and_steady_error() {
 }
 
 #[test]
-fn smc_sp_survives_model_mismatch_and_the_filtered_predictor_is_no_worse() {
+fn the_robust_smc_sp_holds_its_accuracy_on_a_mismatched_plant_where_the_papers_does_not() {
     let mismatch = "beta_e=0.7,J=1.2,Ci=3,Ce=3,gravity_torque=1.2,B=1.5";
-    let plain = tempfile::tempdir().unwrap();
-    ok(&[
-        "compare",
-        "--trajectory",
-        "sine",
-        "--delays",
-        "0.05,0.1",
-        "--controllers",
-        "smc-sp",
-        "--mismatch",
-        mismatch,
-        "--out",
-        plain.path().to_str().unwrap(),
-    ]);
-    let filtered = tempfile::tempdir().unwrap();
-    let cfg = filtered.path().join("filtered.toml");
+    let compare = |config: Option<&Path>, out: &Path| {
+        let mut args = vec!["compare"];
+        let config_arg;
+        if let Some(c) = config {
+            config_arg = c.to_str().unwrap().to_owned();
+            args.extend(["--config", config_arg.as_str()]);
+        }
+        let out_arg = out.to_str().unwrap().to_owned();
+        args.extend([
+            "--trajectory",
+            "sine",
+            "--delays",
+            "0.05,0.1",
+            "--controllers",
+            "smc-sp",
+            "--mismatch",
+            mismatch,
+            "--out",
+            out_arg.as_str(),
+        ]);
+        ok(&args);
+        metrics(out)
+    };
+    let paper = tempfile::tempdir().unwrap();
+    let cfg = paper.path().join("paper.toml");
     std::fs::write(
         &cfg,
-        "[controller.predictor]\nfilter_hz = 5.0\nlead = true\n",
+        "[controller.predictor]\ncorrection_hz = 0.0\n[controller.adaptation]\nenabled = false\n",
     )
     .unwrap();
-    ok(&[
-        "compare",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--trajectory",
-        "sine",
-        "--delays",
-        "0.05,0.1",
-        "--controllers",
-        "smc-sp",
-        "--mismatch",
-        mismatch,
-        "--out",
-        filtered.path().to_str().unwrap(),
-    ]);
-    let (p, f) = (metrics(plain.path()), metrics(filtered.path()));
+    let p = compare(Some(&cfg), paper.path());
+    let robust = tempfile::tempdir().unwrap();
+    let r = compare(None, robust.path());
     for delay in [0.05, 0.1] {
-        let (rp, rf) = (run(&p, "smc-sp", delay), run(&f, "smc-sp", delay));
+        let (rp, rr) = (run(&p, "smc-sp", delay), run(&r, "smc-sp", delay));
         assert_eq!(rp["stable"], true);
-        assert_eq!(rf["stable"], true);
-        assert!(num(rp, "rmse_deg") <= 0.5, "plain at {delay}: {rp}");
+        assert_eq!(rr["stable"], true);
+        assert!(num(rp, "rmse_deg") > 0.2, "paper's at {delay}: {rp}");
+        assert!(num(rr, "rmse_deg") <= 0.25, "robust at {delay}: {rr}");
         assert!(
-            num(rf, "rmse_deg") <= num(rp, "rmse_deg"),
-            "filtered {rf} vs plain {rp}"
+            num(rr, "rmse_deg") * 2.0 <= num(rp, "rmse_deg"),
+            "robust {rr} vs paper's {rp}"
         );
     }
 }

@@ -1,0 +1,174 @@
+//! The Smith predictor with its model adapted online: the dead time it compensates, the
+//! model's flow gain and leakage from the [`DelayGainBank`], its inertia, damping,
+//! gravity and external torque from the [`MechanicsEstimator`], once the data have
+//! excited them. The law is given the same model (certainty equivalence). An estimate
+//! outside its plausible range is reported, never applied: the model keeps the last
+//! plausible one.
+
+use ehs_model::{Derived, PlantParams, PlantState, samples_for};
+
+use crate::delay_gain::{DelayGain, DelayGainBank};
+use crate::mechanics::{Mechanics, MechanicsEstimator};
+use crate::params::{AdaptationParams, ControllerParams};
+use crate::predictor::SmithPredictor;
+use crate::{Estimates, Implausible, Measurement};
+
+/// The estimators of an adaptive predictor and their plausible ranges.
+#[derive(Clone, Debug)]
+struct Estimators {
+    delay_gain: DelayGainBank,
+    mechanics: MechanicsEstimator,
+    bounds: AdaptationParams,
+}
+
+impl Estimators {
+    /// The first estimate outside its plausible range, if any.
+    fn implausible(
+        &self,
+        dg: &DelayGain,
+        mech: &Mechanics,
+        nominal: &Derived,
+    ) -> Option<Implausible> {
+        let b = &self.bounds;
+        let inertia = mech.j / nominal.j;
+        if !(b.flow_gain_min..=b.flow_gain_max).contains(&dg.gain) {
+            Some(Implausible::FlowGain(dg.gain))
+        } else if !(0.0..=b.leakage_max).contains(&dg.leakage) {
+            Some(Implausible::Leakage(dg.leakage))
+        } else if !(1.0 / b.inertia_ratio_max..=b.inertia_ratio_max).contains(&inertia) {
+            Some(Implausible::Inertia(inertia))
+        } else {
+            None
+        }
+    }
+}
+
+/// A Smith predictor whose dead time and model follow the plant.
+#[derive(Clone, Debug)]
+pub struct AdaptivePredictor {
+    predictor: SmithPredictor,
+    estimators: Option<Estimators>,
+    period_s: f64,
+    /// The estimates in use (the last plausible ones).
+    delay_gain: DelayGain,
+    mechanics: Mechanics,
+    model: Derived,
+    implausible: Option<Implausible>,
+}
+
+impl AdaptivePredictor {
+    /// A predictor for the nominal plant `plant` (its `dead_time_s` is the starting
+    /// dead time), adapted if `params.adaptation.enabled`.
+    pub fn new(params: &ControllerParams, plant: &PlantParams) -> Self {
+        let nominal = samples_for(plant.dead_time_s, params.period_s);
+        let m = plant.derived();
+        let a = &params.adaptation;
+        let estimators = a.enabled.then(|| Estimators {
+            delay_gain: DelayGainBank::new(m, nominal, params.period_s, a),
+            mechanics: MechanicsEstimator::new(m, params.period_s, a),
+            bounds: *a,
+        });
+        let max_delay = estimators
+            .as_ref()
+            .map_or(nominal, |e| e.delay_gain.delay_range().1);
+        let predictor = SmithPredictor::new(
+            plant,
+            &params.predictor,
+            &params.estimator,
+            params.period_s,
+            params.use_pressure,
+            max_delay,
+        );
+        Self {
+            model: *predictor.nominal(),
+            predictor,
+            estimators,
+            period_s: params.period_s,
+            delay_gain: DelayGain {
+                delay_samples: nominal,
+                gain: 1.0,
+                leakage: 1.0,
+                converged: false,
+                at_limit: false,
+            },
+            mechanics: Mechanics {
+                j: m.j,
+                b: m.b,
+                gravity_torque: m.gravity_torque,
+                external_torque_nm: 0.0,
+            },
+            implausible: None,
+        }
+    }
+
+    /// Re-seeds the predictor from a measured state at rest (bumpless start); what the
+    /// estimators learnt is kept.
+    pub fn reset(&mut self, state: PlantState) {
+        self.predictor.reset(state);
+        if let Some(e) = self.estimators.as_mut() {
+            e.delay_gain.restart(state.theta_rad, state.pl_pa);
+            e.mechanics.restart(state.theta_rad, state.pl_pa);
+        }
+    }
+
+    /// Learns from the measurement, applies converged, plausible estimates, and returns
+    /// the delay-compensated state for the law.
+    pub fn update(&mut self, y: &Measurement) -> PlantState {
+        if let (Some(e), Some(pl)) = (self.estimators.as_mut(), y.pl_pa) {
+            e.delay_gain.update(y.theta_rad, pl, y.applied_current_a);
+            e.mechanics.update(y.theta_rad, pl);
+            let dg = e.delay_gain.estimate();
+            let mech = e.mechanics.estimate();
+            let nominal = *self.predictor.nominal();
+            self.implausible = e.implausible(&dg, &mech, &nominal);
+            if self.implausible.is_none() {
+                if dg.converged {
+                    self.predictor.set_delay(dg.delay_samples);
+                    self.delay_gain = dg;
+                }
+                self.mechanics = mech;
+                self.model = nominal
+                    .with_flow_scale(self.delay_gain.gain)
+                    .with_leakage_scale(self.delay_gain.leakage)
+                    .with_mechanics(mech.j, mech.b, mech.gravity_torque);
+                self.predictor
+                    .set_model(self.model, mech.external_torque_nm);
+            }
+        }
+        self.predictor.update(y)
+    }
+
+    /// The model in use (adapted or nominal) and the external torque it assumes, N m.
+    pub fn model(&self) -> (Derived, f64) {
+        (self.model, self.mechanics.external_torque_nm)
+    }
+
+    /// The estimates in use, and any implausible one.
+    pub fn estimates(&self) -> Estimates {
+        if self.estimators.is_none() {
+            return Estimates::default();
+        }
+        let m = &self.mechanics;
+        Estimates {
+            dead_time_s: self.delay_gain.delay_samples as f64 * self.period_s,
+            flow_gain: self.delay_gain.gain,
+            leakage: self.delay_gain.leakage,
+            inertia_kg_m2: m.j,
+            damping_nm_s_rad: m.b,
+            gravity_torque_nm: m.gravity_torque,
+            external_torque_nm: -m.external_torque_nm,
+            dead_time_at_limit: self.delay_gain.at_limit,
+            implausible: self.implausible,
+        }
+    }
+
+    /// The plain predictor (for its divergence).
+    pub fn predictor(&self) -> &SmithPredictor {
+        &self.predictor
+    }
+
+    /// The plain predictor, mutably (correction settings).
+    pub fn predictor_mut(&mut self) -> &mut SmithPredictor {
+        &mut self.predictor
+    }
+}
