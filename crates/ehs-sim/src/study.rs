@@ -43,6 +43,7 @@ pub fn trajectory_name(spec: &TrajectorySpec) -> String {
         TrajectorySpec::Sine => "sine".into(),
         TrajectorySpec::Step => "step".into(),
         TrajectorySpec::Gait => "gait".into(),
+        TrajectorySpec::Excitation => "excitation".into(),
         TrajectorySpec::Csv(p) => p
             .file_stem()
             .map_or_else(|| "csv".into(), |s| s.to_string_lossy().into_owned()),

@@ -41,8 +41,10 @@ pub enum TrajectoryError {
     /// A CSV file is unusable as a whole (for example too few rows).
     #[error("{file}: {reason}")]
     CsvFile { file: String, reason: String },
-    /// The trajectory name is none of `sine`, `step`, `gait` or a `.csv` path.
-    #[error("unknown trajectory `{0}`: expected sine, step, gait or a path ending in .csv")]
+    /// The trajectory name is none of `sine`, `step`, `gait`, `excitation` or a `.csv` path.
+    #[error(
+        "unknown trajectory `{0}`: expected sine, step, gait, excitation or a path ending in .csv"
+    )]
     UnknownTrajectory(String),
 }
 

@@ -19,7 +19,10 @@
 mod blend;
 mod csv_path;
 mod error;
+mod excitation;
 mod gait;
+mod limits;
+mod params;
 mod poly;
 mod shape;
 mod sine;
@@ -29,10 +32,16 @@ mod steps;
 pub use blend::Blend;
 pub use csv_path::CsvPath;
 pub use error::{Invalid, TrajectoryError};
+pub use excitation::{
+    EXCITATION_ACCELERATION_MAX_RAD_S2, EXCITATION_MIN_FREQUENCY_HZ, EXCITATION_VELOCITY_MAX_RAD_S,
+    Excitation, ExcitationSettings,
+};
 pub use gait::Gait;
+pub use limits::{PathLimits, Peaks};
+pub use params::ReferenceParams;
 pub use shape::Shape;
 pub use sine::Sine;
-pub use spec::{ReferenceParams, TrajectorySpec};
+pub use spec::TrajectorySpec;
 pub use steps::{Step, Steps};
 
 /// Largest |angle| any trajectory accepts, in degrees.

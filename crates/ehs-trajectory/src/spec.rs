@@ -5,13 +5,13 @@ use std::str::FromStr;
 
 use serde::Deserialize;
 
-use crate::error::{Invalid, angle_deg, angle_within_limit, at_least, in_open_closed, positive};
 use crate::{
-    Blend, CsvPath, Gait, MAX_ANGLE_DEG, MAX_FREQUENCY_HZ, MIN_TRANSITION_S, Shape, Sine, Steps,
-    Trajectory, TrajectoryError,
+    Blend, CsvPath, Excitation, Gait, ReferenceParams, Shape, Sine, Steps, Trajectory,
+    TrajectoryError,
 };
 
-/// Which reference to run, parsed from `sine`, `step`, `gait` or a path ending in `.csv`.
+/// Which reference to run, parsed from `sine`, `step`, `gait`, `excitation` or a path
+/// ending in `.csv`.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize)]
 #[serde(try_from = "String")]
 pub enum TrajectorySpec {
@@ -22,6 +22,8 @@ pub enum TrajectorySpec {
     Step,
     /// [`Gait`] from the `gait_*` parameters.
     Gait,
+    /// [`Excitation`] (closed-loop identification) from the `excitation_*` parameters.
+    Excitation,
     /// [`CsvPath`] loaded from this file (relative to the working directory unless the
     /// caller has resolved it).
     Csv(PathBuf),
@@ -35,6 +37,7 @@ impl FromStr for TrajectorySpec {
             "sine" => Ok(Self::Sine),
             "step" => Ok(Self::Step),
             "gait" => Ok(Self::Gait),
+            "excitation" => Ok(Self::Excitation),
             _ if Path::new(s)
                 .extension()
                 .is_some_and(|e| e.eq_ignore_ascii_case("csv")) =>
@@ -47,12 +50,14 @@ impl FromStr for TrajectorySpec {
 }
 
 impl std::fmt::Display for TrajectorySpec {
-    /// The name as written in the config: `sine`, `step`, `gait` or the CSV path.
+    /// The name as written in the config: `sine`, `step`, `gait`, `excitation` or the CSV
+    /// path.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Sine => f.write_str("sine"),
             Self::Step => f.write_str("step"),
             Self::Gait => f.write_str("gait"),
+            Self::Excitation => f.write_str("excitation"),
             Self::Csv(path) => write!(f, "{}", path.display()),
         }
     }
@@ -84,6 +89,7 @@ impl TrajectorySpec {
                 Shape::Septic,
             )?),
             Self::Gait => Box::new(Gait::new(params.gait_period_s, params.gait_scale)?),
+            Self::Excitation => Box::new(Excitation::new(&params.excitation_settings())?),
             Self::Csv(path) => Box::new(CsvPath::load(path)?),
         })
     }
@@ -97,104 +103,5 @@ impl TrajectorySpec {
     ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
         let inner = self.build(params)?;
         Ok(Box::new(Blend::new(from_rad, params.blend_s, inner)?))
-    }
-}
-
-/// The `[reference]` section of the configuration; angles in degrees, times in seconds.
-/// Missing keys take the defaults shown in [`ReferenceParams::default`]; unknown keys are
-/// rejected.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ReferenceParams {
-    /// `sine`, `step`, `gait` or a path ending in `.csv`.
-    pub trajectory: TrajectorySpec,
-    pub sine_offset_deg: f64,
-    pub sine_amplitude_deg: f64,
-    pub sine_frequency_hz: f64,
-    /// Angle held before the first step.
-    pub step_initial_deg: f64,
-    /// One target per step.
-    pub step_targets_deg: Vec<f64>,
-    /// Time between step starts; the first step starts at `step_interval_s / 4`.
-    pub step_interval_s: f64,
-    /// Duration of each shaped (septic) transition.
-    pub step_transition_s: f64,
-    pub gait_period_s: f64,
-    /// Multiplies the gait amplitude about its mean.
-    pub gait_scale: f64,
-    /// Smooth start from the current angle (daemon), see [`TrajectorySpec::build_blended`].
-    pub blend_s: f64,
-}
-
-impl Default for ReferenceParams {
-    /// `sine`, 10 ± 20 deg at 1 Hz; steps 0 -> 20, -10, 10 deg every 2 s with 0.25 s
-    /// transitions; gait period 1 s at scale 1; blend 1 s.
-    fn default() -> Self {
-        Self {
-            trajectory: TrajectorySpec::Sine,
-            sine_offset_deg: 10.0,
-            sine_amplitude_deg: 20.0,
-            sine_frequency_hz: 1.0,
-            step_initial_deg: 0.0,
-            step_targets_deg: vec![20.0, -10.0, 10.0],
-            step_interval_s: 2.0,
-            step_transition_s: 0.25,
-            gait_period_s: 1.0,
-            gait_scale: 1.0,
-            blend_s: 1.0,
-        }
-    }
-}
-
-impl ReferenceParams {
-    /// Checks every value, whichever trajectory is selected: finite numbers, angles within
-    /// ±120 deg (sine offset ± amplitude included), sine frequency in (0, 20] Hz, at least
-    /// one step target, step interval > 0, transition in [1 ms, interval], gait period
-    /// >= 0.05 s, gait scale in (0, 2], blend >= 1 ms. Reports the first offending key.
-    pub fn validate(&self) -> Result<(), Invalid> {
-        let offset = angle_deg("sine_offset_deg", self.sine_offset_deg)?;
-        let amplitude = at_least("sine_amplitude_deg", self.sine_amplitude_deg, 0.0)?;
-        if !angle_within_limit(offset.to_radians().abs() + amplitude.to_radians()) {
-            return Err(Invalid::new(
-                "sine_amplitude_deg",
-                format!(
-                    "offset {offset} ± amplitude {amplitude} deg exceeds the {MAX_ANGLE_DEG} deg limit"
-                ),
-            ));
-        }
-        in_open_closed(
-            "sine_frequency_hz",
-            self.sine_frequency_hz,
-            MAX_FREQUENCY_HZ,
-        )?;
-
-        angle_deg("step_initial_deg", self.step_initial_deg)?;
-        if self.step_targets_deg.is_empty() {
-            return Err(Invalid::new(
-                "step_targets_deg",
-                "must list at least one target",
-            ));
-        }
-        for (i, &target) in self.step_targets_deg.iter().enumerate() {
-            angle_deg("step_targets_deg", target)
-                .map_err(|e| Invalid::new(e.key, format!("target {}: {}", i + 1, e.reason)))?;
-        }
-        let interval = positive("step_interval_s", self.step_interval_s)?;
-        let transition = at_least(
-            "step_transition_s",
-            self.step_transition_s,
-            MIN_TRANSITION_S,
-        )?;
-        if transition > interval {
-            return Err(Invalid::new(
-                "step_transition_s",
-                format!("must be <= step_interval_s ({interval}), got {transition}"),
-            ));
-        }
-
-        at_least("gait_period_s", self.gait_period_s, 1.0 / MAX_FREQUENCY_HZ)?;
-        in_open_closed("gait_scale", self.gait_scale, 2.0)?;
-        at_least("blend_s", self.blend_s, MIN_TRANSITION_S)?;
-        Ok(())
     }
 }

@@ -18,9 +18,13 @@ fn sampling_never_allocates() {
         TrajectorySpec::Sine.build_blended(&params, 0.1).unwrap(),
         TrajectorySpec::Step.build_blended(&params, -0.1).unwrap(),
         TrajectorySpec::Gait.build_blended(&params, 0.0).unwrap(),
+        TrajectorySpec::Excitation
+            .build_blended(&params, 0.3)
+            .unwrap(),
         Box::new(Blend::new(0.0, 0.5, CsvPath::parse("mem.csv", &csv).unwrap()).unwrap()),
     ];
-    let times: Vec<f64> = (0..20_000).map(|i| f64::from(i) * 1e-3).collect();
+    // 50 s: every phase of the excitation (fade-in, steady, fade-out, hold) included.
+    let times: Vec<f64> = (0..50_000).map(|i| f64::from(i) * 1e-3).collect();
     let mut checksum = 0.0;
     let n = allocations_during(|| {
         for traj in &trajectories {

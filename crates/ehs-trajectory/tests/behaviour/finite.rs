@@ -1,8 +1,8 @@
 //! Property: every trajectory built from valid parameters is finite for every finite t >= 0.
 
 use ehs_trajectory::{
-    Blend, CsvPath, Gait, RefSample, ReferenceParams, Shape, Sine, Step, Steps, Trajectory,
-    TrajectorySpec,
+    Blend, CsvPath, Excitation, Gait, RefSample, ReferenceParams, Shape, Sine, Step, Steps,
+    Trajectory, TrajectorySpec,
 };
 use proptest::prelude::*;
 use std::fmt::Write as _;
@@ -15,6 +15,13 @@ fn any_time() -> impl Strategy<Value = f64> {
 
 fn angle() -> impl Strategy<Value = f64> {
     -2.0..2.0f64
+}
+
+/// The default excitation, built once (its construction scans the whole path).
+fn excitation() -> &'static Excitation {
+    static EXCITATION: std::sync::OnceLock<Excitation> = std::sync::OnceLock::new();
+    EXCITATION
+        .get_or_init(|| Excitation::new(&ReferenceParams::default().excitation_settings()).unwrap())
 }
 
 fn assert_finite(s: RefSample) -> Result<(), TestCaseError> {
@@ -61,6 +68,11 @@ proptest! {
     #[test]
     fn gait_is_finite(period in 0.05..10.0f64, scale in 1e-3..=2.0f64, t in any_time()) {
         assert_finite(Gait::new(period, scale).unwrap().sample(t))?;
+    }
+
+    #[test]
+    fn excitation_is_finite(t in any_time()) {
+        assert_finite(excitation().sample(t))?;
     }
 
     #[test]

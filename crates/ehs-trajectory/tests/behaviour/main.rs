@@ -3,6 +3,7 @@
 mod blend;
 mod common;
 mod csv_path;
+mod excitation;
 mod finite;
 mod gait;
 mod reference_params;

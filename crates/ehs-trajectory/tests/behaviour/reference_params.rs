@@ -19,7 +19,7 @@ fn parse(toml_text: &str) -> Result<ReferenceParams, toml::de::Error> {
 
 const DOCUMENTED: &str = r#"
 [reference]
-trajectory = "sine"          # sine | step | gait | path/to/file.csv
+trajectory = "sine"          # sine | step | gait | excitation | path/to/file.csv
 sine_offset_deg = 10.0
 sine_amplitude_deg = 20.0
 sine_frequency_hz = 1.0
@@ -29,6 +29,12 @@ step_interval_s = 2.0
 step_transition_s = 0.25
 gait_period_s = 1.0
 gait_scale = 1.0
+excitation_center_deg = 12.5
+excitation_amplitude_deg = 25.0
+excitation_min_frequency_hz = 0.2
+excitation_max_frequency_hz = 6.0
+excitation_duration_s = 44.0
+excitation_fade_s = 2.0
 blend_s = 1.0
 "#;
 
@@ -70,15 +76,19 @@ fn trajectory_names_parse() {
         TrajectorySpec::Gait
     );
     assert_eq!(
+        "excitation".parse::<TrajectorySpec>().unwrap(),
+        TrajectorySpec::Excitation
+    );
+    assert_eq!(
         "paths/walk.CSV".parse::<TrajectorySpec>().unwrap(),
         TrajectorySpec::Csv(PathBuf::from("paths/walk.CSV"))
     );
-    for bad in ["Sine", "steps", "walk.txt", ".csv", ""] {
+    for bad in ["Sine", "steps", "Excitation", "walk.txt", ".csv", ""] {
         let err = bad.parse::<TrajectorySpec>().unwrap_err();
         assert_eq!(
             err.to_string(),
             format!(
-                "unknown trajectory `{bad}`: expected sine, step, gait or a path ending in .csv"
+                "unknown trajectory `{bad}`: expected sine, step, gait, excitation or a path ending in .csv"
             )
         );
     }
@@ -87,7 +97,7 @@ fn trajectory_names_parse() {
 #[test]
 fn validate_names_the_key_and_the_reason() {
     type Edit = fn(&mut ReferenceParams);
-    let cases: [(Edit, &str, &str); 16] = [
+    let cases: [(Edit, &str, &str); 21] = [
         (
             |p| p.sine_offset_deg = f64::NAN,
             "sine_offset_deg",
@@ -160,6 +170,31 @@ fn validate_names_the_key_and_the_reason() {
             "must be in (0, 2], got 3",
         ),
         (
+            |p| p.excitation_center_deg = 130.0,
+            "excitation_center_deg",
+            "must be within ±120 deg, got 130",
+        ),
+        (
+            |p| p.excitation_amplitude_deg = -5.0,
+            "excitation_amplitude_deg",
+            "must be > 0, got -5",
+        ),
+        (
+            |p| p.excitation_amplitude_deg = 110.0,
+            "excitation_amplitude_deg",
+            "center 12.5 ± amplitude 110 deg exceeds the 120 deg limit",
+        ),
+        (
+            |p| p.excitation_max_frequency_hz = 30.0,
+            "excitation_max_frequency_hz",
+            "must be <= 20, got 30",
+        ),
+        (
+            |p| p.excitation_duration_s = 5.0,
+            "excitation_duration_s",
+            "must be >= 9, got 5",
+        ),
+        (
             |p| p.blend_s = f64::NAN,
             "blend_s",
             "must be finite, got NaN",
@@ -192,6 +227,7 @@ fn limits_are_inclusive_and_consistent_with_the_constructors() {
         TrajectorySpec::Sine,
         TrajectorySpec::Step,
         TrajectorySpec::Gait,
+        TrajectorySpec::Excitation,
     ] {
         assert!(spec.build(&p).is_ok(), "{spec:?}");
         assert!(spec.build_blended(&p, 0.0).is_ok(), "{spec:?}");
