@@ -5,7 +5,8 @@
 //!   the command deadman, e-stops, the nonlinear plant of `ehs-model`
 //!   integrated per step, the configured dead time on what it reports, and
 //!   sensor, heartbeat and emergency frames.
-//! - [`faults`]: fault injection on its transmissions.
+//! - [`faults`]: fault injection on its transmissions; [`valve_fault`]: a
+//!   reversed or stuck valve, injected into the plant.
 //! - [`run`]: real-time (absolute CLOCK_MONOTONIC sleeps) and simulated
 //!   loops, alone on a bus or closed around [`controller::LoopController`]
 //!   on the in-memory bus.
@@ -21,3 +22,4 @@ pub mod node;
 pub mod record;
 pub mod report;
 pub mod run;
+pub mod valve_fault;

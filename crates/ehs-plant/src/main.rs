@@ -23,6 +23,7 @@ use ehs_plant::report;
 use ehs_plant::run::{
     TraceRow, TraceSink, Until, run_closed_loop, run_node, steps_in, steps_per_period,
 };
+use ehs_plant::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::{RtConfig, Step, apply_current_thread};
 use serde_json::{Value, json};
@@ -127,6 +128,14 @@ struct FaultArgs {
     /// When the wrong angle starts, s.
     #[arg(long, value_name = "S", value_parser = seconds, default_value = "0")]
     bad_angle_after: Duration,
+    /// From S seconds on, the valve's flow has the opposite sign of the
+    /// commanded current (a miswired or reversed valve; acts on the plant).
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    reversed_valve_after: Option<Duration>,
+    /// From S seconds on, the spool stays at its opening then, whatever is
+    /// commanded (a stuck valve; acts on the plant).
+    #[arg(long, value_name = "S", value_parser = seconds)]
+    stuck_valve_after: Option<Duration>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -136,6 +145,13 @@ enum BadAngleArg {
 }
 
 impl FaultArgs {
+    fn valve(&self) -> ValveFaults {
+        ValveFaults {
+            reversed_after: self.reversed_valve_after,
+            stuck_after: self.stuck_valve_after,
+        }
+    }
+
     fn config(&self) -> FaultConfig {
         FaultConfig {
             drop_every: self.drop_every,
@@ -212,6 +228,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     };
     let options = NodeOptions {
         faults: args.faults.config(),
+        valve_faults: args.faults.valve(),
         step: Duration::from_micros(args.step_us),
         ..NodeOptions::new(&proto, initial_angle_rad)
     };

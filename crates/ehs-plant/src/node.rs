@@ -11,6 +11,7 @@ use ehs_protocol::{
 };
 
 use crate::faults::{FaultConfig, FaultInjector, FaultStats, InvalidFault, Outgoing};
+use crate::valve_fault::{ValveFaultInjector, ValveFaultStatus, ValveFaults};
 
 /// The node's default step: it polls the bus, checks its deadman and
 /// integrates the plant every 100 us (10 kHz).
@@ -41,6 +42,8 @@ pub struct NodeOptions {
     pub initial_angle_rad: f64,
     /// Faults to inject into the node's transmissions.
     pub faults: FaultConfig,
+    /// Faults of the valve itself (reversed, stuck), acting on the plant.
+    pub valve_faults: ValveFaults,
     /// How often the node polls, checks the deadman and advances the plant:
     /// [`STEP`] (default) up to [`MAX_STEP`], dividing the sensor period.
     /// Longer steps cost fewer wake-ups but delay commands by up to a step.
@@ -54,6 +57,7 @@ impl NodeOptions {
             deadman: Duration::from_micros(u64::from(cfg.timing.valve_deadman_us)),
             initial_angle_rad,
             faults: FaultConfig::default(),
+            valve_faults: ValveFaults::default(),
             step: STEP,
         }
     }
@@ -143,6 +147,8 @@ pub struct JointNode {
     fault: FaultCode,
     pending: Option<(RawFrame, Duration)>,
     faults: FaultInjector,
+    valve: ValveFaultInjector,
+    valve_current_a: f64,
     stats: NodeStats,
 }
 
@@ -220,6 +226,8 @@ impl JointNode {
             fault: FaultCode::NONE,
             pending: None,
             faults: FaultInjector::new(options.faults, step),
+            valve: ValveFaultInjector::new(options.valve_faults),
+            valve_current_a: 0.0,
             stats: NodeStats::default(),
         })
     }
@@ -279,8 +287,9 @@ impl JointNode {
             self.note(sent);
         }
 
+        self.valve_current_a = self.valve.current_a(t, self.current_a, &self.plant);
         self.plant
-            .advance(self.current_a, 0.0, self.step.as_secs_f64());
+            .advance(self.valve_current_a, 0.0, self.step.as_secs_f64());
         self.peak_current_a = self.peak_current_a.max(self.current_a.abs());
         self.steps += 1;
         self.stats.steps = self.steps;
@@ -305,6 +314,18 @@ impl JointNode {
     /// The coil current applied now, A (before the plant's own saturation).
     pub fn current_a(&self) -> f64 {
         self.current_a
+    }
+
+    /// The current that drove the spool over the last step, A: the coil current unless a
+    /// valve fault is in force (its negative for a reversed valve, the frozen opening's
+    /// current for a stuck one).
+    pub fn valve_current_a(&self) -> f64 {
+        self.valve_current_a
+    }
+
+    /// What the injected valve faults do now.
+    pub fn valve_fault_status(&self) -> ValveFaultStatus {
+        self.valve.status()
     }
 
     /// The valve mode in force.

@@ -50,6 +50,7 @@ fn streams_json(
 pub fn node_json<B: CanBus>(node: &JointNode, link: &JointNodeLink<B>) -> Value {
     let s = node.stats();
     let f = node.fault_stats();
+    let v = node.valve_fault_status();
     let (rx, sent) = streams_json(|st| link.counters(st), |st| link.sent(st));
     json!({
         "state": format!("{:?}", node.node_state()),
@@ -63,6 +64,7 @@ pub fn node_json<B: CanBus>(node: &JointNode, link: &JointNodeLink<B>) -> Value 
         "faults": {
             "dropped": f.dropped, "corrupted": f.corrupted, "frozen": f.frozen,
             "delayed": f.delayed, "bad_values": f.bad_values, "silenced": f.silenced,
+            "valve_reversed": v.reversed, "valve_stuck_opening_m": v.stuck_opening_m,
         },
         "rx": rx,
         "link": link_json(&link.link_counters()),

@@ -191,6 +191,34 @@ fn a_memory_run_reports_a_stopped_loop_as_an_error() {
     );
 }
 
+#[test]
+fn valve_fault_flags_reach_the_plant_and_the_stats() {
+    let run = |name: &str, flags: &[&str]| {
+        let stats = tmp(&format!("valve-{name}.json"));
+        let mut args = vec!["--bus", "memory", "--fast", "--duration", "2", "--stats"];
+        args.push(stats.to_str().expect("utf-8"));
+        args.extend_from_slice(flags);
+        let out = plant(&args);
+        // The stand-in controller has no supervisor: it runs on, and does not notice.
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&stats).expect("stats")).expect("json");
+        json
+    };
+    let healthy = run("healthy", &[]);
+    let reversed = run("reversed", &["--reversed-valve-after", "1"]);
+    let stuck = run("stuck", &["--stuck-valve-after", "1"]);
+    let rms = |j: &serde_json::Value| j["tracking"]["rms_error_deg"].as_f64().expect("rms");
+    assert_eq!(healthy["node"]["faults"]["valve_reversed"], false);
+    assert!(healthy["node"]["faults"]["valve_stuck_opening_m"].is_null());
+    assert_eq!(reversed["node"]["faults"]["valve_reversed"], true);
+    let opening = stuck["node"]["faults"]["valve_stuck_opening_m"].as_f64();
+    assert!(opening.is_some_and(f64::is_finite), "{:?}", stuck["node"]);
+    // Either fault wrecks the tracking that the healthy valve achieves.
+    assert!(rms(&healthy) < 1.0, "{}", rms(&healthy));
+    assert!(rms(&reversed) > 5.0 && rms(&stuck) > 5.0);
+}
+
 /// One error line on stderr, no panic, exit status 1.
 fn assert_clear_error(out: &Output, needles: &[&str]) {
     let stderr = text(&out.stderr);

@@ -2,6 +2,7 @@
 //! bus and the trace must not touch the heap.
 
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 use ehs_can::MemoryBus;
 use ehs_config::Config;
@@ -12,6 +13,7 @@ use ehs_plant::faults::FaultConfig;
 use ehs_plant::node::{JointNode, NodeOptions, STEP};
 use ehs_plant::record::{Logged, RecordingBus};
 use ehs_plant::run::{TraceRow, TraceSink, Until, run_closed_loop};
+use ehs_plant::valve_fault::ValveFaults;
 use ehs_protocol::{NodeState, ProtocolConfig};
 
 #[global_allocator]
@@ -33,6 +35,10 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
             drop_fraction: 0.01,
             jitter: STEP * 3,
             ..FaultConfig::default()
+        },
+        valve_faults: ValveFaults {
+            reversed_after: Some(Duration::from_millis(500)),
+            stuck_after: Some(Duration::from_millis(900)),
         },
         ..NodeOptions::new(&cfg, 0.1745)
     };
@@ -66,6 +72,7 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
     let allocations = ehs_alloc_count::allocations() - before;
     assert_eq!(allocations, 0, "allocations in 3 s of closed loop");
     assert_eq!(controller.state(), NodeState::Running);
+    assert!(node.valve_fault_status().stuck_opening_m.is_some());
     assert!(tracking.samples >= 1999);
     assert_eq!(node_link.bus().lost(), 0);
     // 3000 commands, ~2970 sensor frames (1 % dropped), 2 x 150 heartbeats.
