@@ -1,327 +1,277 @@
 //! Recorded or hand-made angle paths loaded from CSV.
 
+use std::io::Read;
 use std::path::Path;
 
-use crate::error::angle_within_limit;
-use crate::poly::{self, Poly7, to_sample};
-use crate::{MAX_ANGLE_DEG, RefSample, Trajectory, TrajectoryError, domain_time};
+use crate::csv_read::{MAX_FILE_BYTES, Rows, read_capped, read_rows, too_large};
+use crate::error::{Invalid, at_least};
+use crate::limits::Peaks;
+use crate::pchip::Pchip;
+use crate::poly::{self, to_sample};
+use crate::smooth::{Piece, peaks, smooth};
+use crate::{MIN_TRANSITION_S, PathLimits, RefSample, Trajectory, TrajectoryError, domain_time};
 
-/// Required header line.
-const HEADER: [&str; 2] = ["time_s", "angle_rad"];
-/// Fewest data rows: the cubic through four points is the lowest order that gives a jerk.
-const MIN_ROWS: usize = 4;
-/// Number of samples in the local polynomial that estimates derivatives at a knot.
-const WINDOW: usize = 5;
-/// Smallest time step between rows; it keeps the derivative estimates finite.
-const MIN_STEP_S: f64 = 1e-6;
+/// Widest smoothing half-width, s.
+const MAX_SMOOTHING_S: f64 = 1.0;
+/// Margin on a time scale so that the slowed path is within the limits after rounding.
+const SCALE_MARGIN: f64 = 1.0 + 1e-9;
 
-/// A path through CSV samples `time_s,angle_rad`, interpolated with three continuous
-/// derivatives.
+/// How a CSV path is built and checked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CsvOptions {
+    /// What the path may demand; checked while the file is read and once it is built.
+    pub limits: PathLimits,
+    /// Opt-in: a path faster than the speed or acceleration limit is slowed down
+    /// uniformly (by the smallest factor that fits both) instead of refused.
+    pub time_scale: bool,
+    /// Half-width of the triangular smoothing kernel, s, in [1 ms, 1 s].
+    pub smoothing_s: f64,
+}
+
+impl CsvOptions {
+    /// Checks the limits ([`PathLimits::validate`]) and the smoothing range.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.limits.validate()?;
+        at_least("smoothing_s", self.smoothing_s, MIN_TRANSITION_S)?;
+        if self.smoothing_s > MAX_SMOOTHING_S {
+            return Err(Invalid::new(
+                "smoothing_s",
+                format!("must be <= {MAX_SMOOTHING_S}, got {}", self.smoothing_s),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Default for CsvOptions {
+    /// [`PathLimits::default`], no time scaling, 50 ms smoothing.
+    fn default() -> Self {
+        Self {
+            limits: PathLimits::default(),
+            time_scale: false,
+            smoothing_s: 0.05,
+        }
+    }
+}
+
+/// A path through CSV samples `time_s,angle_rad` that stays within the samples' range and
+/// has three continuous derivatives.
 ///
-/// The interpolant is a piecewise septic (degree-7) Hermite spline: it passes through every
-/// sample, and at each sample takes its velocity, acceleration and jerk from the
-/// interpolating quartic through the five nearest samples (the cubic through all four when
-/// the file has four rows). Both ends of every interval match those four values, so the
-/// curve is C3; it is local (a sample only shapes its neighbourhood), and the error for
-/// smooth data shrinks like h^5 in the sample spacing h. The interpolant follows noise
-/// faithfully and the derivatives amplify it: filter recorded data before use.
+/// The samples are joined by the monotone piecewise-cubic interpolant of Fritsch and
+/// Carlson (each interval monotone between its samples, slope zero at every local extremum
+/// and at both ends), which is C1 and never overshoots. That curve is then averaged over a
+/// moving window with the triangular kernel of half-width `w = smoothing_s`: the average
+/// of a C1 curve over such a window is C3, a weighted average never leaves the curve's
+/// range, and a hold in the file stays a hold. The result is kept exactly, as piecewise
+/// quintics. So the path never leaves [min, max] of the samples (beyond rounding), and at
+/// a corner of the samples it rounds the corner over `2 w`.
 ///
-/// Before the first and after the last sample the path holds that angle. The last sample is
-/// taken at rest (zero velocity, acceleration and jerk) so that the hold is C3-smooth; so is
-/// the first when the file starts after `t = 0`. A path that does not end at rest bends in
-/// its last interval to come to rest there.
+/// Timing: the path runs `w` late (at `t` it is the smoothed file path at `t - w`), so it
+/// starts at rest at the first sample at `t = 0` and holds the last sample, at rest, from
+/// [`Trajectory::nominal_duration_s`] `= t_last + 2 w` on. With time scaling by `s`, every
+/// time is multiplied by `s`.
 ///
-/// File format: a header line exactly `time_s,angle_rad` (spaces around fields allowed),
-/// then at least 4 rows of two numbers; times finite, `>= 0`, strictly increasing and at
-/// least 1 µs apart; angles finite and within ±120 deg. Blank lines are skipped; quoting
-/// and comments are not supported.
+/// Checks (see [`CsvOptions`]): the file is at most 32 MiB and 250 000 rows; a header line
+/// exactly `time_s,angle_rad` (spaces around fields allowed, UTF-8 BOM allowed), then at
+/// least 2 rows of two numbers: times finite, `>= 0`, strictly increasing, at least 1 µs
+/// apart, none beyond `max_duration_s`; angles finite, within ±120 deg and the limits'
+/// band. Then the built path's peak speed and acceleration must be within the limits (or
+/// are slowed down to them with `time_scale`), and its whole length within
+/// `max_duration_s`. A refusal names the file, the line (for a speed or acceleration, the
+/// sample nearest to the peak) and the reason. Blank lines are skipped; quoted fields
+/// follow CSV rules; comments are not supported.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CsvPath {
-    first: Knot,
-    last: Knot,
-    segments: Vec<Segment>,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Knot {
-    time_s: f64,
-    angle_rad: f64,
-}
-
-/// One interval: `theta(t) = p((t - start_s) * inv_span_s)`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Segment {
-    start_s: f64,
-    inv_span_s: f64,
-    coefficients: Poly7,
+    pieces: Vec<Piece>,
+    first_s: f64,
+    last_s: f64,
+    start_rad: f64,
+    end_rad: f64,
+    delay_s: f64,
+    inv_scale: f64,
+    duration_s: f64,
+    peaks: Peaks,
 }
 
 impl CsvPath {
-    /// Reads and parses the CSV file at `path`; errors name the file (and the line).
-    pub fn load(path: impl AsRef<Path>) -> Result<Self, TrajectoryError> {
+    /// Reads and builds the CSV file at `path`; errors name the file (and the line).
+    pub fn load(path: impl AsRef<Path>, options: &CsvOptions) -> Result<Self, TrajectoryError> {
         let path = path.as_ref();
         let file = path.display().to_string();
-        match std::fs::read_to_string(path) {
-            Ok(text) => Self::parse(&file, &text),
-            Err(error) => Err(TrajectoryError::Io { file, error }),
-        }
-    }
-
-    /// Parses CSV `text`; `source` names it in error messages (usually the file path).
-    pub fn parse(source: &str, text: &str) -> Result<Self, TrajectoryError> {
-        let (times, angles) = parse_rows(source, text)?;
-        Ok(Self::through(&times, &angles))
-    }
-
-    /// The interpolant through validated samples (at least [`MIN_ROWS`], increasing times).
-    fn through(times: &[f64], angles: &[f64]) -> Self {
-        let n = times.len();
-        let knot_data = |i: usize| {
-            let at_rest = i == n - 1 || (i == 0 && times[0] > 0.0);
-            let d = if at_rest {
-                [0.0; 3]
-            } else {
-                local_derivatives(times, angles, i)
-            };
-            [angles[i], d[0], d[1], d[2]]
+        let io = |error| TrajectoryError::Io {
+            file: file.clone(),
+            error,
         };
-        let mut segments = Vec::with_capacity(n - 1);
-        let mut left = knot_data(0);
-        for i in 0..n - 1 {
-            let right = knot_data(i + 1);
-            let span_s = times[i + 1] - times[i];
-            segments.push(Segment {
-                start_s: times[i],
-                inv_span_s: 1.0 / span_s,
-                coefficients: septic_hermite(left, right, span_s),
-            });
-            left = right;
+        let opened = std::fs::File::open(path).map_err(io)?;
+        if opened.metadata().map_err(io)?.len() > MAX_FILE_BYTES {
+            return Err(too_large(&file));
         }
-        Self {
-            first: Knot {
-                time_s: times[0],
-                angle_rad: angles[0],
-            },
-            last: Knot {
-                time_s: times[n - 1],
-                angle_rad: angles[n - 1],
-            },
-            segments,
-        }
+        Self::from_reader(&file, opened, options)
     }
+
+    /// Builds the path from CSV `data` (text or raw bytes); `source` names it in errors.
+    pub fn parse(
+        source: &str,
+        data: impl AsRef<[u8]>,
+        options: &CsvOptions,
+    ) -> Result<Self, TrajectoryError> {
+        options.validate()?;
+        let data = data.as_ref();
+        if data.len() as u64 > MAX_FILE_BYTES {
+            return Err(too_large(source));
+        }
+        let rows = read_rows(source, data, &options.limits)?;
+        Self::build(source, &rows, options)
+    }
+
+    /// Builds the path from CSV read from `reader` (at most 32 MiB of it is read);
+    /// `source` names it in errors.
+    pub fn from_reader(
+        source: &str,
+        reader: impl Read,
+        options: &CsvOptions,
+    ) -> Result<Self, TrajectoryError> {
+        options.validate()?;
+        let data = read_capped(source, reader)?;
+        Self::parse(source, &data, options)
+    }
+
+    /// Extremes of the path: the samples' range (the path stays within it) and its exact
+    /// peak speed and acceleration (after any time scaling).
+    pub fn peaks(&self) -> Peaks {
+        self.peaks
+    }
+
+    /// How many times slower than the file the path runs (1 unless time-scaled).
+    pub fn time_scale(&self) -> f64 {
+        1.0 / self.inv_scale
+    }
+
+    /// The smoothed path through checked rows, checked against the limits.
+    fn build(source: &str, rows: &Rows, options: &CsvOptions) -> Result<Self, TrajectoryError> {
+        let (times, angles) = (&rows.times_s, &rows.angles_rad);
+        let w = options.smoothing_s;
+        let f = Pchip::new(times, angles);
+        let (pieces, last_s) = smooth(&f, times, w);
+        // Peaks in file time, then in path time (delayed by w).
+        let mut peaks = peaks(&pieces);
+        peaks.velocity_at_s += w;
+        peaks.acceleration_at_s += w;
+        for &angle in angles {
+            peaks.include_angle(angle);
+        }
+        let scale = required_scale(source, rows, &peaks, options)?;
+        let n = times.len();
+        let duration_s = (last_s + w) * scale;
+        if duration_s > options.limits.max_duration_s {
+            return Err(TrajectoryError::CsvLine {
+                file: source.to_owned(),
+                line: line_number(rows.lines[n - 1]),
+                reason: format!(
+                    "the path lasts {duration_s:.3} s (smoothing and time scale included), \
+                     beyond the {} s a path may last (max_duration_s)",
+                    options.limits.max_duration_s
+                ),
+            });
+        }
+        Ok(Self {
+            first_s: times[0] - w,
+            last_s,
+            start_rad: angles[0],
+            end_rad: angles[n - 1],
+            delay_s: w,
+            inv_scale: 1.0 / scale,
+            duration_s,
+            peaks: peaks.slowed(scale),
+            pieces,
+        })
+    }
+}
+
+/// 1 if the path is within the speed and acceleration limits; otherwise the factor that
+/// slows it down to them if time scaling is on, else the refusal at the line of the peak.
+fn required_scale(
+    source: &str,
+    rows: &Rows,
+    peaks: &Peaks,
+    options: &CsvOptions,
+) -> Result<f64, TrajectoryError> {
+    let limits = &options.limits;
+    let by_speed = peaks.velocity_rad_s / limits.velocity_max_rad_s;
+    let by_acceleration = (peaks.acceleration_rad_s2 / limits.acceleration_max_rad_s2).sqrt();
+    let need = by_speed.max(by_acceleration);
+    if need <= 1.0 {
+        return Ok(1.0);
+    }
+    if options.time_scale {
+        return Ok(need * SCALE_MARGIN);
+    }
+    let (at_s, what) = if by_speed >= by_acceleration {
+        (
+            peaks.velocity_at_s,
+            format!(
+                "a speed of {:.3} rad/s, over velocity_max_rad_s = {} rad/s",
+                peaks.velocity_rad_s, limits.velocity_max_rad_s
+            ),
+        )
+    } else {
+        (
+            peaks.acceleration_at_s,
+            format!(
+                "an acceleration of {:.2} rad/s^2, over acceleration_max_rad_s2 = {} rad/s^2",
+                peaks.acceleration_rad_s2, limits.acceleration_max_rad_s2
+            ),
+        )
+    };
+    // The sample nearest to the peak (path time is file time plus the smoothing delay).
+    let file_s = at_s - options.smoothing_s;
+    let after = rows.times_s.partition_point(|&t| t <= file_s);
+    let nearest = match after {
+        0 => 0,
+        i if i == rows.times_s.len() => i - 1,
+        i if file_s - rows.times_s[i - 1] <= rows.times_s[i] - file_s => i - 1,
+        i => i,
+    };
+    Err(TrajectoryError::CsvLine {
+        file: source.to_owned(),
+        line: line_number(rows.lines[nearest]),
+        reason: format!(
+            "the path needs {what} at t = {at_s:.3} s; slow the file down, or enable time \
+             scaling (`[reference] csv_time_scale = true`) to run it {need:.2} times slower"
+        ),
+    })
+}
+
+fn line_number(line: u64) -> usize {
+    usize::try_from(line).unwrap_or(usize::MAX)
 }
 
 impl Trajectory for CsvPath {
     fn sample(&self, t_s: f64) -> RefSample {
-        let t_s = domain_time(t_s);
-        if t_s >= self.last.time_s {
-            return RefSample::at_rest(self.last.angle_rad);
+        let u = domain_time(t_s) * self.inv_scale - self.delay_s;
+        if u <= self.first_s {
+            return RefSample::at_rest(self.start_rad);
         }
-        let started = self.segments.partition_point(|s| s.start_s <= t_s);
-        match started.checked_sub(1).map(|i| &self.segments[i]) {
-            None => RefSample::at_rest(self.first.angle_rad),
-            Some(seg) => {
-                let x = (t_s - seg.start_s) * seg.inv_span_s;
-                to_sample(poly::eval(&seg.coefficients, x), 0.0, 1.0, seg.inv_span_s)
-            }
+        if u >= self.last_s {
+            return RefSample::at_rest(self.end_rad);
         }
-    }
-
-    /// The time of the last sample.
-    fn nominal_duration_s(&self) -> f64 {
-        self.last.time_s
-    }
-}
-
-/// Validated `(times, angles)` of a CSV text.
-fn parse_rows(source: &str, text: &str) -> Result<(Vec<f64>, Vec<f64>), TrajectoryError> {
-    let line_error = |line: usize, reason: String| TrajectoryError::CsvLine {
-        file: source.to_owned(),
-        line,
-        reason,
-    };
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l))
-        .filter(|(_, l)| !l.trim().is_empty());
-
-    let Some((line, header)) = lines.next() else {
-        return Err(TrajectoryError::CsvFile {
-            file: source.to_owned(),
-            reason: format!("empty, expected the header `{}`", HEADER.join(",")),
-        });
-    };
-    let header = header.trim_start_matches('\u{feff}');
-    if !fields_are(header, HEADER) {
-        return Err(line_error(
-            line,
-            format!("header must be `{}`, got `{header}`", HEADER.join(",")),
-        ));
-    }
-
-    let mut times: Vec<f64> = Vec::new();
-    let mut angles = Vec::new();
-    for (line, row) in lines {
-        let mut fields = row.split(',').map(str::trim);
-        let (Some(time), Some(angle), None) = (fields.next(), fields.next(), fields.next()) else {
-            let count = row.split(',').count();
-            return Err(line_error(
-                line,
-                format!("expected 2 fields `time_s,angle_rad`, got {count}"),
-            ));
+        let started = self.pieces.partition_point(|p| p.start_s <= u);
+        let Some(piece) = started.checked_sub(1).map(|i| &self.pieces[i]) else {
+            return RefSample::at_rest(self.start_rad);
         };
-        let time_s = parse_number(time, HEADER[0]).map_err(|r| line_error(line, r))?;
-        let angle_rad = parse_number(angle, HEADER[1]).map_err(|r| line_error(line, r))?;
-        if time_s < 0.0 {
-            return Err(line_error(
-                line,
-                format!("time_s must be >= 0, got {time_s}"),
-            ));
-        }
-        if let Some(&previous_s) = times.last() {
-            if time_s <= previous_s {
-                return Err(line_error(
-                    line,
-                    format!("time_s not increasing ({time_s} after {previous_s})"),
-                ));
-            }
-            if time_s - previous_s < MIN_STEP_S {
-                return Err(line_error(
-                    line,
-                    format!("time_s step below {MIN_STEP_S} s ({time_s} after {previous_s})"),
-                ));
-            }
-        }
-        if !angle_within_limit(angle_rad) {
-            return Err(line_error(
-                line,
-                format!(
-                    "angle_rad must be within ±{MAX_ANGLE_DEG} deg ({:.4} rad), got {angle_rad}",
-                    MAX_ANGLE_DEG.to_radians()
-                ),
-            ));
-        }
-        times.push(time_s);
-        angles.push(angle_rad);
-    }
-    if times.len() < MIN_ROWS {
-        return Err(TrajectoryError::CsvFile {
-            file: source.to_owned(),
-            reason: format!("needs at least {MIN_ROWS} data rows, got {}", times.len()),
-        });
-    }
-    Ok((times, angles))
-}
-
-/// Whether the comma-separated `line` consists of exactly `expected` (fields trimmed).
-fn fields_are(line: &str, expected: [&str; 2]) -> bool {
-    line.split(',').map(str::trim).eq(expected)
-}
-
-/// A finite number in `field` of column `column`, or the reason why not.
-fn parse_number(field: &str, column: &str) -> Result<f64, String> {
-    match field.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(v) => Err(format!("{column} must be finite, got {v}")),
-        Err(_) => Err(format!("{column} is not a number: `{field}`")),
-    }
-}
-
-/// Velocity, acceleration and jerk at sample `i` from the interpolating polynomial through
-/// the `WINDOW` nearest samples (all of them if there are fewer).
-fn local_derivatives(times: &[f64], angles: &[f64], i: usize) -> [f64; 3] {
-    let n = times.len();
-    let w = n.min(WINDOW);
-    let lo = i.saturating_sub(WINDOW / 2).min(n - w);
-    let ts = &times[lo..lo + w];
-    // Newton divided differences, in place.
-    let mut c = [0.0; WINDOW];
-    c[..w].copy_from_slice(&angles[lo..lo + w]);
-    for order in 1..w {
-        for k in (order..w).rev() {
-            c[k] = (c[k] - c[k - 1]) / (ts[k] - ts[k - order]);
-        }
-    }
-    // Expand the Newton form in powers of (t - times[i]): p <- p * (d - e_k) + c_k.
-    let mut p = [0.0; WINDOW];
-    p[0] = c[w - 1];
-    for k in (0..w - 1).rev() {
-        let e = ts[k] - times[i];
-        for m in (1..WINDOW).rev() {
-            p[m] = p[m - 1] - e * p[m];
-        }
-        p[0] = c[k] - e * p[0];
-    }
-    [p[1], 2.0 * p[2], 6.0 * p[3]]
-}
-
-/// The degree-7 polynomial in `x = (t - t0) / span_s` on [0, 1] matching value, velocity,
-/// acceleration and jerk `[y, v, a, j]` at both ends.
-fn septic_hermite(left: [f64; 4], right: [f64; 4], span_s: f64) -> Poly7 {
-    let h = span_s;
-    let (h2, h3) = (h * h, h * h * h);
-    let c0 = left[0];
-    let c1 = left[1] * h;
-    let c2 = left[2] * h2 / 2.0;
-    let c3 = left[3] * h3 / 6.0;
-    // What the cubic part leaves unmatched at x = 1, for p, p', p'', p'''.
-    let r0 = right[0] - (c0 + c1 + c2 + c3);
-    let r1 = right[1] * h - (c1 + 2.0 * c2 + 3.0 * c3);
-    let r2 = right[2] * h2 - (2.0 * c2 + 6.0 * c3);
-    let r3 = right[3] * h3 - 6.0 * c3;
-    // Inverse of the 4x4 system for c4..c7 ([1 1 1 1; 4 5 6 7; 12 20 30 42; 24 60 120 210]).
-    [
-        c0,
-        c1,
-        c2,
-        c3,
-        35.0 * r0 - 15.0 * r1 + 2.5 * r2 - r3 / 6.0,
-        -84.0 * r0 + 39.0 * r1 - 7.0 * r2 + 0.5 * r3,
-        70.0 * r0 - 34.0 * r1 + 6.5 * r2 - 0.5 * r3,
-        -20.0 * r0 + 10.0 * r1 - 2.0 * r2 + r3 / 6.0,
-    ]
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn septic_hermite_matches_both_ends() {
-        let left = [0.3, -1.0, 2.0, 5.0];
-        let right = [-0.2, 0.5, -3.0, 1.0];
-        let h = 0.02;
-        let c = septic_hermite(left, right, h);
-        for (x, expected) in [(0.0, left), (1.0, right)] {
-            let s = to_sample(poly::eval(&c, x), 0.0, 1.0, 1.0 / h);
-            let got = [s.pos_rad, s.vel_rad_s, s.acc_rad_s2, s.jerk_rad_s3];
-            // The jerk comes out of a cancellation among coefficients ~100x larger than
-            // `h^3 * j`: absolute rounding of order 1e-7 rad/s^3 here.
-            for (g, e) in got.iter().zip(expected) {
-                assert!(
-                    (g - e).abs() < 1e-6 * (1.0 + e.abs()),
-                    "{got:?} vs {expected:?}"
-                );
-            }
-        }
+        let x = (u - piece.start_s) * piece.inv_span_s;
+        let mut c = [0.0; 8];
+        c[..6].copy_from_slice(&piece.c);
+        to_sample(
+            poly::eval(&c, x),
+            0.0,
+            1.0,
+            piece.inv_span_s * self.inv_scale,
+        )
     }
 
-    #[test]
-    fn local_derivatives_are_exact_for_a_quartic() {
-        let f = |t: f64| 0.1 + 0.5 * t - 0.3 * t * t + 0.2 * t.powi(3) - 0.05 * t.powi(4);
-        let times = [0.0, 0.13, 0.3, 0.41, 0.6, 0.75, 0.9];
-        let angles = times.map(f);
-        for (i, &t) in times.iter().enumerate() {
-            let d = local_derivatives(&times, &angles, i);
-            let expected = [
-                0.5 - 0.6 * t + 0.6 * t * t - 0.2 * t.powi(3),
-                -0.6 + 1.2 * t - 0.6 * t * t,
-                1.2 - 1.2 * t,
-            ];
-            for (g, e) in d.iter().zip(expected) {
-                assert!((g - e).abs() < 1e-9, "{i}: {d:?} vs {expected:?}");
-            }
-        }
+    /// The last sample's time plus twice the smoothing half-width, times the time scale.
+    fn nominal_duration_s(&self) -> f64 {
+        self.duration_s
     }
 }

@@ -96,6 +96,15 @@ pub(crate) fn in_open_closed(key: &'static str, value: f64, max: f64) -> Result<
     }
 }
 
+/// `value` if finite and in `[min, max]`.
+pub(crate) fn in_range(key: &'static str, value: f64, min: f64, max: f64) -> Result<f64, Invalid> {
+    if at_least(key, value, min)? <= max {
+        Ok(value)
+    } else {
+        Err(Invalid::new(key, format!("must be <= {max}, got {value}")))
+    }
+}
+
 /// Whether `|angle_rad|` is within the ±120 deg limit.
 pub(crate) fn angle_within_limit(angle_rad: f64) -> bool {
     angle_rad.abs() <= MAX_ANGLE_RAD

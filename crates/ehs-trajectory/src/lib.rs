@@ -18,19 +18,23 @@
 
 mod blend;
 mod csv_path;
+mod csv_read;
 mod error;
 mod excitation;
+mod extrema;
 mod gait;
 mod limits;
 mod params;
+mod pchip;
 mod poly;
 mod shape;
 mod sine;
+mod smooth;
 mod spec;
 mod steps;
 
 pub use blend::Blend;
-pub use csv_path::CsvPath;
+pub use csv_path::{CsvOptions, CsvPath};
 pub use error::{Invalid, TrajectoryError};
 pub use excitation::{
     EXCITATION_ACCELERATION_MAX_RAD_S2, EXCITATION_MIN_FREQUENCY_HZ, EXCITATION_VELOCITY_MAX_RAD_S,

@@ -116,4 +116,15 @@ impl Peaks {
             self.acceleration_at_s = t_s;
         }
     }
+
+    /// The same path run `scale` times slower (`scale >= 1`).
+    pub(crate) fn slowed(&self, scale: f64) -> Self {
+        Self {
+            velocity_rad_s: self.velocity_rad_s / scale,
+            velocity_at_s: self.velocity_at_s * scale,
+            acceleration_rad_s2: self.acceleration_rad_s2 / (scale * scale),
+            acceleration_at_s: self.acceleration_at_s * scale,
+            ..*self
+        }
+    }
 }

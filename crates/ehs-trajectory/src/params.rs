@@ -2,10 +2,12 @@
 
 use serde::Deserialize;
 
-use crate::error::{Invalid, angle_deg, angle_within_limit, at_least, in_open_closed, positive};
+use crate::error::{
+    Invalid, angle_deg, angle_within_limit, at_least, in_open_closed, in_range, positive,
+};
 use crate::{
-    Excitation, ExcitationSettings, MAX_ANGLE_DEG, MAX_FREQUENCY_HZ, MIN_TRANSITION_S,
-    TrajectorySpec,
+    CsvOptions, Excitation, ExcitationSettings, MAX_ANGLE_DEG, MAX_FREQUENCY_HZ, MIN_TRANSITION_S,
+    PathLimits, TrajectorySpec,
 };
 
 /// The `[reference]` section of the configuration; angles in degrees, times in seconds.
@@ -46,6 +48,11 @@ pub struct ReferenceParams {
     pub excitation_duration_s: f64,
     /// Excitation: fade-in and fade-out, each, s.
     pub excitation_fade_s: f64,
+    /// CSV paths: half-width of the smoothing window, s (see [`crate::CsvPath`]).
+    pub csv_smoothing_s: f64,
+    /// CSV paths: slow a path that is too fast for the limits down until it fits, instead
+    /// of refusing it.
+    pub csv_time_scale: bool,
     /// Smooth start from the current angle (daemon), see [`TrajectorySpec::build_blended`].
     pub blend_s: f64,
 }
@@ -54,7 +61,8 @@ impl Default for ReferenceParams {
     /// `sine`, 10 ± 20 deg at 1 Hz; steps 0 -> 20, -10, 10 deg every 2 s with 0.25 s
     /// transitions; gait period 1 s at scale 1; excitation 12.5 ± 25 deg (the middle of
     /// the default soft band -20..45 deg, 7.5 deg from either soft limit), 0.2 to 6 Hz,
-    /// 44 s with 2 s fades (eight periods at full amplitude); blend 1 s.
+    /// 44 s with 2 s fades (eight periods at full amplitude); CSV smoothing 50 ms, no time
+    /// scaling; blend 1 s.
     fn default() -> Self {
         Self {
             trajectory: TrajectorySpec::Sine,
@@ -73,6 +81,8 @@ impl Default for ReferenceParams {
             excitation_max_frequency_hz: 6.0,
             excitation_duration_s: 44.0,
             excitation_fade_s: 2.0,
+            csv_smoothing_s: 0.05,
+            csv_time_scale: false,
             blend_s: 1.0,
         }
     }
@@ -83,16 +93,31 @@ impl ReferenceParams {
     /// ±120 deg (sine offset ± amplitude and excitation centre ± amplitude included), sine
     /// frequency in (0, 20] Hz, at least one step target, step interval > 0, transition in
     /// [1 ms, interval], gait period >= 0.05 s, gait scale in (0, 2], the excitation's
-    /// ranges (and its demand when it is selected, see [`Excitation::new`]), blend >= 1 ms.
-    /// Reports the first offending key.
+    /// ranges (and its demand when it is selected, see [`Excitation::new`]), CSV smoothing
+    /// in [1 ms, 1 s], blend >= 1 ms. Reports the first offending key.
     pub fn validate(&self) -> Result<(), Invalid> {
         self.validate_sine()?;
         self.validate_steps()?;
         at_least("gait_period_s", self.gait_period_s, 1.0 / MAX_FREQUENCY_HZ)?;
         in_open_closed("gait_scale", self.gait_scale, 2.0)?;
         self.validate_excitation()?;
+        in_range(
+            "csv_smoothing_s",
+            self.csv_smoothing_s,
+            MIN_TRANSITION_S,
+            1.0,
+        )?;
         at_least("blend_s", self.blend_s, MIN_TRANSITION_S)?;
         Ok(())
+    }
+
+    /// How a CSV path is built under `limits` (the `csv_*` keys).
+    pub fn csv_options(&self, limits: &PathLimits) -> CsvOptions {
+        CsvOptions {
+            limits: *limits,
+            time_scale: self.csv_time_scale,
+            smoothing_s: self.csv_smoothing_s,
+        }
     }
 
     /// The excitation's settings in SI units (unvalidated).

@@ -5,8 +5,9 @@ use std::str::FromStr;
 
 use serde::Deserialize;
 
+use crate::error::Invalid;
 use crate::{
-    Blend, CsvPath, Excitation, Gait, ReferenceParams, Shape, Sine, Steps, Trajectory,
+    Blend, CsvPath, Excitation, Gait, PathLimits, ReferenceParams, Shape, Sine, Steps, Trajectory,
     TrajectoryError,
 };
 
@@ -72,9 +73,23 @@ impl TryFrom<String> for TrajectorySpec {
 }
 
 impl TrajectorySpec {
-    /// Validates `params` and builds the selected trajectory (loading the CSV file, if any).
+    /// [`Self::build_within`] the crate's own envelope, [`PathLimits::default`].
     pub fn build(&self, params: &ReferenceParams) -> Result<Box<dyn Trajectory>, TrajectoryError> {
+        self.build_within(params, &PathLimits::default())
+    }
+
+    /// Validates `params` and builds the selected trajectory under `limits` (usually the
+    /// configured `[limits]`): a CSV file is read and checked against all of them (see
+    /// [`CsvPath`]; `csv_time_scale` slows it down to the speed and acceleration limits
+    /// instead), and the excitation must stay within their angle band. Sine, steps and
+    /// gait are built from their parameters alone.
+    pub fn build_within(
+        &self,
+        params: &ReferenceParams,
+        limits: &PathLimits,
+    ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
         params.validate()?;
+        limits.validate()?;
         Ok(match self {
             Self::Sine => Box::new(Sine::new(
                 params.sine_offset_deg.to_radians(),
@@ -89,8 +104,8 @@ impl TrajectorySpec {
                 Shape::Septic,
             )?),
             Self::Gait => Box::new(Gait::new(params.gait_period_s, params.gait_scale)?),
-            Self::Excitation => Box::new(Excitation::new(&params.excitation_settings())?),
-            Self::Csv(path) => Box::new(CsvPath::load(path)?),
+            Self::Excitation => Box::new(excitation_within(params, limits)?),
+            Self::Csv(path) => Box::new(CsvPath::load(path, &params.csv_options(limits))?),
         })
     }
 
@@ -104,4 +119,27 @@ impl TrajectorySpec {
         let inner = self.build(params)?;
         Ok(Box::new(Blend::new(from_rad, params.blend_s, inner)?))
     }
+}
+
+/// The configured excitation, refused if it leaves the angle band of `limits`.
+fn excitation_within(
+    params: &ReferenceParams,
+    limits: &PathLimits,
+) -> Result<Excitation, TrajectoryError> {
+    let excitation = Excitation::new(&params.excitation_settings())?;
+    let p = excitation.peaks();
+    if p.angle_min_rad < limits.angle_min_rad || p.angle_max_rad > limits.angle_max_rad {
+        return Err(Invalid::new(
+            "excitation_amplitude_deg",
+            format!(
+                "the excitation spans {:.2}..{:.2} deg, beyond the limits {:.2}..{:.2} deg",
+                p.angle_min_rad.to_degrees(),
+                p.angle_max_rad.to_degrees(),
+                limits.angle_min_rad.to_degrees(),
+                limits.angle_max_rad.to_degrees()
+            ),
+        )
+        .into());
+    }
+    Ok(excitation)
 }

@@ -1,7 +1,7 @@
 //! `Trajectory::sample` must not allocate: it runs on the 1 kHz real-time thread.
 
 use ehs_alloc_count::allocations_during;
-use ehs_trajectory::{Blend, CsvPath, ReferenceParams, Trajectory, TrajectorySpec};
+use ehs_trajectory::{Blend, CsvOptions, CsvPath, ReferenceParams, Trajectory, TrajectorySpec};
 
 #[global_allocator]
 static ALLOCATOR: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
@@ -21,7 +21,14 @@ fn sampling_never_allocates() {
         TrajectorySpec::Excitation
             .build_blended(&params, 0.3)
             .unwrap(),
-        Box::new(Blend::new(0.0, 0.5, CsvPath::parse("mem.csv", &csv).unwrap()).unwrap()),
+        Box::new(
+            Blend::new(
+                0.0,
+                0.5,
+                CsvPath::parse("mem.csv", &csv, &CsvOptions::default()).unwrap(),
+            )
+            .unwrap(),
+        ),
     ];
     // 50 s: every phase of the excitation (fade-in, steady, fade-out, hold) included.
     let times: Vec<f64> = (0..50_000).map(|i| f64::from(i) * 1e-3).collect();

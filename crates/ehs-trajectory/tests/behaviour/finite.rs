@@ -1,8 +1,8 @@
 //! Property: every trajectory built from valid parameters is finite for every finite t >= 0.
 
 use ehs_trajectory::{
-    Blend, CsvPath, Excitation, Gait, RefSample, ReferenceParams, Shape, Sine, Step, Steps,
-    Trajectory, TrajectorySpec,
+    Blend, CsvOptions, CsvPath, Excitation, Gait, RefSample, ReferenceParams, Shape, Sine, Step,
+    Steps, Trajectory, TrajectorySpec,
 };
 use proptest::prelude::*;
 use std::fmt::Write as _;
@@ -92,7 +92,8 @@ proptest! {
             time_s += gap;
         }
         // Skip the rare case where rounding through text brings two times under 1 µs apart.
-        if let Ok(path) = CsvPath::parse("prop.csv", &text) {
+        let options = CsvOptions { time_scale: true, ..CsvOptions::default() };
+        if let Ok(path) = CsvPath::parse("prop.csv", &text, &options) {
             assert_finite(path.sample(t))?;
         }
     }

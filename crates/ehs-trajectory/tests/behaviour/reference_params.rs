@@ -1,8 +1,8 @@
 use std::path::PathBuf;
 
 use ehs_trajectory::{
-    CsvPath, Gait, RefSample, ReferenceParams, Shape, Sine, Steps, Trajectory, TrajectoryError,
-    TrajectorySpec,
+    CsvOptions, CsvPath, Gait, RefSample, ReferenceParams, Shape, Sine, Steps, Trajectory,
+    TrajectoryError, TrajectorySpec,
 };
 use serde::Deserialize;
 
@@ -35,6 +35,8 @@ excitation_min_frequency_hz = 0.2
 excitation_max_frequency_hz = 6.0
 excitation_duration_s = 44.0
 excitation_fade_s = 2.0
+csv_smoothing_s = 0.05
+csv_time_scale = false
 blend_s = 1.0
 "#;
 
@@ -97,7 +99,7 @@ fn trajectory_names_parse() {
 #[test]
 fn validate_names_the_key_and_the_reason() {
     type Edit = fn(&mut ReferenceParams);
-    let cases: [(Edit, &str, &str); 21] = [
+    let cases: [(Edit, &str, &str); 23] = [
         (
             |p| p.sine_offset_deg = f64::NAN,
             "sine_offset_deg",
@@ -195,6 +197,16 @@ fn validate_names_the_key_and_the_reason() {
             "must be >= 9, got 5",
         ),
         (
+            |p| p.csv_smoothing_s = 0.0,
+            "csv_smoothing_s",
+            "must be >= 0.001, got 0",
+        ),
+        (
+            |p| p.csv_smoothing_s = 2.0,
+            "csv_smoothing_s",
+            "must be <= 1, got 2",
+        ),
+        (
             |p| p.blend_s = f64::NAN,
             "blend_s",
             "must be finite, got NaN",
@@ -265,9 +277,9 @@ fn builds_the_selected_trajectory_in_radians() {
     let file = TempFile::new("spec.csv", "time_s,angle_rad\n0,0\n1,0.2\n2,0.1\n3,0\n");
     let spec: TrajectorySpec = file.0.to_str().unwrap().parse().unwrap();
     let built = spec.build(&p).unwrap();
-    let direct = CsvPath::load(&file.0).unwrap();
+    let direct = CsvPath::load(&file.0, &CsvOptions::default()).unwrap();
     assert_eq!(built.sample(1.5), direct.sample(1.5));
-    assert_eq!(built.nominal_duration_s(), 3.0);
+    assert!((built.nominal_duration_s() - 3.1).abs() < 1e-12);
 }
 
 #[test]
