@@ -11,7 +11,7 @@ use ehs_config::Config;
 use ehs_control::{Controller, Measurement, build};
 use ehs_link::{ControllerLink, LinkError};
 use ehs_protocol::{FaultCode, NodeState, ProtocolConfig, SensorFrame, ValveMode};
-use ehs_trajectory::{RefSample, Trajectory, TrajectoryError};
+use ehs_trajectory::{PathLimits, RefSample, Trajectory, TrajectoryError};
 
 /// What one cycle did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,7 +62,10 @@ impl LoopController {
     /// The law, nominal plant and reference of `config`; timing from `cfg`.
     /// Allocates here, never in [`cycle`](Self::cycle).
     pub fn new(config: &Config, cfg: &ProtocolConfig) -> Result<Self, TrajectoryError> {
-        let trajectory = config.reference.trajectory.build(&config.reference)?;
+        let trajectory = config
+            .reference
+            .trajectory
+            .build_within(&config.reference, &path_limits(config))?;
         Ok(Self {
             law: build(&config.controller, &config.plant),
             trajectory,
@@ -200,5 +203,16 @@ impl LoopController {
             self.stats.send_errors += 1;
             self.stats.first_send_error.get_or_insert(error);
         }
+    }
+}
+
+/// What a loaded trajectory may demand of this joint: the `[limits]` soft band and speed
+/// trip, the crate's acceleration and duration caps ([`PathLimits::default`]).
+pub fn path_limits(config: &Config) -> PathLimits {
+    PathLimits {
+        velocity_max_rad_s: config.limits.velocity_max_rad_s,
+        angle_min_rad: config.limits.angle_soft_min_deg.to_radians(),
+        angle_max_rad: config.limits.angle_soft_max_deg.to_radians(),
+        ..PathLimits::default()
     }
 }

@@ -15,7 +15,7 @@ use ehs_can::{MemoryBus, SocketCanBus};
 use ehs_config::Config;
 use ehs_link::{ControllerLink, JointNodeLink, joint_receive_ids};
 use ehs_plant::clock::{Ticker, stop_on_signals};
-use ehs_plant::controller::LoopController;
+use ehs_plant::controller::{LoopController, path_limits};
 use ehs_plant::faults::{BadAngle, BadAngleKind, FaultConfig};
 use ehs_plant::node::{JointNode, NodeOptions};
 use ehs_plant::record::{Logged, RecordingBus, WallClock, Writer, candump_line};
@@ -222,7 +222,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let initial_angle_rad = match args.initial_angle_deg {
         Some(deg) => deg.to_radians(),
         None => {
-            let reference = config.reference.trajectory.build(&config.reference)?;
+            let reference = config
+                .reference
+                .trajectory
+                .build_within(&config.reference, &path_limits(&config))?;
             reference.sample(0.0).pos_rad
         }
     };

@@ -133,3 +133,29 @@ fn an_invalid_angle_stops_the_controller_at_once() {
         }
     }
 }
+
+#[test]
+fn a_csv_reference_is_held_to_the_configured_limits() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let write = |name: &str, text: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        path
+    };
+    let cfg = ProtocolConfig::new(0.010);
+    let with = |path: &std::path::Path| {
+        let mut config = Config::default();
+        config.reference.trajectory = path.to_str().expect("utf-8").parse().expect("csv");
+        config
+    };
+    // 50 deg: inside ±120 deg, beyond the default soft limit of 45 deg.
+    let high = write("ehs-plant-high.csv", "time_s,angle_rad\n0,0\n2,0.8727\n");
+    let err = LoopController::new(&with(&high), &cfg)
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("angle_max_rad"), "{err}");
+    let mut narrow = with(&write("ehs-plant-ok.csv", "time_s,angle_rad\n0,0\n2,0.5\n"));
+    assert!(LoopController::new(&narrow, &cfg).is_ok());
+    narrow.limits.angle_soft_max_deg = 20.0;
+    assert!(LoopController::new(&narrow, &cfg).is_err());
+}

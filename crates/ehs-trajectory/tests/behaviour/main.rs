@@ -3,6 +3,7 @@
 mod blend;
 mod common;
 mod csv_path;
+mod csv_range;
 mod excitation;
 mod finite;
 mod gait;
