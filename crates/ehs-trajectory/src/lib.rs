@@ -15,6 +15,11 @@
 //! Every constructor rejects angles beyond ±120 deg, shaped transitions and blends shorter
 //! than one 1 kHz tick (1 ms), periodic references faster than 20 Hz and CSV samples less
 //! than 1 µs apart, so that `sample` returns finite values for every finite `t_s >= 0`.
+//!
+//! What a path may demand of the joint is the caller's [`PathLimits`]: a CSV file is
+//! checked against them while it is read and once it is built ([`CsvPath`]), the
+//! excitation against their angle band ([`TrajectorySpec::build_within`]). See
+//! `docs/trajectories.md`.
 
 mod blend;
 mod csv_path;
