@@ -41,8 +41,10 @@ pub enum TrajectoryError {
     /// A CSV file is unusable as a whole (for example too few rows).
     #[error("{file}: {reason}")]
     CsvFile { file: String, reason: String },
-    /// The trajectory name is none of `sine`, `step`, `gait` or a `.csv` path.
-    #[error("unknown trajectory `{0}`: expected sine, step, gait or a path ending in .csv")]
+    /// The trajectory name is none of `sine`, `step`, `gait`, `excitation` or a `.csv` path.
+    #[error(
+        "unknown trajectory `{0}`: expected sine, step, gait, excitation or a path ending in .csv"
+    )]
     UnknownTrajectory(String),
 }
 
@@ -91,6 +93,15 @@ pub(crate) fn in_open_closed(key: &'static str, value: f64, max: f64) -> Result<
             key,
             format!("must be in (0, {max}], got {value}"),
         ))
+    }
+}
+
+/// `value` if finite and in `[min, max]`.
+pub(crate) fn in_range(key: &'static str, value: f64, min: f64, max: f64) -> Result<f64, Invalid> {
+    if at_least(key, value, min)? <= max {
+        Ok(value)
+    } else {
+        Err(Invalid::new(key, format!("must be <= {max}, got {value}")))
     }
 }
 

@@ -15,24 +15,42 @@
 //! Every constructor rejects angles beyond ±120 deg, shaped transitions and blends shorter
 //! than one 1 kHz tick (1 ms), periodic references faster than 20 Hz and CSV samples less
 //! than 1 µs apart, so that `sample` returns finite values for every finite `t_s >= 0`.
+//!
+//! What a path may demand of the joint is the caller's [`PathLimits`]: a CSV file is
+//! checked against them while it is read and once it is built ([`CsvPath`]), the
+//! excitation against their angle band ([`TrajectorySpec::build_within`]). See
+//! `docs/trajectories.md`.
 
 mod blend;
 mod csv_path;
+mod csv_read;
 mod error;
+mod excitation;
+mod extrema;
 mod gait;
+mod limits;
+mod params;
+mod pchip;
 mod poly;
 mod shape;
 mod sine;
+mod smooth;
 mod spec;
 mod steps;
 
 pub use blend::Blend;
-pub use csv_path::CsvPath;
+pub use csv_path::{CsvOptions, CsvPath};
 pub use error::{Invalid, TrajectoryError};
+pub use excitation::{
+    EXCITATION_ACCELERATION_MAX_RAD_S2, EXCITATION_MIN_FREQUENCY_HZ, EXCITATION_VELOCITY_MAX_RAD_S,
+    Excitation, ExcitationSettings,
+};
 pub use gait::Gait;
+pub use limits::{PathLimits, Peaks};
+pub use params::ReferenceParams;
 pub use shape::Shape;
 pub use sine::Sine;
-pub use spec::{ReferenceParams, TrajectorySpec};
+pub use spec::TrajectorySpec;
 pub use steps::{Step, Steps};
 
 /// Largest |angle| any trajectory accepts, in degrees.

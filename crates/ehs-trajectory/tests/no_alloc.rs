@@ -1,7 +1,7 @@
 //! `Trajectory::sample` must not allocate: it runs on the 1 kHz real-time thread.
 
 use ehs_alloc_count::allocations_during;
-use ehs_trajectory::{Blend, CsvPath, ReferenceParams, Trajectory, TrajectorySpec};
+use ehs_trajectory::{Blend, CsvOptions, CsvPath, ReferenceParams, Trajectory, TrajectorySpec};
 
 #[global_allocator]
 static ALLOCATOR: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
@@ -18,9 +18,20 @@ fn sampling_never_allocates() {
         TrajectorySpec::Sine.build_blended(&params, 0.1).unwrap(),
         TrajectorySpec::Step.build_blended(&params, -0.1).unwrap(),
         TrajectorySpec::Gait.build_blended(&params, 0.0).unwrap(),
-        Box::new(Blend::new(0.0, 0.5, CsvPath::parse("mem.csv", &csv).unwrap()).unwrap()),
+        TrajectorySpec::Excitation
+            .build_blended(&params, 0.3)
+            .unwrap(),
+        Box::new(
+            Blend::new(
+                0.0,
+                0.5,
+                CsvPath::parse("mem.csv", &csv, &CsvOptions::default()).unwrap(),
+            )
+            .unwrap(),
+        ),
     ];
-    let times: Vec<f64> = (0..20_000).map(|i| f64::from(i) * 1e-3).collect();
+    // 50 s: every phase of the excitation (fade-in, steady, fade-out, hold) included.
+    let times: Vec<f64> = (0..50_000).map(|i| f64::from(i) * 1e-3).collect();
     let mut checksum = 0.0;
     let n = allocations_during(|| {
         for traj in &trajectories {

@@ -1,8 +1,8 @@
 //! Property: every trajectory built from valid parameters is finite for every finite t >= 0.
 
 use ehs_trajectory::{
-    Blend, CsvPath, Gait, RefSample, ReferenceParams, Shape, Sine, Step, Steps, Trajectory,
-    TrajectorySpec,
+    Blend, CsvOptions, CsvPath, Excitation, Gait, RefSample, ReferenceParams, Shape, Sine, Step,
+    Steps, Trajectory, TrajectorySpec,
 };
 use proptest::prelude::*;
 use std::fmt::Write as _;
@@ -15,6 +15,13 @@ fn any_time() -> impl Strategy<Value = f64> {
 
 fn angle() -> impl Strategy<Value = f64> {
     -2.0..2.0f64
+}
+
+/// The default excitation, built once (its construction scans the whole path).
+fn excitation() -> &'static Excitation {
+    static EXCITATION: std::sync::OnceLock<Excitation> = std::sync::OnceLock::new();
+    EXCITATION
+        .get_or_init(|| Excitation::new(&ReferenceParams::default().excitation_settings()).unwrap())
 }
 
 fn assert_finite(s: RefSample) -> Result<(), TestCaseError> {
@@ -64,6 +71,11 @@ proptest! {
     }
 
     #[test]
+    fn excitation_is_finite(t in any_time()) {
+        assert_finite(excitation().sample(t))?;
+    }
+
+    #[test]
     fn blend_is_finite(from in angle(), duration in 1e-3..5.0f64, f in 1e-3..=20.0f64,
                        t in any_time()) {
         let blend = Blend::new(from, duration, Sine::new(0.1, 0.5, f).unwrap()).unwrap();
@@ -80,7 +92,8 @@ proptest! {
             time_s += gap;
         }
         // Skip the rare case where rounding through text brings two times under 1 µs apart.
-        if let Ok(path) = CsvPath::parse("prop.csv", &text) {
+        let options = CsvOptions { time_scale: true, ..CsvOptions::default() };
+        if let Ok(path) = CsvPath::parse("prop.csv", &text, &options) {
             assert_finite(path.sample(t))?;
         }
     }
