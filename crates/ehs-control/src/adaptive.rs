@@ -1,5 +1,5 @@
 //! The Smith predictor with its model adapted online: the dead time it compensates, the
-//! model's flow gain and leakage from the [`DelayGainBank`], its inertia, damping,
+//! model's flow gain and supply pressure from the [`DelayGainBank`], its inertia, damping,
 //! gravity and external torque from the [`MechanicsEstimator`], once the data have
 //! excited them. The law is given the same model (certainty equivalence). An estimate
 //! outside its plausible range is reported, never applied: the model keeps the last
@@ -33,8 +33,8 @@ impl Estimators {
         let inertia = mech.j / nominal.j;
         if !(b.flow_gain_min..=b.flow_gain_max).contains(&dg.gain) {
             Some(Implausible::FlowGain(dg.gain))
-        } else if !(0.0..=b.leakage_max).contains(&dg.leakage) {
-            Some(Implausible::Leakage(dg.leakage))
+        } else if !(b.supply_min..=b.supply_max).contains(&dg.supply) {
+            Some(Implausible::Supply(dg.supply))
         } else if !(1.0 / b.inertia_ratio_max..=b.inertia_ratio_max).contains(&inertia) {
             Some(Implausible::Inertia(inertia))
         } else {
@@ -87,9 +87,10 @@ impl AdaptivePredictor {
             delay_gain: DelayGain {
                 delay_samples: nominal,
                 gain: 1.0,
-                leakage: 1.0,
+                supply: 1.0,
                 converged: false,
                 at_limit: false,
+                delay_fractional_samples: nominal as f64,
             },
             mechanics: Mechanics {
                 j: m.j,
@@ -129,7 +130,7 @@ impl AdaptivePredictor {
                 self.mechanics = mech;
                 self.model = nominal
                     .with_flow_scale(self.delay_gain.gain)
-                    .with_leakage_scale(self.delay_gain.leakage)
+                    .with_supply_scale(self.delay_gain.supply)
                     .with_mechanics(mech.j, mech.b, mech.gravity_torque);
                 self.predictor
                     .set_model(self.model, mech.external_torque_nm);
@@ -152,7 +153,7 @@ impl AdaptivePredictor {
         Estimates {
             dead_time_s: self.delay_gain.delay_samples as f64 * self.period_s,
             flow_gain: self.delay_gain.gain,
-            leakage: self.delay_gain.leakage,
+            supply_pressure_pa: self.delay_gain.supply * self.predictor.nominal().ps,
             inertia_kg_m2: m.j,
             damping_nm_s_rad: m.b,
             gravity_torque_nm: m.gravity_torque,

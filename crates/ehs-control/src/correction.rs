@@ -64,6 +64,15 @@ impl CorrectionFilter {
         self.pl_pa = 0.0;
     }
 
+    /// Removes `moved` from the correction: the model took it over (re-anchoring), so
+    /// the gap measured from now on is that much smaller.
+    pub fn shift(&mut self, moved: &ehs_model::PlantState) {
+        self.tracker.shift(moved.theta_rad, moved.omega_rad_s);
+        self.post.theta_rad -= moved.theta_rad;
+        self.post.omega_rad_s -= moved.omega_rad_s;
+        self.pl_pa -= moved.pl_pa;
+    }
+
     /// Feeds the measured angle gap (rad) and returns the correction.
     pub fn angle(&mut self, gap_rad: f64) -> Gap {
         let k = self.tracker.update(gap_rad);

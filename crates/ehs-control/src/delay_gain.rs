@@ -1,5 +1,5 @@
-//! Joint online estimate of the dead time, the valve's flow gain and the actuator's
-//! leakage from the delayed measurements: a bank of two-parameter least squares, one per
+//! Joint online estimate of the dead time, the valve's flow gain and the supply pressure
+//! from the delayed measurements: a bank of two-parameter least squares, one per
 //! candidate dead time, on the load-pressure equation written over a short window; the
 //! candidate whose estimator explains the data best gives all three.
 //!
@@ -12,11 +12,17 @@
 //! window's mean speed (rad/s) it stands for:
 //!
 //! ```text
-//! y_k  = [P_L(k) - P_L(k-w)]/kh + A1R*(theta(k) - theta(k-w)) + Cts*Ps*w*T
+//! y_k  = [P_L(k) - P_L(k-w)]/kh + A1R*(theta(k) - theta(k-w)) + Ctp*T*sum_j P_L(j) + Cts*Ps*w*T
 //! f_kd = T * sum_j Q_L(Kv*u(j-1-d), P_L(j))          (the model's valve flow)
-//! p_k  = -Ctp * T * sum_j P_L(j)                     (the model's leakage flow)
-//! y_k  = g * f_kd + l * p_k                          (g, l: relative to the model's)
+//! s_kd = T * sum_j Ps * dQ_L/dPs                     (its change with the supply)
+//! y_k  = g * f_kd + h * s_kd                         (g: flow gain, h/g: supply, relative)
 //! ```
+//!
+//! The supply term (the flow times Ps/(2(Ps -+ P_L))) is a product of current and
+//! pressure, unlike a dead-time error's flow (the flow's rate): the two stay apart even
+//! on a single sine. Leakage, whose flow follows P_L like a dead-time error's does on a
+//! sine, is left at the model's value online (`ehs-sim identify` finds it from a rich
+//! excitation).
 //!
 //! No signal is differentiated; noise on the measured angle and pressure enters `y` only
 //! (no bias). The least squares forget old data towards the model's values (stabilised
@@ -26,15 +32,18 @@
 use ehs_model::Derived;
 
 use crate::params::AdaptationParams;
+use crate::ring::Ring;
 
 /// One candidate dead time's estimator, in information form.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
+    /// The window's flow and supply terms (running sums), rad/s.
+    flow: [f64; 2],
     /// Information matrix [[a, b], [b, c]].
     info: [f64; 3],
     /// Information vector.
     info_y: [f64; 2],
-    /// Relative flow gain and leakage.
+    /// Relative flow gain, and the flow gain times the relative supply change.
     x: [f64; 2],
     /// Filtered squared prediction error (a priori), (rad/s)^2.
     residual: f64,
@@ -47,67 +56,69 @@ pub struct DelayGain {
     pub delay_samples: usize,
     /// Flow gain relative to the model's.
     pub gain: f64,
-    /// Leakage relative to the model's.
-    pub leakage: f64,
+    /// Supply pressure relative to the model's.
+    pub supply: f64,
     /// Whether the data have excited the estimators enough to trust them.
     pub converged: bool,
     /// The dead time is an end of the search band.
     pub at_limit: bool,
+    /// The dead time between samples (the residuals' vertex), samples.
+    pub delay_fractional_samples: f64,
 }
 
-/// A fixed ring of the last `len` values.
-#[derive(Clone, Debug)]
-struct Ring {
-    buf: Box<[f64]>,
-    head: usize,
+/// How far past half a sample the vertex must sit before the dead time moves, samples.
+const SWITCH_MARGIN_SAMPLES: f64 = 0.1;
+
+/// Periods between solutions of a candidate's normal equations.
+const SOLVE_EVERY: usize = 4;
+/// Periods between moves of the supply the flow terms are computed at.
+const RELINEARISE_EVERY: usize = 100;
+/// Relative supply changes smaller than this are not worth a move.
+const RELINEARISE_BELOW: f64 = 0.002;
+
+/// Periods between exact recomputations of the running sums.
+const RESUM_EVERY: usize = 1024;
+
+/// The valve's flow and its supply sensitivity per current at one period's load
+/// pressure, for positive and negative currents (scaled: rad/s per A).
+#[derive(Clone, Copy, Debug, Default)]
+struct PerAmp {
+    pos: [f64; 2],
+    neg: [f64; 2],
 }
 
-impl Ring {
-    fn new(len: usize) -> Self {
-        Self {
-            buf: vec![0.0; len.max(1)].into_boxed_slice(),
-            head: 0,
-        }
-    }
-
-    fn len(&self) -> usize {
-        self.buf.len()
-    }
-
-    fn push(&mut self, x: f64) {
-        self.head = (self.head + 1) % self.buf.len();
-        self.buf[self.head] = x;
-    }
-
-    /// The value pushed `age` pushes ago (0: the newest).
-    fn ago(&self, age: usize) -> f64 {
-        let n = self.buf.len();
-        self.buf[(self.head + n - age % n) % n]
-    }
-
-    fn fill(&mut self, x: f64) {
-        self.buf.fill(x);
+impl PerAmp {
+    fn terms(&self, u: f64) -> [f64; 2] {
+        let k = if u >= 0.0 { self.pos } else { self.neg };
+        [u * k[0], u * k[1]]
     }
 }
 
-/// A bank of flow-gain and leakage estimators over candidate dead times.
+/// A bank of flow-gain and supply estimators over candidate dead times.
 #[derive(Clone, Debug)]
 pub struct DelayGainBank {
+    /// The model, its supply pressure moved to the estimate.
     m: Derived,
+    /// The model's supply pressure as configured, Pa.
+    nominal_ps: f64,
     period_s: f64,
     window: usize,
     /// Smallest candidate delay, samples.
     d_min: usize,
     candidates: Box<[Candidate]>,
     /// Applied currents, long enough for the largest candidate delay plus the window.
-    currents: Ring,
+    currents: Ring<f64>,
     /// Measured angle and load pressure over the window.
-    theta: Ring,
-    pl: Ring,
-    /// Per candidate, the window's flow terms (candidate-major rings of `window`).
-    terms: Box<[f64]>,
-    term_head: usize,
+    theta: Ring<f64>,
+    pl: Ring<f64>,
+    /// The valve's flow per current at each period's mean load pressure, for positive
+    /// and negative currents (scaled: rad/s per A), over the window.
+    per_amp: Ring<PerAmp>,
+    /// Running sum of the window's mean load pressures, Pa.
+    sum_pl: f64,
     samples_seen: usize,
+    /// Samples after a restart before every window holds data.
+    filled_after: usize,
     /// 1/(A1R*w): a flow term over the window becomes the mean speed it gives, rad/s.
     scale: f64,
     forgetting: f64,
@@ -123,6 +134,8 @@ pub struct DelayGainBank {
     /// been.
     leader: usize,
     leader_for_s: f64,
+    /// The residuals' vertex: the dead time between samples, samples.
+    vertex_samples: f64,
     informative: f64,
     converge_after: f64,
 }
@@ -138,10 +151,11 @@ impl DelayGainBank {
         let window = params.window_samples.max(1);
         let prior_info = [
             1.0 / (params.flow_gain_prior_std * params.flow_gain_prior_std),
-            1.0 / (params.leakage_prior_std * params.leakage_prior_std),
+            1.0 / (params.supply_prior_std * params.supply_prior_std),
         ];
-        let prior_x = [1.0, 1.0];
+        let prior_x = [1.0, 0.0];
         let init = Candidate {
+            flow: [0.0; 2],
             info: [prior_info[0], 0.0, prior_info[1]],
             info_y: [prior_info[0] * prior_x[0], prior_info[1] * prior_x[1]],
             x: prior_x,
@@ -149,16 +163,18 @@ impl DelayGainBank {
         };
         Self {
             m,
+            nominal_ps: m.ps,
             period_s,
             window,
             d_min,
             candidates: vec![init; count].into_boxed_slice(),
-            currents: Ring::new(d_max + window + 2),
-            theta: Ring::new(window + 1),
-            pl: Ring::new(window + 1),
-            terms: vec![0.0; count * window].into_boxed_slice(),
-            term_head: 0,
+            currents: Ring::new(d_max + window + 2, 0.0),
+            theta: Ring::new(window, 0.0),
+            pl: Ring::new(window + 1, 0.0),
+            per_amp: Ring::new(window, PerAmp::default()),
+            sum_pl: 0.0,
             samples_seen: 0,
+            filled_after: d_max + window + 2,
             scale: 1.0 / (m.a1r * window as f64),
             forgetting: params.forgetting,
             prior_info,
@@ -169,6 +185,7 @@ impl DelayGainBank {
             selected: nominal_delay - d_min,
             leader: nominal_delay - d_min,
             leader_for_s: 0.0,
+            vertex_samples: nominal_delay as f64,
             informative: 0.0,
             converge_after: params.converge_after_s,
         }
@@ -180,7 +197,8 @@ impl DelayGainBank {
         self.currents.fill(0.0);
         self.theta.fill(theta_rad);
         self.pl.fill(pl_pa);
-        self.terms.fill(0.0);
+        self.per_amp.fill(PerAmp::default());
+        self.resum();
         self.samples_seen = 0;
     }
 
@@ -190,9 +208,10 @@ impl DelayGainBank {
         DelayGain {
             delay_samples: self.d_min + self.selected,
             gain: c.x[0],
-            leakage: c.x[1],
+            supply: self.m.ps / self.nominal_ps * (1.0 + c.x[1] / c.x[0]),
             converged: self.informative >= self.converge_after,
             at_limit: self.selected == 0 || self.selected + 1 == self.candidates.len(),
+            delay_fractional_samples: self.vertex_samples,
         }
     }
 
@@ -212,40 +231,102 @@ impl DelayGainBank {
         let (t, w) = (self.period_s, self.window);
         // The orifice at the mean load pressure over the last period.
         let pl_mid = 0.5 * (self.pl.ago(0) + self.pl.ago(1));
-        let per_amp_pos = self.scale * m.load_flow_m3_s(m.kv, pl_mid);
-        let per_amp_neg = -self.scale * m.load_flow_m3_s(-m.kv, pl_mid);
-        let slot = self.term_head;
-        self.term_head = (self.term_head + 1) % w;
-        for (i, terms) in self.terms.chunks_exact_mut(w).enumerate() {
-            // u(j-1-d) for j = newest: the newest push is u(k-1), so `d` pushes ago.
-            let u = self.currents.ago(self.d_min + i);
-            terms[slot] = u * if u >= 0.0 { per_amp_pos } else { per_amp_neg };
+        let per_amp = |sign: f64| {
+            let q = sign * self.scale * m.load_flow_m3_s(sign * m.kv, pl_mid);
+            let dp = (m.ps - sign * pl_mid).max(m.laminar_band);
+            [q, q * m.ps / (2.0 * dp)]
+        };
+        let entering = PerAmp {
+            pos: per_amp(1.0),
+            neg: per_amp(-1.0),
+        };
+        let leaving = self.per_amp.ago(w - 1);
+        let pl_leaving = 0.5 * (self.pl.ago(w) + self.pl.ago(w + 1));
+        self.per_amp.push(entering);
+        self.sum_pl += pl_mid - pl_leaving;
+        // u(j-1-d) for the newest j: the newest push is u(k-1), so `d` pushes ago; the
+        // term leaving the window is w periods older. Candidates run newest-delay-first
+        // against the slices, which run oldest first.
+        let n = self.candidates.len();
+        let new_u = self.currents.recent(self.d_min, n);
+        let old_u = self.currents.recent(self.d_min + w, n);
+        for ((c, &u_new), &u_old) in self
+            .candidates
+            .iter_mut()
+            .zip(new_u.iter().rev())
+            .zip(old_u.iter().rev())
+        {
+            let (new, old) = (entering.terms(u_new), leaving.terms(u_old));
+            c.flow[0] += new[0] - old[0];
+            c.flow[1] += new[1] - old[1];
         }
-        if self.samples_seen <= self.currents.len() {
+        if self.samples_seen.is_multiple_of(RESUM_EVERY) {
+            self.resum();
+        }
+        if self.samples_seen <= self.filled_after {
             return;
         }
-        let sum_pl: f64 = (0..w)
-            .map(|age| 0.5 * (self.pl.ago(age) + self.pl.ago(age + 1)))
-            .sum();
+        let m = &self.m;
         let y = self.scale / t
             * ((self.pl.ago(0) - self.pl.ago(w)) / m.kh
                 + m.a1r * (self.theta.ago(0) - self.theta.ago(w))
-                + m.cts * m.ps * t * w as f64);
-        let p = -self.scale * m.ctp * sum_pl;
-        if self.learn(y, p) {
+                + m.cts * m.ps * t * w as f64)
+            + self.scale * m.ctp * self.sum_pl;
+        if self.learn(y) {
             self.informative += t;
             self.select(t);
+            if self.samples_seen.is_multiple_of(RELINEARISE_EVERY) {
+                self.relinearise();
+            }
+        }
+    }
+
+    /// Moves the supply pressure the flow terms are computed at to the estimate (a
+    /// Gauss-Newton step: the supply term is the flow's first-order change, accurate
+    /// only near the pressure it is taken at), and re-expresses every candidate's
+    /// estimate about it.
+    fn relinearise(&mut self) {
+        let c = &self.candidates[self.selected];
+        let ratio = 1.0 + c.x[1] / c.x[0];
+        if !ratio.is_finite() || (ratio - 1.0).abs() < RELINEARISE_BELOW {
+            return;
+        }
+        let ratio = ratio.clamp(0.9, 1.1);
+        self.m.ps *= ratio;
+        for c in self.candidates.iter_mut() {
+            // h/g = ratio_c - 1 about the old supply is ratio_c / ratio - 1 about the new.
+            let g = c.x[0];
+            let h = g * ((1.0 + c.x[1] / g) / ratio - 1.0);
+            let x_new = [g, h];
+            let [a, b, d] = c.info;
+            c.info_y = [a * x_new[0] + b * x_new[1], b * x_new[0] + d * x_new[1]];
+            c.x = x_new;
+        }
+    }
+
+    /// Recomputes the running sums exactly (they drift by rounding).
+    fn resum(&mut self) {
+        let w = self.window;
+        self.sum_pl = (0..w)
+            .map(|age| 0.5 * (self.pl.ago(age) + self.pl.ago(age + 1)))
+            .sum();
+        for (i, c) in self.candidates.iter_mut().enumerate() {
+            let d = self.d_min + i;
+            c.flow = (0..w).fold([0.0; 2], |acc, age| {
+                let t = self.per_amp.ago(age).terms(self.currents.ago(d + age));
+                [acc[0] + t[0], acc[1] + t[1]]
+            });
         }
     }
 
     /// One least-squares step of every candidate; false if the data taught nothing.
-    fn learn(&mut self, y: f64, p: f64) -> bool {
+    fn learn(&mut self, y: f64) -> bool {
         let lambda = self.forgetting;
         let (pi, px) = (self.prior_info, self.prior_x);
-        let w = self.window;
         let mut excited = false;
-        for (c, terms) in self.candidates.iter_mut().zip(self.terms.chunks_exact(w)) {
-            let f: f64 = terms.iter().sum();
+        let phase = self.samples_seen;
+        for (i, c) in self.candidates.iter_mut().enumerate() {
+            let [f, p] = c.flow;
             let e = y - c.x[0] * f - c.x[1] * p;
             c.residual += self.residual_gain * (e * e - c.residual);
             if f.abs() < self.min_excitation {
@@ -258,8 +339,9 @@ impl DelayGainBank {
             let d = lambda * d + (1.0 - lambda) * pi[1] + p * p;
             let ya = lambda * c.info_y[0] + (1.0 - lambda) * pi[0] * px[0] + f * y;
             let yb = lambda * c.info_y[1] + (1.0 - lambda) * pi[1] * px[1] + p * y;
+            // The estimates move slowly: each candidate solves every few periods, in turn.
             let det = a * d - b * b;
-            if det > 0.0 {
+            if (phase + i).is_multiple_of(SOLVE_EVERY) && det > 0.0 {
                 c.x = [(d * ya - b * yb) / det, (a * yb - b * ya) / det];
             }
             c.info = [a, b, d];
@@ -268,24 +350,49 @@ impl DelayGainBank {
         excited
     }
 
-    /// Switches to the candidate with the smallest residual once it has stayed the
-    /// smallest for the dwell time (noise makes neighbouring residuals cross often; a
-    /// real change of the dead time keeps one ahead).
-    fn select(&mut self, dt_s: f64) {
-        let best = self
+    /// The dead time (fractional, in samples) at the vertex of the parabola through the
+    /// smallest residual and its two neighbours: near the true dead time the residual
+    /// grows with the square of the delay error.
+    fn vertex(&self) -> f64 {
+        let (best, _) = self
             .candidates
             .iter()
             .enumerate()
             .min_by(|a, b| a.1.residual.total_cmp(&b.1.residual))
-            .map_or(self.selected, |(i, _)| i);
-        if best == self.leader {
+            .unwrap_or((self.selected, &self.candidates[self.selected]));
+        let r = |i: usize| self.candidates[i].residual;
+        let offset = if best == 0 || best + 1 == self.candidates.len() {
+            0.0
+        } else {
+            let (lo, mid, hi) = (r(best - 1), r(best), r(best + 1));
+            let curvature = lo - 2.0 * mid + hi;
+            if curvature > 0.0 {
+                (0.5 * (lo - hi) / curvature).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            }
+        };
+        (self.d_min + best) as f64 + offset
+    }
+
+    /// Moves to the whole dead time nearest the residuals' vertex once that has stayed
+    /// more than half a sample (plus a margin) from the present one for the dwell time.
+    fn select(&mut self, dt_s: f64) {
+        self.vertex_samples = self.vertex();
+        let target = (self.vertex_samples.round() as usize).clamp(
+            self.d_min,
+            self.d_min + self.candidates.len() - 1,
+        ) - self.d_min;
+        let away = (self.vertex_samples - (self.d_min + self.selected) as f64).abs();
+        if target != self.selected && away > 0.5 + SWITCH_MARGIN_SAMPLES && target == self.leader {
             self.leader_for_s += dt_s;
         } else {
-            self.leader = best;
+            self.leader = target;
             self.leader_for_s = 0.0;
         }
         if self.leader_for_s >= self.dwell_s {
             self.selected = self.leader;
+            self.leader_for_s = 0.0;
         }
     }
 }
@@ -370,12 +477,15 @@ mod tests {
 
     #[test]
     fn finds_the_dead_time_and_the_gain_of_an_exact_model_with_and_without_noise() {
-        for noise in [0.0, 1e-3] {
-            let e = identify(&at_delay(0.1), &at_delay(0.1), noise, 8.0).estimate();
-            assert_eq!(e.delay_samples, 100, "noise {noise}: {e:?}");
-            assert!((e.gain - 1.0).abs() < 0.01, "noise {noise}: {e:?}");
-            assert!(e.converged && !e.at_limit);
-        }
+        let e = identify(&at_delay(0.1), &at_delay(0.1), 0.0, 8.0).estimate();
+        assert_eq!(e.delay_samples, 100, "{e:?}");
+        assert!((e.delay_fractional_samples - 100.0).abs() < 0.2, "{e:?}");
+        assert!((e.gain - 1.0).abs() < 0.01, "{e:?}");
+        assert!(e.converged && !e.at_limit);
+        // Angle noise of 1e-3 rad (ten CAN steps): within a sample.
+        let e = identify(&at_delay(0.1), &at_delay(0.1), 1e-3, 8.0).estimate();
+        assert!(e.delay_samples.abs_diff(100) <= 1, "{e:?}");
+        assert!((e.gain - 1.0).abs() < 0.01, "{e:?}");
     }
 
     #[test]
@@ -386,7 +496,15 @@ mod tests {
         };
         let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
         assert_eq!(e.delay_samples, 107, "{e:?}");
-        assert!((e.gain - 0.8).abs() < 0.01, "{e:?}");
+        assert!((e.delay_fractional_samples - 107.0).abs() < 0.2, "{e:?}");
+        assert!((e.gain * e.supply.sqrt() - 0.8).abs() < 0.01, "{e:?}");
+        // Between samples: 107.5 ms reads as 107.5 samples (to a few tenths).
+        let plant = PlantParams {
+            Kv: 0.8 * PlantParams::default().Kv,
+            ..at_delay(0.1075)
+        };
+        let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
+        assert!((e.delay_fractional_samples - 107.5).abs() < 0.5, "{e:?}");
         // Beyond the search band the estimate sits at its end and says so.
         let e = identify(&at_delay(0.13), &at_delay(0.1), 0.0, 8.0).estimate();
         assert_eq!(e.delay_samples, 112, "{e:?}");
@@ -394,19 +512,35 @@ mod tests {
     }
 
     #[test]
+    fn a_wrong_supply_gives_the_dead_time_and_the_flow_at_the_operating_point() {
+        // The supply scales the flow by sqrt(Ps -+ P_L): mostly as the flow gain does,
+        // and only the load-dependent rest tells them apart, weakly on a sine. What the
+        // predictor needs is their product, g sqrt(s): that is found.
+        for (supply, gain) in [(0.8, 1.0), (1.25, 0.9)] {
+            let nominal = PlantParams::default();
+            let plant = PlantParams {
+                Ps: supply * nominal.Ps,
+                Kv: gain * nominal.Kv,
+                ..at_delay(0.105)
+            };
+            let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
+            assert_eq!(e.delay_samples, 105, "{e:?}");
+            let effective = e.gain * e.supply.sqrt();
+            assert!((effective - gain * supply.sqrt()).abs() < 0.01, "{e:?}");
+        }
+    }
+
+    #[test]
     fn a_larger_leakage_barely_moves_the_dead_time_and_the_gain() {
-        // Leakage flow is proportional to P_L, which (with little gravity in the swing)
-        // follows the acceleration, as a dead-time error's flow does: online the two are
-        // told apart only by a rich motion, so the leakage estimate leans on its prior
-        // (docs/robust-control.md). What matters here is that the other estimates hold.
+        // Leakage is not estimated online: its flow follows P_L, as a dead-time error's
+        // does on a sine, so the two could not be told apart there.
         let plant = PlantParams {
             Ci: 4.0 * PlantParams::default().Ci,
             ..at_delay(0.1)
         };
-        let e = identify_with(&plant, &at_delay(0.1), 0.0, 10.0, 1.0, 1.0).estimate();
-        assert!(e.delay_samples.abs_diff(100) <= 2, "{e:?}");
+        let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
+        assert!(e.delay_samples.abs_diff(100) <= 1, "{e:?}");
         assert!((e.gain - 1.0).abs() < 0.03, "{e:?}");
-        assert!(e.leakage > 1.2, "moves towards the larger leakage: {e:?}");
     }
 
     #[test]

@@ -86,6 +86,13 @@ impl KalmanEstimator {
         }
     }
 
+    /// Moves the estimate by `theta_rad` and `omega_rad_s` (the signal it follows was
+    /// shifted by that much).
+    pub fn shift(&mut self, theta_rad: f64, omega_rad_s: f64) {
+        self.x[0] -= theta_rad;
+        self.x[1] -= omega_rad_s;
+    }
+
     /// Resets the estimate to rest at `theta_rad`.
     pub fn reset(&mut self, theta_rad: f64) {
         self.x = Vector3::new(theta_rad, 0.0, 0.0);

@@ -3,42 +3,42 @@
 
 use ehs_model::PlantState;
 
-/// The last `capacity` states, newest first by age.
+use crate::ring::Ring;
+
+/// The model's states, newest at age 0.
 #[derive(Clone, Debug)]
 pub struct StateHistory {
-    buf: Box<[PlantState]>,
-    head: usize,
+    ring: Ring<PlantState>,
+    max_age: usize,
 }
 
 impl StateHistory {
     /// Room for ages 0..=`max_age`, primed with `initial`. Allocates once, here.
     pub fn new(max_age: usize, initial: PlantState) -> Self {
         Self {
-            buf: vec![initial; max_age + 1].into_boxed_slice(),
-            head: 0,
+            ring: Ring::new(max_age, initial),
+            max_age,
         }
     }
 
     /// The oldest age that can be read.
     pub fn max_age(&self) -> usize {
-        self.buf.len() - 1
+        self.max_age
     }
 
     /// Stores the newest state (age 0).
     pub fn push(&mut self, x: PlantState) {
-        self.head = (self.head + 1) % self.buf.len();
-        self.buf[self.head] = x;
+        self.ring.push(x);
     }
 
     /// The state pushed `age` pushes ago (clamped to [`Self::max_age`]).
     pub fn ago(&self, age: usize) -> PlantState {
-        let n = self.buf.len();
-        self.buf[(self.head + n - age.min(n - 1)) % n]
+        self.ring.ago(age.min(self.max_age))
     }
 
     /// Fills the whole history with `x` (a re-seed after a stop).
     pub fn fill(&mut self, x: PlantState) {
-        self.buf.fill(x);
+        self.ring.fill(x);
     }
 }
 

@@ -11,6 +11,7 @@ mod history;
 mod mechanics;
 mod params;
 mod predictor;
+mod ring;
 mod smc;
 
 pub use adaptive::AdaptivePredictor;
@@ -48,8 +49,8 @@ pub enum Implausible {
     FlowGain(f64),
     /// The inertia, relative to the model's.
     Inertia(f64),
-    /// The leakage, relative to the model's.
-    Leakage(f64),
+    /// The supply pressure, relative to the model's.
+    Supply(f64),
 }
 
 impl std::fmt::Display for Implausible {
@@ -57,7 +58,7 @@ impl std::fmt::Display for Implausible {
         match self {
             Self::FlowGain(g) => write!(f, "flow gain {g:.3} of the model's"),
             Self::Inertia(r) => write!(f, "inertia {r:.3} of the model's"),
-            Self::Leakage(r) => write!(f, "leakage {r:.3} of the model's"),
+            Self::Supply(r) => write!(f, "supply pressure {r:.3} of the model's"),
         }
     }
 }
@@ -69,8 +70,8 @@ pub struct Estimates {
     pub dead_time_s: f64,
     /// The flow gain, relative to the nominal model's (1: as configured).
     pub flow_gain: f64,
-    /// The leakage, relative to the nominal model's.
-    pub leakage: f64,
+    /// The supply pressure, Pa.
+    pub supply_pressure_pa: f64,
     /// Inertia, kg m^2.
     pub inertia_kg_m2: f64,
     /// Damping, N m s/rad.
@@ -92,7 +93,7 @@ impl Default for Estimates {
         Self {
             dead_time_s: f64::NAN,
             flow_gain: f64::NAN,
-            leakage: f64::NAN,
+            supply_pressure_pa: f64::NAN,
             inertia_kg_m2: f64::NAN,
             damping_nm_s_rad: f64::NAN,
             gravity_torque_nm: f64::NAN,

@@ -144,6 +144,8 @@ pub struct MechanicsEstimator {
     push_gain: f64,
 }
 
+/// Periods between solutions of the normal equations.
+const SOLVE_EVERY: usize = 8;
 /// Residuals beyond this many standard deviations do not teach the slow estimates.
 const OUTLIER_SIGMAS: f64 = 4.0;
 /// Smallest residual standard deviation assumed, rad/s^2.
@@ -284,7 +286,10 @@ impl MechanicsEstimator {
         let lambda = self.forgetting;
         self.info = self.info * lambda + self.prior * (1.0 - lambda) + phi * phi.transpose();
         self.info_y = self.info_y * lambda + self.prior * self.prior_x * (1.0 - lambda) + phi * acc;
-        if let Some(ch) = self.info.cholesky() {
+        // The estimate moves slowly: solving every few periods is enough.
+        if self.seen.is_multiple_of(SOLVE_EVERY)
+            && let Some(ch) = self.info.cholesky()
+        {
             self.x = ch.solve(&self.info_y);
         }
     }

@@ -133,6 +133,10 @@ pub struct PredictorParams {
     /// with a model adapted online it changes slowly, and smoothing it keeps sensor
     /// noise and quantisation out of the valve command.
     pub correction_hz: f64,
+    /// Rate at which the model is moved towards the plant by its (smoothed) correction,
+    /// Hz (0: never, the paper's predictor): keeps the model at the plant's operating
+    /// point, where gravity and the orifice are what the plant sees.
+    pub anchor_hz: f64,
     /// RK4 substeps per control period for the internal model (3 at 1 kHz: h = 0.33 ms,
     /// well inside RK4's stability limit even in the orifice's laminar band).
     pub model_substeps: u32,
@@ -142,6 +146,7 @@ impl Default for PredictorParams {
     fn default() -> Self {
         Self {
             correction_hz: 4.0,
+            anchor_hz: 1.0,
             model_substeps: 3,
         }
     }
@@ -163,8 +168,8 @@ pub struct AdaptationParams {
     /// Prior standard deviation of the relative flow gain: the weight that keeps it at
     /// the model's value where the data do not say otherwise.
     pub flow_gain_prior_std: f64,
-    /// Prior standard deviation of the relative leakage.
-    pub leakage_prior_std: f64,
+    /// Prior standard deviation of the relative supply pressure.
+    pub supply_prior_std: f64,
     /// Prior standard deviation of the relative compliance (1/kh: volume over bulk
     /// modulus).
     pub compliance_prior_std: f64,
@@ -181,8 +186,11 @@ pub struct AdaptationParams {
     pub flow_gain_min: f64,
     /// Largest plausible flow gain, relative to the model's.
     pub flow_gain_max: f64,
-    /// Largest plausible leakage, relative to the model's.
-    pub leakage_max: f64,
+    /// Plausible supply pressure, relative to the model's: outside (a failing pump, a
+    /// blocked line) a fault.
+    pub supply_min: f64,
+    /// Largest plausible supply pressure, relative to the model's.
+    pub supply_max: f64,
     /// The inertia is plausible within this factor of the model's either way.
     pub inertia_ratio_max: f64,
     /// Excited time before the estimates are applied, s.
@@ -205,15 +213,16 @@ impl Default for AdaptationParams {
             dead_time_search_s: 0.012,
             window_samples: 20,
             forgetting: 0.999,
-            flow_gain_prior_std: 0.5,
-            leakage_prior_std: 3.0,
+            flow_gain_prior_std: 5.0,
+            supply_prior_std: 0.3,
             compliance_prior_std: 0.5,
             residual_time_constant_s: 0.5,
             dead_time_dwell_s: 0.3,
             min_excitation: 0.05,
             flow_gain_min: 0.5,
             flow_gain_max: 2.0,
-            leakage_max: 10.0,
+            supply_min: 0.5,
+            supply_max: 1.5,
             inertia_ratio_max: 2.0,
             converge_after_s: 0.1,
             mechanics_window_samples: 40,

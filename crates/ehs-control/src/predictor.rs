@@ -29,6 +29,11 @@ pub struct SmithPredictor {
     estimator: EstimatorParams,
     /// The measured-minus-model gap of the last update, unfiltered.
     raw: PlantState,
+    /// Share of the smoothed gap moved into the model each period (re-anchoring), and
+    /// the sum of those moves: the history is stored net of it, so that a move shifts
+    /// the model's whole past with its present and the gap stays consistent.
+    anchor_gain: f64,
+    anchored: PlantState,
     period_s: f64,
     use_pressure: bool,
     /// False until the first update after a reset: the model state is then already the
@@ -64,6 +69,8 @@ impl SmithPredictor {
             correction: CorrectionFilter::new(options, estimator, period_s),
             estimator: *estimator,
             raw: PlantState::default(),
+            anchor_gain: anchor_gain(options.anchor_hz, period_s),
+            anchored: PlantState::default(),
             period_s,
             use_pressure,
             primed: false,
@@ -75,6 +82,7 @@ impl SmithPredictor {
     /// nothing.
     pub fn set_filter(&mut self, options: &PredictorParams) {
         self.correction = CorrectionFilter::new(options, &self.estimator, self.period_s);
+        self.anchor_gain = anchor_gain(options.anchor_hz, self.period_s);
     }
 
     /// Compensates `samples` of dead time from the next update on (at most the
@@ -101,6 +109,7 @@ impl SmithPredictor {
         self.history.fill(state);
         self.correction.reset();
         self.raw = PlantState::default();
+        self.anchored = PlantState::default();
         self.primed = false;
     }
 
@@ -113,8 +122,8 @@ impl SmithPredictor {
         }
         self.primed = true;
         let now = self.model.state();
-        self.history.push(now);
-        let then = self.history.ago(self.delay);
+        self.history.push(minus(now, self.anchored));
+        let then = plus(self.history.ago(self.delay), self.anchored);
 
         let d_theta = y.theta_rad - then.theta_rad;
         let gap = self.correction.angle(d_theta);
@@ -135,12 +144,28 @@ impl SmithPredictor {
             xv_m: 0.0,
         };
         let pl_gap = self.correction.pressure(d_pl);
-        PlantState {
+        let predicted = PlantState {
             theta_rad: now.theta_rad + gap.theta_rad,
             omega_rad_s: now.omega_rad_s + gap.omega_rad_s,
             pl_pa: now.pl_pa + pl_gap,
             xv_m: now.xv_m,
+        };
+        if self.anchor_gain > 0.0 {
+            // Move the model (and its past) a little towards the plant, so that it runs
+            // where the plant runs: gravity and the orifice are nonlinear, and a model
+            // offset by an early error would otherwise drift with them.
+            let g = self.anchor_gain;
+            let shift = PlantState {
+                theta_rad: g * gap.theta_rad,
+                omega_rad_s: g * gap.omega_rad_s,
+                pl_pa: g * pl_gap,
+                xv_m: 0.0,
+            };
+            self.model.set_state(plus(now, shift));
+            self.anchored = plus(self.anchored, shift);
+            self.correction.shift(&shift);
         }
+        predicted
     }
 
     /// The unfiltered gap between what was measured and what the model said one dead
@@ -161,6 +186,33 @@ impl SmithPredictor {
     }
 }
 
+/// Per-period gain of re-anchoring at `hz` (0: none).
+fn anchor_gain(hz: f64, period_s: f64) -> f64 {
+    if hz > 0.0 {
+        crate::correction::low_pass_gain(hz, period_s)
+    } else {
+        0.0
+    }
+}
+
+fn plus(a: PlantState, b: PlantState) -> PlantState {
+    PlantState {
+        theta_rad: a.theta_rad + b.theta_rad,
+        omega_rad_s: a.omega_rad_s + b.omega_rad_s,
+        pl_pa: a.pl_pa + b.pl_pa,
+        xv_m: a.xv_m + b.xv_m,
+    }
+}
+
+fn minus(a: PlantState, b: PlantState) -> PlantState {
+    PlantState {
+        theta_rad: a.theta_rad - b.theta_rad,
+        omega_rad_s: a.omega_rad_s - b.omega_rad_s,
+        pl_pa: a.pl_pa - b.pl_pa,
+        xv_m: a.xv_m - b.xv_m,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -174,6 +226,7 @@ mod tests {
         let options = PredictorParams {
             model_substeps: substeps,
             correction_hz: 0.0,
+            anchor_hz: 0.0,
         };
         let sp = SmithPredictor::new(&plant, &options, &EstimatorParams::default(), 1e-3, true, 0);
         (plant, sp)
@@ -260,6 +313,7 @@ mod tests {
         };
         let smooth = PredictorParams {
             correction_hz: 2.0,
+            anchor_hz: 0.0,
             ..PredictorParams::default()
         };
         let mut sp =
@@ -267,6 +321,7 @@ mod tests {
         sp.reset(PlantState::default());
         sp.set_filter(&PredictorParams {
             correction_hz: 0.0,
+            anchor_hz: 0.0,
             ..smooth
         });
         for k in 0..200 {
@@ -288,6 +343,7 @@ mod tests {
         let plant = PlantParams::default();
         let options = PredictorParams {
             correction_hz: 2.0,
+            anchor_hz: 0.0,
             ..PredictorParams::default()
         };
         let mut sp =

@@ -289,10 +289,9 @@ impl Derived {
         self
     }
 
-    /// The same actuator with its leakage coefficients scaled by `scale`.
-    pub fn with_leakage_scale(mut self, scale: f64) -> Self {
-        self.ctp *= scale;
-        self.cts *= scale;
+    /// The same actuator with its supply pressure scaled by `scale`.
+    pub fn with_supply_scale(mut self, scale: f64) -> Self {
+        self.ps *= scale;
         self
     }
 

@@ -82,13 +82,24 @@ impl Derived {
     /// Time derivative of the state for valve current `current_a` (already saturated)
     /// and external disturbance torque `disturbance_nm`.
     pub fn derivative(&self, x: &StateVector, current_a: f64, disturbance_nm: f64) -> StateVector {
-        let (theta, omega, pl, xv_state) = (x[0], x[1], x[2], x[3]);
+        self.derivative_at(x, x[0].sin(), current_a, disturbance_nm)
+    }
+
+    /// [`Self::derivative`] with sin(theta) given.
+    fn derivative_at(
+        &self,
+        x: &StateVector,
+        sin_theta: f64,
+        current_a: f64,
+        disturbance_nm: f64,
+    ) -> StateVector {
+        let (omega, pl, xv_state) = (x[1], x[2], x[3]);
         let xv = if self.valve_lag {
             xv_state
         } else {
             self.kv * current_a
         };
-        let tl = self.load_torque_nm(theta, disturbance_nm);
+        let tl = self.gravity_torque * sin_theta + disturbance_nm;
         let alpha = (self.a1r * pl - self.b * omega - tl) * self.inv_j;
         let ql = self.load_flow_m3_s(xv, pl);
         let pl_dot = self.kh * (-self.a1r * omega - self.ctp * pl - self.cts * self.ps + ql);
@@ -101,6 +112,10 @@ impl Derived {
     }
 
     /// One classical RK4 step of length `h_s` with the inputs held.
+    ///
+    /// sin(theta) is evaluated once, at the step's start; the stages, at most a
+    /// fraction of a milliradian away, take it from the angle-sum formula with cubic
+    /// Taylor terms (error below 1e-12 for the steps used: far below the model's).
     pub fn rk4_step(
         &self,
         x: &StateVector,
@@ -108,10 +123,19 @@ impl Derived {
         disturbance_nm: f64,
         h_s: f64,
     ) -> StateVector {
-        let k1 = self.derivative(x, current_a, disturbance_nm);
-        let k2 = self.derivative(&(x + k1 * (0.5 * h_s)), current_a, disturbance_nm);
-        let k3 = self.derivative(&(x + k2 * (0.5 * h_s)), current_a, disturbance_nm);
-        let k4 = self.derivative(&(x + k3 * h_s), current_a, disturbance_nm);
+        let (s0, c0) = x[0].sin_cos();
+        let sin_near = |theta: f64| {
+            let d = theta - x[0];
+            let d2 = d * d;
+            s0 * (1.0 - 0.5 * d2) + c0 * d * (1.0 - d2 / 6.0)
+        };
+        let stage = |y: &StateVector| {
+            self.derivative_at(y, sin_near(y[0]), current_a, disturbance_nm)
+        };
+        let k1 = self.derivative_at(x, s0, current_a, disturbance_nm);
+        let k2 = stage(&(x + k1 * (0.5 * h_s)));
+        let k3 = stage(&(x + k2 * (0.5 * h_s)));
+        let k4 = stage(&(x + k3 * h_s));
         x + (k1 + (k2 + k3) * 2.0 + k4) * (h_s / 6.0)
     }
 
@@ -287,6 +311,25 @@ mod tests {
         assert!((osc.re + 11.8).abs() < 0.3, "{osc}");
         let wn = (osc.re * osc.re + osc.im * osc.im).sqrt();
         assert!((wn - d.hydraulic_natural_frequency_rad_s()).abs() / wn < 0.02);
+    }
+
+    #[test]
+    fn an_rk4_step_matches_the_one_with_sin_evaluated_at_every_stage() {
+        let d = PlantParams::default().derived();
+        let x = StateVector::new(0.7, 4.0, 2.0e6, 0.0);
+        let exact = {
+            let h = 1e-3;
+            let f = |y: &StateVector| d.derivative(y, 0.006, 3.0);
+            let k1 = f(&x);
+            let k2 = f(&(x + k1 * (0.5 * h)));
+            let k3 = f(&(x + k2 * (0.5 * h)));
+            let k4 = f(&(x + k3 * h));
+            x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+        };
+        let fast = d.rk4_step(&x, 0.006, 3.0, 1e-3);
+        for i in 0..3 {
+            assert!(((fast[i] - exact[i]) / exact[i]).abs() < 1e-12, "{i}: {fast} {exact}");
+        }
     }
 
     #[test]

@@ -141,7 +141,7 @@ fn the_robust_smc_sp_holds_its_accuracy_on_a_mismatched_plant_where_the_papers_d
     let cfg = paper.path().join("paper.toml");
     std::fs::write(
         &cfg,
-        "[controller.predictor]\ncorrection_hz = 0.0\n[controller.adaptation]\nenabled = false\n",
+        "[controller.predictor]\ncorrection_hz = 0.0\nanchor_hz = 0.0\n[controller.adaptation]\nenabled = false\n",
     )
     .unwrap();
     let p = compare(Some(&cfg), paper.path());

@@ -23,6 +23,7 @@ pub fn paper_config() -> Config {
     let mut c = Config::default();
     c.controller.adaptation.enabled = false;
     c.controller.predictor.correction_hz = 0.0;
+    c.controller.predictor.anchor_hz = 0.0;
     c
 }
 
