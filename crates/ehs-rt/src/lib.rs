@@ -7,7 +7,8 @@
 //! * The loop: [`PeriodicTimer`] sleeps to absolute `CLOCK_MONOTONIC` deadlines,
 //!   measures wake-up latency and execution time, and detects overruns;
 //!   [`CycleStats`] judges deadlines on the RT thread. Neither allocates, locks, logs
-//!   or blocks (beyond the sleep itself).
+//!   or blocks (beyond the sleep itself). [`SimulatedClock`] is simulated time for a
+//!   loop in lock-step with a simulated plant, and for deterministic tests.
 //! * Histograms: [`SampleSink`] ships fixed-size [`CycleSample`]s through a wait-free
 //!   ring to a non-RT [`SampleRecorder`] that keeps p50/p99/p99.9/max.
 //! * [`selftest`]: the loop without I/O, to compare with `cyclictest`.
@@ -19,6 +20,7 @@ mod config;
 mod probe;
 mod report;
 mod selftest;
+mod simulated;
 mod stats;
 mod timer;
 
@@ -30,6 +32,7 @@ pub use config::{
 pub use probe::{CpuCgroup, CpuGovernor, KernelCmdline, Rlimit, SystemInfo};
 pub use report::{ArmDecision, Gate, StartupReport};
 pub use selftest::{SelftestError, SelftestResult, selftest};
+pub use simulated::SimulatedClock;
 pub use stats::{
     ChannelError, CycleCounters, CycleSample, CycleStats, Deadline, LatencySummary, SampleRecorder,
     SampleSink, sample_channel,

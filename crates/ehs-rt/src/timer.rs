@@ -9,7 +9,8 @@ const NS_PER_S: u64 = 1_000_000_000;
 
 /// A clock the periodic timer reads and sleeps on.
 ///
-/// [`MonotonicClock`] is the real one; tests substitute a simulated clock.
+/// [`MonotonicClock`] is the real one; [`crate::SimulatedClock`] is simulated time that
+/// sleeps advance at once (lock-step simulation, deterministic tests).
 pub trait Clock {
     /// The current time in ns since the clock's fixed origin.
     fn now_ns(&self) -> Result<u64, Errno>;
@@ -34,6 +35,11 @@ impl Clock for MonotonicClock {
     }
 
     fn sleep_until_ns(&self, deadline_ns: u64) -> Result<u32, Errno> {
+        // A deadline already passed costs a clock read, not a trip through the
+        // scheduler (an expired absolute sleep may still yield the CPU).
+        if deadline_ns <= self.now_ns()? {
+            return Ok(0);
+        }
         let deadline = TimeSpec::new(
             (deadline_ns / NS_PER_S) as libc::time_t,
             (deadline_ns % NS_PER_S) as libc::c_long,
@@ -161,42 +167,46 @@ impl<C: Clock> PeriodicTimer<C> {
     pub fn interruptions(&self) -> u64 {
         self.interruptions
     }
+
+    /// The clock the timer reads and sleeps on (e.g. for a sleep within the period).
+    pub fn clock(&self) -> &C {
+        &self.clock
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::cell::Cell;
+    use crate::SimulatedClock;
 
-    /// A simulated clock: time advances only by `work` and by sleeping, plus a fixed
+    /// Simulated time that advances only by `work` and by sleeping, plus a fixed
     /// wake-up latency after every sleep.
     struct SimClock {
-        now: Cell<u64>,
+        time: SimulatedClock,
         wake_latency_ns: u64,
     }
 
     impl SimClock {
         fn new(start_ns: u64, wake_latency_ns: u64) -> Self {
             Self {
-                now: Cell::new(start_ns),
+                time: SimulatedClock::new(start_ns),
                 wake_latency_ns,
             }
         }
 
         fn work(&self, ns: u64) {
-            self.now.set(self.now.get() + ns);
+            self.time.advance_ns(ns);
         }
     }
 
     impl Clock for &SimClock {
         fn now_ns(&self) -> Result<u64, Errno> {
-            Ok(self.now.get())
+            self.time.now_ns()
         }
 
         fn sleep_until_ns(&self, deadline_ns: u64) -> Result<u32, Errno> {
-            let woke = self.now.get().max(deadline_ns) + self.wake_latency_ns;
-            self.now.set(woke);
-            Ok(0)
+            let woke = self.time.ns().max(deadline_ns) + self.wake_latency_ns;
+            self.time.sleep_until_ns(woke)
         }
     }
 
