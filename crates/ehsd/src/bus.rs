@@ -1,35 +1,18 @@
-//! The bus the control thread talks to: a SocketCAN interface or the in-process memory
-//! bus of the simulated joint.
+//! What the control thread needs of its bus: a [`CanBus`], and what a bus with a
+//! simulated joint behind it can tell beyond the frames (for telemetry only).
 
-use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBusEnd, SocketCanBus};
+use ehs_can::{CanBus, MemoryBusEnd, SocketCanBus};
 
-/// One of the daemon's backends' buses (static dispatch, no allocation).
-pub enum DaemonBus {
-    /// A SocketCAN interface.
-    Socket(SocketCanBus),
-    /// The controller's end of the simulated joint's memory bus.
-    Memory(MemoryBusEnd),
-}
-
-impl CanBus for DaemonBus {
-    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
-        match self {
-            Self::Socket(b) => b.try_recv(),
-            Self::Memory(b) => b.try_recv(),
-        }
-    }
-
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        match self {
-            Self::Socket(b) => b.send(frame),
-            Self::Memory(b) => b.send(frame),
-        }
-    }
-
-    fn state(&self) -> BusState {
-        match self {
-            Self::Socket(b) => b.state(),
-            Self::Memory(b) => b.state(),
-        }
+/// A bus the control thread drives.
+pub trait ControlBus: CanBus {
+    /// The joint's true (undelayed) angle, rad, where the bus knows it (a simulated
+    /// joint behind it); `None`, the default, on a real bus. Telemetry only: the control
+    /// acts on the frames.
+    fn true_angle_rad(&self) -> Option<f64> {
+        None
     }
 }
+
+impl ControlBus for SocketCanBus {}
+
+impl ControlBus for MemoryBusEnd {}

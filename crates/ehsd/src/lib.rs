@@ -1,6 +1,7 @@
 //! The ehsd daemon's building blocks: the allocation-free control core run by the
 //! real-time thread each period.
 
+pub mod backend;
 pub mod bus;
 pub mod control_socket;
 pub mod core;

@@ -3,21 +3,23 @@
 //! is allocated before the loop; after that it allocates nothing, takes no lock, logs
 //! nothing and makes no blocking call: operator commands, updates and telemetry cross
 //! wait-free rings, shared status crosses atomics.
+//!
+//! The loop does not know which backend it drives: the bus ([`ControlBus`]) and the
+//! clocks ([`Clocks`]) are injected, so the code is the same for SocketCAN, for the
+//! simulated joint and for tests that drive it on simulated time.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
 
-use ehs_can::CanBus;
 use ehs_control::ControllerParams;
-use ehs_rt::{
-    Clock, CycleCounters, CycleSample, CycleStats, MonotonicClock, PeriodicTimer, RtConfig,
-    SampleSink,
-};
+use ehs_rt::{Clock, CycleCounters, CycleSample, CycleStats, PeriodicTimer, RtConfig, SampleSink};
 use ehs_safety::{Limits, SafetyParams};
 use rtrb::{Consumer, Producer};
 
+use nix::errno::Errno;
+
+use crate::bus::ControlBus;
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing};
-use crate::sim::SimJoint;
 use crate::telemetry::CycleRecord;
 
 /// Data handed to the control thread; it comes back through the retired ring so that it
@@ -87,15 +89,34 @@ pub struct Channels {
     pub samples: SampleSink,
 }
 
+/// The control thread's two clocks.
+///
+/// The loop sleeps on `wall` to each period's deadline and to its middle, and measures
+/// its deadlines on it (wake-up latency, execution time, overruns). It then brings
+/// `control` to the same instant of its own schedule, `start + k * period` (and half a
+/// period more), and reads the time the control acts on from it: period starts, sensor
+/// and heartbeat ages, the stale-command check, the mid-period check. A control clock
+/// that runs by itself (the monotonic clock) has already passed that instant, so it
+/// only reads; simulated time moves there, exactly one period per cycle, whatever the
+/// wall clock did. With both the same simulated clock a test drives the whole loop
+/// deterministically.
+#[derive(Clone, Debug)]
+pub struct Clocks<W, C> {
+    /// Paces the loop and measures its deadlines: the monotonic clock in the daemon.
+    pub wall: W,
+    /// The time the control acts on: the monotonic clock on a real bus, the simulated
+    /// joint's simulated time for the sim backend (a stall of the machine then pauses
+    /// plant and controller together, and the deadline monitor still counts it).
+    pub control: C,
+}
+
 /// How the loop ended, and everything it owned: handed back so that the caller frees
 /// it, not the control thread (whose stack ends with the loop).
-pub struct Exit<B: CanBus> {
+pub struct Exit<B: ControlBus> {
     /// Deadline counters.
     pub counters: CycleCounters,
-    /// The control core.
+    /// The control core, with the bus.
     pub core: Core<B>,
-    /// The simulated joint, if any.
-    pub sim: Option<SimJoint>,
     /// The loop's ends of the rings.
     pub channels: Channels,
     /// An update (or what it replaced) the retired ring had no room for.
@@ -104,95 +125,51 @@ pub struct Exit<B: CanBus> {
 
 /// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
 /// `ehs_rt::apply_current_thread`.
-pub fn run<B: CanBus>(
+pub fn run<B: ControlBus, W: Clock, C: Clock>(
     mut core: Core<B>,
-    mut sim: Option<SimJoint>,
+    clocks: Clocks<W, C>,
     rt: &RtConfig,
     mut ch: Channels,
     shared: &Shared,
-) -> Result<Exit<B>, nix::errno::Errno> {
+) -> Result<Exit<B>, Errno> {
     let period_ns = rt.period_ns();
-    let clock = MonotonicClock;
-    let t0_ns = clock.now_ns()?;
-    let mut timer = PeriodicTimer::start(period_ns)?;
+    let Clocks { wall, control } = clocks;
+    // Read before the wall schedule starts: a control clock that is the wall clock has
+    // passed each scheduled instant by the time the loop asks for it.
+    let t0_ns = control.now_ns()?;
+    let mut timer = PeriodicTimer::with_clock(wall, period_ns)?;
     let mut stats = CycleStats::new(rt.max_consecutive_overruns);
     let mut retire_later: Option<Update> = None;
     let mut exec_ns = 0u64;
+    let mut scheduled_ns = t0_ns;
     let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
-    // The simulated joint runs in lock-step on simulated time: one period per cycle.
-    // A stall of this thread pauses plant, reference and monitors together (the
-    // deadline monitor still counts it, on the wall clock).
-    let period_s = rt.period_s;
-    let lock_step = sim.is_some();
-    let mut sim_cycles = 0u64;
     while !shared.stop.load(Ordering::Acquire) {
         let wake = timer.wait()?;
         stats.record(&wake);
-        let now_s = if lock_step {
-            sim_cycles += 1;
-            sim_cycles as f64 * period_s
-        } else {
-            seconds(wake.woke_ns)
-        };
-
-        while let Ok((seq, command)) = ch.commands.pop() {
-            let result = core.command(command, now_s);
-            let _ = ch.replies.push(Reply {
-                command,
-                result,
-                seq,
-            });
-        }
-        if let Some(old) = retire_later.take() {
-            retire_later = ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u);
-        }
-        if retire_later.is_none()
-            && let Ok(update) = ch.updates.pop()
-        {
-            let old = match update {
-                Update::Retune(params) => {
-                    core.retune(&params);
-                    Update::Retune(params)
-                }
-                Update::Trajectory(t) => match core.set_trajectory(t) {
-                    Ok(previous) | Err(previous) => Update::Trajectory(previous),
-                },
-                Update::Safety(mut u) => {
-                    u.applied = core.set_safety(&mut u.limits, &mut u.safety);
-                    Update::Safety(u)
-                }
-            };
-            retire_later = ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u);
-        }
+        scheduled_ns += period_ns;
+        control.sleep_until_ns(scheduled_ns)?;
+        let start_ns = control.now_ns()?;
+        let now_s = seconds(start_ns);
+        take_commands(&mut core, &mut ch, now_s);
+        retire_later = take_update(&mut core, &mut ch, retire_later);
 
         // A command computed from data older than the sensor timeout is stale (the
         // thread was preempted, or the process stopped, after this period read the
-        // bus): it is never sent. (The lock-step simulated joint waits for it.)
-        let woke_ns = wake.woke_ns;
+        // bus): it is never sent. Measured on the control clock (simulated time does
+        // not move within a period: the simulated joint waits for the command).
         let timing = Timing {
             now_s,
             latency_s: wake.latency_ns as f64 * 1e-9,
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
         };
-        let mut record = core.cycle_checked(timing, || match clock.now_ns() {
-            _ if lock_step => 0.0,
-            Ok(t) => t.saturating_sub(woke_ns) as f64 * 1e-9,
+        let mut record = core.cycle_checked(timing, || match control.now_ns() {
+            Ok(t) => t.saturating_sub(start_ns) as f64 * 1e-9,
             Err(_) => f64::INFINITY,
         });
-        if let Some(joint) = sim.as_mut() {
-            // The node's sensor tick at the start of its period is the plant at now_s.
-            joint.step_period(now_s);
-            record.theta_true_rad = joint.true_angle_rad();
-        }
-        shared.state.store(record.state as u8, Ordering::Release);
-        shared
-            .fault_code
-            .store(record.fault_code, Ordering::Release);
-        if ch.telemetry.push(record).is_err() {
-            shared.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
-        }
-        exec_ns = clock.now_ns()?.saturating_sub(wake.woke_ns);
+        record.theta_true_rad = core.link().bus().true_angle_rad().unwrap_or(f64::NAN);
+        publish(shared, &mut ch, record);
+        exec_ns = timer.since_wake_ns()?;
         ch.samples.push(CycleSample {
             cycle: record.cycle,
             latency_ns: u32::try_from(wake.latency_ns).unwrap_or(u32::MAX),
@@ -202,19 +179,72 @@ pub fn run<B: CanBus>(
         shared.heartbeat.fetch_add(1, Ordering::Release);
 
         // Half a period later: act on an e-stop without waiting for the next period.
-        clock.sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
-        let check_s = if lock_step {
-            now_s + 0.5 * period_s
-        } else {
-            seconds(clock.now_ns()?)
-        };
-        core.estop_check(check_s);
+        timer
+            .clock()
+            .sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
+        control.sleep_until_ns(scheduled_ns + period_ns / 2)?;
+        core.estop_check(seconds(control.now_ns()?));
     }
     Ok(Exit {
         counters: stats.counters(),
         core,
-        sim,
         channels: ch,
         unretired: retire_later,
     })
+}
+
+/// Applies the pending operator commands and replies to each.
+fn take_commands<B: ControlBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f64) {
+    while let Ok((seq, command)) = ch.commands.pop() {
+        let result = core.command(command, now_s);
+        let _ = ch.replies.push(Reply {
+            command,
+            result,
+            seq,
+        });
+    }
+}
+
+/// Retires what waits to be retired; then, if nothing waits any more (the retired ring
+/// may be full), takes at most one update and retires what it replaced. Returns what
+/// still waits.
+fn take_update<B: ControlBus>(
+    core: &mut Core<B>,
+    ch: &mut Channels,
+    waiting: Option<Update>,
+) -> Option<Update> {
+    let retire = |ch: &mut Channels, old: Update| {
+        ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u)
+    };
+    let waiting = waiting.and_then(|old| retire(ch, old));
+    if waiting.is_some() {
+        return waiting;
+    }
+    let update = ch.updates.pop().ok()?;
+    let old = match update {
+        Update::Retune(params) => {
+            core.retune(&params);
+            Update::Retune(params)
+        }
+        Update::Trajectory(t) => match core.set_trajectory(t) {
+            Ok(previous) | Err(previous) => Update::Trajectory(previous),
+        },
+        Update::Safety(mut u) => {
+            u.applied = core.set_safety(&mut u.limits, &mut u.safety);
+            Update::Safety(u)
+        }
+    };
+    retire(ch, old)
+}
+
+/// Publishes a period's record: state and fault code through atomics, the record
+/// through the telemetry ring (counted when the ring is full).
+fn publish(shared: &Shared, ch: &mut Channels, record: CycleRecord) {
+    shared.state.store(record.state as u8, Ordering::Release);
+    shared
+        .fault_code
+        .store(record.fault_code, Ordering::Release);
+    if ch.telemetry.push(record).is_err() {
+        shared.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
+    }
 }

@@ -1,68 +1,108 @@
-//! The `sim` backend: the simulated joint node of `ehs-plant`, in-process on a memory
-//! bus, stepped in lock-step with the control thread right after each valve command
-//! (like a CANopen node sampling on SYNC). The node's own dead time is one period
-//! shorter than `[plant] dead_time_s`, because the controller reads each sensor frame
-//! one period after the node sent it; the loop then sees exactly the configured dead
-//! time, as in the offline simulation.
+//! The `sim` backend's bus: the simulated joint node of `ehs-plant` behind a bus, on the
+//! control loop's simulated time.
+//!
+//! Before every access to the bus the node runs the steps (100 us each) due before the
+//! current simulated time. It therefore sees each frame the controller sent at its first
+//! step after the sending, and in the order sent (the period's valve command, then the
+//! heartbeat, emergency and e-stop frames, then a mid-period e-stop command), and the
+//! controller receives the node's frames at its first bus access after they were sent:
+//! the order and timing of a real bus, in lock-step. Simulated time moves only with the
+//! loop's schedule, so a stall of the machine pauses plant and controller together.
+//!
+//! The loop drains the bus at each period's start and middle: the node's step at a
+//! period's start sees that period's command, and the sensor frame it sends then is read
+//! half a period later and used in the next period. The node's own dead time is
+//! therefore one period shorter than `[plant] dead_time_s`: the loop sees exactly the
+//! configured dead time, as the offline simulation does.
 
 use std::time::Duration;
 
-use ehs_can::{MemoryBus, MemoryBusEnd};
+use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBus, MemoryBusEnd};
 use ehs_link::JointNodeLink;
 use ehs_model::PlantParams;
-use ehs_plant::node::{JointNode, NodeError, NodeOptions, STEP};
+use ehs_plant::node::{JointNode, NodeError, NodeOptions};
 use ehs_protocol::ProtocolConfig;
+use ehs_rt::SimulatedClock;
 
-/// The simulated joint and its end of the memory bus.
-pub struct SimJoint {
+use crate::bus::ControlBus;
+
+/// Frames in flight each way; far more than one period's traffic.
+const RING_FRAMES: usize = 512;
+
+/// The controller's end of a bus with the simulated joint node on the other end.
+pub struct SimBus {
     node: JointNode,
     link: JointNodeLink<MemoryBusEnd>,
-    steps_per_period: u32,
-    true_angle_rad: f64,
+    controller: MemoryBusEnd,
+    clock: SimulatedClock,
+    step_ns: u64,
+    /// Simulated time of the node's next step; set at the first bus access.
+    next_step_ns: Option<u64>,
 }
 
-impl SimJoint {
-    /// The joint for `plant` at rest at `initial_angle_rad`, and the controller's end
-    /// of its bus.
+impl SimBus {
+    /// The joint for `plant` at rest at `initial_angle_rad`, on `clock`: the control
+    /// loop's simulated time, whose period is `period_s`. The node's first step is at
+    /// the first bus access.
     pub fn new(
         plant: &PlantParams,
         cfg: &ProtocolConfig,
         period_s: f64,
         initial_angle_rad: f64,
-    ) -> Result<(Self, MemoryBusEnd), NodeError> {
+        clock: SimulatedClock,
+    ) -> Result<Self, NodeError> {
         let node_plant = PlantParams {
             dead_time_s: (plant.dead_time_s - period_s).max(0.0),
             ..plant.clone()
         };
         let node = JointNode::new(&node_plant, cfg, &NodeOptions::new(cfg, initial_angle_rad))?;
-        let (controller_end, node_end) = MemoryBus::pair(512);
+        let (controller, node_end) = MemoryBus::pair(RING_FRAMES);
         let link = JointNodeLink::new(node_end, cfg)
             .map_err(|e| NodeError::Setting(format!("protocol: {e}")))?;
-        let steps = (period_s / STEP.as_secs_f64()).round().max(1.0) as u32;
-        Ok((
-            Self {
-                node,
-                link,
-                steps_per_period: steps,
-                true_angle_rad: initial_angle_rad,
-            },
-            controller_end,
-        ))
+        let step_ns = u64::try_from(node.step_period().as_nanos())
+            .map_err(|_| NodeError::Setting("node step out of range".into()))?;
+        Ok(Self {
+            node,
+            link,
+            controller,
+            clock,
+            step_ns,
+            next_step_ns: None,
+        })
     }
 
-    /// Runs the node for one control period starting at `now_s` (allocation-free).
-    pub fn step_period(&mut self, now_s: f64) {
-        let step_s = STEP.as_secs_f64();
-        for i in 0..self.steps_per_period {
-            let now = Duration::from_secs_f64((now_s + f64::from(i) * step_s).max(0.0));
-            if let Some(truth) = self.node.step(&mut self.link, now) {
-                self.true_angle_rad = truth.state.theta_rad;
-            }
+    /// Runs the node's steps due before the current simulated time (allocation-free).
+    fn run_node(&mut self) {
+        let now_ns = self.clock.ns();
+        let next_ns = self.next_step_ns.get_or_insert(now_ns);
+        while *next_ns < now_ns {
+            self.node
+                .step(&mut self.link, Duration::from_nanos(*next_ns));
+            *next_ns += self.step_ns;
         }
     }
+}
 
-    /// The true (undelayed) joint angle at the last sensor tick, rad.
-    pub fn true_angle_rad(&self) -> f64 {
-        self.true_angle_rad
+impl CanBus for SimBus {
+    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
+        self.run_node();
+        self.controller.try_recv()
+    }
+
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        self.run_node();
+        self.controller.send(frame)
+    }
+
+    fn state(&self) -> BusState {
+        self.controller.state()
+    }
+}
+
+impl ControlBus for SimBus {
+    /// The simulated plant's angle as of the last bus access (the node has run every
+    /// step before it), rad.
+    fn true_angle_rad(&self) -> Option<f64> {
+        Some(self.node.plant_state().theta_rad)
     }
 }

@@ -12,9 +12,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use ehs_config::{Backend, Config};
-use ehs_link::{ControllerLink, controller_receive_ids};
-use ehs_rt::{ArmDecision, LatencySummary, SampleRecorder, StartupReport, sample_channel};
+use ehs_config::Config;
+use ehs_link::ControllerLink;
+use ehs_rt::{
+    ArmDecision, LatencySummary, MonotonicClock, SampleRecorder, StartupReport, sample_channel,
+};
 use ehs_trajectory::Trajectory;
 use rtrb::{Consumer, Producer, RingBuffer};
 use serde::Serialize;
@@ -25,12 +27,11 @@ use std::sync::mpsc::Receiver;
 
 use ehs_ctl::{FaultInfo, Request, Response, Server, Status, TelemetryLine};
 
-use crate::bus::DaemonBus;
+use crate::backend::{self, DaemonBus};
 use crate::control_socket::{Pending, SocketHandler};
 use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
 use crate::plots::History;
-use crate::rt::{self, Channels, Reply, SafetyUpdate, Shared, Update};
-use crate::sim::SimJoint;
+use crate::rt::{self, Channels, Clocks, Reply, SafetyUpdate, Shared, Update};
 use crate::telemetry::{CycleRecord, StateCode};
 
 /// How long the supervisor waits for the control thread to reach a state, s.
@@ -203,18 +204,7 @@ impl Daemon {
         let keep_history = options.keep_history;
         let trajectory = build_trajectory(&config)?;
         let period_s = config.controller.period_s;
-        let (bus, sim) = match config.bus.backend {
-            Backend::Sim => {
-                let (joint, end) = SimJoint::new(&config.plant, &protocol, period_s, 0.0)
-                    .map_err(|e| anyhow::anyhow!("cannot start the simulated joint: {e}"))?;
-                (DaemonBus::Memory(end), Some(joint))
-            }
-            Backend::Socketcan => {
-                let ids = controller_receive_ids(&protocol);
-                let bus = ehs_can::SocketCanBus::open(&config.bus.interface, &ids)?;
-                (DaemonBus::Socket(bus), None)
-            }
-        };
+        let (bus, control_clock) = backend::open(&config)?;
         let link = ControllerLink::new(bus, &protocol)
             .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
         let shared = Arc::new(Shared::default());
@@ -258,7 +248,12 @@ impl Daemon {
                 let decision = report.gate().decision(rt_config.on_gate_failure);
                 core.set_arm_allowed(decision != ArmDecision::Refuse);
                 let _ = report_tx.send((report, decision));
-                rt::run(core, sim, &rt_config, channels, &thread_shared).map_err(|e| e.to_string())
+                let clocks = Clocks {
+                    wall: MonotonicClock,
+                    control: control_clock,
+                };
+                rt::run(core, clocks, &rt_config, channels, &thread_shared)
+                    .map_err(|e| e.to_string())
             })
             .context("cannot start the control thread")?;
         let (report, decision) = report_rx

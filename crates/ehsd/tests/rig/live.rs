@@ -7,17 +7,18 @@ use std::sync::atomic::Ordering;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBusEnd};
+use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_control::ControllerParams;
 use ehs_link::{ControllerLink, frame_view};
 use ehs_model::PlantParams;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
-use ehs_rt::{Clock, MonotonicClock, RtConfig, sample_channel};
+use ehs_rt::{Clock, MonotonicClock, RtConfig, SimulatedClock, sample_channel};
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
+use ehsd::bus::ControlBus;
 use ehsd::core::{Command, Core, CoreConfig, SharedTrajectory};
-use ehsd::rt::{Channels, Reply, Shared, Update, run};
-use ehsd::sim::SimJoint;
+use ehsd::rt::{Channels, Clocks, Reply, Shared, Update, run};
+use ehsd::sim::SimBus;
 use ehsd::telemetry::{CycleRecord, StateCode};
 use rtrb::{Consumer, Producer, RingBuffer};
 
@@ -41,7 +42,7 @@ pub enum Event {
 /// The controller's end of the simulated joint's bus, plus an injection queue (frames
 /// that "arrive" at the controller, e.g. from an e-stop button node) and an event log.
 pub struct RecordingBus {
-    inner: MemoryBusEnd,
+    inner: SimBus,
     inject: Consumer<Frame>,
     events: Producer<Event>,
 }
@@ -66,6 +67,12 @@ impl CanBus for RecordingBus {
 
     fn state(&self) -> BusState {
         self.inner.state()
+    }
+}
+
+impl ControlBus for RecordingBus {
+    fn true_angle_rad(&self) -> Option<f64> {
+        self.inner.true_angle_rad()
     }
 }
 
@@ -100,11 +107,12 @@ impl Loop {
             ..PlantParams::default()
         };
         let protocol = ProtocolConfig::new(plant.rated_current);
-        let (joint, end) = SimJoint::new(&plant, &protocol, PERIOD_S, 0.0).expect("joint");
+        let clock = SimulatedClock::new(0);
+        let joint = SimBus::new(&plant, &protocol, PERIOD_S, 0.0, clock.clone()).expect("joint");
         let (inject, inject_rx) = RingBuffer::new(16);
         let (events_tx, events) = RingBuffer::new(1 << 16);
         let bus = RecordingBus {
-            inner: end,
+            inner: joint,
             inject: inject_rx,
             events: events_tx,
         };
@@ -161,7 +169,11 @@ impl Loop {
                     ehs_alloc_count::allocations(),
                     ehs_alloc_count::deallocations(),
                 );
-                let out = run(core, Some(joint), &rt, channels, &thread_shared);
+                let clocks = Clocks {
+                    wall: MonotonicClock,
+                    control: clock,
+                };
+                let out = run(core, clocks, &rt, channels, &thread_shared);
                 let counts = ThreadCounts {
                     allocations: ehs_alloc_count::allocations() - a0,
                     deallocations: ehs_alloc_count::deallocations() - d0,

@@ -1,0 +1,110 @@
+//! The daemon's backends as the control thread sees them: a bus and the clock the
+//! control acts on. `socketcan`: the interface, on the monotonic clock. `sim`: the
+//! simulated joint behind a bus ([`SimBus`]), on simulated time that the control loop
+//! moves one period per cycle. Static dispatch, no allocation after start-up.
+
+use anyhow::{Result, anyhow};
+use ehs_can::{BusError, BusState, CanBus, Frame, SocketCanBus};
+use ehs_config::{Backend, Config};
+use ehs_link::controller_receive_ids;
+use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
+use nix::errno::Errno;
+
+use crate::bus::ControlBus;
+use crate::sim::SimBus;
+
+/// One of the daemon's buses.
+pub enum DaemonBus {
+    /// A SocketCAN interface.
+    Socket(SocketCanBus),
+    /// The simulated joint.
+    Sim(Box<SimBus>),
+}
+
+/// The clock the control acts on: the monotonic clock on a real bus, simulated time for
+/// the simulated joint.
+#[derive(Clone, Debug)]
+pub enum DaemonClock {
+    /// `CLOCK_MONOTONIC`.
+    Monotonic(MonotonicClock),
+    /// Simulated time, shared with the [`SimBus`].
+    Simulated(SimulatedClock),
+}
+
+/// Opens the configured backend: its bus and its control clock.
+pub fn open(config: &Config) -> Result<(DaemonBus, DaemonClock)> {
+    let protocol = config.protocol();
+    match config.bus.backend {
+        Backend::Sim => {
+            let clock = SimulatedClock::new(0);
+            let joint = SimBus::new(
+                &config.plant,
+                &protocol,
+                config.controller.period_s,
+                0.0,
+                clock.clone(),
+            )
+            .map_err(|e| anyhow!("cannot start the simulated joint: {e}"))?;
+            Ok((
+                DaemonBus::Sim(Box::new(joint)),
+                DaemonClock::Simulated(clock),
+            ))
+        }
+        Backend::Socketcan => {
+            let ids = controller_receive_ids(&protocol);
+            let bus = SocketCanBus::open(&config.bus.interface, &ids)?;
+            Ok((
+                DaemonBus::Socket(bus),
+                DaemonClock::Monotonic(MonotonicClock),
+            ))
+        }
+    }
+}
+
+impl CanBus for DaemonBus {
+    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
+        match self {
+            Self::Socket(b) => b.try_recv(),
+            Self::Sim(b) => b.try_recv(),
+        }
+    }
+
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        match self {
+            Self::Socket(b) => b.send(frame),
+            Self::Sim(b) => b.send(frame),
+        }
+    }
+
+    fn state(&self) -> BusState {
+        match self {
+            Self::Socket(b) => b.state(),
+            Self::Sim(b) => b.state(),
+        }
+    }
+}
+
+impl ControlBus for DaemonBus {
+    fn true_angle_rad(&self) -> Option<f64> {
+        match self {
+            Self::Socket(b) => b.true_angle_rad(),
+            Self::Sim(b) => b.true_angle_rad(),
+        }
+    }
+}
+
+impl Clock for DaemonClock {
+    fn now_ns(&self) -> Result<u64, Errno> {
+        match self {
+            Self::Monotonic(c) => c.now_ns(),
+            Self::Simulated(c) => c.now_ns(),
+        }
+    }
+
+    fn sleep_until_ns(&self, deadline_ns: u64) -> Result<u32, Errno> {
+        match self {
+            Self::Monotonic(c) => c.sleep_until_ns(deadline_ns),
+            Self::Simulated(c) => c.sleep_until_ns(deadline_ns),
+        }
+    }
+}
