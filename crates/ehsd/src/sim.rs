@@ -106,3 +106,33 @@ impl ControlBus for SimBus {
         Some(self.node.plant_state().theta_rad)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ehs_rt::Clock;
+
+    fn frames(bus: &mut SimBus) -> usize {
+        std::iter::from_fn(|| bus.try_recv().expect("bus")).count()
+    }
+
+    #[test]
+    fn the_node_runs_from_the_first_access_up_to_the_current_simulated_time() {
+        let plant = PlantParams::default();
+        let cfg = ProtocolConfig::new(plant.rated_current);
+        let clock = SimulatedClock::new(1_000_000);
+        let mut bus = SimBus::new(&plant, &cfg, 1e-3, 0.0, clock.clone()).expect("joint");
+        // The node starts at the first access: nothing is due yet.
+        assert_eq!(frames(&mut bus), 0);
+        // Half a period later its first step (at 1 ms) has sent a sensor frame, and
+        // nothing more happens until simulated time moves (a stall changes nothing).
+        clock.sleep_until_ns(1_500_000).expect("sim");
+        assert!(frames(&mut bus) >= 1);
+        assert_eq!(frames(&mut bus), 0);
+        assert_eq!(bus.true_angle_rad(), Some(0.0), "at rest, holding gravity");
+        assert_eq!(bus.node.stats().steps, 5);
+        clock.sleep_until_ns(3_000_000).expect("sim");
+        frames(&mut bus);
+        assert_eq!(bus.node.stats().steps, 20);
+    }
+}

@@ -1,12 +1,18 @@
 //! A counting global allocator proves that the control core's period allocates nothing
 //! after start-up (running, stopping, faulting, e-stop checks), and that the control
-//! thread's whole loop (`ehsd::rt::run`: timer, rings, updates, the simulated joint)
-//! neither allocates nor frees: old data goes back to another thread.
+//! thread's whole loop (`ehsd::rt::run`: timer, clocks, rings, updates, the bus with the
+//! simulated joint behind it) neither allocates nor frees, on the daemon's sim backend
+//! and on a generic bus: old data goes back to another thread.
 
 mod rig;
 
+use std::sync::atomic::Ordering;
+
 use ehs_alloc_count::allocations;
 use ehsd::core::{Command, Timing};
+use ehsd::rt::Update;
+use ehsd::telemetry::StateCode;
+use rig::live::{Loop, ThreadCounts};
 use rig::{PERIOD_S, Rig};
 
 #[global_allocator]
@@ -72,65 +78,51 @@ fn a_period_allocates_nothing_in_any_state() {
     assert_eq!(total, 0, "the control period allocated {total} times");
 }
 
-/// Sends `update` and waits until the loop hands back what it replaced.
-fn exchange(lp: &mut rig::live::Loop, update: ehsd::rt::Update) -> ehsd::rt::Update {
-    lp.updates.push(update).expect("update ring");
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
-    loop {
-        if let Ok(old) = lp.retired.pop() {
-            return old;
-        }
-        assert!(std::time::Instant::now() < deadline, "no update came back");
-        std::thread::sleep(std::time::Duration::from_millis(1));
-    }
-}
+/// Drives the loop through everything its thread does after start-up: arm, run, a
+/// retune, stop, a new trajectory, new limits, an e-stop through the operator's flag,
+/// reset, and (where the bus can inject frames) an e-stop frame from the bus and a
+/// reset; the mid-period checks and every telemetry push on the way. Returns what came
+/// back from the loop, to be freed by the caller (off the control thread).
+fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
+    use ehsd::rt::SafetyUpdate;
 
-#[test]
-fn the_control_thread_allocates_and_frees_nothing_after_start_up() {
-    use ehsd::rt::{SafetyUpdate, Update};
-    use ehsd::telemetry::StateCode;
-    use std::sync::atomic::Ordering;
-
-    // Counted on the control thread itself, over the whole of `rt::run`: arm, run, a
-    // retune, stop, a new trajectory, new limits, e-stop (flag), reset, the mid-period
-    // checks and every telemetry push.
-    let mut lp = rig::live::Loop::start();
+    let mut back = Vec::new();
     lp.drive();
     let mut gains = ehs_control::ControllerParams::default();
     gains.smc.lambda1 *= 1.1;
-    assert!(matches!(
-        exchange(&mut lp, Update::Retune(Box::new(gains))),
-        Update::Retune(_)
-    ));
+    let old = lp.exchange(Update::Retune(Box::new(gains)));
+    assert!(matches!(old, Update::Retune(_)));
+    back.push(old);
     std::thread::sleep(std::time::Duration::from_millis(200));
     lp.command(Command::Stop);
     lp.wait_for(StateCode::Disabled);
     let sine: std::sync::Arc<dyn ehs_trajectory::Trajectory> =
         std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
-    let old = exchange(
-        &mut lp,
-        Update::Trajectory(ehsd::core::SharedTrajectory(sine)),
-    );
+    let old = lp.exchange(Update::Trajectory(ehsd::core::SharedTrajectory(sine)));
     assert!(matches!(old, Update::Trajectory(_)));
-    let back = exchange(
-        &mut lp,
-        Update::Safety(Box::new(SafetyUpdate {
-            limits: ehs_safety::LimitsParams::default().si(),
-            safety: ehs_safety::SafetyParams {
-                arm_valid_frames: 7,
-                ..ehs_safety::SafetyParams::default()
-            },
-            applied: false,
-        })),
-    );
-    assert!(matches!(back, Update::Safety(ref u) if u.applied));
+    back.push(old);
+    let old = lp.exchange(Update::Safety(Box::new(SafetyUpdate {
+        limits: ehs_safety::LimitsParams::default().si(),
+        safety: ehs_safety::SafetyParams {
+            arm_valid_frames: 7,
+            ..ehs_safety::SafetyParams::default()
+        },
+        applied: false,
+    })));
+    assert!(matches!(old, Update::Safety(ref u) if u.applied));
+    back.push(old);
     lp.drive();
     lp.shared.estop.store(true, Ordering::Release);
     lp.wait_for(StateCode::EStopped);
     lp.reset();
-    // What came back is freed here, on the test thread.
-    drop((old, back));
-    let counts = lp.finish();
+    lp.drive();
+    bus_estop();
+    lp.wait_for(StateCode::EStopped);
+    lp.reset();
+    back
+}
+
+fn assert_nothing_allocated(counts: ThreadCounts) {
     assert_eq!(
         (counts.allocations, counts.deallocations),
         (0, 0),
@@ -138,4 +130,44 @@ fn the_control_thread_allocates_and_frees_nothing_after_start_up() {
         counts.allocations,
         counts.deallocations
     );
+}
+
+#[test]
+fn the_control_thread_of_the_sim_backend_allocates_and_frees_nothing_after_start_up() {
+    // The daemon's own types: DaemonBus::Sim on DaemonClock::Simulated, monotonic wall
+    // clock. The bus path's e-stop comes from the flag here (the daemon's bus has no
+    // injection); the generic bus below takes a frame.
+    let mut lp = Loop::daemon_sim();
+    let estop = lp.shared.estop.clone();
+    let back = exercise(&mut lp, || estop.store(true, Ordering::Release));
+    let counts = lp.finish();
+    drop(back);
+    assert_nothing_allocated(counts);
+}
+
+#[test]
+fn the_control_thread_on_a_generic_bus_allocates_and_frees_nothing_after_start_up() {
+    let (mut lp, mut recorder) = Loop::recording(ehs_rt::MonotonicClock);
+    let frame = estop_frame(&recorder.protocol);
+    let back = exercise(&mut lp, || recorder.inject.push(frame).expect("inject"));
+    let counts = lp.finish();
+    drop(back);
+    assert_nothing_allocated(counts);
+    // The bus logged what the loop sent, the e-stop command included.
+    let stopped = recorder.events().iter().any(|e| {
+        matches!(e, rig::live::Event::Sent(_, f)
+            if recorder.command_mode(f) == Some((ehs_protocol::ValveMode::Disabled, 0.0)))
+    });
+    assert!(stopped);
+}
+
+fn estop_frame(protocol: &ehs_protocol::ProtocolConfig) -> ehs_can::Frame {
+    use ehs_protocol::{EStop, EStopCause, EStopSource, Message};
+    let engaged = EStop {
+        source: EStopSource::ExternalButton,
+        cause: EStopCause::ButtonPressed,
+        engaged: true,
+    };
+    let encoded = ehs_protocol::encode(&Message::EStop(engaged), 0, protocol).expect("encode");
+    ehs_link::to_can_frame(&encoded).expect("frame")
 }

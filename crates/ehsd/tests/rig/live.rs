@@ -1,6 +1,8 @@
 //! The real control loop (`ehsd::rt::run`) on its own thread, at SCHED_FIFO where
-//! permitted, on the simulated joint in lock-step, with a recording bus between them:
-//! for tests that need the loop itself rather than the core stepped by hand.
+//! permitted, paced by a real wall clock, with the simulated joint behind the bus in
+//! lock-step on simulated time: for the no-allocation proof of the control thread and
+//! for the e-stop latency benchmark. Nothing here asserts how fast anything happens; the
+//! waits for a state are generous.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -8,22 +10,22 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
-use ehs_control::ControllerParams;
-use ehs_link::{ControllerLink, frame_view};
-use ehs_model::PlantParams;
+use ehs_link::frame_view;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
-use ehs_rt::{Clock, MonotonicClock, RtConfig, SimulatedClock, sample_channel};
-use ehs_safety::{LimitsParams, SafetyParams};
-use ehs_trajectory::{Sine, Trajectory};
+use ehs_rt::{Clock, MonotonicClock, RtConfig};
+use ehsd::backend::{DaemonBus, DaemonClock};
 use ehsd::bus::ControlBus;
-use ehsd::core::{Command, Core, CoreConfig, SharedTrajectory};
-use ehsd::rt::{Channels, Clocks, Reply, Shared, Update, run};
+use ehsd::core::{Command, Core};
+use ehsd::rt::{Clocks, Shared, Update, run};
 use ehsd::sim::SimBus;
-use ehsd::telemetry::{CycleRecord, StateCode};
+use ehsd::telemetry::StateCode;
 use rtrb::{Consumer, Producer, RingBuffer};
 
-pub const PERIOD_S: f64 = 1e-3;
-pub const PERIOD_NS: u64 = 1_000_000;
+use super::setup::{self, Ends};
+
+/// How long a wait for a state may take before the test gives up: long enough for a
+/// machine busy with other work.
+const STATE_WAIT: Duration = Duration::from_secs(30);
 
 /// Monotonic time, ns.
 pub fn now_ns() -> u64 {
@@ -39,8 +41,8 @@ pub enum Event {
     Sent(u64, Frame),
 }
 
-/// The controller's end of the simulated joint's bus, plus an injection queue (frames
-/// that "arrive" at the controller, e.g. from an e-stop button node) and an event log.
+/// The simulated joint's bus, plus an injection queue (frames that "arrive" at the
+/// controller, e.g. from an e-stop button node) and an event log.
 pub struct RecordingBus {
     inner: SimBus,
     inject: Consumer<Frame>,
@@ -76,174 +78,14 @@ impl ControlBus for RecordingBus {
     }
 }
 
-/// What the control thread did: allocations and frees it made inside `run`.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct ThreadCounts {
-    pub allocations: u64,
-    pub deallocations: u64,
-}
-
-/// The loop and the test's ends of its rings.
-pub struct Loop {
-    pub shared: Arc<Shared>,
-    pub commands: Producer<(u64, Command)>,
+/// The test's ends of a [`RecordingBus`].
+pub struct Recorder {
     pub inject: Producer<Frame>,
-    pub events: Consumer<Event>,
+    events: Consumer<Event>,
     pub protocol: ProtocolConfig,
-    pub updates: Producer<Update>,
-    pub retired: Consumer<Update>,
-    pub replies: Consumer<Reply>,
-    pub telemetry: Consumer<CycleRecord>,
-    thread: Option<thread::JoinHandle<ThreadCounts>>,
-    _samples: ehs_rt::SampleRecorder,
-    seq: u64,
 }
 
-impl Loop {
-    /// Starts the loop and waits until sensor frames flow.
-    pub fn start() -> Self {
-        let plant = PlantParams {
-            dead_time_s: 0.1,
-            ..PlantParams::default()
-        };
-        let protocol = ProtocolConfig::new(plant.rated_current);
-        let clock = SimulatedClock::new(0);
-        let joint = SimBus::new(&plant, &protocol, PERIOD_S, 0.0, clock.clone()).expect("joint");
-        let (inject, inject_rx) = RingBuffer::new(16);
-        let (events_tx, events) = RingBuffer::new(1 << 16);
-        let bus = RecordingBus {
-            inner: joint,
-            inject: inject_rx,
-            events: events_tx,
-        };
-        let link = ControllerLink::new(bus, &protocol).expect("protocol");
-        let shared = Arc::new(Shared::default());
-        let sine: Arc<dyn Trajectory> =
-            // Gentle: a thousand category-0 stops in motion must not leave load
-            // pressure (torque) beyond the limits for the next start.
-            Arc::new(Sine::new(0.0, 2f64.to_radians(), 0.5).expect("sine"));
-        let core = Core::new(
-            link,
-            CoreConfig {
-                period_s: PERIOD_S,
-                plant: plant.clone(),
-                controller: ControllerParams::default(),
-                limits: LimitsParams::default().si(),
-                // Few frames to arm: the trials measure the e-stop, not the arming.
-                safety: SafetyParams {
-                    arm_valid_frames: 5,
-                    ..SafetyParams::default()
-                },
-                blend_s: 0.2,
-            },
-            SharedTrajectory(sine),
-            // Deadline faults off: a VM stall must not end a trial before its e-stop.
-            u32::MAX,
-            shared.estop.clone(),
-        );
-        let (commands, commands_rx) = RingBuffer::new(16);
-        let (replies_tx, replies) = RingBuffer::new(16);
-        let (updates, updates_rx) = RingBuffer::new(4);
-        let (retired_tx, retired) = RingBuffer::new(4);
-        let (telemetry_tx, telemetry) = RingBuffer::new(16);
-        let (sink, samples) = sample_channel(16).expect("sample channel");
-        let channels = Channels {
-            commands: commands_rx,
-            replies: replies_tx,
-            updates: updates_rx,
-            retired: retired_tx,
-            telemetry: telemetry_tx,
-            samples: sink,
-        };
-        let thread_shared = shared.clone();
-        let thread = thread::Builder::new()
-            .name("test-rt".into())
-            .spawn(move || {
-                // SCHED_FIFO and mlockall where permitted; the test runs either way.
-                let rt = RtConfig {
-                    max_consecutive_overruns: u32::MAX,
-                    ..RtConfig::default()
-                };
-                let _report = ehs_rt::apply_current_thread(&rt);
-                let (a0, d0) = (
-                    ehs_alloc_count::allocations(),
-                    ehs_alloc_count::deallocations(),
-                );
-                let clocks = Clocks {
-                    wall: MonotonicClock,
-                    control: clock,
-                };
-                let out = run(core, clocks, &rt, channels, &thread_shared);
-                let counts = ThreadCounts {
-                    allocations: ehs_alloc_count::allocations() - a0,
-                    deallocations: ehs_alloc_count::deallocations() - d0,
-                };
-                out.expect("control loop");
-                counts
-            })
-            .expect("spawn");
-        // Arm only once sensor frames flow (as the daemon waits for them).
-        while shared.heartbeat.load(Ordering::Acquire) < 10 {
-            thread::sleep(Duration::from_millis(1));
-        }
-        Self {
-            shared,
-            commands,
-            inject,
-            events,
-            protocol,
-            updates,
-            retired,
-            replies,
-            telemetry,
-            thread: Some(thread),
-            _samples: samples,
-            seq: 0,
-        }
-    }
-
-    /// The state of the last period.
-    pub fn state(&self) -> StateCode {
-        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
-    }
-
-    /// Waits (5 s at most) for a state.
-    pub fn wait_for(&self, want: StateCode) {
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while self.state() != want {
-            assert!(
-                Instant::now() < deadline,
-                "state {:?} (fault E{}) instead of {want:?}",
-                self.state(),
-                self.shared.fault_code.load(Ordering::Acquire)
-            );
-            thread::sleep(Duration::from_micros(200));
-        }
-    }
-
-    /// Sends an operator command.
-    pub fn command(&mut self, c: Command) {
-        self.seq += 1;
-        self.commands.push((self.seq, c)).expect("command ring");
-    }
-
-    /// Arms, starts and lets the loop drive the valve for a few periods. Clears the
-    /// event log first.
-    pub fn drive(&mut self) {
-        self.events();
-        self.command(Command::Arm);
-        self.wait_for(StateCode::Armed);
-        self.command(Command::Start);
-        self.wait_for(StateCode::Running);
-        thread::sleep(Duration::from_millis(3));
-    }
-
-    /// Resets and waits for disabled.
-    pub fn reset(&mut self) {
-        self.command(Command::Reset);
-        self.wait_for(StateCode::Disabled);
-    }
-
+impl Recorder {
     /// The events logged since the last call.
     pub fn events(&mut self) -> Vec<Event> {
         let mut v = Vec::new();
@@ -262,7 +104,172 @@ impl Loop {
     }
 }
 
+/// What the control thread did: allocations and frees it made inside `run`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ThreadCounts {
+    pub allocations: u64,
+    pub deallocations: u64,
+}
+
+/// The loop and the test's ends of its rings.
+pub struct Loop {
+    pub shared: Arc<Shared>,
+    pub ends: Ends,
+    thread: Option<thread::JoinHandle<ThreadCounts>>,
+    seq: u64,
+}
+
 impl Loop {
+    /// The loop as the daemon runs its sim backend: `DaemonBus::Sim` on
+    /// `DaemonClock::Simulated`, paced by the monotonic clock.
+    pub fn daemon_sim() -> Self {
+        let plant = setup::plant();
+        let (joint, clock) = setup::joint(&plant);
+        let shared = Arc::new(Shared::default());
+        let core = setup::core(
+            DaemonBus::Sim(Box::new(joint)),
+            &plant,
+            shared.estop.clone(),
+        );
+        let clocks = Clocks {
+            wall: MonotonicClock,
+            control: DaemonClock::Simulated(clock),
+        };
+        Self::spawn(core, clocks, shared)
+    }
+
+    /// The loop over a generic bus, a [`RecordingBus`] around the simulated joint, paced
+    /// by `wall`.
+    pub fn recording<W: Clock + Send + 'static>(wall: W) -> (Self, Recorder) {
+        let plant = setup::plant();
+        let (joint, clock) = setup::joint(&plant);
+        let (inject, inject_rx) = RingBuffer::new(16);
+        let (events_tx, events) = RingBuffer::new(1 << 16);
+        let bus = RecordingBus {
+            inner: joint,
+            inject: inject_rx,
+            events: events_tx,
+        };
+        let shared = Arc::new(Shared::default());
+        let core = setup::core(bus, &plant, shared.estop.clone());
+        let clocks = Clocks {
+            wall,
+            control: clock,
+        };
+        let recorder = Recorder {
+            inject,
+            events,
+            protocol: setup::protocol(&plant),
+        };
+        (Self::spawn(core, clocks, shared), recorder)
+    }
+
+    /// Starts `rt::run` on its own thread and waits until sensor frames flow.
+    fn spawn<B, W, C>(core: Core<B>, clocks: Clocks<W, C>, shared: Arc<Shared>) -> Self
+    where
+        B: ControlBus + Send + 'static,
+        W: Clock + Send + 'static,
+        C: Clock + Send + 'static,
+    {
+        let (channels, ends) = setup::rings(16);
+        let thread_shared = shared.clone();
+        let thread = thread::Builder::new()
+            .name("test-rt".into())
+            .spawn(move || {
+                // SCHED_FIFO and mlockall where permitted; the test runs either way.
+                let rt = RtConfig {
+                    max_consecutive_overruns: u32::MAX,
+                    ..RtConfig::default()
+                };
+                let _report = ehs_rt::apply_current_thread(&rt);
+                let (a0, d0) = (
+                    ehs_alloc_count::allocations(),
+                    ehs_alloc_count::deallocations(),
+                );
+                let out = run(core, clocks, &rt, channels, &thread_shared);
+                let counts = ThreadCounts {
+                    allocations: ehs_alloc_count::allocations() - a0,
+                    deallocations: ehs_alloc_count::deallocations() - d0,
+                };
+                // Freed here, after the count: what the loop owned.
+                drop(out.expect("control loop"));
+                counts
+            })
+            .expect("spawn");
+        let lp = Self {
+            shared,
+            ends,
+            thread: Some(thread),
+            seq: 0,
+        };
+        // Arm only once sensor frames flow (as the daemon waits for them).
+        lp.wait_until(
+            |lp| lp.shared.heartbeat.load(Ordering::Acquire) >= 10,
+            "sensor frames",
+        );
+        lp
+    }
+
+    fn wait_until(&self, done: impl Fn(&Self) -> bool, what: &str) {
+        let deadline = Instant::now() + STATE_WAIT;
+        while !done(self) {
+            assert!(
+                Instant::now() < deadline,
+                "no {what}: state {:?} (fault E{})",
+                self.state(),
+                self.shared.fault_code.load(Ordering::Acquire)
+            );
+            thread::sleep(Duration::from_micros(200));
+        }
+    }
+
+    /// The state of the last period.
+    pub fn state(&self) -> StateCode {
+        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
+    }
+
+    /// Waits for a state.
+    pub fn wait_for(&self, want: StateCode) {
+        self.wait_until(|lp| lp.state() == want, want.name());
+    }
+
+    /// Sends an operator command.
+    pub fn command(&mut self, c: Command) {
+        self.seq += 1;
+        self.ends
+            .commands
+            .push((self.seq, c))
+            .expect("command ring");
+    }
+
+    /// Sends `update` and waits until the loop hands back what it replaced.
+    pub fn exchange(&mut self, update: Update) -> Update {
+        self.ends.updates.push(update).expect("update ring");
+        let deadline = Instant::now() + STATE_WAIT;
+        loop {
+            if let Ok(old) = self.ends.retired.pop() {
+                return old;
+            }
+            assert!(Instant::now() < deadline, "no update came back");
+            thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Arms, starts and lets the loop drive the valve for a few periods.
+    pub fn drive(&mut self) {
+        self.command(Command::Arm);
+        self.wait_for(StateCode::Armed);
+        self.command(Command::Start);
+        self.wait_for(StateCode::Running);
+        thread::sleep(Duration::from_millis(3));
+    }
+
+    /// Resets and waits for disabled.
+    pub fn reset(&mut self) {
+        self.command(Command::Reset);
+        self.wait_for(StateCode::Disabled);
+    }
+
     /// Stops the loop; what its thread allocated and freed inside `run`.
     pub fn finish(mut self) -> ThreadCounts {
         self.shared.stop.store(true, Ordering::Release);

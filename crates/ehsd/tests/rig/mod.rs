@@ -1,9 +1,13 @@
 //! A deterministic in-process rig: the control core and a simulated joint node on a
-//! memory bus, stepped period by period (no real time), for the core's tests.
+//! memory bus, stepped period by period (no real time), for the core's tests. Its
+//! modules run the whole control loop: on simulated time on the test's thread
+//! ([`stepped`]), or on a real thread paced by a real clock ([`live`]).
 
 #![allow(dead_code)]
 
 pub mod live;
+pub mod setup;
+pub mod stepped;
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
