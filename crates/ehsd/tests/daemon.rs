@@ -8,9 +8,10 @@ use std::time::{Duration, Instant};
 
 use ehs_ctl::{Client, Request, Response, Status};
 
-/// A config for the sim backend in `dir`. Deadline faults are relaxed: these tests are
-/// about the socket and reloads, and this shared VM stalls for milliseconds at times
-/// (the deadline fault itself is tested in the core's tests).
+/// A config for the sim backend in `dir`, with its telemetry CSV there. Deadline faults
+/// are relaxed: these tests are about the socket and reloads, and a shared machine
+/// stalls for milliseconds at times (the deadline fault itself is tested in the core's
+/// tests).
 fn config(dir: &Path, extra: &str) -> String {
     format!(
         r#"[plant]
@@ -30,13 +31,43 @@ black_box_dir = "{bb}"
 on_gate_failure = "degraded"
 max_consecutive_overruns = 1000
 
+[telemetry]
+csv_path = "{csv}"
+
 [daemon]
 socket_path = "{sock}"
 {extra}
 "#,
         bb = dir.join("blackbox").display(),
         sock = dir.join("ehsd.sock").display(),
+        csv = dir.join("telemetry.csv").display(),
     )
+}
+
+/// How long a test waits for the daemon to reach a state: generous, for a busy machine
+/// (what is asserted is that it gets there, not how fast).
+const WAIT: Duration = Duration::from_secs(30);
+
+/// The lengths, in cycles, of the runs of consecutive `state` rows in the telemetry CSV.
+fn runs_of(csv: &str, state: &str) -> Vec<u64> {
+    let mut runs = Vec::new();
+    let mut current: Option<(u64, u64)> = None;
+    for line in csv.lines().skip(1) {
+        let mut fields = line.split(',');
+        let cycle: u64 = fields.next().and_then(|c| c.parse().ok()).expect("cycle");
+        let is = fields.nth(1) == Some(state);
+        current = match (current, is) {
+            (Some((first, _)), true) => Some((first, cycle)),
+            (None, true) => Some((cycle, cycle)),
+            (Some((first, last)), false) => {
+                runs.push(last - first + 1);
+                None
+            }
+            (None, false) => None,
+        };
+    }
+    runs.extend(current.map(|(first, last)| last - first + 1));
+    runs
 }
 
 struct Daemon {
@@ -53,7 +84,7 @@ impl Daemon {
             .stderr(Stdio::null())
             .spawn()
             .expect("ehsd starts");
-        let deadline = Instant::now() + Duration::from_secs(10);
+        let deadline = Instant::now() + WAIT;
         while !socket.exists() {
             assert!(Instant::now() < deadline, "ehsd did not open its socket");
             std::thread::sleep(Duration::from_millis(20));
@@ -74,7 +105,7 @@ impl Daemon {
     }
 
     fn wait_state(&self, state: &str) -> Status {
-        let deadline = Instant::now() + Duration::from_secs(5);
+        let deadline = Instant::now() + WAIT;
         loop {
             let s = self.status();
             if s.state == state {
@@ -97,7 +128,7 @@ impl Daemon {
     fn terminate(mut self) -> std::process::ExitStatus {
         let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
         nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("signal");
-        let deadline = Instant::now() + Duration::from_secs(10);
+        let deadline = Instant::now() + WAIT;
         loop {
             if let Some(status) = self.child.try_wait().expect("wait") {
                 return status;
@@ -174,7 +205,7 @@ fn runs_reloads_estops_and_stops_through_its_socket() {
     assert_eq!(reset.current_ma, 0.0);
 
     // While disabled, [limits] and [safety] reload, and take effect: arming now needs
-    // 1000 valid frames (1 s) instead of 100.
+    // 1000 valid frames (1000 periods) instead of 100.
     std::fs::write(
         &cfg,
         config(dir.path(), "[limits]\nvelocity_max_rad_s = 4.0\n")
@@ -183,17 +214,21 @@ fn runs_reloads_estops_and_stops_through_its_socket() {
     .unwrap();
     d.ok(Request::Reload);
     d.ok(Request::Arm);
-    std::thread::sleep(Duration::from_millis(400));
-    assert_eq!(
-        d.status().state,
-        "arming",
-        "the new arm_valid_frames applies"
-    );
     d.wait_state("armed");
 
     let exit = d.terminate();
     assert!(exit.success(), "{exit:?}");
     assert!(!dir.path().join("ehsd.sock").exists(), "socket left behind");
+    // The telemetry shows both armings: the default's 100 frames, then the reloaded
+    // 1000 (plus the wait for the joint to report itself clear after the e-stop).
+    let csv = std::fs::read_to_string(dir.path().join("telemetry.csv")).unwrap();
+    let arming = runs_of(&csv, "arming");
+    assert_eq!(arming.len(), 2, "{arming:?}");
+    assert!((90..200).contains(&arming[0]), "{arming:?}");
+    assert!(
+        (990..1100).contains(&arming[1]),
+        "the new arm_valid_frames applies: {arming:?}"
+    );
 }
 
 #[test]
@@ -229,7 +264,7 @@ fn a_timed_run_writes_its_summary_and_plots_into_new_directories() {
     let out = Command::new(env!("CARGO_BIN_EXE_ehsd"))
         .arg("--config")
         .arg(&cfg)
-        .args(["--duration", "1.5", "--summary"])
+        .args(["--duration", "3", "--summary"])
         .arg(&summary)
         .arg("--plots")
         .arg(&plots)
