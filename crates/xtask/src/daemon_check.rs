@@ -2,13 +2,18 @@
 //!
 //! In the same minute it runs cyclictest (the reference for wake-up latency on this
 //! machine), `ehsd --config CONFIG --duration S --summary ...` on the simulated joint and
-//! `ehs-sim compare` on the same case offline, then prints the three comparisons: RMS
-//! tracking error against the offline simulation (at most 1.5x), missed deadlines (0),
-//! wake-up latency p99 against cyclictest's (at most 1.2x). It fails if one fails. It is
-//! a measurement, not a test: timing on a shared machine varies run to run.
+//! the e-stop latency benchmark on the real loop (`crates/ehsd/benches/estop_latency.rs`:
+//! 1000 e-stops per path at random points of the cycle, `ehsctl estop` and a CAN e-stop
+//! frame), then `ehs-sim compare` on the same case offline, and prints the comparisons:
+//! RMS tracking error against the offline simulation (at most 1.5x), missed deadlines
+//! (0), wake-up latency p99 against cyclictest's (at most 1.2x), and per e-stop path the
+//! latency (p50/p99/max, trials within one period) with the part beyond the loop's
+//! scheduled check against cyclictest's wake-up latency (p99 at most 1.2x plus the
+//! daemon's exec p99). It fails if one fails. It is a measurement, not a test: timing on
+//! a shared machine varies run to run.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 use anyhow::{Context as _, bail};
 
@@ -23,10 +28,17 @@ pub struct Options {
     /// Seconds of each run.
     #[arg(long, default_value_t = 10)]
     duration: u32,
-    /// Where the summary, the offline metrics and cyclictest's histogram go.
+    /// Where the summary, the offline metrics, cyclictest's histogram and the e-stop
+    /// figures go.
     #[arg(long, default_value = "out/daemon-check")]
     out: PathBuf,
+    /// E-stop trials per path (the socket and the CAN frame) on the real loop.
+    #[arg(long, default_value_t = 1000)]
+    estop_trials: u32,
 }
+
+/// The e-stop latency benchmark of `ehsd` (`crates/ehsd/benches`).
+const ESTOP_BENCH: &str = "estop_latency";
 
 /// Latency quantiles in µs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,35 +109,103 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     let config = workspace.root.join(&options.config);
     let out = workspace.root.join(&options.out);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    println!("daemon-check: building ehsd and ehs-sim (release)");
-    let status = workspace
-        .cargo()
-        .args(["build", "--release", "-p", "ehsd", "-p", "ehs-sim"])
-        .status()
-        .context("cannot run cargo build")?;
-    if !status.success() {
-        bail!("cargo build failed ({status})");
-    }
-    let bin = |name: &str| workspace.target_dir.join("release").join(name);
+    build(workspace)?;
     let duration = options.duration.to_string();
+    // The timing measurements back to back, in the same minute; the offline
+    // simulation (no timing) after them.
+    let cyclic = cyclictest(&out, &duration)?;
+    let summary = daemon(workspace, options, &config, &out)?;
+    let estop = estop_latency(workspace, options.estop_trials, &out)?;
+    let offline_rmse = offline(workspace, &config, &summary, &duration, &out)?;
 
+    let mut checks = daemon_checks(&summary, offline_rmse, &cyclic)?;
+    let exec_p99 = number(&summary["exec_time_us"]["p99"], "exec p99")?;
+    for (name, key) in [
+        ("e-stop ehsctl", "socket"),
+        ("e-stop CAN frame", "bus_frame"),
+    ] {
+        checks.push(estop_check(name, &estop[key], &cyclic, exec_p99)?);
+    }
+    println!();
+    for (what, text, ok) in &checks {
+        println!("{:<6} {what:<18} {text}", if *ok { "PASS" } else { "FAIL" });
+    }
+    let client = &estop["socket_client_to_valve_us"];
+    println!(
+        "{:<6} {:<18} ehsctl to valve (through the kernel and the socket thread): p50 {:.0} / \
+         p99 {:.0} / max {:.0} us, {} within one period",
+        "",
+        "e-stop client",
+        number(&client["p50"], "client p50")?,
+        number(&client["p99"], "client p99")?,
+        number(&client["max"], "client max")?,
+        estop["socket_client_within_period"]
+    );
+    println!(
+        "final state {}, faults {}; files in {}",
+        summary["final_state"],
+        summary["faults"],
+        out.display()
+    );
+    let failed: Vec<&str> = checks.iter().filter(|c| !c.2).map(|c| c.0).collect();
+    if !failed.is_empty() {
+        bail!("daemon-check: {} failed", failed.join(", "));
+    }
+    Ok(())
+}
+
+/// Builds the release binaries and the e-stop latency benchmark.
+fn build(workspace: &Workspace) -> anyhow::Result<()> {
+    println!("daemon-check: building ehsd, ehs-sim and the e-stop benchmark (release)");
+    let builds: [&[&str]; 2] = [
+        &["build", "--release", "-p", "ehsd", "-p", "ehs-sim"],
+        &["bench", "--no-run", "-p", "ehsd", "--bench", ESTOP_BENCH],
+    ];
+    for args in builds {
+        let status = workspace
+            .cargo()
+            .args(args)
+            .status()
+            .context("cannot run cargo")?;
+        if !status.success() {
+            bail!("cargo {} failed ({status})", args.join(" "));
+        }
+    }
+    Ok(())
+}
+
+fn bin(workspace: &Workspace, name: &str) -> PathBuf {
+    workspace.target_dir.join("release").join(name)
+}
+
+/// cyclictest's wake-up latency on this machine now.
+fn cyclictest(out: &Path, duration: &str) -> anyhow::Result<Quantiles> {
     println!("daemon-check: cyclictest -m -p 80 -i 1000 for {duration} s");
     let ct = host::run_captured(Command::new("cyclictest").args([
-        "-m", "-p", "80", "-i", "1000", "-q", "-h", "20000", "-D", &duration,
+        "-m", "-p", "80", "-i", "1000", "-q", "-h", "20000", "-D", duration,
     ]))?;
     let ct_text = String::from_utf8_lossy(&ct.stdout);
     std::fs::write(out.join("cyclictest.txt"), ct_text.as_bytes())?;
-    let cyclic = cyclictest_quantiles(&ct_text)?;
+    cyclictest_quantiles(&ct_text)
+}
 
+/// The daemon's timed run on the simulated joint: its summary.
+fn daemon(
+    workspace: &Workspace,
+    options: &Options,
+    config: &Path,
+    out: &Path,
+) -> anyhow::Result<serde_json::Value> {
+    let duration = options.duration.to_string();
     println!(
         "daemon-check: ehsd --config {} --duration {duration}",
         options.config.display()
     );
     let summary_path = out.join("summary.json");
-    let status = Command::new(bin("ehsd"))
+    let status = Command::new(bin(workspace, "ehsd"))
         .current_dir(&workspace.root)
         .arg("--config")
-        .arg(&config)
+        .arg(config)
         .args(["--duration", &duration, "--summary"])
         .arg(&summary_path)
         .status()
@@ -133,16 +213,50 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     if !status.success() {
         bail!("ehsd failed ({status})");
     }
-    let summary = json(&summary_path)?;
+    json(&summary_path)
+}
 
+/// The e-stop latency benchmark on the real loop: its JSON report.
+fn estop_latency(
+    workspace: &Workspace,
+    trials: u32,
+    out: &Path,
+) -> anyhow::Result<serde_json::Value> {
+    let trials = trials.to_string();
+    println!(
+        "daemon-check: e-stop latency, {trials} trials per path (cargo bench -p ehsd --bench {ESTOP_BENCH})"
+    );
+    let path = out.join("estop.json");
+    let status = workspace
+        .cargo()
+        .args(["bench", "-q", "-p", "ehsd", "--bench", ESTOP_BENCH, "--"])
+        .args(["--trials", &trials, "--json"])
+        .arg(&path)
+        .stdout(Stdio::null())
+        .status()
+        .context("cannot run cargo bench")?;
+    if !status.success() {
+        bail!("the e-stop benchmark failed ({status})");
+    }
+    json(&path)
+}
+
+/// `ehs-sim compare` of the same case offline: its RMS tracking error, deg.
+fn offline(
+    workspace: &Workspace,
+    config: &Path,
+    summary: &serde_json::Value,
+    duration: &str,
+    out: &Path,
+) -> anyhow::Result<f64> {
     println!("daemon-check: ehs-sim compare (the same case offline)");
     let dead_time = number(&summary["dead_time_s"], "the summary's dead_time_s")?;
-    let status = Command::new(bin("ehs-sim"))
+    let status = Command::new(bin(workspace, "ehs-sim"))
         .current_dir(&workspace.root)
         .arg("compare")
         .arg("--config")
-        .arg(&config)
-        .args(["--controllers", "smc-sp", "--duration", &duration])
+        .arg(config)
+        .args(["--controllers", "smc-sp", "--duration", duration])
         .args(["--delays", &dead_time.to_string(), "--out"])
         .arg(out.join("offline"))
         .status()
@@ -151,8 +265,18 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
         bail!("ehs-sim compare failed ({status})");
     }
     let offline = json(&out.join("offline/metrics.json"))?;
-    let offline_rmse = number(&offline["runs"][0]["rmse_deg"], "offline rmse_deg")?;
+    number(&offline["runs"][0]["rmse_deg"], "offline rmse_deg")
+}
 
+/// A check: its name, its figures, and whether it passed.
+type Check = (&'static str, String, bool);
+
+/// Tracking against the offline simulation, deadlines, wake-up latency.
+fn daemon_checks(
+    summary: &serde_json::Value,
+    offline_rmse: f64,
+    cyclic: &Quantiles,
+) -> anyhow::Result<Vec<Check>> {
     let rmse = number(
         &summary["rmse_deg"],
         "the daemon's rmse_deg (did the run fault?)",
@@ -160,7 +284,7 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     let overruns = number(&summary["overruns"], "overruns")?;
     let p99 = number(&summary["wakeup_latency_us"]["p99"], "wake-up p99")?;
     let max = number(&summary["wakeup_latency_us"]["max"], "wake-up max")?;
-    let checks = [
+    Ok(vec![
         (
             "rmse vs offline",
             format!(
@@ -189,22 +313,36 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
             ),
             p99 <= 1.2 * cyclic.p99,
         ),
-    ];
-    println!();
-    for (what, text, ok) in &checks {
-        println!("{:<6} {what:<18} {text}", if *ok { "PASS" } else { "FAIL" });
-    }
-    println!(
-        "final state {}, faults {}; files in {}",
-        summary["final_state"],
-        summary["faults"],
-        out.display()
+    ])
+}
+
+/// One e-stop path: the part of the reaction beyond the loop's scheduled check is its
+/// wake-up latency and the work before the command, so its p99 may be at most the
+/// wake-up check's 1.2x cyclictest's p99 plus one period's work (the daemon's exec
+/// p99 in the same minute).
+fn estop_check(
+    name: &'static str,
+    path: &serde_json::Value,
+    cyclic: &Quantiles,
+    exec_p99_us: f64,
+) -> anyhow::Result<Check> {
+    let q = |key: &str, p: &str| number(&path[key][p], &format!("{name} {key} {p}"));
+    let beyond_p99 = q("beyond_check_us", "p99")?;
+    let text = format!(
+        "p50 {:.0} / p99 {:.0} / max {:.0} us, {} of {} within one period; beyond its \
+         check p99 {beyond_p99:.1} us vs cyclictest p99 {:.1} us ({:.2}x; <= 1.2x + exec \
+         p99 {exec_p99_us:.1} us), max {:.0} vs {:.0} us",
+        q("latency_us", "p50")?,
+        q("latency_us", "p99")?,
+        q("latency_us", "max")?,
+        path["within_period"],
+        path["trials"],
+        cyclic.p99,
+        beyond_p99 / cyclic.p99,
+        q("beyond_check_us", "max")?,
+        cyclic.max,
     );
-    let failed: Vec<&str> = checks.iter().filter(|c| !c.2).map(|c| c.0).collect();
-    if !failed.is_empty() {
-        bail!("daemon-check: {} failed", failed.join(", "));
-    }
-    Ok(())
+    Ok((name, text, beyond_p99 <= 1.2 * cyclic.p99 + exec_p99_us))
 }
 
 #[cfg(test)]
