@@ -1,38 +1,28 @@
-//! The supervisor (not real-time): starts the control thread, forwards operator
-//! commands, reloads the configuration, drains telemetry into logs, histograms, CSV and
-//! the black box, feeds the systemd watchdog only while the control thread's heartbeat
-//! advances, and stops cleanly on SIGTERM/SIGINT.
+//! The supervisor (not real-time): starts the daemon's threads (`startup`), forwards
+//! operator commands, reloads the configuration, drains telemetry into logs, histograms
+//! and the run's record (CSV, black box, plots: `records`), feeds the systemd watchdog
+//! only while the control thread's heartbeat advances, and stops cleanly on
+//! SIGTERM/SIGINT with the run's summary (`summary`).
 
-use std::collections::VecDeque;
-use std::fs::File;
-use std::io::{BufWriter, Write as _};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
-use ehs_link::ControllerLink;
-use ehs_rt::{
-    ArmDecision, LatencySummary, MonotonicClock, SampleRecorder, StartupReport, sample_channel,
-};
+use ehs_ctl::{FaultInfo, Request, Response, Status, TelemetryLine};
+use ehs_rt::LatencySummary;
 use ehs_trajectory::Trajectory;
-use rtrb::{Consumer, Producer, RingBuffer};
-use serde::Serialize;
-use tracing::{error, info, warn};
+use tracing::{error, info};
 
-use std::sync::Mutex;
-use std::sync::mpsc::Receiver;
-
-use ehs_ctl::{FaultInfo, Request, Response, Server, Status, TelemetryLine};
-
-use crate::backend::{self, DaemonBus};
-use crate::control_socket::{Pending, SocketHandler};
-use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
+use crate::core::{Command, SharedTrajectory};
 use crate::plots::History;
-use crate::rt::{self, Channels, Clocks, Reply, SafetyUpdate, Shared, Update};
-use crate::telemetry::{CycleRecord, StateCode};
+use crate::records::RunRecord;
+use crate::rt::{SafetyUpdate, Shared, Update};
+use crate::startup::{self, ControlThread, Rings, SocketThread};
+use crate::summary::Summary;
+use crate::telemetry::StateCode;
 
 /// How long the supervisor waits for the control thread to reach a state, s.
 const STATE_WAIT_S: f64 = 5.0;
@@ -42,74 +32,6 @@ const TICK: Duration = Duration::from_millis(10);
 /// The control thread's heartbeat standing still this long ends the daemon (the VM this
 /// was developed on stalls everything for up to ~30 ms at times).
 const HEARTBEAT_STALL: Duration = Duration::from_millis(500);
-
-/// The latency figures of a run, µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct Percentiles {
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// 99.9th percentile.
-    pub p999: f64,
-    /// Maximum.
-    pub max: f64,
-}
-
-impl From<LatencySummary> for Percentiles {
-    fn from(s: LatencySummary) -> Self {
-        Self {
-            p50: s.p50_us,
-            p99: s.p99_us,
-            p999: s.p999_us,
-            max: s.max_us,
-        }
-    }
-}
-
-/// One fault as the summary lists it.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct FaultEntry {
-    /// Time since start, s.
-    pub t_s: f64,
-    /// Fault code.
-    pub code: u16,
-    /// The state it latched.
-    pub state: String,
-}
-
-/// The `--summary` document.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct Summary {
-    /// RMS of (true angle - reference) while running after the blend and the first
-    /// second of the trajectory, deg (`null` without a true angle, i.e. on a real joint:
-    /// then the measured angle against the reference one dead time earlier).
-    pub rmse_deg: Option<f64>,
-    /// Peak |error| over the same window, deg.
-    pub max_abs_err_deg: Option<f64>,
-    /// Control periods run.
-    pub cycles: u64,
-    /// Periods that overran their deadline.
-    pub overruns: u64,
-    /// Deadlines skipped in total (an overrun skips one or more).
-    pub missed_deadlines: u64,
-    /// The longest run of consecutive missed deadlines.
-    pub worst_consecutive_missed: u32,
-    /// The configured dead time the predictor compensates, s.
-    pub dead_time_s: f64,
-    /// Wake-up latency, µs.
-    pub wakeup_latency_us: Percentiles,
-    /// Execution time per period, µs.
-    pub exec_time_us: Percentiles,
-    /// Faults latched during the run.
-    pub faults: Vec<FaultEntry>,
-    /// State when the daemon stopped.
-    pub final_state: String,
-    /// The start-up gate failed and the run was flagged degraded.
-    pub degraded: bool,
-    /// Telemetry records the supervisor could not keep up with.
-    pub telemetry_dropped: u64,
-}
 
 /// Options from the command line.
 pub struct RunOptions {
@@ -123,68 +45,24 @@ pub struct RunOptions {
     pub keep_history: bool,
 }
 
-struct Rings {
-    commands: Producer<(u64, Command)>,
-    replies: Consumer<Reply>,
-    updates: Producer<Update>,
-    retired: Consumer<Update>,
-    telemetry: Consumer<CycleRecord>,
-    samples: SampleRecorder,
-}
-
-/// Error accumulation for the summary.
-#[derive(Default)]
-struct Tracking {
-    sum_sq: f64,
-    peak: f64,
-    n: u64,
-}
-
-impl Tracking {
-    fn add(&mut self, e_rad: f64) {
-        if e_rad.is_finite() {
-            self.sum_sq += e_rad * e_rad;
-            self.peak = self.peak.max(e_rad.abs());
-            self.n += 1;
-        }
-    }
-
-    fn rms_deg(&self) -> Option<f64> {
-        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt().to_degrees())
-    }
-
-    fn peak_deg(&self) -> Option<f64> {
-        (self.n > 0).then(|| self.peak.to_degrees())
-    }
-}
-
 /// The running daemon, seen from the supervisor.
 pub struct Daemon {
     config: Config,
     options: RunOptions,
     shared: Arc<Shared>,
     rings: Rings,
-    thread: Option<std::thread::JoinHandle<Result<rt::Exit<DaemonBus>, String>>>,
+    thread: Option<ControlThread>,
     trajectory: SharedTrajectory,
     seq: u64,
-    black_box: VecDeque<CycleRecord>,
-    csv: Option<BufWriter<File>>,
-    last: CycleRecord,
-    tracking: Tracking,
-    running_since_s: Option<f64>,
-    faults: Vec<FaultEntry>,
+    records: RunRecord,
     degraded: bool,
     last_heartbeat: u64,
     heartbeat_seen: Instant,
     started: Instant,
-    requests: Receiver<Pending>,
-    snapshot: Arc<Mutex<Option<TelemetryLine>>>,
-    server_stop: Arc<AtomicBool>,
-    server: Option<std::thread::JoinHandle<()>>,
+    socket: SocketThread,
     last_reload: Option<String>,
     /// Set when the control thread hands back a safety update: whether it applied it.
     safety_applied: Option<bool>,
-    history: Option<History>,
 }
 
 fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
@@ -198,136 +76,33 @@ fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
 }
 
 impl Daemon {
-    /// Opens the backend, starts the control thread and waits for its start-up report.
+    /// Opens the backend, starts the control thread and waits for its start-up report,
+    /// then opens the control socket.
     pub fn start(config: Config, options: RunOptions) -> Result<Self> {
-        let protocol = config.protocol();
-        let keep_history = options.keep_history;
         let trajectory = build_trajectory(&config)?;
-        let period_s = config.controller.period_s;
-        let (bus, control_clock) = backend::open(&config)?;
-        let link = ControllerLink::new(bus, &protocol)
-            .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
         let shared = Arc::new(Shared::default());
-        let core = Core::new(
-            link,
-            CoreConfig {
-                period_s,
-                plant: config.plant.clone(),
-                controller: config.controller.clone(),
-                limits: config.limits.si(),
-                safety: config.safety.clone(),
-                blend_s: config.reference.blend_s,
-            },
-            trajectory.clone(),
-            config.realtime.max_consecutive_overruns,
-            shared.estop.clone(),
-        );
-        let (commands, commands_rx) = RingBuffer::new(64);
-        let (replies_tx, replies) = RingBuffer::new(64);
-        let (updates, updates_rx) = RingBuffer::new(8);
-        let (retired_tx, retired) = RingBuffer::new(8);
-        let (telemetry_tx, telemetry) = RingBuffer::new(config.telemetry.ring_capacity);
-        let (sink, samples) = sample_channel(config.telemetry.ring_capacity)?;
-        let channels = Channels {
-            commands: commands_rx,
-            replies: replies_tx,
-            updates: updates_rx,
-            retired: retired_tx,
-            telemetry: telemetry_tx,
-            samples: sink,
-        };
-        let (report_tx, report_rx) = std::sync::mpsc::channel::<(StartupReport, ArmDecision)>();
-        let rt_config = config.realtime.clone();
-        let thread_shared = shared.clone();
-        let thread = std::thread::Builder::new()
-            .name("ehsd-control".into())
-            .stack_size(4 << 20)
-            .spawn(move || {
-                let mut core = core;
-                let report = StartupReport::collect(ehs_rt::apply_current_thread(&rt_config));
-                let decision = report.gate().decision(rt_config.on_gate_failure);
-                core.set_arm_allowed(decision != ArmDecision::Refuse);
-                let _ = report_tx.send((report, decision));
-                let clocks = Clocks {
-                    wall: MonotonicClock,
-                    control: control_clock,
-                };
-                rt::run(core, clocks, &rt_config, channels, &thread_shared)
-                    .map_err(|e| e.to_string())
-            })
-            .context("cannot start the control thread")?;
-        let (report, decision) = report_rx
-            .recv_timeout(Duration::from_secs(10))
-            .context("the control thread did not report its start-up")?;
-        info!("start-up report:\n{report}");
-        let degraded = match decision {
-            ArmDecision::Arm => false,
-            ArmDecision::ArmDegraded => {
-                warn!("start-up gate failed: running DEGRADED (on_gate_failure = \"degraded\")");
-                true
-            }
-            ArmDecision::Refuse => {
-                error!("start-up gate failed: arming is refused (on_gate_failure = \"refuse\")");
-                false
-            }
-        };
-        let csv = match config.telemetry.csv_path.as_str() {
-            "" => None,
-            path => Some(open_csv(Path::new(path))?),
-        };
-        let black_box = VecDeque::with_capacity(config.safety.black_box_cycles as usize);
-        let snapshot = Arc::new(Mutex::new(None));
-        let (handler, requests) = SocketHandler::new(shared.estop.clone(), snapshot.clone());
-        let group = Some(config.daemon.socket_group.clone()).filter(|g| !g.is_empty());
-        let server = Server::bind(
-            &config.daemon.socket_path,
-            ehs_ctl::DEFAULT_SOCKET_MODE,
-            group,
-        )
-        .context("cannot open the control socket")?;
-        info!(path = %config.daemon.socket_path, "control socket ready");
-        let server_stop = Arc::new(AtomicBool::new(false));
-        let stop_flag = server_stop.clone();
-        let server = std::thread::Builder::new()
-            .name("ehsd-socket".into())
-            .spawn(move || {
-                if let Err(e) = server.serve(handler, &stop_flag) {
-                    error!("control socket failed: {e}");
-                }
-            })
-            .context("cannot start the control socket thread")?;
+        let (core, control_clock) = startup::control_core(&config, &trajectory, &shared)?;
+        let (channels, rings) = startup::rings(&config)?;
+        let (thread, degraded) =
+            startup::spawn_control(core, control_clock, &config, channels, &shared)?;
+        let records = RunRecord::new(&config, options.keep_history)?;
+        let socket = startup::serve_socket(&config, &shared)?;
         Ok(Self {
             config,
             options,
             shared,
-            rings: Rings {
-                commands,
-                replies,
-                updates,
-                retired,
-                telemetry,
-                samples,
-            },
+            rings,
             thread: Some(thread),
             trajectory,
             seq: 0,
-            black_box,
-            csv,
-            last: CycleRecord::default(),
-            tracking: Tracking::default(),
-            running_since_s: None,
-            faults: Vec::new(),
+            records,
             degraded,
             last_heartbeat: 0,
             heartbeat_seen: Instant::now(),
             started: Instant::now(),
-            requests,
-            snapshot,
-            server_stop,
-            server: Some(server),
+            socket,
             last_reload: None,
             safety_applied: None,
-            history: keep_history.then(History::new),
         })
     }
 
@@ -394,7 +169,7 @@ impl Daemon {
     }
 
     fn status(&self) -> Status {
-        let r = &self.last;
+        let r = &self.records.last;
         let fault = ehs_safety::FaultKind::ALL
             .iter()
             .find(|k| r.fault_code != 0 && k.code() == r.fault_code)
@@ -434,7 +209,7 @@ impl Daemon {
 
     /// The run's history, if `keep_history` was asked for.
     pub fn history(&self) -> Option<&History> {
-        self.history.as_ref()
+        self.records.history()
     }
 
     /// The shared status (heartbeat, state, e-stop flag).
@@ -573,10 +348,10 @@ impl Daemon {
     /// Drains the rings once: telemetry, freed updates, latency samples, watchdog.
     pub fn pump(&mut self) -> Result<()> {
         while let Ok(r) = self.rings.telemetry.pop() {
-            self.on_record(r)?;
+            self.records.add(r, &self.config)?;
         }
-        if let Ok(mut snapshot) = self.snapshot.lock() {
-            let r = &self.last;
+        if let Ok(mut snapshot) = self.socket.snapshot.lock() {
+            let r = &self.records.last;
             *snapshot = Some(TelemetryLine {
                 t_s: r.t_s,
                 state: r.state.name().into(),
@@ -621,81 +396,9 @@ impl Daemon {
         Ok(())
     }
 
-    fn on_record(&mut self, r: CycleRecord) -> Result<()> {
-        // The last `black_box_cycles` records (a reload may change the count).
-        let keep = (self.config.safety.black_box_cycles as usize).max(1);
-        while self.black_box.len() >= keep {
-            self.black_box.pop_front();
-        }
-        self.black_box.push_back(r);
-        if let Some(h) = self.history.as_mut() {
-            h.push(&r);
-        }
-        if r.state != self.last.state {
-            match r.state {
-                StateCode::Faulted | StateCode::EStopped => {
-                    let kind = ehs_safety::FaultKind::ALL
-                        .iter()
-                        .find(|k| k.code() == r.fault_code);
-                    let reason = kind.map_or("unknown fault", |k| k.reason());
-                    error!(
-                        code = r.fault_code,
-                        state = r.state.name(),
-                        "E{} {reason}",
-                        r.fault_code
-                    );
-                    self.faults.push(FaultEntry {
-                        t_s: r.t_s,
-                        code: r.fault_code,
-                        state: r.state.name().into(),
-                    });
-                    self.write_black_box(&r);
-                }
-                s => info!(state = s.name(), "state"),
-            }
-            self.running_since_s = (r.state == StateCode::Running).then_some(r.t_s);
-        }
-        if let Some(since) = self.running_since_s
-            && r.state == StateCode::Running
-            && r.t_s - since >= self.config.reference.blend_s.max(1.0)
-        {
-            let e = if r.theta_true_rad.is_finite() {
-                r.theta_true_rad - r.ref_rad
-            } else {
-                f64::NAN
-            };
-            self.tracking.add(e);
-        }
-        if let Some(csv) = self.csv.as_mut() {
-            writeln!(csv, "{}", r.csv_row()).context("cannot write the telemetry CSV")?;
-        }
-        self.last = r;
-        Ok(())
-    }
-
-    fn write_black_box(&self, trigger: &CycleRecord) {
-        let dir = Path::new(&self.config.safety.black_box_dir);
-        let path = dir.join(format!(
-            "blackbox-{:.3}-E{}.csv",
-            trigger.t_s, trigger.fault_code
-        ));
-        let result = std::fs::create_dir_all(dir).and_then(|()| {
-            let mut w = BufWriter::new(File::create(&path)?);
-            writeln!(w, "{}", CycleRecord::CSV_HEADER)?;
-            for r in &self.black_box {
-                writeln!(w, "{}", r.csv_row())?;
-            }
-            w.flush()
-        });
-        match result {
-            Ok(()) => info!(path = %path.display(), "black box written"),
-            Err(e) => error!(path = %path.display(), "cannot write the black box: {e}"),
-        }
-    }
-
     /// A one-line status for the terminal and the systemd status.
     pub fn status_line(&self) -> String {
-        let r = &self.last;
+        let r = &self.records.last;
         format!(
             "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{}",
             r.state.name(),
@@ -723,7 +426,7 @@ impl Daemon {
         loop {
             std::thread::sleep(TICK);
             self.pump()?;
-            while let Ok((req, reply)) = self.requests.try_recv() {
+            while let Ok((req, reply)) = self.socket.requests.try_recv() {
                 let answer = self.answer(req);
                 let _ = reply.send(answer);
             }
@@ -758,7 +461,7 @@ impl Daemon {
 
     fn wait_for_sensor(&mut self) -> Result<()> {
         let fresh = |d: &mut Self| {
-            let r = &d.last;
+            let r = &d.records.last;
             (r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01).then_some(())
         };
         self.pump_until(STATE_WAIT_S, fresh)?
@@ -778,8 +481,8 @@ impl Daemon {
         self.pump()?;
         let final_state = self.state();
         self.shared.stop.store(true, Ordering::Release);
-        self.server_stop.store(true, Ordering::Release);
-        if let Some(server) = self.server.take() {
+        self.socket.stop.store(true, Ordering::Release);
+        if let Some(server) = self.socket.thread.take() {
             let _ = server.join();
         }
         let exit = match self.thread.take().map(std::thread::JoinHandle::join) {
@@ -789,19 +492,17 @@ impl Daemon {
             None => bail!("the control thread is gone"),
         };
         while let Ok(r) = self.rings.telemetry.pop() {
-            self.on_record(r)?;
+            self.records.add(r, &self.config)?;
         }
         self.rings.samples.drain();
-        if let Some(csv) = self.csv.as_mut() {
-            csv.flush().context("cannot write the telemetry CSV")?;
-        }
+        self.records.flush()?;
         info!(
             uptime_s = self.started.elapsed().as_secs_f64(),
             "stopped; valve de-energised"
         );
         Ok(Summary {
-            rmse_deg: self.tracking.rms_deg(),
-            max_abs_err_deg: self.tracking.peak_deg(),
+            rmse_deg: self.records.tracking().rms_deg(),
+            max_abs_err_deg: self.records.tracking().peak_deg(),
             cycles: exit.counters.cycles,
             overruns: exit.counters.overruns,
             missed_deadlines: exit.counters.missed_deadlines,
@@ -809,20 +510,10 @@ impl Daemon {
             dead_time_s: self.config.plant.dead_time_s,
             wakeup_latency_us: self.rings.samples.latency().into(),
             exec_time_us: self.rings.samples.exec_time().into(),
-            faults: self.faults.clone(),
+            faults: self.records.faults().to_vec(),
             final_state: final_state.name().into(),
             degraded: self.degraded,
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
         })
     }
-}
-
-fn open_csv(path: &Path) -> Result<BufWriter<File>> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut w = BufWriter::new(file);
-    writeln!(w, "{}", CycleRecord::CSV_HEADER)?;
-    Ok(w)
 }

@@ -1,0 +1,154 @@
+//! The supervisor's record of a run, from the control thread's telemetry: the black box
+//! of the last periods (written on every fault), the telemetry CSV, the history for
+//! plots, the faults and the tracking error for the summary.
+
+use std::collections::VecDeque;
+use std::fs::File;
+use std::io::{BufWriter, Write as _};
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use ehs_config::Config;
+use tracing::{error, info};
+
+use crate::plots::History;
+use crate::summary::{FaultEntry, Tracking};
+use crate::telemetry::{CycleRecord, StateCode};
+
+/// What the supervisor keeps of the records.
+pub struct RunRecord {
+    black_box: VecDeque<CycleRecord>,
+    csv: Option<BufWriter<File>>,
+    history: Option<History>,
+    tracking: Tracking,
+    running_since_s: Option<f64>,
+    faults: Vec<FaultEntry>,
+    /// The newest record.
+    pub last: CycleRecord,
+}
+
+impl RunRecord {
+    /// Opens the telemetry CSV, if configured; keeps a history for plots if asked.
+    pub fn new(config: &Config, keep_history: bool) -> Result<Self> {
+        let csv = match config.telemetry.csv_path.as_str() {
+            "" => None,
+            path => Some(open_csv(Path::new(path))?),
+        };
+        Ok(Self {
+            black_box: VecDeque::with_capacity(config.safety.black_box_cycles as usize),
+            csv,
+            history: keep_history.then(History::new),
+            tracking: Tracking::default(),
+            running_since_s: None,
+            faults: Vec::new(),
+            last: CycleRecord::default(),
+        })
+    }
+
+    /// Takes one record: black box, history, state changes (logged; a fault writes the
+    /// black box), tracking error, CSV.
+    pub fn add(&mut self, r: CycleRecord, config: &Config) -> Result<()> {
+        // The last `black_box_cycles` records (a reload may change the count).
+        let keep = (config.safety.black_box_cycles as usize).max(1);
+        while self.black_box.len() >= keep {
+            self.black_box.pop_front();
+        }
+        self.black_box.push_back(r);
+        if let Some(h) = self.history.as_mut() {
+            h.push(&r);
+        }
+        if r.state != self.last.state {
+            match r.state {
+                StateCode::Faulted | StateCode::EStopped => {
+                    let kind = ehs_safety::FaultKind::ALL
+                        .iter()
+                        .find(|k| k.code() == r.fault_code);
+                    let reason = kind.map_or("unknown fault", |k| k.reason());
+                    error!(
+                        code = r.fault_code,
+                        state = r.state.name(),
+                        "E{} {reason}",
+                        r.fault_code
+                    );
+                    self.faults.push(FaultEntry {
+                        t_s: r.t_s,
+                        code: r.fault_code,
+                        state: r.state.name().into(),
+                    });
+                    self.write_black_box(&r, &config.safety.black_box_dir);
+                }
+                s => info!(state = s.name(), "state"),
+            }
+            self.running_since_s = (r.state == StateCode::Running).then_some(r.t_s);
+        }
+        if let Some(since) = self.running_since_s
+            && r.state == StateCode::Running
+            && r.t_s - since >= config.reference.blend_s.max(1.0)
+        {
+            let e = if r.theta_true_rad.is_finite() {
+                r.theta_true_rad - r.ref_rad
+            } else {
+                f64::NAN
+            };
+            self.tracking.add(e);
+        }
+        if let Some(csv) = self.csv.as_mut() {
+            writeln!(csv, "{}", r.csv_row()).context("cannot write the telemetry CSV")?;
+        }
+        self.last = r;
+        Ok(())
+    }
+
+    fn write_black_box(&self, trigger: &CycleRecord, dir: &str) {
+        let dir = Path::new(dir);
+        let path = dir.join(format!(
+            "blackbox-{:.3}-E{}.csv",
+            trigger.t_s, trigger.fault_code
+        ));
+        let result = std::fs::create_dir_all(dir).and_then(|()| {
+            let mut w = BufWriter::new(File::create(&path)?);
+            writeln!(w, "{}", CycleRecord::CSV_HEADER)?;
+            for r in &self.black_box {
+                writeln!(w, "{}", r.csv_row())?;
+            }
+            w.flush()
+        });
+        match result {
+            Ok(()) => info!(path = %path.display(), "black box written"),
+            Err(e) => error!(path = %path.display(), "cannot write the black box: {e}"),
+        }
+    }
+
+    /// Writes what the CSV buffers.
+    pub fn flush(&mut self) -> Result<()> {
+        if let Some(csv) = self.csv.as_mut() {
+            csv.flush().context("cannot write the telemetry CSV")?;
+        }
+        Ok(())
+    }
+
+    /// The run's history, if kept.
+    pub fn history(&self) -> Option<&History> {
+        self.history.as_ref()
+    }
+
+    /// The tracking error so far.
+    pub(crate) fn tracking(&self) -> &Tracking {
+        &self.tracking
+    }
+
+    /// The faults latched so far.
+    pub fn faults(&self) -> &[FaultEntry] {
+        &self.faults
+    }
+}
+
+fn open_csv(path: &Path) -> Result<BufWriter<File>> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = BufWriter::new(file);
+    writeln!(w, "{}", CycleRecord::CSV_HEADER)?;
+    Ok(w)
+}

@@ -1,0 +1,177 @@
+//! Starting the daemon: the control core over the configured backend, the rings between
+//! the control thread and the supervisor, the control thread (its start-up report and
+//! the gate's decision), and the control socket's thread.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use ehs_config::Config;
+use ehs_ctl::{Server, TelemetryLine};
+use ehs_link::ControllerLink;
+use ehs_rt::{ArmDecision, MonotonicClock, SampleRecorder, StartupReport, sample_channel};
+use rtrb::{Consumer, Producer, RingBuffer};
+use tracing::{error, info, warn};
+
+use crate::backend::{self, DaemonBus, DaemonClock};
+use crate::control_socket::{Pending, SocketHandler};
+use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
+use crate::rt::{self, Channels, Clocks, Reply, Shared, Update};
+use crate::telemetry::CycleRecord;
+
+/// The control thread: it hands back what the loop owned, or why it failed.
+pub(crate) type ControlThread = JoinHandle<Result<rt::Exit<DaemonBus>, String>>;
+
+/// The supervisor's ends of the rings.
+pub(crate) struct Rings {
+    pub commands: Producer<(u64, Command)>,
+    pub replies: Consumer<Reply>,
+    pub updates: Producer<Update>,
+    pub retired: Consumer<Update>,
+    pub telemetry: Consumer<CycleRecord>,
+    pub samples: SampleRecorder,
+}
+
+/// The control socket's thread and what the supervisor shares with it.
+pub(crate) struct SocketThread {
+    /// Requests for the supervisor (everything but e-stops).
+    pub requests: Receiver<Pending>,
+    /// The newest telemetry line, for streaming clients.
+    pub snapshot: Arc<Mutex<Option<TelemetryLine>>>,
+    /// Ends the thread.
+    pub stop: Arc<AtomicBool>,
+    pub thread: Option<JoinHandle<()>>,
+}
+
+/// The control core over the configured backend, and the backend's control clock.
+pub(crate) fn control_core(
+    config: &Config,
+    trajectory: &SharedTrajectory,
+    shared: &Shared,
+) -> Result<(Core<DaemonBus>, DaemonClock)> {
+    let (bus, control_clock) = backend::open(config)?;
+    let link = ControllerLink::new(bus, &config.protocol())
+        .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
+    let core = Core::new(
+        link,
+        CoreConfig {
+            period_s: config.controller.period_s,
+            plant: config.plant.clone(),
+            controller: config.controller.clone(),
+            limits: config.limits.si(),
+            safety: config.safety.clone(),
+            blend_s: config.reference.blend_s,
+        },
+        trajectory.clone(),
+        config.realtime.max_consecutive_overruns,
+        shared.estop.clone(),
+    );
+    Ok((core, control_clock))
+}
+
+/// The rings: the control thread's ends and the supervisor's.
+pub(crate) fn rings(config: &Config) -> Result<(Channels, Rings)> {
+    let (commands, commands_rx) = RingBuffer::<(u64, Command)>::new(64);
+    let (replies_tx, replies) = RingBuffer::<Reply>::new(64);
+    let (updates, updates_rx) = RingBuffer::<Update>::new(8);
+    let (retired_tx, retired) = RingBuffer::<Update>::new(8);
+    let (telemetry_tx, telemetry) = RingBuffer::<CycleRecord>::new(config.telemetry.ring_capacity);
+    let (sink, samples) = sample_channel(config.telemetry.ring_capacity)?;
+    let channels = Channels {
+        commands: commands_rx,
+        replies: replies_tx,
+        updates: updates_rx,
+        retired: retired_tx,
+        telemetry: telemetry_tx,
+        samples: sink,
+    };
+    let rings = Rings {
+        commands,
+        replies,
+        updates,
+        retired,
+        telemetry,
+        samples,
+    };
+    Ok((channels, rings))
+}
+
+/// Starts the control thread (SCHED_FIFO, locked memory, ...: the start-up report) and
+/// waits for its report; whether the run is degraded.
+pub(crate) fn spawn_control(
+    core: Core<DaemonBus>,
+    control_clock: DaemonClock,
+    config: &Config,
+    channels: Channels,
+    shared: &Arc<Shared>,
+) -> Result<(ControlThread, bool)> {
+    let (report_tx, report_rx) = std::sync::mpsc::channel::<(StartupReport, ArmDecision)>();
+    let rt_config = config.realtime.clone();
+    let thread_shared = shared.clone();
+    let thread = std::thread::Builder::new()
+        .name("ehsd-control".into())
+        .stack_size(4 << 20)
+        .spawn(move || {
+            let mut core = core;
+            let report = StartupReport::collect(ehs_rt::apply_current_thread(&rt_config));
+            let decision = report.gate().decision(rt_config.on_gate_failure);
+            core.set_arm_allowed(decision != ArmDecision::Refuse);
+            let _ = report_tx.send((report, decision));
+            let clocks = Clocks {
+                wall: MonotonicClock,
+                control: control_clock,
+            };
+            rt::run(core, clocks, &rt_config, channels, &thread_shared).map_err(|e| e.to_string())
+        })
+        .context("cannot start the control thread")?;
+    let (report, decision) = report_rx
+        .recv_timeout(Duration::from_secs(10))
+        .context("the control thread did not report its start-up")?;
+    info!("start-up report:\n{report}");
+    let degraded = match decision {
+        ArmDecision::Arm => false,
+        ArmDecision::ArmDegraded => {
+            warn!("start-up gate failed: running DEGRADED (on_gate_failure = \"degraded\")");
+            true
+        }
+        ArmDecision::Refuse => {
+            error!("start-up gate failed: arming is refused (on_gate_failure = \"refuse\")");
+            false
+        }
+    };
+    Ok((thread, degraded))
+}
+
+/// Opens the control socket and starts its thread: e-stops go straight to the control
+/// thread's flag, everything else to the supervisor.
+pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThread> {
+    let snapshot = Arc::new(Mutex::new(None));
+    let (handler, requests) = SocketHandler::new(shared.estop.clone(), snapshot.clone());
+    let group = Some(config.daemon.socket_group.clone()).filter(|g| !g.is_empty());
+    let server = Server::bind(
+        &config.daemon.socket_path,
+        ehs_ctl::DEFAULT_SOCKET_MODE,
+        group,
+    )
+    .context("cannot open the control socket")?;
+    info!(path = %config.daemon.socket_path, "control socket ready");
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_flag = stop.clone();
+    let thread = std::thread::Builder::new()
+        .name("ehsd-socket".into())
+        .spawn(move || {
+            if let Err(e) = server.serve(handler, &stop_flag) {
+                error!("control socket failed: {e}");
+            }
+        })
+        .context("cannot start the control socket thread")?;
+    Ok(SocketThread {
+        requests,
+        snapshot,
+        stop,
+        thread: Some(thread),
+    })
+}

@@ -1,0 +1,98 @@
+//! The `--summary` document of a run, and the tracking error it reports.
+
+use ehs_rt::LatencySummary;
+use serde::Serialize;
+
+/// The latency figures of a run, µs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl From<LatencySummary> for Percentiles {
+    fn from(s: LatencySummary) -> Self {
+        Self {
+            p50: s.p50_us,
+            p99: s.p99_us,
+            p999: s.p999_us,
+            max: s.max_us,
+        }
+    }
+}
+
+/// One fault as the summary lists it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FaultEntry {
+    /// Time since start, s.
+    pub t_s: f64,
+    /// Fault code.
+    pub code: u16,
+    /// The state it latched.
+    pub state: String,
+}
+
+/// The `--summary` document.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Summary {
+    /// RMS of (true angle - reference) while running after the blend and the first
+    /// second of the trajectory, deg (`null` without a true angle, i.e. on a real joint:
+    /// then the measured angle against the reference one dead time earlier).
+    pub rmse_deg: Option<f64>,
+    /// Peak |error| over the same window, deg.
+    pub max_abs_err_deg: Option<f64>,
+    /// Control periods run.
+    pub cycles: u64,
+    /// Periods that overran their deadline.
+    pub overruns: u64,
+    /// Deadlines skipped in total (an overrun skips one or more).
+    pub missed_deadlines: u64,
+    /// The longest run of consecutive missed deadlines.
+    pub worst_consecutive_missed: u32,
+    /// The configured dead time the predictor compensates, s.
+    pub dead_time_s: f64,
+    /// Wake-up latency, µs.
+    pub wakeup_latency_us: Percentiles,
+    /// Execution time per period, µs.
+    pub exec_time_us: Percentiles,
+    /// Faults latched during the run.
+    pub faults: Vec<FaultEntry>,
+    /// State when the daemon stopped.
+    pub final_state: String,
+    /// The start-up gate failed and the run was flagged degraded.
+    pub degraded: bool,
+    /// Telemetry records the supervisor could not keep up with.
+    pub telemetry_dropped: u64,
+}
+
+/// Error accumulation for the summary.
+#[derive(Default)]
+pub(crate) struct Tracking {
+    sum_sq: f64,
+    peak: f64,
+    n: u64,
+}
+
+impl Tracking {
+    pub(crate) fn add(&mut self, e_rad: f64) {
+        if e_rad.is_finite() {
+            self.sum_sq += e_rad * e_rad;
+            self.peak = self.peak.max(e_rad.abs());
+            self.n += 1;
+        }
+    }
+
+    pub(crate) fn rms_deg(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt().to_degrees())
+    }
+
+    pub(crate) fn peak_deg(&self) -> Option<f64> {
+        (self.n > 0).then(|| self.peak.to_degrees())
+    }
+}
