@@ -81,8 +81,8 @@ impl Bench {
         self.lp.drive();
     }
 
-    /// Waits for the e-stop to latch, then measures the trial from `t_req_ns`.
-    fn measure(&mut self, t_req_ns: u64) -> Result<Trial> {
+    /// Waits for the e-stop to latch, measures the trial from `t_req_ns`, resets.
+    fn measure_and_reset(&mut self, t_req_ns: u64) -> Result<Trial> {
         self.lp.wait_for(StateCode::EStopped);
         thread::sleep(Duration::from_millis(1));
         let events = self.recorder.events();
@@ -246,7 +246,7 @@ fn socket_path(trials: usize) -> Result<(Vec<Trial>, Vec<u64>)> {
             bail!("e-stop refused: {response:?}");
         }
         let t_handled = handled_ns.load(Ordering::Acquire);
-        let trial = bench.measure(t_handled)?;
+        let trial = bench.measure_and_reset(t_handled)?;
         client_to_valve.push(trial.latency_ns + t_handled.saturating_sub(t_sent));
         daemon.push(trial);
     }
@@ -283,7 +283,7 @@ fn bus_path(trials: usize) -> Result<Vec<Trial>> {
             .inject
             .push(frame)
             .map_err(|_| anyhow::anyhow!("injection ring full"))?;
-        out.push(bench.measure(t_req)?);
+        out.push(bench.measure_and_reset(t_req)?);
     }
     Ok(out)
 }

@@ -195,7 +195,7 @@ fn an_operator_estop_at_any_phase_is_in_the_command_of_the_next_half_period_chec
 
 #[test]
 fn an_estop_frame_at_any_phase_is_in_the_command_of_the_next_half_period_check() {
-    let protocol = Stepped::new().protocol;
+    let protocol = rig::setup::protocol(&rig::setup::plant());
     let engaged = EStop {
         source: EStopSource::ExternalButton,
         cause: EStopCause::ButtonPressed,

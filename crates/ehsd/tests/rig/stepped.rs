@@ -178,7 +178,7 @@ pub struct Stepped {
         Consumer<Update>,
         SampleRecorder,
     ),
-    pub protocol: ProtocolConfig,
+    protocol: ProtocolConfig,
 }
 
 /// One valve command the controller sent.
@@ -194,8 +194,6 @@ pub struct Sent {
 pub struct Outcome {
     /// Every valve command, in order.
     pub commands: Vec<Sent>,
-    /// Every frame sent, with its control time.
-    pub frames: Vec<(u64, Frame)>,
     /// One record per period.
     pub records: Vec<CycleRecord>,
     pub counters: CycleCounters,
@@ -291,8 +289,11 @@ impl Stepped {
         let exit = run(self.core, clocks, &rt, self.channels, &shared).expect("loop");
         self.script.drain();
         let records = self.script.records.take();
-        let frames = exit.core.link().bus().sent.clone();
-        let commands = frames
+        let commands = exit
+            .core
+            .link()
+            .bus()
+            .sent
             .iter()
             .filter_map(|(t_ns, f)| match decode(frame_view(f), &self.protocol) {
                 Ok((Message::ValveCommand(c), _)) => Some(Sent {
@@ -305,7 +306,6 @@ impl Stepped {
             .collect();
         Outcome {
             commands,
-            frames,
             records,
             counters: exit.counters,
         }
