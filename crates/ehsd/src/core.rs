@@ -12,18 +12,24 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use ehs_can::{BusState, CanBus};
+use ehs_can::CanBus;
 use ehs_control::{Controller, ControllerParams, Measurement, build};
 use ehs_link::ControllerLink;
 use ehs_model::{DeadTime, PlantParams};
-use ehs_protocol::{EStopCause, FaultCode, NodeState, SensorFrame, ValveMode};
+use ehs_protocol::{EStopCause, FaultCode, SensorFrame, ValveMode};
 use ehs_safety::{
-    Drive, Fault, FaultKind, JointReading, Limits, Machine, MachineParams, Refusal, Request,
-    SafetyParams, State,
+    Fault, FaultKind, Limits, Machine, MachineParams, Refusal, Request, SafetyParams, State,
 };
 use ehs_trajectory::{Blend, RefSample, Trajectory};
 
-use crate::telemetry::{CycleRecord, StateCode};
+use crate::telemetry::CycleRecord;
+
+mod codes;
+mod inputs;
+mod law;
+
+pub use codes::wire_fault_code;
+use codes::{fault_data, node_state, state_code};
 
 /// A trajectory shared between the supervisor (which builds and finally frees it) and
 /// the control thread (which samples it): cloning it never allocates.
@@ -141,51 +147,6 @@ impl std::fmt::Display for CoreRefusal {
                  [realtime] on_gate_failure = \"degraded\" allows arming on a bench)"
             ),
         }
-    }
-}
-
-/// The protocol's fault code for a fault kind (what the emergency and heartbeat frames
-/// carry).
-pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
-    match kind {
-        FaultKind::SensorTimeout => FaultCode::CTRL_SENSOR_TIMEOUT,
-        FaultKind::SensorImplausible => FaultCode::CTRL_SENSOR_IMPLAUSIBLE,
-        FaultKind::SensorCorrupt => FaultCode::CTRL_SENSOR_CRC,
-        FaultKind::JointHeartbeatLost => FaultCode::CTRL_HEARTBEAT_LOST,
-        FaultKind::BusOff | FaultKind::BusErrorPassive => FaultCode::CTRL_BUS_FAULT,
-        FaultKind::Overrun => FaultCode::CTRL_DEADLINE_MISS,
-        FaultKind::TrackingError | FaultKind::PredictorDivergence => FaultCode::CTRL_TRACKING_ERROR,
-        FaultKind::AngleLimit
-        | FaultKind::VelocityLimit
-        | FaultKind::PressureLimit
-        | FaultKind::TorqueLimit => FaultCode::CTRL_LIMIT_TRIP,
-        FaultKind::EStopOperator | FaultKind::EStopBus => FaultCode::CTRL_ESTOP,
-        FaultKind::JointFault | FaultKind::Shutdown => FaultCode::NONE,
-    }
-}
-
-fn state_code(s: &State) -> StateCode {
-    match s {
-        State::Disabled => StateCode::Disabled,
-        State::Arming { .. } => StateCode::Arming,
-        State::Armed => StateCode::Armed,
-        State::Running => StateCode::Running,
-        State::Holding => StateCode::Holding,
-        State::Stopping { .. } => StateCode::Stopping,
-        State::Faulted(_) => StateCode::Faulted,
-        State::EStopped(_) => StateCode::EStopped,
-    }
-}
-
-fn node_state(s: &State) -> NodeState {
-    match s {
-        State::Disabled | State::Armed => NodeState::Disarmed,
-        State::Arming { .. } => NodeState::Arming,
-        State::Running => NodeState::Running,
-        State::Holding => NodeState::Holding,
-        State::Stopping { .. } => NodeState::Stopping,
-        State::Faulted(_) => NodeState::Fault,
-        State::EStopped(_) => NodeState::EStop,
     }
 }
 
@@ -380,13 +341,6 @@ impl<B: CanBus> Core<B> {
         true
     }
 
-    /// Whether the joint's newest heartbeat reports a latched fault or e-stop.
-    fn joint_reports_fault(&self) -> bool {
-        self.link
-            .joint_heartbeat()
-            .is_some_and(|hb| matches!(hb.value.state, NodeState::Fault | NodeState::EStop))
-    }
-
     /// The measured angle if the newest sensor frame is fresh and has one.
     fn fresh_angle(&self, now_s: f64) -> Option<f64> {
         let at = self.sensor_at_s?;
@@ -394,37 +348,6 @@ impl<B: CanBus> Core<B> {
             return None;
         }
         self.sensor?.angle_rad
-    }
-
-    fn load_pressure(&self, s: &SensorFrame) -> Option<f64> {
-        match (s.p1_pa, s.p2_pa) {
-            (Some(p1), Some(p2)) => Some(p1 - self.cfg.plant.eta * p2),
-            _ => None,
-        }
-    }
-
-    /// Plausibility of a sensor frame: angle present and physical, pressures within the
-    /// sensor's range, no joint fault bit, no impossible jump.
-    fn implausible(&self, s: &SensorFrame) -> Option<Fault> {
-        let Some(theta) = s.angle_rad else {
-            return Some(Fault::new(FaultKind::SensorImplausible, f64::NAN));
-        };
-        if !theta.is_finite() || theta.abs() > std::f64::consts::PI {
-            return Some(Fault::new(FaultKind::SensorImplausible, theta));
-        }
-        let ps = self.cfg.plant.Ps;
-        for p in [s.p1_pa, s.p2_pa].into_iter().flatten() {
-            if !p.is_finite() || !(-0.05 * ps..=1.5 * ps).contains(&p) {
-                return Some(Fault::new(FaultKind::SensorImplausible, p));
-            }
-        }
-        if let Some(last) = self.last_theta_rad {
-            let step = (theta - last).abs();
-            if step > self.cfg.safety.angle_step_max_deg.to_radians() {
-                return Some(Fault::new(FaultKind::SensorImplausible, step));
-            }
-        }
-        None
     }
 
     fn send(&mut self, current_a: f64, mode: ValveMode) {
@@ -463,170 +386,14 @@ impl<B: CanBus> Core<B> {
         poll.sensor = poll.sensor.or(self.early_sensor.take());
         poll.rejected += std::mem::take(&mut self.early_rejected);
         let mut fault: Option<Fault> = None;
-
-        // Sensor frame: protocol class (done by the link), plausibility, joint status.
-        let mut valid_frame = false;
-        if let Some(s) = poll.sensor {
-            self.corrupt_streak = 0;
-            match self.implausible(&s) {
-                Some(f) => note(f, &mut fault),
-                None => {
-                    let st = s.status;
-                    if st.deadman_latched || st.angle_fault || st.pressure_fault || st.valve_fault {
-                        if self.machine.state().is_active()
-                            && !matches!(self.machine.state(), State::Arming { .. })
-                        {
-                            note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);
-                        }
-                    } else {
-                        // Arming also waits for the joint to report itself clear
-                        // (its deadman and e-stop latches reset by our fault reset).
-                        valid_frame = !self.joint_reports_fault();
-                    }
-                    self.sensor = Some(s);
-                    self.sensor_at_s = Some(now);
-                    self.last_theta_rad = s.angle_rad;
-                }
-            }
-        } else if poll.rejected > 0 {
-            self.corrupt_streak += u32::try_from(poll.rejected).unwrap_or(u32::MAX);
-            if self.corrupt_streak >= self.cfg.safety.corrupt_frames_max {
-                note(
-                    Fault::new(FaultKind::SensorCorrupt, f64::from(self.corrupt_streak)),
-                    &mut fault,
-                );
-            }
-        }
-        let sensor_age = self.sensor_at_s.map_or(f64::INFINITY, |at| now - at);
-        if sensor_age > self.sensor_timeout_s {
-            note(Fault::new(FaultKind::SensorTimeout, sensor_age), &mut fault);
-        }
-
-        // Bus, e-stop frames, joint heartbeat, timing.
-        match self.link.bus().state() {
-            BusState::BusOff | BusState::Down => {
-                note(Fault::new(FaultKind::BusOff, f64::NAN), &mut fault)
-            }
-            BusState::ErrorPassive if self.cfg.safety.error_passive_is_fault => {
-                note(Fault::new(FaultKind::BusErrorPassive, f64::NAN), &mut fault)
-            }
-            _ => {}
-        }
-        if poll.estop.is_some_and(|e| e.engaged) {
-            self.machine
-                .fault(Fault::new(FaultKind::EStopBus, f64::NAN), self.applied_a);
-        }
-        if let Some(hb) = self.link.joint_heartbeat() {
-            let age = now - hb.received_at.as_secs_f64();
-            if age > self.heartbeat_timeout_s {
-                note(Fault::new(FaultKind::JointHeartbeatLost, age), &mut fault);
-            }
-            if self.joint_reports_fault()
-                && matches!(self.machine.state(), State::Running | State::Holding)
-            {
-                note(Fault::new(FaultKind::JointFault, f64::NAN), &mut fault);
-            }
-        }
-        if timing.consecutive_overruns >= self.max_overruns {
-            note(
-                Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
-                &mut fault,
-            );
-        }
-        self.machine.sensor_frame(valid_frame);
-
-        // The law, and the checks that need it.
+        let sensor_age = self.check_inputs(&poll, &timing, &mut fault);
         let theta_meas = self.sensor.and_then(|s| s.angle_rad).unwrap_or(f64::NAN);
         let pl = self.sensor.and_then(|s| self.load_pressure(&s));
-        let mut desired = 0.0;
-        let driving = matches!(self.machine.state(), State::Running | State::Holding);
-        if driving && fault.is_none() {
-            let t = now - self.started_at_s;
-            let r = match (self.machine.state(), &self.active) {
-                (State::Holding, _) => self.hold_ref,
-                (_, Some(blend)) => blend.sample(t),
-                (_, None) => RefSample::at_rest(theta_meas),
-            };
-            let y = Measurement {
-                theta_rad: theta_meas,
-                pl_pa: pl,
-                applied_current_a: self.applied_a,
-            };
-            desired = self.controller.step(&y, &r);
-            self.last_reference = r;
-            let used = self.controller.state_used();
-            let divergence = self.controller.divergence().theta_rad;
-            let delayed_ref = self.ref_history.push(r.pos_rad);
-            if divergence.abs() > self.cfg.safety.divergence_max_deg.to_radians() {
-                note(
-                    Fault::new(FaultKind::PredictorDivergence, divergence),
-                    &mut fault,
-                );
-            }
-            let tracking = theta_meas - delayed_ref;
-            if tracking.abs() > self.cfg.safety.tracking_error_max_deg.to_radians() {
-                note(Fault::new(FaultKind::TrackingError, tracking), &mut fault);
-            }
-            let a1r = self.a1r_m3_rad;
-            let s = self.sensor.unwrap_or(SensorFrame {
-                status: Default::default(),
-                angle_rad: None,
-                p1_pa: None,
-                p2_pa: None,
-            });
-            for theta in [theta_meas, used.theta_rad] {
-                let reading = JointReading {
-                    theta_rad: theta,
-                    omega_rad_s: used.omega_rad_s,
-                    p1_pa: s.p1_pa,
-                    p2_pa: s.p2_pa,
-                    torque_nm: pl.map(|p| a1r * p),
-                };
-                if let Some(f) = self.cfg.limits.trip(&reading) {
-                    note(f, &mut fault);
-                }
-            }
-            if fault.is_none()
-                && self.machine.state() == State::Running
-                && self.cfg.limits.outside_soft_band(used.theta_rad)
-            {
-                self.hold_ref =
-                    RefSample::at_rest(self.cfg.limits.clamp_to_soft_band(used.theta_rad));
-                self.machine.set_hold(true);
-            }
-        }
+        let desired = self.control(now, theta_meas, pl, &mut fault);
         if let Some(f) = fault {
             self.machine.fault(f, self.applied_a);
         }
-
-        // What the valve gets.
-        let (current, mode) = match self.machine.tick() {
-            Drive::Off => {
-                let mode = if matches!(self.machine.state(), State::Arming { .. }) {
-                    // Clears a latched deadman at the node; never energises.
-                    ValveMode::FaultReset
-                } else {
-                    ValveMode::Disabled
-                };
-                (0.0, mode)
-            }
-            Drive::Control | Drive::Hold => (
-                self.cfg
-                    .limits
-                    .limit_current(desired, self.applied_a, self.cfg.period_s),
-                ValveMode::Active,
-            ),
-            Drive::Ramp(u) => (u, ValveMode::Active),
-        };
-        let (current, mode) = if mode == ValveMode::Active && elapsed_s() > self.sensor_timeout_s {
-            self.machine.fault(
-                Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
-                self.applied_a,
-            );
-            (0.0, ValveMode::Disabled)
-        } else {
-            (current, mode)
-        };
+        let (current, mode) = self.valve_output(desired, &timing, elapsed_s);
         if mode != ValveMode::Active {
             self.active = self
                 .active
@@ -679,17 +446,4 @@ impl<B: CanBus> Core<B> {
             let _ = self.link.send_heartbeat(node_state(&state), code);
         }
     }
-}
-
-/// Keeps the first fault found in a period.
-fn note(f: Fault, slot: &mut Option<Fault>) {
-    if slot.is_none() {
-        *slot = Some(f);
-    }
-}
-
-/// Emergency frame data: the daemon's own fault code, little-endian, then zeros.
-fn fault_data(code: u16) -> [u8; 4] {
-    let [a, b] = code.to_le_bytes();
-    [a, b, 0, 0]
 }

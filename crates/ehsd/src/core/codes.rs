@@ -1,0 +1,58 @@
+//! Codes: the safety state as telemetry and node state, fault kinds as the protocol's
+//! fault codes, emergency frame data.
+
+use ehs_protocol::{FaultCode, NodeState};
+use ehs_safety::{FaultKind, State};
+
+use crate::telemetry::StateCode;
+
+/// The protocol's fault code for a fault kind (what the emergency and heartbeat frames
+/// carry).
+pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
+    match kind {
+        FaultKind::SensorTimeout => FaultCode::CTRL_SENSOR_TIMEOUT,
+        FaultKind::SensorImplausible => FaultCode::CTRL_SENSOR_IMPLAUSIBLE,
+        FaultKind::SensorCorrupt => FaultCode::CTRL_SENSOR_CRC,
+        FaultKind::JointHeartbeatLost => FaultCode::CTRL_HEARTBEAT_LOST,
+        FaultKind::BusOff | FaultKind::BusErrorPassive => FaultCode::CTRL_BUS_FAULT,
+        FaultKind::Overrun => FaultCode::CTRL_DEADLINE_MISS,
+        FaultKind::TrackingError | FaultKind::PredictorDivergence => FaultCode::CTRL_TRACKING_ERROR,
+        FaultKind::AngleLimit
+        | FaultKind::VelocityLimit
+        | FaultKind::PressureLimit
+        | FaultKind::TorqueLimit => FaultCode::CTRL_LIMIT_TRIP,
+        FaultKind::EStopOperator | FaultKind::EStopBus => FaultCode::CTRL_ESTOP,
+        FaultKind::JointFault | FaultKind::Shutdown => FaultCode::NONE,
+    }
+}
+
+pub(super) fn state_code(s: &State) -> StateCode {
+    match s {
+        State::Disabled => StateCode::Disabled,
+        State::Arming { .. } => StateCode::Arming,
+        State::Armed => StateCode::Armed,
+        State::Running => StateCode::Running,
+        State::Holding => StateCode::Holding,
+        State::Stopping { .. } => StateCode::Stopping,
+        State::Faulted(_) => StateCode::Faulted,
+        State::EStopped(_) => StateCode::EStopped,
+    }
+}
+
+pub(super) fn node_state(s: &State) -> NodeState {
+    match s {
+        State::Disabled | State::Armed => NodeState::Disarmed,
+        State::Arming { .. } => NodeState::Arming,
+        State::Running => NodeState::Running,
+        State::Holding => NodeState::Holding,
+        State::Stopping { .. } => NodeState::Stopping,
+        State::Faulted(_) => NodeState::Fault,
+        State::EStopped(_) => NodeState::EStop,
+    }
+}
+
+/// Emergency frame data: the daemon's own fault code, little-endian, then zeros.
+pub(super) fn fault_data(code: u16) -> [u8; 4] {
+    let [a, b] = code.to_le_bytes();
+    [a, b, 0, 0]
+}
