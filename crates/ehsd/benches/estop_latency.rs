@@ -32,6 +32,7 @@ use ehsd::control_socket::SocketHandler;
 use ehsd::telemetry::StateCode;
 use nix::errno::Errno;
 use rig::live::{Event, Loop, Recorder, now_ns};
+use rig::rng::Rng;
 use rig::setup::PERIOD_NS;
 use rtrb::{Consumer, Producer, RingBuffer};
 use serde::Serialize;
@@ -182,21 +183,9 @@ struct Report {
     bus_frame: PathReport,
 }
 
-/// A small deterministic PRNG (xorshift64*).
-struct Rng(u64);
-
-impl Rng {
-    fn below(&mut self, n: u64) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
-    }
-
-    /// Waits a random time within two periods: the request lands anywhere in the cycle.
-    fn random_phase(&mut self) {
-        thread::sleep(Duration::from_nanos(self.below(2 * PERIOD_NS)));
-    }
+/// Waits a random time within two periods: the request lands anywhere in the cycle.
+fn random_phase(rng: &mut Rng) {
+    thread::sleep(Duration::from_nanos(rng.below(2 * PERIOD_NS)));
 }
 
 /// The daemon's socket handler, stamping the time an e-stop request reaches it.
@@ -239,7 +228,7 @@ fn socket_path(trials: usize) -> Result<(Vec<Trial>, Vec<u64>)> {
     let (mut daemon, mut client_to_valve) = (Vec::new(), Vec::new());
     for _ in 0..trials {
         bench.drive();
-        rng.random_phase();
+        random_phase(&mut rng);
         let t_sent = now_ns();
         let (response, _) = client.request(&Request::Estop)?;
         if !response.is_ok() {
@@ -276,7 +265,7 @@ fn bus_path(trials: usize) -> Result<Vec<Trial>> {
             &bench.recorder.protocol,
         )?;
         let frame = ehs_link::to_can_frame(&encoded)?;
-        rng.random_phase();
+        random_phase(&mut rng);
         let t_req = now_ns();
         bench
             .recorder

@@ -12,9 +12,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
 
 use ehs_control::ControllerParams;
-use ehs_rt::{Clock, CycleCounters, CycleSample, CycleStats, PeriodicTimer, RtConfig, SampleSink};
+use ehs_rt::{
+    ChannelError, Clock, CycleCounters, CycleSample, CycleStats, PeriodicTimer, RtConfig,
+    SampleRecorder, SampleSink, sample_channel,
+};
 use ehs_safety::{Limits, SafetyParams};
-use rtrb::{Consumer, Producer};
+use rtrb::{Consumer, Producer, RingBuffer};
 
 use nix::errno::Errno;
 
@@ -87,6 +90,55 @@ pub struct Channels {
     pub telemetry: Producer<CycleRecord>,
     /// One latency sample per period (histograms off the thread).
     pub samples: SampleSink,
+}
+
+/// The other ends of the rings: the supervisor's (or a test's).
+pub struct Ends {
+    /// Operator commands with their sequence numbers.
+    pub commands: Producer<(u64, Command)>,
+    /// Replies.
+    pub replies: Consumer<Reply>,
+    /// Updates for the control thread.
+    pub updates: Producer<Update>,
+    /// What the control thread hands back, to be freed here.
+    pub retired: Consumer<Update>,
+    /// One record per period.
+    pub telemetry: Consumer<CycleRecord>,
+    /// The latency samples, into histograms.
+    pub samples: SampleRecorder,
+}
+
+/// The rings between the control thread and the supervisor, both ends: room for
+/// `commands` operator commands (and as many replies), `updates` updates (and as many
+/// retired), `telemetry` records (and as many latency samples).
+pub fn rings(
+    commands: usize,
+    updates: usize,
+    telemetry: usize,
+) -> Result<(Channels, Ends), ChannelError> {
+    let (commands_tx, commands_rx) = RingBuffer::new(commands);
+    let (replies_tx, replies_rx) = RingBuffer::new(commands);
+    let (updates_tx, updates_rx) = RingBuffer::new(updates);
+    let (retired_tx, retired_rx) = RingBuffer::new(updates);
+    let (telemetry_tx, telemetry_rx) = RingBuffer::new(telemetry);
+    let (sink, samples) = sample_channel(telemetry)?;
+    let channels = Channels {
+        commands: commands_rx,
+        replies: replies_tx,
+        updates: updates_rx,
+        retired: retired_tx,
+        telemetry: telemetry_tx,
+        samples: sink,
+    };
+    let ends = Ends {
+        commands: commands_tx,
+        replies: replies_rx,
+        updates: updates_tx,
+        retired: retired_rx,
+        telemetry: telemetry_rx,
+        samples,
+    };
+    Ok((channels, ends))
 }
 
 /// The control thread's two clocks.

@@ -1,6 +1,5 @@
-//! Starting the daemon: the control core over the configured backend, the rings between
-//! the control thread and the supervisor, the control thread (its start-up report and
-//! the gate's decision), and the control socket's thread.
+//! Starting the daemon: the control core over the configured backend, the control thread
+//! (its start-up report and the gate's decision), and the control socket's thread.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::Receiver;
@@ -12,28 +11,16 @@ use anyhow::{Context, Result};
 use ehs_config::Config;
 use ehs_ctl::{Server, TelemetryLine};
 use ehs_link::ControllerLink;
-use ehs_rt::{ArmDecision, MonotonicClock, SampleRecorder, StartupReport, sample_channel};
-use rtrb::{Consumer, Producer, RingBuffer};
+use ehs_rt::{ArmDecision, MonotonicClock, StartupReport};
 use tracing::{error, info, warn};
 
 use crate::backend::{self, DaemonBus, DaemonClock};
 use crate::control_socket::{Pending, SocketHandler};
-use crate::core::{Command, Core, CoreConfig, SharedTrajectory};
-use crate::rt::{self, Channels, Clocks, Reply, Shared, Update};
-use crate::telemetry::CycleRecord;
+use crate::core::{Core, CoreConfig, SharedTrajectory};
+use crate::rt::{self, Channels, Clocks, Shared};
 
 /// The control thread: it hands back what the loop owned, or why it failed.
 pub(crate) type ControlThread = JoinHandle<Result<rt::Exit<DaemonBus>, String>>;
-
-/// The supervisor's ends of the rings.
-pub(crate) struct Rings {
-    pub commands: Producer<(u64, Command)>,
-    pub replies: Consumer<Reply>,
-    pub updates: Producer<Update>,
-    pub retired: Consumer<Update>,
-    pub telemetry: Consumer<CycleRecord>,
-    pub samples: SampleRecorder,
-}
 
 /// The control socket's thread and what the supervisor shares with it.
 pub(crate) struct SocketThread {
@@ -70,33 +57,6 @@ pub(crate) fn control_core(
         shared.estop.clone(),
     );
     Ok((core, control_clock))
-}
-
-/// The rings: the control thread's ends and the supervisor's.
-pub(crate) fn rings(config: &Config) -> Result<(Channels, Rings)> {
-    let (commands, commands_rx) = RingBuffer::<(u64, Command)>::new(64);
-    let (replies_tx, replies) = RingBuffer::<Reply>::new(64);
-    let (updates, updates_rx) = RingBuffer::<Update>::new(8);
-    let (retired_tx, retired) = RingBuffer::<Update>::new(8);
-    let (telemetry_tx, telemetry) = RingBuffer::<CycleRecord>::new(config.telemetry.ring_capacity);
-    let (sink, samples) = sample_channel(config.telemetry.ring_capacity)?;
-    let channels = Channels {
-        commands: commands_rx,
-        replies: replies_tx,
-        updates: updates_rx,
-        retired: retired_tx,
-        telemetry: telemetry_tx,
-        samples: sink,
-    };
-    let rings = Rings {
-        commands,
-        replies,
-        updates,
-        retired,
-        telemetry,
-        samples,
-    };
-    Ok((channels, rings))
 }
 
 /// Starts the control thread (SCHED_FIFO, locked memory, ...: the start-up report) and

@@ -19,8 +19,8 @@ use tracing::{error, info};
 use crate::core::{Command, SharedTrajectory};
 use crate::plots::History;
 use crate::records::RunRecord;
-use crate::rt::{SafetyUpdate, Shared, Update};
-use crate::startup::{self, ControlThread, Rings, SocketThread};
+use crate::rt::{self, Ends, SafetyUpdate, Shared, Update};
+use crate::startup::{self, ControlThread, SocketThread};
 use crate::summary::Summary;
 use crate::telemetry::StateCode;
 
@@ -50,7 +50,7 @@ pub struct Daemon {
     config: Config,
     options: RunOptions,
     shared: Arc<Shared>,
-    rings: Rings,
+    rings: Ends,
     thread: Option<ControlThread>,
     trajectory: SharedTrajectory,
     seq: u64,
@@ -82,7 +82,7 @@ impl Daemon {
         let trajectory = build_trajectory(&config)?;
         let shared = Arc::new(Shared::default());
         let (core, control_clock) = startup::control_core(&config, &trajectory, &shared)?;
-        let (channels, rings) = startup::rings(&config)?;
+        let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
         let (thread, degraded) =
             startup::spawn_control(core, control_clock, &config, channels, &shared)?;
         let records = RunRecord::new(&config, options.keep_history)?;

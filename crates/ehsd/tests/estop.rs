@@ -29,6 +29,7 @@ use ehs_safety::FaultKind;
 use ehsd::control_socket::SocketHandler;
 use ehsd::core::Command;
 use ehsd::telemetry::StateCode;
+use rig::rng::Rng;
 use rig::setup::PERIOD_NS;
 use rig::stepped::{Action, Outcome, Stepped};
 
@@ -36,18 +37,6 @@ const TRIALS: usize = 1000;
 const HALF_NS: u64 = PERIOD_NS / 2;
 /// How long a trial may wait for a state before the run is declared stuck.
 const STUCK_NS: u64 = 1_000_000_000;
-
-/// A small deterministic PRNG (xorshift64*).
-struct Rng(u64);
-
-impl Rng {
-    fn below(&mut self, n: u64) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) % n
-    }
-}
 
 /// The phases of the trials within two periods: the edges of the half periods first,
 /// then random ones.

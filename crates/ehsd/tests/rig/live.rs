@@ -21,7 +21,9 @@ use ehsd::sim::SimBus;
 use ehsd::telemetry::StateCode;
 use rtrb::{Consumer, Producer, RingBuffer};
 
-use super::setup::{self, Ends};
+use ehsd::rt::Ends;
+
+use super::setup;
 
 /// How long a wait for a state may take before the test gives up: long enough for a
 /// machine busy with other work.

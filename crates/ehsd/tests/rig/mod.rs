@@ -6,6 +6,7 @@
 #![allow(dead_code)]
 
 pub mod live;
+pub mod rng;
 pub mod setup;
 pub mod stepped;
 

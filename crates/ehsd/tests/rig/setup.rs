@@ -1,5 +1,5 @@
 //! What the loop rigs build before `ehsd::rt::run`: the simulated joint behind its bus,
-//! a control core over a bus, and the loop's rings with the test's ends.
+//! a control core over a bus, and the loop's rings.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -7,15 +7,13 @@ use std::sync::atomic::AtomicBool;
 use ehs_control::ControllerParams;
 use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
-use ehs_rt::{SampleRecorder, SimulatedClock, sample_channel};
+use ehs_rt::SimulatedClock;
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
 use ehsd::bus::ControlBus;
-use ehsd::core::{Command, Core, CoreConfig, SharedTrajectory};
-use ehsd::rt::{Channels, Reply, Update};
+use ehsd::core::{Core, CoreConfig, SharedTrajectory};
+use ehsd::rt::{Channels, Ends};
 use ehsd::sim::SimBus;
-use ehsd::telemetry::CycleRecord;
-use rtrb::{Consumer, Producer, RingBuffer};
 
 pub const PERIOD_S: f64 = 1e-3;
 pub const PERIOD_NS: u64 = 1_000_000;
@@ -67,39 +65,7 @@ pub fn core<B: ControlBus>(bus: B, plant: &PlantParams, estop: Arc<AtomicBool>) 
     )
 }
 
-/// The test's ends of the loop's rings.
-pub struct Ends {
-    pub commands: Producer<(u64, Command)>,
-    pub replies: Consumer<Reply>,
-    pub updates: Producer<Update>,
-    pub retired: Consumer<Update>,
-    pub telemetry: Consumer<CycleRecord>,
-    pub samples: SampleRecorder,
-}
-
 /// The loop's rings (`telemetry` records fit before the test must drain them).
 pub fn rings(telemetry: usize) -> (Channels, Ends) {
-    let (commands, commands_rx) = RingBuffer::new(16);
-    let (replies_tx, replies) = RingBuffer::new(16);
-    let (updates, updates_rx) = RingBuffer::new(4);
-    let (retired_tx, retired) = RingBuffer::new(4);
-    let (telemetry_tx, telemetry_rx) = RingBuffer::new(telemetry);
-    let (sink, samples) = sample_channel(16).expect("sample channel");
-    let channels = Channels {
-        commands: commands_rx,
-        replies: replies_tx,
-        updates: updates_rx,
-        retired: retired_tx,
-        telemetry: telemetry_tx,
-        samples: sink,
-    };
-    let ends = Ends {
-        commands,
-        replies,
-        updates,
-        retired,
-        telemetry: telemetry_rx,
-        samples,
-    };
-    (channels, ends)
+    ehsd::rt::rings(16, 4, telemetry).expect("rings")
 }

@@ -25,7 +25,9 @@ use ehsd::telemetry::{CycleRecord, StateCode};
 use nix::errno::Errno;
 use rtrb::{Consumer, Producer, RingBuffer};
 
-use super::setup::{self, Ends, PERIOD_NS};
+use ehsd::rt::Ends;
+
+use super::setup::{self, PERIOD_NS};
 
 /// Something the test does at an instant of the wall clock.
 #[derive(Clone, Copy, Debug)]
