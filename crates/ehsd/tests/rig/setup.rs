@@ -1,0 +1,71 @@
+//! What the loop rigs build before `ehsd::rt::run`: the simulated joint behind its bus,
+//! a control core over a bus, and the loop's rings.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use ehs_control::ControllerParams;
+use ehs_model::PlantParams;
+use ehs_protocol::ProtocolConfig;
+use ehs_rt::SimulatedClock;
+use ehs_safety::{LimitsParams, SafetyParams};
+use ehs_trajectory::{Sine, Trajectory};
+use ehsd::bus::ControlBus;
+use ehsd::core::{Core, CoreConfig, SharedTrajectory};
+use ehsd::rt::{Channels, Ends};
+use ehsd::sim::SimBus;
+
+pub const PERIOD_S: f64 = 1e-3;
+pub const PERIOD_NS: u64 = 1_000_000;
+
+/// The plant of the loop rigs: the paper's 0.1 s dead time.
+pub fn plant() -> PlantParams {
+    PlantParams {
+        dead_time_s: 0.1,
+        ..PlantParams::default()
+    }
+}
+
+/// The protocol for `plant`.
+pub fn protocol(plant: &PlantParams) -> ProtocolConfig {
+    ProtocolConfig::new(plant.rated_current)
+}
+
+/// The simulated joint at rest at 0 rad behind its bus, on simulated time from 0.
+pub fn joint(plant: &PlantParams) -> (SimBus, SimulatedClock) {
+    let clock = SimulatedClock::new(0);
+    let bus = SimBus::new(plant, &protocol(plant), PERIOD_S, 0.0, clock.clone()).expect("joint");
+    (bus, clock)
+}
+
+/// A control core over `bus`: a gentle sine, quick arming, deadline faults off (the
+/// loop rigs test what the loop does, not how fast the machine is).
+pub fn core<B: ControlBus>(bus: B, plant: &PlantParams, estop: Arc<AtomicBool>) -> Core<B> {
+    let link = ehs_link::ControllerLink::new(bus, &protocol(plant)).expect("protocol");
+    // Gentle: a thousand category-0 stops in motion must not leave load pressure
+    // (torque) beyond the limits for the next start.
+    let sine: Arc<dyn Trajectory> = Arc::new(Sine::new(0.0, 2f64.to_radians(), 0.5).expect("sine"));
+    Core::new(
+        link,
+        CoreConfig {
+            period_s: PERIOD_S,
+            plant: plant.clone(),
+            controller: ControllerParams::default(),
+            limits: LimitsParams::default().si(),
+            // Few frames to arm: the trials are about what follows.
+            safety: SafetyParams {
+                arm_valid_frames: 5,
+                ..SafetyParams::default()
+            },
+            blend_s: 0.2,
+        },
+        SharedTrajectory(sine),
+        u32::MAX,
+        estop,
+    )
+}
+
+/// The loop's rings (`telemetry` records fit before the test must drain them).
+pub fn rings(telemetry: usize) -> (Channels, Ends) {
+    ehsd::rt::rings(16, 4, telemetry).expect("rings")
+}
