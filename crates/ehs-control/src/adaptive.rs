@@ -88,6 +88,8 @@ impl AdaptivePredictor {
                 delay_samples: nominal,
                 gain: 1.0,
                 supply: 1.0,
+                leakage: 1.0,
+                stiffness: 1.0,
                 converged: false,
                 at_limit: false,
                 delay_fractional_samples: nominal as f64,
@@ -131,6 +133,8 @@ impl AdaptivePredictor {
                 self.model = nominal
                     .with_flow_scale(self.delay_gain.gain)
                     .with_supply_scale(self.delay_gain.supply)
+                    .with_leakage_scale(self.delay_gain.leakage)
+                    .with_stiffness_scale(self.delay_gain.stiffness)
                     .with_mechanics(mech.j, mech.b, mech.gravity_torque);
                 self.predictor
                     .set_model(self.model, mech.external_torque_nm);

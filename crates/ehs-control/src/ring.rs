@@ -23,11 +23,6 @@ impl<T: Copy> Ring<T> {
         }
     }
 
-    /// The oldest age that can be read.
-    pub fn max_age(&self) -> usize {
-        self.mask
-    }
-
     /// Stores the newest value (age 0).
     pub fn push(&mut self, x: T) {
         self.head = (self.head + 1) & self.mask;
@@ -42,7 +37,8 @@ impl<T: Copy> Ring<T> {
     }
 
     /// The values of ages `from_age .. from_age + count`, oldest first, as one slice
-    /// (`from_age + count` at most `max_age() + 1`).
+    /// (`from_age + count` at most the capacity, `max_age + 1` rounded up to a power of
+    /// two).
     pub fn recent(&self, from_age: usize, count: usize) -> &[T] {
         let end = self.head + self.mask + 1 - from_age;
         &self.buf[end + 1 - count..=end]
@@ -61,7 +57,6 @@ mod tests {
     #[test]
     fn reads_back_by_age() {
         let mut r = Ring::new(4, -1.0);
-        assert_eq!(r.max_age(), 7);
         for k in 0..20 {
             r.push(f64::from(k));
         }
@@ -69,7 +64,10 @@ mod tests {
             assert_eq!(r.ago(age), 19.0 - age as f64);
         }
         assert_eq!(r.recent(2, 3), &[15.0, 16.0, 17.0]);
-        assert_eq!(r.recent(0, 8), &[12.0, 13.0, 14.0, 15.0, 16.0, 17.0, 18.0, 19.0]);
+        assert_eq!(
+            r.recent(0, 8),
+            &[12.0, 13.0, 14.0, 15.0, 16.0, 17.0, 18.0, 19.0]
+        );
         r.fill(3.0);
         assert_eq!(r.ago(5), 3.0);
     }

@@ -289,6 +289,20 @@ impl Derived {
         self
     }
 
+    /// The same actuator with its leakage coefficients scaled by `scale`.
+    pub fn with_leakage_scale(mut self, scale: f64) -> Self {
+        self.ctp *= scale;
+        self.cts *= scale;
+        self
+    }
+
+    /// The same actuator with its hydraulic stiffness kh (bulk modulus over volume)
+    /// scaled by `scale`.
+    pub fn with_stiffness_scale(mut self, scale: f64) -> Self {
+        self.kh *= scale;
+        self
+    }
+
     /// The same actuator with its supply pressure scaled by `scale`.
     pub fn with_supply_scale(mut self, scale: f64) -> Self {
         self.ps *= scale;

@@ -129,9 +129,8 @@ impl Derived {
             let d2 = d * d;
             s0 * (1.0 - 0.5 * d2) + c0 * d * (1.0 - d2 / 6.0)
         };
-        let stage = |y: &StateVector| {
-            self.derivative_at(y, sin_near(y[0]), current_a, disturbance_nm)
-        };
+        let stage =
+            |y: &StateVector| self.derivative_at(y, sin_near(y[0]), current_a, disturbance_nm);
         let k1 = self.derivative_at(x, s0, current_a, disturbance_nm);
         let k2 = stage(&(x + k1 * (0.5 * h_s)));
         let k3 = stage(&(x + k2 * (0.5 * h_s)));
@@ -328,7 +327,10 @@ mod tests {
         };
         let fast = d.rk4_step(&x, 0.006, 3.0, 1e-3);
         for i in 0..3 {
-            assert!(((fast[i] - exact[i]) / exact[i]).abs() < 1e-12, "{i}: {fast} {exact}");
+            assert!(
+                ((fast[i] - exact[i]) / exact[i]).abs() < 1e-12,
+                "{i}: {fast} {exact}"
+            );
         }
     }
 

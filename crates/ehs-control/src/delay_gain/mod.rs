@@ -31,8 +31,11 @@
 
 use ehs_model::Derived;
 
+mod hydraulics;
+
 use crate::params::AdaptationParams;
 use crate::ring::Ring;
+use hydraulics::Hydraulics;
 
 /// One candidate dead time's estimator, in information form.
 #[derive(Clone, Copy, Debug)]
@@ -58,6 +61,10 @@ pub struct DelayGain {
     pub gain: f64,
     /// Supply pressure relative to the model's.
     pub supply: f64,
+    /// Leakage relative to the model's.
+    pub leakage: f64,
+    /// Hydraulic stiffness kh (bulk modulus over volume) relative to the model's.
+    pub stiffness: f64,
     /// Whether the data have excited the estimators enough to trust them.
     pub converged: bool,
     /// The dead time is an end of the search band.
@@ -69,8 +76,10 @@ pub struct DelayGain {
 /// How far past half a sample the vertex must sit before the dead time moves, samples.
 const SWITCH_MARGIN_SAMPLES: f64 = 0.1;
 
-/// Periods between solutions of a candidate's normal equations.
-const SOLVE_EVERY: usize = 4;
+/// Excited time the dead time must have been settled before leakage and compliance
+/// are learnt, s (while it moves, its error would be taken for them).
+const SETTLED_S: f64 = 0.5;
+
 /// Periods between moves of the supply the flow terms are computed at.
 const RELINEARISE_EVERY: usize = 100;
 /// Relative supply changes smaller than this are not worth a move.
@@ -101,6 +110,8 @@ pub struct DelayGainBank {
     m: Derived,
     /// The model's supply pressure as configured, Pa.
     nominal_ps: f64,
+    /// Leakage and compliance fitted on the selected candidate's residual.
+    hydraulics: Hydraulics,
     period_s: f64,
     window: usize,
     /// Smallest candidate delay, samples.
@@ -136,6 +147,9 @@ pub struct DelayGainBank {
     leader_for_s: f64,
     /// The residuals' vertex: the dead time between samples, samples.
     vertex_samples: f64,
+    /// How long (excited time) the vertex has stayed within half a sample of the
+    /// selected dead time, s.
+    settled_for_s: f64,
     informative: f64,
     converge_after: f64,
 }
@@ -164,6 +178,7 @@ impl DelayGainBank {
         Self {
             m,
             nominal_ps: m.ps,
+            hydraulics: Hydraulics::new(params),
             period_s,
             window,
             d_min,
@@ -186,6 +201,7 @@ impl DelayGainBank {
             leader: nominal_delay - d_min,
             leader_for_s: 0.0,
             vertex_samples: nominal_delay as f64,
+            settled_for_s: 0.0,
             informative: 0.0,
             converge_after: params.converge_after_s,
         }
@@ -209,6 +225,9 @@ impl DelayGainBank {
             delay_samples: self.d_min + self.selected,
             gain: c.x[0],
             supply: self.m.ps / self.nominal_ps * (1.0 + c.x[1] / c.x[0]),
+            // Weakly determined online: kept within a plausible range.
+            leakage: self.hydraulics.leakage().clamp(0.1, 10.0),
+            stiffness: (1.0 / self.hydraulics.compliance().max(0.1)).clamp(0.3, 3.0),
             converged: self.informative >= self.converge_after,
             at_limit: self.selected == 0 || self.selected + 1 == self.candidates.len(),
             delay_fractional_samples: self.vertex_samples,
@@ -267,12 +286,22 @@ impl DelayGainBank {
             return;
         }
         let m = &self.m;
-        let y = self.scale / t
-            * ((self.pl.ago(0) - self.pl.ago(w)) / m.kh
-                + m.a1r * (self.theta.ago(0) - self.theta.ago(w))
-                + m.cts * m.ps * t * w as f64)
-            + self.scale * m.ctp * self.sum_pl;
+        let q = self.scale / t * (self.pl.ago(0) - self.pl.ago(w)) / m.kh;
+        let p = self.scale * m.ctp * self.sum_pl;
+        let y = q
+            + p
+            + self.scale / t
+                * (m.a1r * (self.theta.ago(0) - self.theta.ago(w)) + m.cts * m.ps * t * w as f64)
+            + self.hydraulics.correction(q, p);
         if self.learn(y) {
+            let i = self.selected;
+            if self.settled_for_s >= SETTLED_S && i > 0 && i + 1 < self.candidates.len() {
+                let c = &self.candidates[i];
+                let fit = |c: &Candidate| c.x[0] * c.flow[0] + c.x[1] * c.flow[1];
+                let per_sample =
+                    0.5 * (fit(&self.candidates[i + 1]) - fit(&self.candidates[i - 1]));
+                self.hydraulics.learn(fit(c) - y, q, p, per_sample);
+            }
             self.informative += t;
             self.select(t);
             if self.samples_seen.is_multiple_of(RELINEARISE_EVERY) {
@@ -324,8 +353,7 @@ impl DelayGainBank {
         let lambda = self.forgetting;
         let (pi, px) = (self.prior_info, self.prior_x);
         let mut excited = false;
-        let phase = self.samples_seen;
-        for (i, c) in self.candidates.iter_mut().enumerate() {
+        for c in self.candidates.iter_mut() {
             let [f, p] = c.flow;
             let e = y - c.x[0] * f - c.x[1] * p;
             c.residual += self.residual_gain * (e * e - c.residual);
@@ -339,9 +367,8 @@ impl DelayGainBank {
             let d = lambda * d + (1.0 - lambda) * pi[1] + p * p;
             let ya = lambda * c.info_y[0] + (1.0 - lambda) * pi[0] * px[0] + f * y;
             let yb = lambda * c.info_y[1] + (1.0 - lambda) * pi[1] * px[1] + p * y;
-            // The estimates move slowly: each candidate solves every few periods, in turn.
             let det = a * d - b * b;
-            if (phase + i).is_multiple_of(SOLVE_EVERY) && det > 0.0 {
+            if det > 0.0 {
                 c.x = [(d * ya - b * yb) / det, (a * yb - b * ya) / det];
             }
             c.info = [a, b, d];
@@ -379,11 +406,15 @@ impl DelayGainBank {
     /// more than half a sample (plus a margin) from the present one for the dwell time.
     fn select(&mut self, dt_s: f64) {
         self.vertex_samples = self.vertex();
-        let target = (self.vertex_samples.round() as usize).clamp(
-            self.d_min,
-            self.d_min + self.candidates.len() - 1,
-        ) - self.d_min;
+        let target = (self.vertex_samples.round() as usize)
+            .clamp(self.d_min, self.d_min + self.candidates.len() - 1)
+            - self.d_min;
         let away = (self.vertex_samples - (self.d_min + self.selected) as f64).abs();
+        self.settled_for_s = if away < 0.5 {
+            self.settled_for_s + dt_s
+        } else {
+            0.0
+        };
         if target != self.selected && away > 0.5 + SWITCH_MARGIN_SAMPLES && target == self.leader {
             self.leader_for_s += dt_s;
         } else {
@@ -398,171 +429,4 @@ impl DelayGainBank {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use ehs_model::{FractionalDeadTime, Plant, PlantParams, PlantState};
-
-    /// Drives a plant open loop with a 1 Hz current (a weak angle feedback keeps it in
-    /// range), feeds the bank the delayed, noisy measurement; returns the bank.
-    fn identify(
-        plant: &PlantParams,
-        model: &PlantParams,
-        noise_rad: f64,
-        seconds: f64,
-    ) -> DelayGainBank {
-        identify_with(plant, model, noise_rad, seconds, 1.0, 0.0)
-    }
-
-    /// As [`identify`], the valve's flow acting with `sign` on the commanded current, a
-    /// second tone of relative size `excite` added to the current.
-    fn identify_with(
-        plant: &PlantParams,
-        model: &PlantParams,
-        noise_rad: f64,
-        seconds: f64,
-        sign: f64,
-        excite: f64,
-    ) -> DelayGainBank {
-        let period = 1e-3;
-        let mut p = Plant::new(plant);
-        let start = PlantState {
-            pl_pa: plant.gravity_torque * 0.0f64.sin() / plant.derived().a1r,
-            ..PlantState::default()
-        };
-        p.set_state(start);
-        let mut delay = FractionalDeadTime::new(plant.dead_time_s, period, start);
-        let nominal = ehs_model::samples_for(model.dead_time_s, period);
-        let mut bank = DelayGainBank::new(
-            model.derived(),
-            nominal,
-            period,
-            &AdaptationParams::default(),
-        );
-        bank.restart(0.0, start.pl_pa);
-        let mut rng = 0x2545_F491_4F6C_DD1Du64;
-        let mut gauss = move || {
-            // Box-Muller on a xorshift: deterministic test noise.
-            let mut uni = || {
-                rng ^= rng << 13;
-                rng ^= rng >> 7;
-                rng ^= rng << 17;
-                (rng >> 11) as f64 / (1u64 << 53) as f64
-            };
-            let (a, b) = (uni().max(1e-300), uni());
-            (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-        };
-        let mut u = 0.0;
-        let steps = (seconds / period) as usize;
-        for k in 0..steps {
-            let seen = delay.push(p.state());
-            bank.update(seen.theta_rad + noise_rad * gauss(), seen.pl_pa, u);
-            let t = k as f64 * period;
-            let w = 2.0 * std::f64::consts::PI * t;
-            // Without the second tone, 1 Hz; with it, a slow wide swing (gravity) and a
-            // quick small one (inertia).
-            let slow = if excite > 0.0 { 0.25 } else { 1.0 };
-            u = 0.003 * (slow * w).cos() + excite * 0.002 * (3.0 * w).sin()
-                - 0.02 * p.state().theta_rad;
-            p.advance(sign * u, 0.0, period);
-        }
-        bank
-    }
-
-    fn at_delay(dead_time_s: f64) -> PlantParams {
-        PlantParams {
-            dead_time_s,
-            ..PlantParams::default()
-        }
-    }
-
-    #[test]
-    fn finds_the_dead_time_and_the_gain_of_an_exact_model_with_and_without_noise() {
-        let e = identify(&at_delay(0.1), &at_delay(0.1), 0.0, 8.0).estimate();
-        assert_eq!(e.delay_samples, 100, "{e:?}");
-        assert!((e.delay_fractional_samples - 100.0).abs() < 0.2, "{e:?}");
-        assert!((e.gain - 1.0).abs() < 0.01, "{e:?}");
-        assert!(e.converged && !e.at_limit);
-        // Angle noise of 1e-3 rad (ten CAN steps): within a sample.
-        let e = identify(&at_delay(0.1), &at_delay(0.1), 1e-3, 8.0).estimate();
-        assert!(e.delay_samples.abs_diff(100) <= 1, "{e:?}");
-        assert!((e.gain - 1.0).abs() < 0.01, "{e:?}");
-    }
-
-    #[test]
-    fn finds_a_wrong_dead_time_and_flow_gain_together() {
-        let plant = PlantParams {
-            Kv: 0.8 * PlantParams::default().Kv,
-            ..at_delay(0.107)
-        };
-        let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
-        assert_eq!(e.delay_samples, 107, "{e:?}");
-        assert!((e.delay_fractional_samples - 107.0).abs() < 0.2, "{e:?}");
-        assert!((e.gain * e.supply.sqrt() - 0.8).abs() < 0.01, "{e:?}");
-        // Between samples: 107.5 ms reads as 107.5 samples (to a few tenths).
-        let plant = PlantParams {
-            Kv: 0.8 * PlantParams::default().Kv,
-            ..at_delay(0.1075)
-        };
-        let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
-        assert!((e.delay_fractional_samples - 107.5).abs() < 0.5, "{e:?}");
-        // Beyond the search band the estimate sits at its end and says so.
-        let e = identify(&at_delay(0.13), &at_delay(0.1), 0.0, 8.0).estimate();
-        assert_eq!(e.delay_samples, 112, "{e:?}");
-        assert!(e.at_limit);
-    }
-
-    #[test]
-    fn a_wrong_supply_gives_the_dead_time_and_the_flow_at_the_operating_point() {
-        // The supply scales the flow by sqrt(Ps -+ P_L): mostly as the flow gain does,
-        // and only the load-dependent rest tells them apart, weakly on a sine. What the
-        // predictor needs is their product, g sqrt(s): that is found.
-        for (supply, gain) in [(0.8, 1.0), (1.25, 0.9)] {
-            let nominal = PlantParams::default();
-            let plant = PlantParams {
-                Ps: supply * nominal.Ps,
-                Kv: gain * nominal.Kv,
-                ..at_delay(0.105)
-            };
-            let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
-            assert_eq!(e.delay_samples, 105, "{e:?}");
-            let effective = e.gain * e.supply.sqrt();
-            assert!((effective - gain * supply.sqrt()).abs() < 0.01, "{e:?}");
-        }
-    }
-
-    #[test]
-    fn a_larger_leakage_barely_moves_the_dead_time_and_the_gain() {
-        // Leakage is not estimated online: its flow follows P_L, as a dead-time error's
-        // does on a sine, so the two could not be told apart there.
-        let plant = PlantParams {
-            Ci: 4.0 * PlantParams::default().Ci,
-            ..at_delay(0.1)
-        };
-        let e = identify(&plant, &at_delay(0.1), 0.0, 8.0).estimate();
-        assert!(e.delay_samples.abs_diff(100) <= 1, "{e:?}");
-        assert!((e.gain - 1.0).abs() < 0.03, "{e:?}");
-    }
-
-    #[test]
-    fn learns_nothing_while_the_valve_is_closed() {
-        let params = AdaptationParams::default();
-        let m = PlantParams::default().derived();
-        let mut bank = DelayGainBank::new(m, 100, 1e-3, &params);
-        bank.restart(0.1, 1.0e6);
-        let before = bank.estimate();
-        for k in 0..5000 {
-            // A joint at rest whose pressure drifts: nothing the valve did.
-            bank.update(0.1, 1.0e6 + f64::from(k), 0.0);
-        }
-        let after = bank.estimate();
-        assert_eq!(before.gain, after.gain);
-        assert_eq!(before.delay_samples, after.delay_samples);
-        assert!(!after.converged);
-    }
-
-    #[test]
-    fn a_reversed_valve_gives_a_negative_gain() {
-        let e = identify_with(&at_delay(0.1), &at_delay(0.1), 0.0, 4.0, -1.0, 0.0).estimate();
-        assert!(e.gain < 0.0, "{e:?}");
-    }
-}
+mod tests;

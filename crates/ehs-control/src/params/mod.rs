@@ -1,7 +1,11 @@
 //! The `[controller]` section of the config.
 
+mod adaptation;
+
 use ehs_model::{Invalid, check_positive, check_range};
 use serde::Deserialize;
+
+pub use adaptation::AdaptationParams;
 
 /// Which control law runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
@@ -152,86 +156,6 @@ impl Default for PredictorParams {
     }
 }
 
-/// Online estimation of the dead time and the valve's flow gain from the delayed
-/// measurements, feeding the predictor's model and the law (`docs/robust-control.md`).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AdaptationParams {
-    /// Estimate online (false: the paper's fixed model).
-    pub enabled: bool,
-    /// Candidate dead times span this far either side of `[plant] dead_time_s`, s.
-    pub dead_time_search_s: f64,
-    /// Window of the load-pressure equation, samples.
-    pub window_samples: usize,
-    /// RLS forgetting factor per period (0.999: a memory of about 1 s at 1 kHz).
-    pub forgetting: f64,
-    /// Prior standard deviation of the relative flow gain: the weight that keeps it at
-    /// the model's value where the data do not say otherwise.
-    pub flow_gain_prior_std: f64,
-    /// Prior standard deviation of the relative supply pressure.
-    pub supply_prior_std: f64,
-    /// Prior standard deviation of the relative compliance (1/kh: volume over bulk
-    /// modulus).
-    pub compliance_prior_std: f64,
-    /// Time constant of the residuals that choose the dead time, s.
-    pub residual_time_constant_s: f64,
-    /// A candidate dead time takes over when its residual has been the smallest for
-    /// this much excited time, s.
-    pub dead_time_dwell_s: f64,
-    /// The estimators learn only while the valve's flow moves the joint by at least this
-    /// mean speed over the window, rad/s (a hold or a closed valve teaches nothing).
-    pub min_excitation: f64,
-    /// Smallest plausible flow gain, relative to the model's: below it the valve is
-    /// taken as broken (fault), not adapted to.
-    pub flow_gain_min: f64,
-    /// Largest plausible flow gain, relative to the model's.
-    pub flow_gain_max: f64,
-    /// Plausible supply pressure, relative to the model's: outside (a failing pump, a
-    /// blocked line) a fault.
-    pub supply_min: f64,
-    /// Largest plausible supply pressure, relative to the model's.
-    pub supply_max: f64,
-    /// The inertia is plausible within this factor of the model's either way.
-    pub inertia_ratio_max: f64,
-    /// Excited time before the estimates are applied, s.
-    pub converge_after_s: f64,
-    /// Half-length of the mechanics estimator's triangular filter, samples.
-    pub mechanics_window_samples: usize,
-    /// Prior standard deviations of the relative inertia, damping and gravity (1/J,
-    /// B/J, g/J relative to the model's) and of the external torque (N m): how far the
-    /// estimates may wander where the motion does not excite them.
-    pub mechanics_prior_std: [f64; 4],
-    /// Bandwidth of the observer of external torques the learnt mechanics do not
-    /// explain (a push), Hz (0: off).
-    pub push_observer_hz: f64,
-}
-
-impl Default for AdaptationParams {
-    fn default() -> Self {
-        Self {
-            enabled: true,
-            dead_time_search_s: 0.012,
-            window_samples: 20,
-            forgetting: 0.999,
-            flow_gain_prior_std: 5.0,
-            supply_prior_std: 0.3,
-            compliance_prior_std: 0.5,
-            residual_time_constant_s: 0.5,
-            dead_time_dwell_s: 0.3,
-            min_excitation: 0.05,
-            flow_gain_min: 0.5,
-            flow_gain_max: 2.0,
-            supply_min: 0.5,
-            supply_max: 1.5,
-            inertia_ratio_max: 2.0,
-            converge_after_s: 0.1,
-            mechanics_window_samples: 40,
-            mechanics_prior_std: [0.5, 1.0, 0.5, 20.0],
-            push_observer_hz: 10.0,
-        }
-    }
-}
-
 /// Which estimator derives speed (and, without a pressure sensor, P_L) from the angle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -311,7 +235,13 @@ impl ControllerParams {
             self.estimator.angle_noise_rad,
             1.0,
         )?;
-        Ok(())
+        check_range(
+            "predictor.anchor_hz",
+            self.predictor.anchor_hz,
+            0.0,
+            nyquist / 5.0,
+        )?;
+        self.adaptation.validate(self.period_s)
     }
 }
 
