@@ -59,64 +59,84 @@ impl<T: Copy> DeadTime<T> {
     }
 }
 
-/// Delays sampled plant states by any time, not only whole samples: the output is the
-/// input `delay_s` ago, interpolated linearly between the two samples around it (a rig's
-/// transport delay is not a whole number of control periods). A whole-sample delay gives
-/// exactly what [`DeadTime`] gives. Allocates once, at construction.
+/// Delays sampled plant states by any time, not only whole samples, and a time that
+/// may change while it runs (a rig's transport delay is neither whole periods nor
+/// fixed): the output is the input the delay ago, interpolated linearly between the
+/// two samples around it. A whole-sample delay gives exactly what [`DeadTime`] gives.
+/// Allocates once, at construction.
 #[derive(Clone, Debug)]
 pub struct FractionalDeadTime {
-    whole: DeadTime<PlantState>,
-    /// Weight of the sample one period older than the whole-sample output, in [0, 1).
-    fraction: f64,
-    /// The whole-sample output of the previous push (one sample older than the next).
-    older: PlantState,
+    /// The last `buf.len()` inputs; `head` is the newest.
+    buf: Box<[PlantState]>,
+    head: usize,
+    /// The delay, samples.
+    samples: f64,
+    period_s: f64,
 }
 
 impl FractionalDeadTime {
     /// A delay of `delay_s >= 0` at sample period `period_s > 0`, primed with `initial`.
     pub fn new(delay_s: f64, period_s: f64, initial: PlantState) -> Self {
-        let samples = if delay_s.is_finite() && delay_s > 0.0 && period_s > 0.0 {
-            delay_s / period_s
-        } else {
-            0.0
+        Self::with_room(delay_s, delay_s, period_s, initial)
+    }
+
+    /// As [`Self::new`], with room for delays up to `max_delay_s` (for
+    /// [`Self::set_delay_s`]).
+    pub fn with_room(delay_s: f64, max_delay_s: f64, period_s: f64, initial: PlantState) -> Self {
+        let room = samples_of(max_delay_s.max(delay_s), period_s).ceil() as usize + 2;
+        let mut d = Self {
+            buf: vec![initial; room].into_boxed_slice(),
+            head: 0,
+            samples: 0.0,
+            period_s,
         };
+        d.set_delay_s(delay_s);
+        d
+    }
+
+    /// Changes the delay (clamped to the room given at construction).
+    pub fn set_delay_s(&mut self, delay_s: f64) {
+        let s = samples_of(delay_s, self.period_s);
         // Within a billionth of a whole sample counts as whole (decimal delays such as
         // 0.1 s at 1 ms are not exact in binary).
-        let near = samples.round();
-        let (whole, fraction) = if (samples - near).abs() < 1e-9 {
-            (near, 0.0)
-        } else {
-            (samples.floor(), samples - samples.floor())
-        };
-        Self {
-            whole: DeadTime::new(whole as usize, initial),
-            fraction,
-            older: initial,
-        }
+        let near = s.round();
+        let s = if (s - near).abs() < 1e-9 { near } else { s };
+        self.samples = s.min((self.buf.len() - 2) as f64);
     }
 
     /// The delay, in samples (with its fraction).
     pub fn samples(&self) -> f64 {
-        self.whole.samples() as f64 + self.fraction
+        self.samples
     }
 
     /// Feeds the newest sample and returns the input `samples()` periods ago.
     pub fn push(&mut self, x: PlantState) -> PlantState {
-        let newer = self.whole.push(x);
-        let out = if self.fraction == 0.0 {
-            newer
-        } else {
-            let f = self.fraction;
-            let lerp = |a: f64, b: f64| a + f * (b - a);
-            PlantState {
-                theta_rad: lerp(newer.theta_rad, self.older.theta_rad),
-                omega_rad_s: lerp(newer.omega_rad_s, self.older.omega_rad_s),
-                pl_pa: lerp(newer.pl_pa, self.older.pl_pa),
-                xv_m: lerp(newer.xv_m, self.older.xv_m),
-            }
-        };
-        self.older = newer;
-        out
+        let n = self.buf.len();
+        self.head = (self.head + 1) % n;
+        self.buf[self.head] = x;
+        let whole = self.samples.floor();
+        let f = self.samples - whole;
+        let at = |age: usize| self.buf[(self.head + n - age % n) % n];
+        let newer = at(whole as usize);
+        if f == 0.0 {
+            return newer;
+        }
+        let older = at(whole as usize + 1);
+        let lerp = |a: f64, b: f64| a + f * (b - a);
+        PlantState {
+            theta_rad: lerp(newer.theta_rad, older.theta_rad),
+            omega_rad_s: lerp(newer.omega_rad_s, older.omega_rad_s),
+            pl_pa: lerp(newer.pl_pa, older.pl_pa),
+            xv_m: lerp(newer.xv_m, older.xv_m),
+        }
+    }
+}
+
+fn samples_of(delay_s: f64, period_s: f64) -> f64 {
+    if delay_s.is_finite() && delay_s > 0.0 && period_s > 0.0 {
+        delay_s / period_s
+    } else {
+        0.0
     }
 }
 
@@ -154,6 +174,18 @@ mod tests {
             theta_rad: theta,
             ..PlantState::default()
         }
+    }
+
+    #[test]
+    fn a_changing_delay_reads_further_back() {
+        let mut d = FractionalDeadTime::with_room(0.002, 0.005, 1e-3, at(0.0));
+        for k in 0..20 {
+            d.push(at(f64::from(k)));
+        }
+        d.set_delay_s(0.0045);
+        assert!((d.push(at(20.0)).theta_rad - 15.5).abs() < 1e-12);
+        d.set_delay_s(0.009);
+        assert!((d.samples() - 5.0).abs() < 1e-12, "clamped to the room");
     }
 
     #[test]

@@ -24,6 +24,7 @@ fn closed_loop_second(c: &mut Criterion) {
         duration_s: 1.0,
         noise: NoiseSpec::default(),
         disturbance: &no_push,
+        drift: Default::default(),
     };
     c.bench_function("closed_loop_smc_sp_1s", |b| {
         b.iter(|| {

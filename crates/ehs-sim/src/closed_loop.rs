@@ -26,6 +26,29 @@ pub struct Case<'a> {
     pub noise: NoiseSpec,
     /// External torque on the joint.
     pub disturbance: &'a Disturbance,
+    /// A slow change of the simulated plant's dead time about its `dead_time_s`.
+    pub drift: DeadTimeDrift,
+}
+
+/// A sinusoidal drift of the simulated plant's dead time (a rig's transport delay moves
+/// with bus load and temperature).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DeadTimeDrift {
+    /// Amplitude, s (0: none).
+    pub amplitude_s: f64,
+    /// Period, s.
+    pub period_s: f64,
+}
+
+impl DeadTimeDrift {
+    /// The change at `t_s`, s.
+    pub fn at(&self, t_s: f64) -> f64 {
+        if self.amplitude_s == 0.0 || self.period_s <= 0.0 {
+            0.0
+        } else {
+            self.amplitude_s * (std::f64::consts::TAU * t_s / self.period_s).sin()
+        }
+    }
 }
 
 /// One control period as recorded.
@@ -89,7 +112,9 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
         xv_m: 0.0,
     };
     plant.set_state(start);
-    let mut delay = FractionalDeadTime::new(case.plant.dead_time_s, period, start);
+    let base = case.plant.dead_time_s;
+    let mut delay =
+        FractionalDeadTime::with_room(base, base + case.drift.amplitude_s.abs(), period, start);
     let mut noise = case.noise.source();
     let mut controller = build(&case.controller, &case.nominal);
     let mut applied = 0.0;
@@ -105,6 +130,9 @@ pub fn run(case: &Case<'_>, mut sink: impl FnMut(&Sample)) -> Outcome {
             return Outcome::Diverged { t_s: t };
         }
         let (angle_noise, pressure_noise) = noise.next_pair();
+        if case.drift.amplitude_s != 0.0 {
+            delay.set_delay_s((base + case.drift.at(t)).max(0.0));
+        }
         let delayed = delay.push(truth);
         let seen = case.plant.measured(&PlantState {
             theta_rad: delayed.theta_rad + angle_noise,

@@ -10,6 +10,7 @@ use ehs_control::ControllerKind;
 use ehs_model::PlantParams;
 use ehs_trajectory::TrajectorySpec;
 
+use crate::closed_loop::DeadTimeDrift;
 use crate::disturbance::Disturbance;
 use crate::noise::NoiseSpec;
 use crate::report::{self, Figure};
@@ -56,9 +57,51 @@ pub struct CompareArgs {
     /// pulse:t=S,torque=NM,duration=S (repeatable) or a time_s,torque_nm CSV file.
     #[arg(long)]
     pub disturbance: Vec<String>,
+    /// A sinusoidal drift of the simulated plant's dead time: AMPLITUDE_S[,PERIOD_S]
+    /// (period 10 s unless given).
+    #[arg(long)]
+    pub dead_time_drift: Option<String>,
     /// Output directory.
     #[arg(long, default_value = "out/compare")]
     pub out: PathBuf,
+}
+
+/// Parses `--dead-time-drift AMPLITUDE_S[,PERIOD_S]`.
+pub fn parse_drift(s: &str) -> Result<DeadTimeDrift> {
+    let mut parts = s.split(',').map(str::trim);
+    let num = |p: Option<&str>, what: &str| -> Result<Option<f64>> {
+        p.map(|v| {
+            v.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .with_context(|| {
+                    format!("--dead-time-drift: {what} '{v}' is not a number of seconds")
+                })
+        })
+        .transpose()
+    };
+    let amplitude_s = num(parts.next(), "amplitude")?.unwrap_or(0.0);
+    let period_s = num(parts.next(), "period")?.unwrap_or(10.0);
+    if parts.next().is_some() {
+        bail!("--dead-time-drift: expected AMPLITUDE_S[,PERIOD_S], got '{s}'");
+    }
+    if !(0.0..=0.1).contains(&amplitude_s.abs()) || period_s <= 0.0 {
+        bail!("--dead-time-drift: amplitude must be within 0.1 s and the period > 0 s");
+    }
+    Ok(DeadTimeDrift {
+        amplitude_s,
+        period_s,
+    })
+}
+
+/// What a reference may demand: the speed trip and the soft band of `[limits]`.
+pub fn path_limits(config: &Config) -> ehs_trajectory::PathLimits {
+    ehs_trajectory::PathLimits {
+        velocity_max_rad_s: config.limits.velocity_max_rad_s,
+        angle_min_rad: config.limits.angle_soft_min_deg.to_radians(),
+        angle_max_rad: config.limits.angle_soft_max_deg.to_radians(),
+        ..ehs_trajectory::PathLimits::default()
+    }
 }
 
 /// Parses `--delays`: whole control periods (the predictor's history is whole samples),
@@ -137,7 +180,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         None => config.reference.trajectory.clone(),
     };
     let trajectory = spec
-        .build(&config.reference)
+        .build_within(&config.reference, &path_limits(&config))
         .context("cannot build the trajectory")?;
     let delays = parse_delays(&args.delays, config.controller.period_s)?;
     let controllers = parse_controllers(&args.controllers)?;
@@ -147,6 +190,10 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         None => NoiseSpec::default(),
     };
     let disturbance = Disturbance::from_args(&args.disturbance)?;
+    let drift = match &args.dead_time_drift {
+        Some(d) => parse_drift(d)?,
+        None => DeadTimeDrift::default(),
+    };
     let duration_s = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 && d <= 3600.0 => d,
         Some(d) => bail!("--duration: {d} s must be in (0, 3600]"),
@@ -161,6 +208,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         plant_dead_time,
         noise,
         disturbance: &disturbance,
+        drift,
         trajectory: trajectory.as_ref(),
         spec: &spec,
         delays_s: &delays,
@@ -192,6 +240,9 @@ fn describe(args: &CompareArgs) -> String {
     }
     for d in &args.disturbance {
         parts.push(format!("disturbance {d}"));
+    }
+    if let Some(d) = &args.dead_time_drift {
+        parts.push(format!("dead-time drift {d}"));
     }
     parts.iter().map(|p| format!(", {p}")).collect()
 }

@@ -7,7 +7,7 @@ use ehs_control::ControllerKind;
 use ehs_model::PlantParams;
 use ehs_trajectory::{Trajectory, TrajectorySpec};
 
-use crate::closed_loop::{Case, Sample, run};
+use crate::closed_loop::{Case, DeadTimeDrift, Sample, run};
 use crate::disturbance::Disturbance;
 use crate::metrics::{self, Bounds, Metrics};
 use crate::noise::NoiseSpec;
@@ -87,6 +87,8 @@ pub struct Plan<'a> {
     pub noise: NoiseSpec,
     /// External torque on the joint.
     pub disturbance: &'a Disturbance,
+    /// Drift of the simulated plant's dead time.
+    pub drift: DeadTimeDrift,
     /// The trajectory and its spec.
     pub trajectory: &'a dyn Trajectory,
     /// Its spec (for naming and step figures).
@@ -171,6 +173,7 @@ impl Plan<'_> {
             duration_s: self.duration_s,
             noise: self.noise,
             disturbance: self.disturbance,
+            drift: self.drift,
         };
         let mut samples =
             Vec::with_capacity((self.duration_s / case.controller.period_s) as usize + 1);

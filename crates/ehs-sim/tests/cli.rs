@@ -2,46 +2,10 @@
 //! an independent integration, and clear errors for bad input.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-use serde_json::Value;
+mod common;
 
-fn ehs_sim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ehs-sim"))
-        .args(args)
-        .output()
-        .expect("ehs-sim runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let out = ehs_sim(args);
-    assert!(
-        out.status.success(),
-        "ehs-sim {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn metrics(dir: &Path) -> Vec<Value> {
-    let text = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json");
-    let doc: Value = serde_json::from_str(&text).expect("valid JSON");
-    doc["runs"].as_array().expect("runs").clone()
-}
-
-fn run<'a>(runs: &'a [Value], controller: &str, delay: f64) -> &'a Value {
-    runs.iter()
-        .find(|r| {
-            r["controller"] == controller && (r["delay_s"].as_f64().unwrap() - delay).abs() < 1e-12
-        })
-        .unwrap_or_else(|| panic!("no run {controller} at {delay}"))
-}
-
-fn num(v: &Value, key: &str) -> f64 {
-    v[key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("{key} missing in {v}"))
-}
+use common::{ehs_sim, metrics, num, ok, run};
 
 #[test]
 fn sine_smc_sp_compensates_the_dead_time_and_smc_does_not() {

@@ -6,6 +6,7 @@ use ehs_control::ControllerKind;
 use ehs_model::PlantParams;
 use ehs_trajectory::TrajectorySpec;
 
+use crate::closed_loop::DeadTimeDrift;
 use crate::disturbance::Disturbance;
 use crate::mismatch;
 use crate::noise::NoiseSpec;
@@ -90,6 +91,7 @@ fn study(
         plant_dead_time: PlantDeadTime::Delay { factor: 1.0 },
         noise: NoiseSpec::default(),
         disturbance: &no_push,
+        drift: DeadTimeDrift::default(),
         trajectory: trajectory.as_ref(),
         spec,
         delays_s: delays,
