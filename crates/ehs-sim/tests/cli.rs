@@ -2,6 +2,7 @@
 //! an independent integration, and clear errors for bad input.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 mod common;
 
