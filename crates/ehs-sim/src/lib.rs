@@ -12,6 +12,7 @@ pub mod paper;
 pub mod progress;
 pub mod replay;
 pub mod report;
+pub mod robustness;
 pub mod study;
 
 /// The configuration at `path`, or the built-in defaults (as `config/ehsd.toml`).

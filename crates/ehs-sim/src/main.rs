@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use ehs_sim::compare::{self, CompareArgs};
+use ehs_sim::robustness::{self, RobustnessArgs};
 use ehs_sim::{load_config, paper, progress, replay};
 
 #[derive(Parser)]
@@ -38,6 +39,9 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Run the robust SMC-SP on the whole robustness matrix and seeded random rigs;
+    /// write a markdown page and figures.
+    Robustness(RobustnessArgs),
     /// Regenerate the paper's figures (Figs. 4-9) and a markdown results table.
     Paper {
         /// Output directory: results.md and figures/ are written there.
@@ -56,6 +60,7 @@ fn main() -> ExitCode {
             config,
         } => load_config(config.as_deref())
             .and_then(|c| replay::replay_file(&c.plant, &input, &output)),
+        Command::Robustness(args) => robustness::run(&args),
         Command::Paper { out } => paper::generate(&out, &progress::printer()),
     };
     match result {

@@ -26,7 +26,11 @@ pub struct Hydraulics {
     /// correction (samples).
     x: Vector3<f64>,
     forgetting: f64,
+    steps: usize,
 }
+
+/// Steps between solutions of the normal equations.
+const SOLVE_EVERY: usize = 8;
 
 /// Prior standard deviation of the dead-time nuisance term, samples (loose: it must
 /// take whatever leakage and dead time cannot be told apart).
@@ -47,6 +51,7 @@ impl Hydraulics {
             prior,
             x: Vector3::zeros(),
             forgetting: params.forgetting,
+            steps: 0,
         }
     }
 
@@ -76,7 +81,11 @@ impl Hydraulics {
         let phi = Vector3::new(q, p, r);
         self.info = self.info * lambda + self.prior * (1.0 - lambda) + phi * phi.transpose();
         self.info_y = self.info_y * lambda + phi * target;
-        if let Some(ch) = self.info.cholesky() {
+        self.steps += 1;
+        // Slow estimates: solving every few steps is enough.
+        if self.steps.is_multiple_of(SOLVE_EVERY)
+            && let Some(ch) = self.info.cholesky()
+        {
             self.x = ch.solve(&self.info_y);
         }
     }

@@ -132,10 +132,9 @@ pub struct DelayGainBank {
     filled_after: usize,
     /// 1/(A1R*w): a flow term over the window becomes the mean speed it gives, rad/s.
     scale: f64,
-    forgetting: f64,
-    /// Prior information (diagonal) and values.
-    prior_info: [f64; 2],
-    prior_x: [f64; 2],
+    /// Per period: the forgetting factor and what the prior adds to the information
+    /// matrix and vector (stabilised forgetting).
+    step_constants: (f64, f64, f64, f64, f64),
     residual_gain: f64,
     /// Excited time a new best candidate must stay best before it is selected, s.
     dwell_s: f64,
@@ -191,9 +190,14 @@ impl DelayGainBank {
             samples_seen: 0,
             filled_after: d_max + window + 2,
             scale: 1.0 / (m.a1r * window as f64),
-            forgetting: params.forgetting,
-            prior_info,
-            prior_x,
+            step_constants: {
+                let lambda = params.forgetting;
+                let (pa, pd) = (
+                    (1.0 - lambda) * prior_info[0],
+                    (1.0 - lambda) * prior_info[1],
+                );
+                (lambda, pa, pd, pa * prior_x[0], pd * prior_x[1])
+            },
             residual_gain: 1.0 - (-period_s / params.residual_time_constant_s).exp(),
             dwell_s: params.dead_time_dwell_s,
             min_excitation: params.min_excitation,
@@ -350,26 +354,27 @@ impl DelayGainBank {
 
     /// One least-squares step of every candidate; false if the data taught nothing.
     fn learn(&mut self, y: f64) -> bool {
-        let lambda = self.forgetting;
-        let (pi, px) = (self.prior_info, self.prior_x);
+        let (lambda, pa, pd, pya, pyb) = self.step_constants;
+        let gain = self.residual_gain;
         let mut excited = false;
         for c in self.candidates.iter_mut() {
             let [f, p] = c.flow;
             let e = y - c.x[0] * f - c.x[1] * p;
-            c.residual += self.residual_gain * (e * e - c.residual);
+            c.residual += gain * (e * e - c.residual);
             if f.abs() < self.min_excitation {
                 continue;
             }
             excited = true;
             let [a, b, d] = c.info;
-            let a = lambda * a + (1.0 - lambda) * pi[0] + f * f;
+            let a = lambda * a + pa + f * f;
             let b = lambda * b + f * p;
-            let d = lambda * d + (1.0 - lambda) * pi[1] + p * p;
-            let ya = lambda * c.info_y[0] + (1.0 - lambda) * pi[0] * px[0] + f * y;
-            let yb = lambda * c.info_y[1] + (1.0 - lambda) * pi[1] * px[1] + p * y;
+            let d = lambda * d + pd + p * p;
+            let ya = lambda * c.info_y[0] + pya + f * y;
+            let yb = lambda * c.info_y[1] + pyb + p * y;
             let det = a * d - b * b;
             if det > 0.0 {
-                c.x = [(d * ya - b * yb) / det, (a * yb - b * ya) / det];
+                let inv = det.recip();
+                c.x = [(d * ya - b * yb) * inv, (a * yb - b * ya) * inv];
             }
             c.info = [a, b, d];
             c.info_y = [ya, yb];
