@@ -10,6 +10,9 @@ use super::scenario::Outcome;
 use super::tradeoff::Point;
 use crate::study::RunRecord;
 
+/// A labelled error trace: (label, time s, error deg).
+type Trace = (String, Vec<f64>, Vec<f64>);
+
 fn error_deg(r: &RunRecord) -> (Vec<f64>, Vec<f64>) {
     r.samples
         .iter()
@@ -19,7 +22,7 @@ fn error_deg(r: &RunRecord) -> (Vec<f64>, Vec<f64>) {
 
 /// One panel per case: the tracking error of each controller.
 pub fn cases(cases: &[(&str, &Outcome)], stem: &Path) -> Result<()> {
-    let traces: Vec<Vec<(String, Vec<f64>, Vec<f64>)>> = cases
+    let traces: Vec<Vec<Trace>> = cases
         .iter()
         .map(|(_, o)| {
             let mut t = Vec::new();
