@@ -31,8 +31,11 @@ impl Estimators {
     ) -> Option<Implausible> {
         let b = &self.bounds;
         let inertia = mech.j / nominal.j;
-        if !(b.flow_gain_min..=b.flow_gain_max).contains(&dg.gain) {
-            Some(Implausible::FlowGain(dg.gain))
+        // The valve's flow at no load: what gain and supply give together (the split
+        // between them is weakly determined; a reversed valve drives either negative).
+        let flow = dg.gain * dg.supply.max(0.0).sqrt();
+        if !(b.flow_gain_min..=b.flow_gain_max).contains(&flow) {
+            Some(Implausible::FlowGain(flow))
         } else if !(b.supply_min..=b.supply_max).contains(&dg.supply) {
             Some(Implausible::Supply(dg.supply))
         } else if !(1.0 / b.inertia_ratio_max..=b.inertia_ratio_max).contains(&inertia) {

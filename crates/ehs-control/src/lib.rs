@@ -45,7 +45,8 @@ pub struct Measurement {
 /// stuck or disconnected valve, a lost link), not to be adapted to.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Implausible {
-    /// The flow gain, relative to the model's.
+    /// The valve's flow gain at no load (gain times the square root of the relative
+    /// supply), relative to the model's.
     FlowGain(f64),
     /// The inertia, relative to the model's.
     Inertia(f64),

@@ -66,3 +66,57 @@ fn controller_steps_and_plant_ticks_allocate_nothing() {
         }
     }
 }
+
+/// The robust SMC-SP on a plant that is not its model, long enough for every online
+/// estimator to run every path: the dead time moving between candidates, the supply
+/// re-linearised, leakage and compliance learnt once the dead time settles, the running
+/// sums recomputed, a push observed, a hold that teaches nothing.
+#[test]
+fn the_robust_smc_sp_allocates_nothing_while_it_learns() {
+    let model = PlantParams {
+        dead_time_s: 0.1,
+        ..PlantParams::default()
+    };
+    let truth = PlantParams {
+        Kv: 0.8 * model.Kv,
+        Ps: 1.15 * model.Ps,
+        Ci: 3.0 * model.Ci,
+        J: 1.2,
+        dead_time_s: 0.107,
+        ..model.clone()
+    };
+    let mut controller = build(&ControllerParams::default(), &model);
+    let mut plant = Plant::new(&truth);
+    let mut delay = ehs_model::FractionalDeadTime::new(truth.dead_time_s, 1e-3, plant.state());
+    controller.reset(&Measurement::default());
+    let before = allocations();
+    let mut applied = 0.0;
+    for k in 0..12_000 {
+        let t = k as f64 * 1e-3;
+        let seen = delay.push(plant.state());
+        let y = Measurement {
+            theta_rad: seen.theta_rad,
+            pl_pa: Some(seen.pl_pa),
+            applied_current_a: applied,
+        };
+        // A sine for 8 s, then a hold.
+        let (a, w) = (if t < 8.0 { 0.3 } else { 0.0 }, std::f64::consts::TAU);
+        let r = RefSample {
+            pos_rad: a * (w * t).sin(),
+            vel_rad_s: a * w * (w * t).cos(),
+            acc_rad_s2: -a * w * w * (w * t).sin(),
+            jerk_rad_s3: -a * w * w * w * (w * t).cos(),
+        };
+        let u = controller.step(&y, &r);
+        let push = if (4.0..4.2).contains(&t) { -15.0 } else { 0.0 };
+        plant.advance(u, push, 1e-3);
+        applied = plant.coeffs().saturate_current(u);
+    }
+    let used = allocations() - before;
+    assert_eq!(used, 0, "allocated {used} times");
+    let e = controller.estimates();
+    assert!(
+        (e.dead_time_s - 0.107).abs() < 1.5e-3,
+        "it did learn: {e:?}"
+    );
+}
