@@ -1,9 +1,7 @@
 //! The robust SMC-SP's online estimates as a rig sees them: they find the plant, freeze
 //! during a hold, and call a broken valve implausible instead of adapting to it.
 
-use ehs_control::{
-    Controller, ControllerParams, Estimates, Implausible, Measurement, RefSample, build,
-};
+use ehs_control::{ControllerParams, Estimates, Implausible, Measurement, RefSample, build};
 use ehs_model::{FractionalDeadTime, Plant, PlantParams};
 
 /// How the simulated valve misbehaves.
