@@ -7,6 +7,7 @@ mod controllers;
 mod correction;
 mod delay_gain;
 mod estimator;
+mod gain_check;
 mod history;
 mod mechanics;
 mod params;
@@ -19,6 +20,7 @@ pub use controllers::{PidSp, Smc, SmcSp, build};
 pub use correction::{CorrectionFilter, Gap};
 pub use delay_gain::{DelayGain, DelayGainBank};
 pub use estimator::{KalmanEstimator, Kinematics};
+pub use gain_check::{GainRefusal, GainReport, check_gains};
 pub use mechanics::{Mechanics, MechanicsEstimator};
 pub use params::{
     AdaptationParams, ControllerKind, ControllerParams, EstimatorKind, EstimatorParams, PidGains,
