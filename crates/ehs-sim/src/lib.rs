@@ -5,6 +5,7 @@
 pub mod closed_loop;
 pub mod compare;
 pub mod disturbance;
+pub mod identify;
 pub mod metrics;
 pub mod mismatch;
 pub mod noise;

@@ -1,0 +1,395 @@
+//! Reading a rig's log: ehs-sim's per-run CSV or ehsd's telemetry CSV, into contiguous
+//! segments of equally spaced control periods. Only what a rig records is read: the
+//! time, the current applied over the period, and the measured (delayed) angle and load
+//! pressure; never the true state.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+
+/// Largest log read, bytes (about half an hour of ehsd telemetry at 1 kHz).
+pub const MAX_LOG_BYTES: u64 = 256 << 20;
+/// Largest number of data rows read (16.7 min at 1 kHz; an identification run needs
+/// tens of seconds).
+pub const MAX_LOG_ROWS: usize = 1_000_000;
+/// A time step longer than this many periods starts a new segment (a gap in the log).
+const GAP_PERIODS: f64 = 1.5;
+/// A time step shorter than this many periods is refused (duplicated or corrupt rows).
+const MIN_STEP_PERIODS: f64 = 0.5;
+
+/// Which program wrote the log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LogFormat {
+    /// `ehs-sim compare --out DIR`: `DIR/<controller>_<trajectory>_d<delay>.csv`.
+    Sim,
+    /// ehsd's telemetry CSV (`CycleRecord::CSV_HEADER`).
+    Telemetry,
+}
+
+impl LogFormat {
+    /// A short name for the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Sim => "ehs-sim per-run CSV",
+            Self::Telemetry => "ehsd telemetry CSV",
+        }
+    }
+}
+
+/// Contiguous, equally spaced control periods of a log.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Segment {
+    /// Line of the segment's first row in the file (1-based, the header is line 1).
+    pub first_line: u64,
+    /// Time of each period, s.
+    pub t_s: Vec<f64>,
+    /// Current applied over each period (from its time to the next), A.
+    pub current_a: Vec<f64>,
+    /// Angle measured at each period (the plant's angle one dead time earlier), rad.
+    pub theta_rad: Vec<f64>,
+    /// Load pressure measured at each period (as the angle), Pa.
+    pub pl_pa: Vec<f64>,
+}
+
+impl Segment {
+    /// Number of periods.
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// True without periods.
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    fn push(&mut self, row: &Row) {
+        if self.is_empty() {
+            self.first_line = row.line;
+        }
+        self.t_s.push(row.t_s);
+        self.current_a.push(row.current_a);
+        self.theta_rad.push(row.theta_rad);
+        self.pl_pa.push(row.pl_pa);
+    }
+}
+
+/// A log split into segments.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Log {
+    /// The file.
+    pub path: PathBuf,
+    /// Its format.
+    pub format: LogFormat,
+    /// Control period (median time step), s.
+    pub period_s: f64,
+    /// The usable segments, in file order.
+    pub segments: Vec<Segment>,
+    /// Data rows in the file.
+    pub rows: usize,
+    /// Rows skipped: joint not driven, or no measurement (ehsd telemetry only).
+    pub skipped_rows: usize,
+}
+
+impl Log {
+    /// Periods in all segments.
+    pub fn samples(&self) -> usize {
+        self.segments.iter().map(Segment::len).sum()
+    }
+}
+
+/// One data row as read.
+#[derive(Clone, Copy, Debug)]
+struct Row {
+    line: u64,
+    t_s: f64,
+    current_a: f64,
+    theta_rad: f64,
+    pl_pa: f64,
+}
+
+/// Column positions of the values read.
+struct Columns {
+    format: LogFormat,
+    t_s: usize,
+    current_a: usize,
+    theta_rad: usize,
+    pl_pa: usize,
+    state: Option<usize>,
+}
+
+/// Telemetry states in which the joint is driven in closed loop.
+const DRIVEN_STATES: [&str; 2] = ["running", "holding"];
+
+fn columns(path: &Path, header: &csv::StringRecord) -> Result<Columns> {
+    let find = |name: &str| header.iter().position(|h| h == name);
+    let format = if find("cycle").is_some() && find("state").is_some() {
+        LogFormat::Telemetry
+    } else {
+        LogFormat::Sim
+    };
+    let need = |name: &str| {
+        find(name).with_context(|| {
+            let why = if name == "pl_pa" {
+                " (identification needs the measured load pressure)"
+            } else {
+                ""
+            };
+            format!(
+                "{}:1: missing column '{name}'{why} ({}: needs t_s, current_a, theta_meas_rad, \
+                 pl_pa)",
+                path.display(),
+                format.name()
+            )
+        })
+    };
+    Ok(Columns {
+        format,
+        t_s: need("t_s")?,
+        current_a: need("current_a")?,
+        theta_rad: need("theta_meas_rad")?,
+        pl_pa: need("pl_pa")?,
+        state: find("state"),
+    })
+}
+
+/// Parses one field: a number, NaN allowed only where `nan_ok`.
+fn number(path: &Path, line: u64, name: &str, text: &str, nan_ok: bool) -> Result<f64> {
+    let v: f64 = text
+        .trim()
+        .parse()
+        .with_context(|| format!("{}:{line}: {name} '{text}' is not a number", path.display()))?;
+    if v.is_infinite() || (v.is_nan() && !nan_ok) {
+        bail!(
+            "{}:{line}: {name} must be finite, got {text}",
+            path.display()
+        );
+    }
+    Ok(v)
+}
+
+/// The time of `record`, and its row unless the telemetry says the joint was not driven
+/// or had no measurement.
+fn row(
+    path: &Path,
+    cols: &Columns,
+    record: &csv::StringRecord,
+    line: u64,
+) -> Result<(f64, Option<Row>)> {
+    let field = |i: usize, name: &str| {
+        record.get(i).with_context(|| {
+            format!(
+                "{}:{line}: {} fields, no column '{name}'",
+                path.display(),
+                record.len()
+            )
+        })
+    };
+    let telemetry = cols.format == LogFormat::Telemetry;
+    let t_s = number(path, line, "t_s", field(cols.t_s, "t_s")?, false)?;
+    let driven = match cols.state {
+        Some(i) if telemetry => DRIVEN_STATES.contains(&field(i, "state")?.trim()),
+        _ => true,
+    };
+    let r = Row {
+        line,
+        t_s,
+        current_a: number(
+            path,
+            line,
+            "current_a",
+            field(cols.current_a, "current_a")?,
+            telemetry,
+        )?,
+        theta_rad: number(
+            path,
+            line,
+            "theta_meas_rad",
+            field(cols.theta_rad, "theta_meas_rad")?,
+            telemetry,
+        )?,
+        pl_pa: number(path, line, "pl_pa", field(cols.pl_pa, "pl_pa")?, telemetry)?,
+    };
+    let measured = r.current_a.is_finite() && r.theta_rad.is_finite() && r.pl_pa.is_finite();
+    Ok((t_s, (driven && measured).then_some(r)))
+}
+
+/// Reads `path`: every row checked (numbers, finite, time increasing), ehsd rows kept only
+/// where the joint was driven (`running`, `holding`) and measured (no NaN); the kept rows
+/// split into segments at gaps. Errors name the file, the line and the reason.
+pub fn read(path: &Path) -> Result<Log> {
+    let size = std::fs::metadata(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .len();
+    if size > MAX_LOG_BYTES {
+        bail!(
+            "{}: {size} bytes is more than the {MAX_LOG_BYTES} bytes read (split the log)",
+            path.display()
+        );
+    }
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let header = reader
+        .headers()
+        .with_context(|| format!("{}:1: cannot read the header", path.display()))?
+        .clone();
+    let cols = columns(path, &header)?;
+    let mut kept: Vec<Option<Row>> = Vec::new();
+    let mut last_t: Option<f64> = None;
+    let mut record = csv::StringRecord::new();
+    loop {
+        let line = reader.position().line() + 1;
+        let more = reader
+            .read_record(&mut record)
+            .with_context(|| format!("{}:{line}: malformed row", path.display()))?;
+        if !more {
+            break;
+        }
+        let line = record.position().map_or(line, csv::Position::line);
+        if kept.len() >= MAX_LOG_ROWS {
+            bail!(
+                "{}:{line}: more than {MAX_LOG_ROWS} rows (split the log)",
+                path.display()
+            );
+        }
+        let (t, r) = row(path, &cols, &record, line)?;
+        if let Some(prev) = last_t
+            && t <= prev
+        {
+            bail!(
+                "{}:{line}: t_s not increasing ({t} s after {prev} s)",
+                path.display()
+            );
+        }
+        last_t = Some(t);
+        kept.push(r);
+    }
+    segment(path, cols.format, &kept)
+}
+
+/// Splits the kept rows (None: skipped) into segments at skipped rows and time gaps.
+fn segment(path: &Path, format: LogFormat, rows: &[Option<Row>]) -> Result<Log> {
+    let mut steps: Vec<f64> = rows
+        .windows(2)
+        .filter_map(|w| match (w[0], w[1]) {
+            (Some(a), Some(b)) => Some(b.t_s - a.t_s),
+            _ => None,
+        })
+        .collect();
+    if steps.is_empty() {
+        bail!(
+            "{}: no two consecutive usable rows ({} rows{})",
+            path.display(),
+            rows.len(),
+            if format == LogFormat::Telemetry {
+                "; only rows in state running or holding with a measurement are used"
+            } else {
+                ""
+            }
+        );
+    }
+    steps.sort_by(f64::total_cmp);
+    let period_s = steps[steps.len() / 2];
+    let mut segments = vec![Segment::default()];
+    let mut prev: Option<Row> = None;
+    for r in rows {
+        let Some(r) = *r else {
+            prev = None;
+            segments.push(Segment::default());
+            continue;
+        };
+        if let Some(p) = prev {
+            let dt = r.t_s - p.t_s;
+            if dt < MIN_STEP_PERIODS * period_s {
+                bail!(
+                    "{}:{}: time step {dt} s is less than half the period {period_s} s",
+                    path.display(),
+                    r.line
+                );
+            }
+            if dt > GAP_PERIODS * period_s {
+                segments.push(Segment::default());
+            }
+        }
+        if let Some(s) = segments.last_mut() {
+            s.push(&r);
+        }
+        prev = Some(r);
+    }
+    segments.retain(|s| s.len() >= 2);
+    Ok(Log {
+        path: path.to_owned(),
+        format,
+        period_s,
+        segments,
+        rows: rows.len(),
+        skipped_rows: rows.iter().filter(|r| r.is_none()).count(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn log_of(text: &str) -> Result<Log> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.csv");
+        std::fs::write(&path, text).unwrap();
+        read(&path)
+    }
+
+    #[test]
+    fn reads_the_sim_columns_and_ignores_the_truth() {
+        let mut text = String::from("t_s,theta_true_rad,theta_meas_rad,current_a,pl_pa\n");
+        for k in 0..5 {
+            text += &format!("{},{},0.1,0.001,2e5\n", f64::from(k) * 1e-3, 9.0);
+        }
+        let log = log_of(&text).unwrap();
+        assert_eq!(log.format, LogFormat::Sim);
+        assert_eq!(log.segments.len(), 1);
+        assert_eq!(log.segments[0].theta_rad, vec![0.1; 5]);
+        assert!((log.period_s - 1e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn telemetry_keeps_driven_measured_rows_in_segments() {
+        let mut text = String::from("cycle,t_s,state,theta_meas_rad,current_a,pl_pa\n");
+        for k in 0..12 {
+            let state = if k == 5 { "faulted" } else { "running" };
+            let theta = if k == 9 { "NaN" } else { "0.2" };
+            text += &format!("{k},{},{state},{theta},0.0,1e5\n", f64::from(k) * 1e-3);
+        }
+        let log = log_of(&text).unwrap();
+        assert_eq!(log.format, LogFormat::Telemetry);
+        let lens: Vec<usize> = log.segments.iter().map(Segment::len).collect();
+        assert_eq!(lens, vec![5, 3, 2]);
+        assert_eq!(log.skipped_rows, 2);
+        assert_eq!(log.segments[1].first_line, 8);
+    }
+
+    #[test]
+    fn bad_input_names_file_line_and_reason() {
+        let e = log_of("t_s,current_a,theta_meas_rad\n0,0,0\n").unwrap_err();
+        assert!(e.to_string().contains(":1: missing column 'pl_pa'"), "{e}");
+        let e = log_of("t_s,current_a,theta_meas_rad,pl_pa\n0,0,0,0\n0.001,0,x,0\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains(":3: theta_meas_rad 'x' is not a number"),
+            "{e}"
+        );
+        let e = log_of("t_s,current_a,theta_meas_rad,pl_pa\n0,0,0,0\n0.001,NaN,0,0\n").unwrap_err();
+        assert!(
+            e.to_string().contains(":3: current_a must be finite"),
+            "{e}"
+        );
+        let e =
+            log_of("t_s,current_a,theta_meas_rad,pl_pa\n0.002,0,0,0\n0.001,0,0,0\n").unwrap_err();
+        assert!(e.to_string().contains(":3: t_s not increasing"), "{e}");
+        let e = log_of("t_s,current_a,theta_meas_rad,pl_pa\n").unwrap_err();
+        assert!(
+            e.to_string().contains("no two consecutive usable rows"),
+            "{e}"
+        );
+    }
+}
