@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use ehs_sim::compare::{self, CompareArgs};
+use ehs_sim::identify::{self, IdentifyArgs};
 use ehs_sim::{load_config, paper, progress, replay};
 
 #[derive(Parser)]
@@ -38,6 +39,9 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Identify the dead time and the model's parameter groups from a log (ehs-sim's
+    /// per-run CSV or ehsd's telemetry); print a fit report, write the identified config.
+    Identify(IdentifyArgs),
     /// Regenerate the paper's figures (Figs. 4-9) and a markdown results table.
     Paper {
         /// Output directory: results.md and figures/ are written there.
@@ -56,6 +60,7 @@ fn main() -> ExitCode {
             config,
         } => load_config(config.as_deref())
             .and_then(|c| replay::replay_file(&c.plant, &input, &output)),
+        Command::Identify(args) => identify::run(&args),
         Command::Paper { out } => paper::generate(&out, &progress::printer()),
     };
     match result {

@@ -95,14 +95,18 @@ impl fmt::Display for Estimate {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{:<10} {:>12.5e} +- {:<10.3e} ({:>5.1} %) {:<16} nominal {:>11.4e} (x{:.3})",
+            "{:<10} {:>12.5e} +- {:<10.3e} ({:>5.2} %) {:<16} nominal {:>11.4e} ({})",
             self.name,
             self.value,
             self.half_width,
             100.0 * self.relative_half_width(),
             self.unit,
             self.nominal,
-            self.ratio()
+            if self.nominal == 0.0 {
+                "-".to_owned()
+            } else {
+                format!("x{:.4}", self.ratio())
+            }
         )?;
         match &self.why_not {
             Some(why) => write!(f, "  NOT DETERMINED: {why}; config value kept"),

@@ -290,7 +290,8 @@ fn segment(path: &Path, format: LogFormat, rows: &[Option<Row>]) -> Result<Log> 
         );
     }
     steps.sort_by(f64::total_cmp);
-    let period_s = steps[steps.len() / 2];
+    // To the nanosecond: decimal times are not exact in binary.
+    let period_s = (steps[steps.len() / 2] * 1e9).round() * 1e-9;
     let mut segments = vec![Segment::default()];
     let mut prev: Option<Row> = None;
     for r in rows {

@@ -1,8 +1,137 @@
 //! `ehs-sim identify`: the dead time and the model's identifiable parameter groups from
-//! a rig's log (`docs/identification.md`).
+//! a rig's log, by batch least squares on the mechanical and the load-pressure
+//! equations; a fit report with intervals and a replay; a config with the identified
+//! `[plant]` (`docs/identification.md`).
 
+pub mod config_out;
+pub mod dead_time;
 pub mod estimate;
+pub mod fit_report;
 pub mod log;
 pub mod lsq;
 pub mod mechanics;
 pub mod pressure;
+pub mod replay_fit;
+pub mod update;
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use ehs_config::Config;
+
+use dead_time::ScanRange;
+use fit_report::Report;
+
+/// Fewest equations each of the two regressions needs (2 s at 1 kHz).
+pub const MIN_EQUATIONS: usize = 2000;
+/// Smallest upper end of the dead-time scan, s.
+const MIN_SCAN_MAX_S: f64 = 0.2;
+
+/// Command-line arguments of `identify`.
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    /// The log: ehs-sim's per-run CSV (`compare --out`) or ehsd's telemetry CSV.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// The config to start from; every section but the identified [plant] keys is kept
+    /// (default: the built-in nominal set).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The identified config to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Largest dead time scanned, s (default: twice the config's, at least 0.2 s).
+    #[arg(long)]
+    pub dead_time_max_s: Option<f64>,
+}
+
+/// The whole-sample dead times to scan.
+fn scan_range(args: &IdentifyArgs, config: &Config, period_s: f64) -> Result<ScanRange> {
+    let max_s = match args.dead_time_max_s {
+        Some(s) if s.is_finite() && (0.0..=1.0).contains(&s) => s,
+        Some(s) => bail!("--dead-time-max-s: {s} s must be in [0, 1]"),
+        None => (2.0 * config.plant.dead_time_s).max(MIN_SCAN_MAX_S),
+    };
+    Ok(ScanRange {
+        n_min: 0,
+        n_max: (max_s / period_s).round() as usize,
+    })
+}
+
+/// A progress line on stderr every tenth of `total`.
+fn progress(what: &'static str) -> impl Fn(usize, usize) {
+    move |done, total| {
+        if total > 0 && (done * 10 / total != (done - 1) * 10 / total || done == total) {
+            eprintln!("ehs-sim identify: {what}: {} %", 100 * done / total);
+        }
+    }
+}
+
+/// Runs `identify`: reads the log, fits, prints the report, writes the config.
+pub fn run(args: &IdentifyArgs) -> Result<()> {
+    let config = crate::load_config(args.config.as_deref())?;
+    let log = log::read(&args.input)?;
+    let range = scan_range(args, &config, log.period_s)?;
+    let plant = &config.plant;
+    let nominal = mechanics::Nominal {
+        a1r_m3_rad: plant.derived().a1r,
+        j_kg_m2: plant.J,
+        b_nm_s_rad: plant.B,
+        gravity_torque_nm: plant.gravity_torque,
+    };
+    eprintln!(
+        "ehs-sim identify: {}: {} periods in {} segments",
+        args.input.display(),
+        log.samples(),
+        log.segments.len()
+    );
+    let mech = mechanics::identify(&log, &nominal);
+    let press = dead_time::identify(&log, plant, range, &progress("dead-time scan"));
+    let (Some(mech), Some(press)) = (mech, press) else {
+        bail!(
+            "{}: too few samples: {} usable periods (need {} equations beyond the largest \
+             dead time scanned, {} s, in a segment without gaps)",
+            args.input.display(),
+            log.samples(),
+            MIN_EQUATIONS,
+            range.n_max as f64 * log.period_s
+        );
+    };
+    if mech.fit.samples < MIN_EQUATIONS || press.fit.samples < MIN_EQUATIONS {
+        bail!(
+            "{}: too few samples: {} mechanical and {} load-pressure equations (need {})",
+            args.input.display(),
+            mech.fit.samples,
+            press.fit.samples,
+            MIN_EQUATIONS
+        );
+    }
+    let update = update::apply(plant, &mech, &press, config.controller.period_s);
+    let report = Report::new(&log, &config, &mech, &press, &update, range);
+    print!("{report}");
+    for w in report.warnings() {
+        eprintln!("ehs-sim identify: warning: {w}");
+    }
+    if update.changes.is_empty() {
+        bail!(
+            "{}: nothing is excited enough to identify; no config written (record an \
+             excitation run: docs/identification.md)",
+            args.input.display()
+        );
+    }
+    let base = config_out::base_text(args.config.as_deref(), plant)?;
+    let origin = args
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("<built-in nominal set>"));
+    let text = config_out::render(
+        &base,
+        &origin,
+        &update,
+        &report.header(&args.input, &origin),
+    )?;
+    config_out::write(&args.out, &text)?;
+    eprintln!("ehs-sim identify: wrote {}", args.out.display());
+    Ok(())
+}

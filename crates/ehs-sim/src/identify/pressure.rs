@@ -164,7 +164,7 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::identify::log::LogFormat;
     use crate::identify::lsq;
