@@ -6,7 +6,9 @@
 use ehs_model::PlantParams;
 use nalgebra::{DMatrix, DVector};
 
-use super::estimate::{Estimate, MAX_DEAD_TIME_HALF_WIDTH_S};
+use super::estimate::{
+    Estimate, MAX_DEAD_TIME_HALF_WIDTH_S, SYSTEMATIC_DEAD_TIME_S, with_systematic,
+};
 use super::log::Log;
 use super::lsq::{self, Fit};
 use super::pressure::{self, Point, Setup};
@@ -118,21 +120,35 @@ fn fraction(point: &Point) -> f64 {
     point.gain.map_or(0.0, |(g, gf)| gf / g)
 }
 
-/// From the best whole-sample candidate `n0`: the supply pressure, and the whole part
-/// moved until the fraction lies in [0, 1).
-fn refine(log: &Log, setup: &Setup, range: ScanRange, ps_nominal: f64, n0: usize) -> Option<Point> {
+/// From the whole-sample candidate `n0` and the supply `ps_pa`: the supply pressure,
+/// and the whole part moved until the fraction lies in [0, 1).
+fn refine(
+    log: &Log,
+    setup: &Setup,
+    range: ScanRange,
+    ps_nominal: f64,
+    n0: usize,
+    ps_pa: f64,
+) -> Option<Point> {
     let mut point = Point {
         n: n0,
-        ps_pa: ps_nominal,
+        ps_pa,
         gain: None,
     };
     for _ in 0..FRACTION_ROUNDS {
         point = gauss_newton(log, setup, ps_nominal, point)?;
         let f = fraction(&point);
-        if f >= 1.0 && point.n < range.n_max {
-            point.n += 1;
-        } else if f < 0.0 && point.n > range.n_min {
-            point.n -= 1;
+        if !(0.0..1.0).contains(&f) && f.is_finite() {
+            let n =
+                (point.n as f64 + f.floor()).clamp(range.n_min as f64, range.n_max as f64) as usize;
+            if n == point.n {
+                break;
+            }
+            point = Point {
+                n,
+                gain: None,
+                ..point
+            };
         } else {
             break;
         }
@@ -195,7 +211,10 @@ fn dead_time(fit: &Fit, point: &Point, period_s: f64, nominal_s: f64, edge: bool
         + 2.0 * grad[0] * grad[1] * fit.cov[(2, 3)]
         + grad[1] * grad[1] * fit.cov[(3, 3)];
     let value = (point.n as f64 + f) * period_s;
-    let half_width = lsq::Z95 * var.max(0.0).sqrt() * period_s;
+    let half_width = with_systematic(
+        lsq::Z95 * var.max(0.0).sqrt() * period_s,
+        SYSTEMATIC_DEAD_TIME_S,
+    );
     let why_not = if g.is_nan() || g <= 0.0 {
         Some("the flow gain is not determined".to_owned())
     } else if edge {
@@ -232,9 +251,13 @@ pub fn identify(
     progress: &dyn Fn(usize, usize),
 ) -> Option<PressureResult> {
     let setup = setup(log, plant, range);
-    let scan = scan(log, &setup, range, plant.Ps, progress);
-    let &(n0, _) = scan.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
-    let refined = refine(log, &setup, range, plant.Ps, n0)?;
+    // Scan at the config's supply, refine, scan again at the refined supply.
+    let first = scan(log, &setup, range, plant.Ps, progress);
+    let &(n0, _) = first.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let rough = refine(log, &setup, range, plant.Ps, n0, plant.Ps)?;
+    let scan = scan(log, &setup, range, rough.ps_pa, progress);
+    let &(n1, _) = scan.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let refined = refine(log, &setup, range, plant.Ps, n1, rough.ps_pa)?;
     let d = plant.derived();
     let nominal = [1.0 / d.kh, d.ctp];
     let mut held = [false; 3];

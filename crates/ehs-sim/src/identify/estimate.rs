@@ -10,6 +10,20 @@ pub const MAX_RELATIVE_HALF_WIDTH: f64 = 0.1;
 /// this, s.
 pub const MAX_DEAD_TIME_HALF_WIDTH_S: f64 = 0.5e-3;
 
+/// Relative systematic error of the batch equations, discretised at the control period,
+/// added in quadrature to each group's statistical interval. The kernel sums take the
+/// load pressure as smooth between samples, but it has a kink at every sample (the valve
+/// current is held over a period): on noise-free simulated logs the groups come out
+/// 0.01-0.14 % off (J, B/J, g/J about +0.1 %); this allows three times the largest seen.
+pub const SYSTEMATIC_RELATIVE: f64 = 3e-3;
+/// Systematic error of the dead time (4 us seen on noise-free logs), s.
+pub const SYSTEMATIC_DEAD_TIME_S: f64 = 2e-5;
+
+/// A statistical half-width with the systematic part `systematic` added in quadrature.
+pub fn with_systematic(statistical: f64, systematic: f64) -> f64 {
+    statistical.hypot(systematic)
+}
+
 /// One identifiable group of parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Estimate {
@@ -30,15 +44,17 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// A group estimated with `half_width`, determined if the interval is narrow enough
-    /// and the value physical (`positive` groups must be > 0).
+    /// A group estimated with the statistical half-width `statistical` (the systematic
+    /// part is added here), determined if the interval is narrow enough and the value
+    /// physical (`positive` groups must be > 0).
     pub fn relative(
         name: &'static str,
         unit: &'static str,
-        (value, half_width): (f64, f64),
+        (value, statistical): (f64, f64),
         nominal: f64,
         positive: bool,
     ) -> Self {
+        let half_width = with_systematic(statistical, SYSTEMATIC_RELATIVE * value.abs());
         let why_not = if !value.is_finite() || !half_width.is_finite() {
             Some("not excited".to_owned())
         } else if positive && value <= 0.0 {

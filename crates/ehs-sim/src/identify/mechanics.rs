@@ -52,14 +52,20 @@ pub struct MechanicsResult {
     pub fit: Fit,
 }
 
-/// Regressor rows `[P_K, -w_K, -sin_K, -1]` and outputs of one segment.
+/// Regressor rows `[P_K, -w_K, -sin_K, -1]` and outputs of one segment. The kernel sums
+/// are trapezoid sums with their Euler-Maclaurin end and kink corrections (exact to
+/// O(T^4)): the left side is exact, so an O(T^2) right side would bias the fit by about
+/// (omega T)^2/12, 1e-3 at the hydraulic resonance.
 fn segment_rows(seg: &Segment, w: usize, period_s: f64, phi: &mut Vec<f64>, y: &mut Vec<f64>) {
     let (th, pl) = (&seg.theta_rad, &seg.pl_pa);
     let norm = (w * w) as f64;
-    for k in w..seg.len().saturating_sub(w) {
-        let mut p_k = w as f64 * pl[k];
-        let mut sin_k = w as f64 * th[k].sin();
-        let mut speed = 0.5 * (th[k + w] - th[k - w]);
+    let second = |x: &dyn Fn(usize) -> f64, k: usize| (x(k + w) - 2.0 * x(k) + x(k - w)) / 12.0;
+    // Twice the period times the speed at m, from the central difference.
+    let d = |m: usize| th[m + 1] - th[m - 1];
+    for k in w + 1..seg.len().saturating_sub(w + 1) {
+        let mut p_k = w as f64 * pl[k] + second(&|m| pl[m], k);
+        let mut sin_k = w as f64 * th[k].sin() + second(&|m| th[m].sin(), k);
+        let mut speed = 0.5 * (th[k + w] - th[k - w]) - (d(k + w) - 2.0 * d(k) + d(k - w)) / 24.0;
         for j in 1..w {
             let weight = (w - j) as f64;
             p_k += weight * (pl[k + j] + pl[k - j]);

@@ -41,6 +41,11 @@ pub struct IdentifyArgs {
     /// The identified config to write.
     #[arg(long)]
     pub out: PathBuf,
+    /// Smallest dead time scanned, s (default 0; in closed loop a candidate shorter than
+    /// the 10 ms load-pressure window fits currents that reacted to the noise of the
+    /// measurements it is fitted to: docs/identification.md).
+    #[arg(long)]
+    pub dead_time_min_s: Option<f64>,
     /// Largest dead time scanned, s (default: twice the config's, at least 0.2 s).
     #[arg(long)]
     pub dead_time_max_s: Option<f64>,
@@ -48,15 +53,25 @@ pub struct IdentifyArgs {
 
 /// The whole-sample dead times to scan.
 fn scan_range(args: &IdentifyArgs, config: &Config, period_s: f64) -> Result<ScanRange> {
-    let max_s = match args.dead_time_max_s {
-        Some(s) if s.is_finite() && (0.0..=1.0).contains(&s) => s,
-        Some(s) => bail!("--dead-time-max-s: {s} s must be in [0, 1]"),
-        None => (2.0 * config.plant.dead_time_s).max(MIN_SCAN_MAX_S),
+    let seconds = |arg: Option<f64>, name: &str, default: f64| match arg {
+        Some(s) if s.is_finite() && (0.0..=1.0).contains(&s) => Ok(s),
+        Some(s) => bail!("--{name}: {s} s must be in [0, 1]"),
+        None => Ok(default),
     };
-    Ok(ScanRange {
-        n_min: 0,
+    let min_s = seconds(args.dead_time_min_s, "dead-time-min-s", 0.0)?;
+    let max_s = seconds(
+        args.dead_time_max_s,
+        "dead-time-max-s",
+        (2.0 * config.plant.dead_time_s).max(MIN_SCAN_MAX_S),
+    )?;
+    let range = ScanRange {
+        n_min: (min_s / period_s).round() as usize,
         n_max: (max_s / period_s).round() as usize,
-    })
+    };
+    if range.n_max < range.n_min + 2 {
+        bail!("the dead-time scan {min_s} s .. {max_s} s must span at least two periods");
+    }
+    Ok(range)
 }
 
 /// A progress line on stderr every tenth of `total`.

@@ -76,8 +76,9 @@ fn flow_sums(seg: &Segment, setup: &Setup, n: usize, ps: f64) -> (Vec<f64>, Vec<
     (q, dq)
 }
 
-/// Calls `f(row, y)` for every window of every segment long enough for the history.
-fn visit(log: &Log, setup: &Setup, point: &Point, mut f: impl FnMut(&[f64; COLUMNS], f64)) {
+/// Calls `f(row, y)` for every window of every segment long enough for the history; the
+/// row is the regression's [`COLUMNS`] and then `dF_n/dPs` (for the scan).
+fn visit(log: &Log, setup: &Setup, point: &Point, mut f: impl FnMut(&[f64; COLUMNS + 1], f64)) {
     let (w, t, a1r) = (setup.window, setup.period_s, setup.a1r_m3_rad);
     let scale = t / a1r;
     for seg in log.segments.iter().filter(|s| s.len() > setup.history + w) {
@@ -98,7 +99,15 @@ fn visit(log: &Log, setup: &Setup, point: &Point, mut f: impl FnMut(&[f64; COLUM
                 scale * ((g - gf) * sum(&dq0) + gf * sum(&dq1)) - setup.cts * w as f64 * scale
             });
             let y = th[k] - th[k - w] + setup.cts * point.ps_pa * w as f64 * scale;
-            let row = [-(pl[k] - pl[k - w]) / a1r, -scale * pl_sum, f_n, d_n, d_ps];
+            let df_n = scale * sum(&dq0);
+            let row = [
+                -(pl[k] - pl[k - w]) / a1r,
+                -scale * pl_sum,
+                f_n,
+                d_n,
+                d_ps,
+                df_n,
+            ];
             f(&row, y);
         }
     }
@@ -122,14 +131,16 @@ pub fn regression(log: &Log, setup: &Setup, point: &Point) -> (DMatrix<f64>, DVe
     )
 }
 
-/// Sum of squared residuals at a whole-sample dead time of `n` periods (the flow term
-/// F_n alone: c, Ctp and G fitted) and supply `ps_pa`, by the column-scaled normal
-/// equations and a second pass for the residual; and the equations used. For the
-/// dead-time scan: no matrix is built.
+/// Sum of squared residuals at a whole-sample dead time of `n` periods and the supply
+/// pressure linearised about `ps_pa` (columns phi_c, phi_l, F_n, dF_n/dPs: c, Ctp, G and
+/// G dPs fitted), by the column-scaled normal equations and a second pass for the
+/// residual; and the equations used. For the dead-time scan: no matrix is built.
 ///
 /// A whole-sample scan, not the fractional model: with (F_n, D_n) a wrong n fits almost
 /// as well by extrapolating (f outside [0, 1]), while with F_n alone a period's error
-/// leaves the flow's whole change over a period in the residual.
+/// leaves the flow's whole change over a period in the residual. The supply's column
+/// matters: with the supply 15 % off and a chattering current (both flow directions
+/// within a few periods), a fixed supply moves the residual's minimum by 13 periods.
 pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize)> {
     let point = Point {
         n,
@@ -138,12 +149,12 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
     };
     let (mut ata, mut aty, mut rows) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros(), 0);
     visit(log, setup, &point, |row, y| {
-        let a = Vector4::new(row[0], row[1], row[2], 0.0);
+        let a = Vector4::new(row[0], row[1], row[2], row[5]);
         ata += a * a.transpose();
         aty += a * y;
         rows += 1;
     });
-    if rows <= 3 {
+    if rows <= 4 {
         return None;
     }
     let d = Matrix4::from_diagonal(
@@ -157,7 +168,7 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
             .ok()?;
     let mut sum = 0.0;
     visit(log, setup, &point, |row, y| {
-        let e = y - (row[0] * x[0] + row[1] * x[1] + row[2] * x[2]);
+        let e = y - (row[0] * x[0] + row[1] * x[1] + row[2] * x[2] + row[5] * x[3]);
         sum += e * e;
     });
     sum.is_finite().then_some((sum, rows))
