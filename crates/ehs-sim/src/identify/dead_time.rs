@@ -153,7 +153,10 @@ fn refine(
             break;
         }
     }
-    Some(point)
+    match point.gain {
+        Some(_) => Some(point),
+        None => gauss_newton(log, setup, ps_nominal, point),
+    }
 }
 
 /// The parametrisation with held groups (index 0: c, 1: Ctp, 4: the supply pressure's

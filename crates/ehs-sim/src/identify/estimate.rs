@@ -10,6 +10,11 @@ pub const MAX_RELATIVE_HALF_WIDTH: f64 = 0.1;
 /// this, s.
 pub const MAX_DEAD_TIME_HALF_WIDTH_S: f64 = 0.5e-3;
 
+/// A value more than this factor off the config's is taken as implausible, not as
+/// identified (a model that does not describe the log, or an unexcited direction whose
+/// noise the fit explains).
+pub const PLAUSIBLE_FACTOR: f64 = 10.0;
+
 /// Relative systematic error of the batch equations, discretised at the control period,
 /// added in quadrature to each group's statistical interval. The kernel sums take the
 /// load pressure as smooth between samples, but it has a kink at every sample (the valve
@@ -59,6 +64,12 @@ impl Estimate {
             Some("not excited".to_owned())
         } else if positive && value <= 0.0 {
             Some(format!("implausible value {value:.4e} (must be > 0)"))
+        } else if nominal != 0.0
+            && !(1.0 / PLAUSIBLE_FACTOR..=PLAUSIBLE_FACTOR).contains(&(value / nominal))
+        {
+            Some(format!(
+                "implausible value {value:.4e}, more than {PLAUSIBLE_FACTOR} times off the config's"
+            ))
         } else if half_width > MAX_RELATIVE_HALF_WIDTH * value.abs() {
             Some(format!(
                 "interval +-{:.0} % wider than {:.0} %",

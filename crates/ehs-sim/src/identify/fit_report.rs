@@ -89,7 +89,8 @@ impl<'a> Report<'a> {
         }
         let (d, hw) = self.mech.offset_rad_s2;
         let torque = d * self.inertia_kg_m2;
-        if d.abs() > hw && torque.abs() > 0.5 {
+        let moved = self.mech.groups.iter().any(|g| g.determined);
+        if moved && d.abs() > hw && torque.abs() > 0.5 {
             w.push(format!(
                 "an unmodelled constant torque of {torque:.2} N m (T_ext; friction or a pressure-sensor offset?)"
             ));

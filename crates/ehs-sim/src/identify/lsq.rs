@@ -68,7 +68,8 @@ pub fn solve(phi: &DMatrix<f64>, y: &DVector<f64>) -> Option<Fit> {
 }
 
 /// Solves `y = Phi (M z + x0) + e` for `z` and returns the fit of `x = M z + x0` (a
-/// parameter with a zero row in `M` is held at its `x0`).
+/// parameter with a zero row in `M` is held at its `x0`); None if the dimensions do not
+/// match, there are no more equations than unknowns, or a number is not finite.
 pub fn solve_affine(
     phi: &DMatrix<f64>,
     y: &DVector<f64>,
@@ -77,6 +78,9 @@ pub fn solve_affine(
 ) -> Option<Fit> {
     let n = phi.nrows();
     let q = m.ncols();
+    if phi.ncols() != m.nrows() || m.nrows() != x0.len() || y.len() != n {
+        return None;
+    }
     let rhs = y - phi * x0;
     if n <= q || !rhs.iter().all(|v| v.is_finite()) || !phi.iter().all(|v| v.is_finite()) {
         return None;

@@ -24,6 +24,9 @@ use super::lsq::{self, Fit};
 /// Half-width of the kernel, s (the excitation's highest line, 6 Hz, passes with 95 %
 /// of its amplitude).
 pub const KERNEL_HALF_WIDTH_S: f64 = 0.02;
+/// Below this span of the measured angle the mechanics are not excited at all (a hold:
+/// what varies is the sensor's noise, and a fit would explain noise), rad (1.1 deg).
+pub const MIN_ANGLE_SPAN_RAD: f64 = 0.02;
 /// Number of regression parameters: a, b, c, d.
 const P: usize = 4;
 
@@ -118,6 +121,18 @@ fn parametrisation(nom: &Nominal, held: [bool; 3]) -> (DMatrix<f64>, DVector<f64
     (m, x0)
 }
 
+/// Peak-to-peak of the measured angle over all segments, rad.
+pub fn angle_span_rad(log: &Log) -> f64 {
+    let all = || {
+        log.segments
+            .iter()
+            .flat_map(|s| s.theta_rad.iter().copied())
+    };
+    let max = all().fold(f64::NEG_INFINITY, f64::max);
+    let min = all().fold(f64::INFINITY, f64::min);
+    (max - min).max(0.0)
+}
+
 /// The groups of `fit`, each determined or not.
 fn groups(fit: &Fit, nom: &Nominal, held: [bool; 3]) -> [Estimate; 3] {
     let names = [("A1R/J", "rad/(s^2 Pa)"), ("B/J", "1/s"), ("g/J", "1/s^2")];
@@ -150,11 +165,20 @@ fn groups(fit: &Fit, nom: &Nominal, held: [bool; 3]) -> [Estimate; 3] {
 pub fn identify(log: &Log, nom: &Nominal) -> Option<MechanicsResult> {
     let w = ((KERNEL_HALF_WIDTH_S / log.period_s).round() as usize).max(2);
     let (phi, y) = regression(log, w);
-    let mut held = [false; 3];
+    let span = angle_span_rad(log);
+    let mut held = [span < MIN_ANGLE_SPAN_RAD; 3];
     loop {
         let (m, x0) = parametrisation(nom, held);
         let fit = lsq::solve_affine(&phi, &y, &m, &x0)?;
-        let groups = groups(&fit, nom, held);
+        let mut groups = groups(&fit, nom, held);
+        if span < MIN_ANGLE_SPAN_RAD {
+            let why = format!(
+                "the angle spans {:.2} deg, less than {:.1} deg: nothing is excited",
+                span.to_degrees(),
+                MIN_ANGLE_SPAN_RAD.to_degrees()
+            );
+            groups = groups.map(|g| Estimate::held(g.name, g.unit, g.nominal, why.clone()));
+        }
         let worst = (0..3)
             .filter(|&i| !held[i] && !groups[i].determined)
             .max_by(|&i, &j| {

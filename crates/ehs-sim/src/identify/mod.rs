@@ -101,6 +101,19 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         log.samples(),
         log.segments.len()
     );
+    let history = range.n_max + 2 + (dead_time::WINDOW_S / log.period_s).round() as usize;
+    let usable: usize = log
+        .segments
+        .iter()
+        .map(|s| s.len().saturating_sub(history))
+        .sum();
+    if usable < MIN_EQUATIONS {
+        bail!(
+            "{}: too few samples: {usable} periods beyond the largest dead time scanned ({} s)              and a window in segments without gaps (need {MIN_EQUATIONS})",
+            args.input.display(),
+            range.n_max as f64 * log.period_s
+        );
+    }
     let mech = mechanics::identify(&log, &nominal);
     let press = dead_time::identify(&log, plant, range, &progress("dead-time scan"));
     let (Some(mech), Some(press)) = (mech, press) else {
