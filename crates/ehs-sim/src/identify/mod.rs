@@ -88,6 +88,15 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
     let config = crate::load_config(args.config.as_deref())?;
     let log = log::read(&args.input)?;
     let range = scan_range(args, &config, log.period_s)?;
+    let period_s = config.controller.period_s;
+    if (log.period_s / period_s - 1.0).abs() > 0.01 {
+        eprintln!(
+            "ehs-sim identify: warning: the log's period {} ms is not the config's control \
+             period {} ms; the dead time is written in whole periods of the config's",
+            log.period_s * 1e3,
+            period_s * 1e3
+        );
+    }
     let plant = &config.plant;
     let nominal = mechanics::Nominal {
         a1r_m3_rad: plant.derived().a1r,
