@@ -118,7 +118,8 @@ pub fn run(args: &IdentifyArgs) -> Result<()> {
         .sum();
     if usable < MIN_EQUATIONS {
         bail!(
-            "{}: too few samples: {usable} periods beyond the largest dead time scanned ({} s)              and a window in segments without gaps (need {MIN_EQUATIONS})",
+            "{}: too few samples: {usable} periods beyond the largest dead time scanned ({} s) \
+             and a window in segments without gaps (need {MIN_EQUATIONS})",
             args.input.display(),
             range.n_max as f64 * log.period_s
         );

@@ -2,6 +2,7 @@
 
 use std::fmt::Write as _;
 
+use super::identification::{Identification, RIG, RIG_DEAD_TIME_S};
 use super::scenario::Scenario;
 use super::tradeoff::Point;
 use super::verdict::Verdict;
@@ -73,12 +74,62 @@ pub struct Extras<'a> {
     pub seed: u64,
     /// The command that wrote the page.
     pub command: &'a str,
+    /// The identification case.
+    pub identification: &'a Identification,
+}
+
+/// Largest identified dead-time error, s.
+const IDENTIFIED_DEAD_TIME_ERROR_MAX_S: f64 = 1e-3;
+/// Largest sine RMS with the identified config, deg.
+const IDENTIFIED_RMSE_MAX_DEG: f64 = 0.05;
+/// Least improvement over the nominal config.
+const IDENTIFIED_RATIO_MIN: f64 = 5.0;
+
+fn rmse(r: &crate::study::RunRecord) -> f64 {
+    r.metrics.rmse_deg.unwrap_or(f64::INFINITY)
+}
+
+/// Whether the identification case met its target.
+pub fn identification_met(i: &Identification) -> bool {
+    (i.dead_time_s - RIG_DEAD_TIME_S).abs() <= IDENTIFIED_DEAD_TIME_ERROR_MAX_S
+        && rmse(&i.identified) <= IDENTIFIED_RMSE_MAX_DEG
+        && rmse(&i.nominal) >= IDENTIFIED_RATIO_MIN * rmse(&i.identified)
+}
+
+fn identification(md: &mut String, i: &Identification) {
+    let (id, nom) = (rmse(&i.identified), rmse(&i.nominal));
+    let _ = writeln!(
+        md,
+        "## identification\n\nA rig `--mismatch {RIG}` with a dead time of {RIG_DEAD_TIME_S} s \
+         against the model's 0.1 s; a 20 s `excitation` log with the nominal config; \
+         `ehs-sim identify`; then the sine on the same rig with the identified config and \
+         with the nominal one (the robust SMC-SP in both).\n"
+    );
+    let _ = writeln!(
+        md,
+        "| dead time identified (true) | sine RMS, identified config (deg) | sine RMS, nominal \
+         config (deg) | ratio | target | met |\n|---|---|---|---|---|---|"
+    );
+    let _ = writeln!(
+        md,
+        "| {:.1} ms ({:.1} ms) | {id:.4} | {nom:.4} | {:.1}x | dead time within 1 ms, RMS <= \
+         {IDENTIFIED_RMSE_MAX_DEG}, >= {IDENTIFIED_RATIO_MIN}x better | {} |\n",
+        i.dead_time_s * 1e3,
+        RIG_DEAD_TIME_S * 1e3,
+        nom / id,
+        if identification_met(i) {
+            "yes"
+        } else {
+            "**no**"
+        }
+    );
 }
 
 /// The page.
 pub fn page(rows: &[Row<'_>], extras: &Extras<'_>) -> String {
     let mut md = String::new();
-    let met = rows.iter().filter(|r| r.verdict.met()).count();
+    let met = rows.iter().filter(|r| r.verdict.met()).count()
+        + usize::from(identification_met(extras.identification));
     let _ = writeln!(
         md,
         "# Robustness of the robust SMC-SP\n\nWritten by `{}`. Every case: the default configuration \
@@ -89,7 +140,7 @@ pub fn page(rows: &[Row<'_>], extras: &Extras<'_>) -> String {
          the same predictor. The valve current's total variation (TV) is against the nominal \
          run's. **{met} of {} targets met.**\n",
         extras.command,
-        rows.len()
+        rows.len() + 1
     );
     let mut groups: Vec<&str> = Vec::new();
     for r in rows {
@@ -128,6 +179,7 @@ pub fn page(rows: &[Row<'_>], extras: &Extras<'_>) -> String {
             );
         }
     }
+    identification(&mut md, extras.identification);
     tradeoff(&mut md, extras);
     md
 }

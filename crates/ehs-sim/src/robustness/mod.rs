@@ -3,6 +3,7 @@
 //! trade-off its correction bandwidth sets; a markdown page and figures.
 
 mod figures;
+mod identification;
 mod markdown;
 mod matrix;
 mod rigs;
@@ -68,6 +69,13 @@ pub fn run(args: &RobustnessArgs) -> Result<()> {
         outcomes.push(o);
     }
     let rows = judge(&cases, &outcomes);
+    eprintln!("ehs-sim: identification: a 20 s excitation log of a mismatched rig...");
+    let scratch = std::env::temp_dir().join(format!("ehs-sim-robustness-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)
+        .with_context(|| format!("cannot create {}", scratch.display()))?;
+    let identified = identification::run(&config, &scratch);
+    let _ = std::fs::remove_dir_all(&scratch);
+    let identified = identified?;
     eprintln!("ehs-sim: the correction bandwidth's trade-off...");
     let tradeoff = tradeoff::sweep(&config)?;
     let shown: Vec<(&str, &Outcome)> = FIGURE_CASES
@@ -99,14 +107,16 @@ pub fn run(args: &RobustnessArgs) -> Result<()> {
             push_blind,
             seed: args.seed,
             command: &command,
+            identification: &identified,
         },
     );
     let path = args.out.join("robustness.md");
     std::fs::write(&path, page).with_context(|| format!("cannot write {}", path.display()))?;
-    let met = rows.iter().filter(|r| r.verdict.met()).count();
+    let met = rows.iter().filter(|r| r.verdict.met()).count()
+        + usize::from(markdown::identification_met(&identified));
     eprintln!(
         "ehs-sim: {met} of {} targets met; wrote {} and {}",
-        rows.len(),
+        rows.len() + 1,
         path.display(),
         figures_dir.display()
     );
