@@ -1,10 +1,18 @@
 //! `ehs-sim plant`: open-loop replay of a logged valve current through the model.
 
-use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use ehs_model::{Plant, PlantParams, PlantState};
+use serde::Serialize;
+
+/// Longest profile replayed, s (an hour).
+pub const MAX_DURATION_S: f64 = 3600.0;
+/// Longest gap between two samples, s (the current is held across it; a log has
+/// milliseconds between rows).
+pub const MAX_GAP_S: f64 = 1.0;
+/// Most rows read (an hour at 1 kHz).
+pub const MAX_ROWS: usize = 3_600_000;
 
 /// A current profile: strictly increasing times (s) and currents (A).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -56,13 +64,33 @@ pub fn read_profile(path: &Path) -> Result<Profile> {
             Ok(v)
         };
         let (t, u) = (num(0, "time_s")?, num(1, "current_a")?);
-        if let Some(&prev) = profile.time_s.last()
-            && t <= prev
+        if let Some(&prev) = profile.time_s.last() {
+            if t <= prev {
+                bail!(
+                    "{}:{line}: time_s not increasing ({t} after {prev})",
+                    path.display()
+                );
+            }
+            if t - prev > MAX_GAP_S {
+                bail!(
+                    "{}:{line}: {} s after the previous row, more than {MAX_GAP_S} s",
+                    path.display(),
+                    t - prev
+                );
+            }
+        }
+        if profile
+            .time_s
+            .first()
+            .is_some_and(|&t0| t - t0 > MAX_DURATION_S)
         {
             bail!(
-                "{}:{line}: time_s not increasing ({t} after {prev})",
+                "{}:{line}: the profile is longer than {MAX_DURATION_S} s",
                 path.display()
             );
+        }
+        if profile.time_s.len() >= MAX_ROWS {
+            bail!("{}:{line}: more than {MAX_ROWS} rows", path.display());
         }
         profile.time_s.push(t);
         profile.current_a.push(u);
@@ -91,16 +119,29 @@ pub fn replay(params: &PlantParams, profile: &Profile) -> Vec<PlantState> {
     out
 }
 
+/// One replayed sample as written.
+#[derive(Serialize)]
+struct Row {
+    time_s: f64,
+    theta_rad: f64,
+    omega_rad_s: f64,
+    pl_pa: f64,
+}
+
 /// Reads `input`, replays it and writes `time_s,theta_rad,omega_rad_s,pl_pa` to `output`.
 pub fn replay_file(params: &PlantParams, input: &Path, output: &Path) -> Result<()> {
     let profile = read_profile(input)?;
     let states = replay(params, &profile);
-    let file = std::fs::File::create(output)
+    let mut w = csv::Writer::from_path(output)
         .with_context(|| format!("cannot create {}", output.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "time_s,theta_rad,omega_rad_s,pl_pa")?;
-    for (t, s) in profile.time_s.iter().zip(&states) {
-        writeln!(w, "{t},{:e},{:e},{:e}", s.theta_rad, s.omega_rad_s, s.pl_pa)?;
+    for (&time_s, s) in profile.time_s.iter().zip(&states) {
+        w.serialize(Row {
+            time_s,
+            theta_rad: s.theta_rad,
+            omega_rad_s: s.omega_rad_s,
+            pl_pa: s.pl_pa,
+        })
+        .with_context(|| format!("cannot write {}", output.display()))?;
     }
     w.flush()
         .with_context(|| format!("cannot write {}", output.display()))?;

@@ -191,3 +191,22 @@ fn the_run_csv_has_what_the_controller_saw_under_ehsds_names() {
         assert!(header.contains(&col), "{header:?}");
     }
 }
+
+#[test]
+fn a_replay_refuses_a_profile_with_a_long_gap_instead_of_integrating_for_ever() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("gap.csv");
+    std::fs::write(&input, "time_s,current_a\n0,0.001\n0.001,0.001\n100000,0\n").unwrap();
+    let out = dir.path().join("out.csv");
+    let e = stderr_of(&[
+        "plant",
+        "--input",
+        input.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("gap.csv:4:") && e.contains("more than 1 s"),
+        "{e}"
+    );
+}
