@@ -57,7 +57,13 @@ pub struct AdaptivePredictor {
     mechanics: Mechanics,
     model: Derived,
     implausible: Option<Implausible>,
+    /// Periods learnt from, and the model's rebuilds.
+    updates: u64,
+    generation: u64,
 }
+
+/// Periods between rebuilds of the model's coefficients from the estimates.
+const MODEL_EVERY: u64 = 8;
 
 impl AdaptivePredictor {
     /// A predictor for the nominal plant `plant` (its `dead_time_s` is the starting
@@ -104,6 +110,8 @@ impl AdaptivePredictor {
                 external_torque_nm: 0.0,
             },
             implausible: None,
+            updates: 0,
+            generation: 0,
         }
     }
 
@@ -133,22 +141,38 @@ impl AdaptivePredictor {
                     self.delay_gain = dg;
                 }
                 self.mechanics = mech;
-                self.model = nominal
-                    .with_flow_scale(self.delay_gain.gain)
-                    .with_supply_scale(self.delay_gain.supply)
-                    .with_leakage_scale(self.delay_gain.leakage)
-                    .with_stiffness_scale(self.delay_gain.stiffness)
-                    .with_mechanics(mech.j, mech.b, mech.gravity_torque);
-                self.predictor
-                    .set_model(self.model, mech.external_torque_nm);
+                self.predictor.set_external_torque(mech.external_torque_nm);
+                // The coefficients move slowly: rebuilt every few periods.
+                self.updates += 1;
+                if self.updates.is_multiple_of(MODEL_EVERY) {
+                    self.model = nominal
+                        .with_flow_scale(self.delay_gain.gain)
+                        .with_supply_scale(self.delay_gain.supply)
+                        .with_leakage_scale(self.delay_gain.leakage)
+                        .with_stiffness_scale(self.delay_gain.stiffness)
+                        .with_mechanics(mech.j, mech.b, mech.gravity_torque);
+                    self.predictor.set_model(self.model);
+                    self.generation += 1;
+                }
             }
         }
         self.predictor.update(y)
     }
 
-    /// The model in use (adapted or nominal) and the external torque it assumes, N m.
-    pub fn model(&self) -> (Derived, f64) {
-        (self.model, self.mechanics.external_torque_nm)
+    /// The model in use (adapted or nominal).
+    pub fn model(&self) -> &Derived {
+        &self.model
+    }
+
+    /// Counts the model's rebuilds: a new value means [`Self::model`] changed.
+    pub fn model_generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The external torque the model assumes (a push, a constant load), opposing
+    /// positive angles, N m.
+    pub fn external_torque_nm(&self) -> f64 {
+        self.mechanics.external_torque_nm
     }
 
     /// The estimates in use, and any implausible one.

@@ -96,6 +96,8 @@ fn rest_state(law: &SlidingModeLaw, y: &Measurement, use_pressure: bool) -> Plan
 pub struct SmcSp {
     law: SlidingModeLaw,
     predictor: AdaptivePredictor,
+    /// The predictor's model generation the law has.
+    model_generation: u64,
     use_pressure: bool,
     used: PlantState,
 }
@@ -106,6 +108,7 @@ impl SmcSp {
         Self {
             law: SlidingModeLaw::new(plant.derived(), params.smc),
             predictor: AdaptivePredictor::new(params, plant),
+            model_generation: 0,
             use_pressure: params.use_pressure,
             used: PlantState::default(),
         }
@@ -120,8 +123,12 @@ impl SmcSp {
 impl Controller for SmcSp {
     fn step(&mut self, y: &Measurement, r: &RefSample) -> f64 {
         self.used = self.predictor.update(y);
-        let (model, external_torque_nm) = self.predictor.model();
-        self.law.set_model(model, external_torque_nm);
+        if self.predictor.model_generation() != self.model_generation {
+            self.model_generation = self.predictor.model_generation();
+            self.law.set_model(self.predictor.model());
+        }
+        self.law
+            .set_external_torque(self.predictor.external_torque_nm());
         self.law.evaluate(&self.used, r).current_a
     }
 

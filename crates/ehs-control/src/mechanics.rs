@@ -131,7 +131,8 @@ pub struct MechanicsEstimator {
     prior: Matrix4<f64>,
     prior_x: Vector4<f64>,
     x: Vector4<f64>,
-    forgetting: f64,
+    /// Forgetting per equation learnt (over `LEARN_EVERY` periods).
+    forgetting_per_step: f64,
     min_speed_rad_s: f64,
     seen: usize,
     /// Mean square of the residual, (rad/s^2)^2, and its filter gains.
@@ -146,6 +147,8 @@ pub struct MechanicsEstimator {
 
 /// Periods between solutions of the normal equations.
 const SOLVE_EVERY: usize = 8;
+/// Periods between the equations learnt from.
+const LEARN_EVERY: usize = 2;
 /// Residuals beyond this many standard deviations do not teach the slow estimates.
 const OUTLIER_SIGMAS: f64 = 4.0;
 /// Smallest residual standard deviation assumed, rad/s^2.
@@ -188,7 +191,7 @@ impl MechanicsEstimator {
             prior,
             prior_x,
             x: prior_x,
-            forgetting: params.forgetting,
+            forgetting_per_step: params.forgetting.powi(LEARN_EVERY as i32),
             min_speed_rad_s: params.min_excitation,
             seen: 0,
             residual_sq: RESIDUAL_START_RAD_S2 * RESIDUAL_START_RAD_S2,
@@ -280,10 +283,15 @@ impl MechanicsEstimator {
         self.residual_sq = self
             .residual_sq
             .max(RESIDUAL_FLOOR_RAD_S2 * RESIDUAL_FLOOR_RAD_S2);
-        if speed.abs() < self.min_speed_rad_s || e.abs() > bound {
+        // The kernel spans 2w samples: consecutive equations overlap almost wholly, so
+        // every other one is enough for the slow estimates.
+        if speed.abs() < self.min_speed_rad_s
+            || e.abs() > bound
+            || !self.seen.is_multiple_of(LEARN_EVERY)
+        {
             return;
         }
-        let lambda = self.forgetting;
+        let lambda = self.forgetting_per_step;
         self.info = self.info * lambda + self.prior * (1.0 - lambda) + phi * phi.transpose();
         self.info_y = self.info_y * lambda + self.prior * self.prior_x * (1.0 - lambda) + phi * acc;
         // The estimate moves slowly: solving every few periods is enough.

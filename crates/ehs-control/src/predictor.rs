@@ -96,10 +96,14 @@ impl SmithPredictor {
         &self.nominal
     }
 
-    /// Replaces the model's coefficients and the external torque it assumes (N m,
-    /// opposing positive angles) from the next update on: an adapted model.
-    pub fn set_model(&mut self, coeffs: Derived, external_torque_nm: f64) {
+    /// Replaces the model's coefficients from the next update on: an adapted model.
+    pub fn set_model(&mut self, coeffs: Derived) {
         self.model.set_coeffs(coeffs);
+    }
+
+    /// Sets the external torque the model assumes from the next update on (N m,
+    /// opposing positive angles).
+    pub fn set_external_torque(&mut self, external_torque_nm: f64) {
         self.external_torque_nm = external_torque_nm;
     }
 

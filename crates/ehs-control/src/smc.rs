@@ -51,12 +51,15 @@ impl SlidingModeLaw {
         }
     }
 
-    /// Replaces the model's coefficients and the external torque it assumes (N m,
-    /// opposing positive angles): online estimates.
-    pub fn set_model(&mut self, coeffs: Derived, external_torque_nm: f64) {
-        self.m = coeffs;
-        self.external_torque_nm = external_torque_nm;
+    /// Replaces the model's coefficients (online estimates).
+    pub fn set_model(&mut self, coeffs: &Derived) {
+        self.m = *coeffs;
         self.inv_phi2_h = 1.0 / (self.m.phi2() * self.m.h());
+    }
+
+    /// Sets the external torque the law assumes, N m (opposing positive angles).
+    pub fn set_external_torque(&mut self, torque_nm: f64) {
+        self.external_torque_nm = torque_nm;
     }
 
     /// Replaces the gains (takes effect on the next evaluation).

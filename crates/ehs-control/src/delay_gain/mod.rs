@@ -31,26 +31,13 @@
 
 use ehs_model::Derived;
 
+mod candidates;
 mod hydraulics;
 
 use crate::params::AdaptationParams;
 use crate::ring::Ring;
+use candidates::{Candidates, PerAmp, Step};
 use hydraulics::Hydraulics;
-
-/// One candidate dead time's estimator, in information form.
-#[derive(Clone, Copy, Debug)]
-struct Candidate {
-    /// The window's flow and supply terms (running sums), rad/s.
-    flow: [f64; 2],
-    /// Information matrix [[a, b], [b, c]].
-    info: [f64; 3],
-    /// Information vector.
-    info_y: [f64; 2],
-    /// Relative flow gain, and the flow gain times the relative supply change.
-    x: [f64; 2],
-    /// Filtered squared prediction error (a priori), (rad/s)^2.
-    residual: f64,
-}
 
 /// The estimates for the law and the predictor.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -88,21 +75,6 @@ const RELINEARISE_BELOW: f64 = 0.002;
 /// Periods between exact recomputations of the running sums.
 const RESUM_EVERY: usize = 1024;
 
-/// The valve's flow and its supply sensitivity per current at one period's load
-/// pressure, for positive and negative currents (scaled: rad/s per A).
-#[derive(Clone, Copy, Debug, Default)]
-struct PerAmp {
-    pos: [f64; 2],
-    neg: [f64; 2],
-}
-
-impl PerAmp {
-    fn terms(&self, u: f64) -> [f64; 2] {
-        let k = if u >= 0.0 { self.pos } else { self.neg };
-        [u * k[0], u * k[1]]
-    }
-}
-
 /// A bank of flow-gain and supply estimators over candidate dead times.
 #[derive(Clone, Debug)]
 pub struct DelayGainBank {
@@ -116,7 +88,7 @@ pub struct DelayGainBank {
     window: usize,
     /// Smallest candidate delay, samples.
     d_min: usize,
-    candidates: Box<[Candidate]>,
+    candidates: Candidates,
     /// Applied currents, long enough for the largest candidate delay plus the window.
     currents: Ring<f64>,
     /// Measured angle and load pressure over the window.
@@ -132,13 +104,10 @@ pub struct DelayGainBank {
     filled_after: usize,
     /// 1/(A1R*w): a flow term over the window becomes the mean speed it gives, rad/s.
     scale: f64,
-    /// Per period: the forgetting factor and what the prior adds to the information
-    /// matrix and vector (stabilised forgetting).
-    step_constants: (f64, f64, f64, f64, f64),
-    residual_gain: f64,
+    /// What every learning step needs.
+    step: Step,
     /// Excited time a new best candidate must stay best before it is selected, s.
     dwell_s: f64,
-    min_excitation: f64,
     selected: usize,
     /// The candidate with the smallest residual, and for how long (excited time) it has
     /// been.
@@ -167,13 +136,8 @@ impl DelayGainBank {
             1.0 / (params.supply_prior_std * params.supply_prior_std),
         ];
         let prior_x = [1.0, 0.0];
-        let init = Candidate {
-            flow: [0.0; 2],
-            info: [prior_info[0], 0.0, prior_info[1]],
-            info_y: [prior_info[0] * prior_x[0], prior_info[1] * prior_x[1]],
-            x: prior_x,
-            residual: 0.0,
-        };
+        let share = 1.0 - params.forgetting;
+        let prior = [share * prior_info[0], share * prior_info[1]];
         Self {
             m,
             nominal_ps: m.ps,
@@ -181,7 +145,7 @@ impl DelayGainBank {
             period_s,
             window,
             d_min,
-            candidates: vec![init; count].into_boxed_slice(),
+            candidates: Candidates::new(count, prior_info, prior_x),
             currents: Ring::new(d_max + window + 2, 0.0),
             theta: Ring::new(window, 0.0),
             pl: Ring::new(window + 1, 0.0),
@@ -190,17 +154,14 @@ impl DelayGainBank {
             samples_seen: 0,
             filled_after: d_max + window + 2,
             scale: 1.0 / (m.a1r * window as f64),
-            step_constants: {
-                let lambda = params.forgetting;
-                let (pa, pd) = (
-                    (1.0 - lambda) * prior_info[0],
-                    (1.0 - lambda) * prior_info[1],
-                );
-                (lambda, pa, pd, pa * prior_x[0], pd * prior_x[1])
+            step: Step {
+                lambda: params.forgetting,
+                prior,
+                prior_y: [prior[0] * prior_x[0], prior[1] * prior_x[1]],
+                residual_gain: 1.0 - (-period_s / params.residual_time_constant_s).exp(),
+                min_excitation: params.min_excitation,
             },
-            residual_gain: 1.0 - (-period_s / params.residual_time_constant_s).exp(),
             dwell_s: params.dead_time_dwell_s,
-            min_excitation: params.min_excitation,
             selected: nominal_delay - d_min,
             leader: nominal_delay - d_min,
             leader_for_s: 0.0,
@@ -224,11 +185,11 @@ impl DelayGainBank {
 
     /// The current estimates.
     pub fn estimate(&self) -> DelayGain {
-        let c = &self.candidates[self.selected];
+        let (i, c) = (self.selected, &self.candidates);
         DelayGain {
             delay_samples: self.d_min + self.selected,
-            gain: c.x[0],
-            supply: self.m.ps / self.nominal_ps * (1.0 + c.x[1] / c.x[0]),
+            gain: c.g[i],
+            supply: self.m.ps / self.nominal_ps * (1.0 + c.h[i] / c.g[i]),
             // Weakly determined online: kept within a plausible range.
             leakage: self.hydraulics.leakage().clamp(0.1, 10.0),
             stiffness: (1.0 / self.hydraulics.compliance().max(0.1)).clamp(0.3, 3.0),
@@ -268,21 +229,14 @@ impl DelayGainBank {
         self.per_amp.push(entering);
         self.sum_pl += pl_mid - pl_leaving;
         // u(j-1-d) for the newest j: the newest push is u(k-1), so `d` pushes ago; the
-        // term leaving the window is w periods older. Candidates run newest-delay-first
-        // against the slices, which run oldest first.
+        // term leaving the window is w periods older.
         let n = self.candidates.len();
-        let new_u = self.currents.recent(self.d_min, n);
-        let old_u = self.currents.recent(self.d_min + w, n);
-        for ((c, &u_new), &u_old) in self
-            .candidates
-            .iter_mut()
-            .zip(new_u.iter().rev())
-            .zip(old_u.iter().rev())
-        {
-            let (new, old) = (entering.terms(u_new), leaving.terms(u_old));
-            c.flow[0] += new[0] - old[0];
-            c.flow[1] += new[1] - old[1];
-        }
+        self.candidates.slide(
+            self.currents.recent(self.d_min, n),
+            self.currents.recent(self.d_min + w, n),
+            entering,
+            leaving,
+        );
         if self.samples_seen.is_multiple_of(RESUM_EVERY) {
             self.resum();
         }
@@ -297,14 +251,11 @@ impl DelayGainBank {
             + self.scale / t
                 * (m.a1r * (self.theta.ago(0) - self.theta.ago(w)) + m.cts * m.ps * t * w as f64)
             + self.hydraulics.correction(q, p);
-        if self.learn(y) {
-            let i = self.selected;
-            if self.settled_for_s >= SETTLED_S && i > 0 && i + 1 < self.candidates.len() {
-                let c = &self.candidates[i];
-                let fit = |c: &Candidate| c.x[0] * c.flow[0] + c.x[1] * c.flow[1];
-                let per_sample =
-                    0.5 * (fit(&self.candidates[i + 1]) - fit(&self.candidates[i - 1]));
-                self.hydraulics.learn(fit(c) - y, q, p, per_sample);
+        if self.candidates.learn(y, &self.step) > 0 {
+            let (i, c) = (self.selected, &self.candidates);
+            if self.settled_for_s >= SETTLED_S && i > 0 && i + 1 < c.len() {
+                let per_sample = 0.5 * (c.fit(i + 1) - c.fit(i - 1));
+                self.hydraulics.learn(c.fit(i) - y, q, p, per_sample);
             }
             self.informative += t;
             self.select(t);
@@ -319,22 +270,14 @@ impl DelayGainBank {
     /// only near the pressure it is taken at), and re-expresses every candidate's
     /// estimate about it.
     fn relinearise(&mut self) {
-        let c = &self.candidates[self.selected];
-        let ratio = 1.0 + c.x[1] / c.x[0];
+        let (i, c) = (self.selected, &self.candidates);
+        let ratio = 1.0 + c.h[i] / c.g[i];
         if !ratio.is_finite() || (ratio - 1.0).abs() < RELINEARISE_BELOW {
             return;
         }
         let ratio = ratio.clamp(0.9, 1.1);
         self.m.ps *= ratio;
-        for c in self.candidates.iter_mut() {
-            // h/g = ratio_c - 1 about the old supply is ratio_c / ratio - 1 about the new.
-            let g = c.x[0];
-            let h = g * ((1.0 + c.x[1] / g) / ratio - 1.0);
-            let x_new = [g, h];
-            let [a, b, d] = c.info;
-            c.info_y = [a * x_new[0] + b * x_new[1], b * x_new[0] + d * x_new[1]];
-            c.x = x_new;
-        }
+        self.candidates.relinearise(ratio);
     }
 
     /// Recomputes the running sums exactly (they drift by rounding).
@@ -343,56 +286,23 @@ impl DelayGainBank {
         self.sum_pl = (0..w)
             .map(|age| 0.5 * (self.pl.ago(age) + self.pl.ago(age + 1)))
             .sum();
-        for (i, c) in self.candidates.iter_mut().enumerate() {
+        for i in 0..self.candidates.len() {
             let d = self.d_min + i;
-            c.flow = (0..w).fold([0.0; 2], |acc, age| {
+            let [f, s] = (0..w).fold([0.0; 2], |acc, age| {
                 let t = self.per_amp.ago(age).terms(self.currents.ago(d + age));
                 [acc[0] + t[0], acc[1] + t[1]]
             });
+            self.candidates.flow[i] = f;
+            self.candidates.supply[i] = s;
         }
-    }
-
-    /// One least-squares step of every candidate; false if the data taught nothing.
-    fn learn(&mut self, y: f64) -> bool {
-        let (lambda, pa, pd, pya, pyb) = self.step_constants;
-        let gain = self.residual_gain;
-        let mut excited = false;
-        for c in self.candidates.iter_mut() {
-            let [f, p] = c.flow;
-            let e = y - c.x[0] * f - c.x[1] * p;
-            c.residual += gain * (e * e - c.residual);
-            if f.abs() < self.min_excitation {
-                continue;
-            }
-            excited = true;
-            let [a, b, d] = c.info;
-            let a = lambda * a + pa + f * f;
-            let b = lambda * b + f * p;
-            let d = lambda * d + pd + p * p;
-            let ya = lambda * c.info_y[0] + pya + f * y;
-            let yb = lambda * c.info_y[1] + pyb + p * y;
-            let det = a * d - b * b;
-            if det > 0.0 {
-                let inv = det.recip();
-                c.x = [(d * ya - b * yb) * inv, (a * yb - b * ya) * inv];
-            }
-            c.info = [a, b, d];
-            c.info_y = [ya, yb];
-        }
-        excited
     }
 
     /// The dead time (fractional, in samples) at the vertex of the parabola through the
     /// smallest residual and its two neighbours: near the true dead time the residual
     /// grows with the square of the delay error.
     fn vertex(&self) -> f64 {
-        let (best, _) = self
-            .candidates
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.residual.total_cmp(&b.1.residual))
-            .unwrap_or((self.selected, &self.candidates[self.selected]));
-        let r = |i: usize| self.candidates[i].residual;
+        let best = self.candidates.best();
+        let r = |i: usize| self.candidates.residual[i];
         let offset = if best == 0 || best + 1 == self.candidates.len() {
             0.0
         } else {
