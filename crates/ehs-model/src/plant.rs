@@ -62,6 +62,38 @@ pub fn regularised_sqrt(dp: f64, band: f64) -> f64 {
     }
 }
 
+/// sin and cos at an angle, for sines near it: sin(a + d) = sin a cos d + cos a sin d
+/// with cos d and sin d to their d^4 and d^5 terms.
+#[derive(Clone, Copy, Debug)]
+struct SinCos {
+    theta_rad: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl SinCos {
+    /// How far from the expansion angle [`Self::sin`] is used, rad (a control period's
+    /// travel at 10 rad/s; the Taylor terms' error is below 1e-12 here).
+    const REACH_RAD: f64 = 0.02;
+
+    fn at(theta_rad: f64) -> Self {
+        let (sin, cos) = theta_rad.sin_cos();
+        Self {
+            theta_rad,
+            sin,
+            cos,
+        }
+    }
+
+    /// sin(theta) for theta within [`Self::REACH_RAD`].
+    fn sin(&self, theta_rad: f64) -> f64 {
+        let d = theta_rad - self.theta_rad;
+        let d2 = d * d;
+        self.sin * (1.0 - 0.5 * d2 * (1.0 - d2 / 12.0))
+            + self.cos * d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0))
+    }
+}
+
 impl Derived {
     /// Load torque T_L = gravity_torque * sin(theta) + disturbance, N m.
     pub fn load_torque_nm(&self, theta_rad: f64, disturbance_nm: f64) -> f64 {
@@ -112,10 +144,6 @@ impl Derived {
     }
 
     /// One classical RK4 step of length `h_s` with the inputs held.
-    ///
-    /// sin(theta) is evaluated once, at the step's start; the stages, at most a
-    /// fraction of a milliradian away, take it from the angle-sum formula with cubic
-    /// Taylor terms (error below 1e-12 for the steps used: far below the model's).
     pub fn rk4_step(
         &self,
         x: &StateVector,
@@ -123,15 +151,22 @@ impl Derived {
         disturbance_nm: f64,
         h_s: f64,
     ) -> StateVector {
-        let (s0, c0) = x[0].sin_cos();
-        let sin_near = |theta: f64| {
-            let d = theta - x[0];
-            let d2 = d * d;
-            s0 * (1.0 - 0.5 * d2) + c0 * d * (1.0 - d2 / 6.0)
-        };
+        self.rk4_step_near(x, current_a, disturbance_nm, h_s, &SinCos::at(x[0]))
+    }
+
+    /// [`Self::rk4_step`] with sin(theta) from the angle-sum formula with Taylor terms
+    /// about `near` (see [`SinCos`]), so that substeps share one evaluation.
+    fn rk4_step_near(
+        &self,
+        x: &StateVector,
+        current_a: f64,
+        disturbance_nm: f64,
+        h_s: f64,
+        near: &SinCos,
+    ) -> StateVector {
         let stage =
-            |y: &StateVector| self.derivative_at(y, sin_near(y[0]), current_a, disturbance_nm);
-        let k1 = self.derivative_at(x, s0, current_a, disturbance_nm);
+            |y: &StateVector| self.derivative_at(y, near.sin(y[0]), current_a, disturbance_nm);
+        let k1 = stage(x);
         let k2 = stage(&(x + k1 * (0.5 * h_s)));
         let k3 = stage(&(x + k2 * (0.5 * h_s)));
         let k4 = stage(&(x + k3 * h_s));
@@ -213,8 +248,14 @@ impl Plant {
         }
         let n = (dt_s / self.rk4_step_s).ceil().max(1.0);
         let h = dt_s / n;
+        let mut near = SinCos::at(self.x[0]);
         for _ in 0..n as u32 {
-            self.x = self.coeffs.rk4_step(&self.x, u, disturbance_nm, h);
+            if (self.x[0] - near.theta_rad).abs() > SinCos::REACH_RAD {
+                near = SinCos::at(self.x[0]);
+            }
+            self.x = self
+                .coeffs
+                .rk4_step_near(&self.x, u, disturbance_nm, h, &near);
         }
     }
 }
@@ -225,6 +266,17 @@ mod tests {
 
     fn plant() -> Plant {
         Plant::new(&PlantParams::default())
+    }
+
+    #[test]
+    fn sines_near_an_angle_match_the_library_within_reach() {
+        for &a in &[-1.2, 0.0, 0.3, 2.0] {
+            let near = SinCos::at(a);
+            for k in -10..=10 {
+                let theta = a + SinCos::REACH_RAD * f64::from(k) / 10.0;
+                assert!((near.sin(theta) - theta.sin()).abs() < 1e-12, "{a} {theta}");
+            }
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The bank's candidates, one per dead time, field by field (structure of arrays) and
-//! without branches in the per-period loops, so that the compiler can run several
+//! The bank's candidates, one per dead time, in blocks of [`LANES`] stored field by field
+//! and without branches in the per-period loops, so that the compiler runs a block's
 //! candidates at once: the bank is most of the robust SMC-SP's cost per period.
 
 /// The valve's flow and its supply sensitivity per current at one period's load
@@ -39,46 +39,138 @@ pub struct Step {
     pub min_excitation: f64,
 }
 
-/// Every candidate's estimator, in information form.
+/// Candidates per block: one field of a block is one or two SIMD registers.
+const LANES: usize = 4;
+
+/// One field of a block's candidates.
+type Lane = [f64; LANES];
+
+/// [`LANES`] candidates' estimators, in information form.
+#[derive(Clone, Copy, Debug)]
+struct Block {
+    /// The window's flow and supply terms (running sums), rad/s.
+    flow: Lane,
+    supply: Lane,
+    /// Information matrix [[a, b], [b, d]] and vector [ya, yb].
+    a: Lane,
+    b: Lane,
+    d: Lane,
+    ya: Lane,
+    yb: Lane,
+    /// Relative flow gain g, and g times the relative supply change h.
+    g: Lane,
+    h: Lane,
+    /// Filtered squared prediction error (a priori), (rad/s)^2.
+    residual: Lane,
+}
+
+impl Block {
+    /// A block at the prior `prior_info` (diagonal) and `prior_x`.
+    fn new(prior_info: [f64; 2], prior_x: [f64; 2]) -> Self {
+        Self {
+            flow: [0.0; LANES],
+            supply: [0.0; LANES],
+            a: [prior_info[0]; LANES],
+            b: [0.0; LANES],
+            d: [prior_info[1]; LANES],
+            ya: [prior_info[0] * prior_x[0]; LANES],
+            yb: [prior_info[1] * prior_x[1]; LANES],
+            g: [prior_x[0]; LANES],
+            h: [prior_x[1]; LANES],
+            residual: [0.0; LANES],
+        }
+    }
+
+    /// Slides the block's windows: currents `new_u` enter at `entering`'s pressure,
+    /// `old_u` leave at `leaving`'s.
+    fn slide(&mut self, new_u: &Lane, old_u: &Lane, entering: &PerAmp, leaving: &PerAmp) {
+        for l in 0..LANES {
+            let (new, old) = (entering.terms(new_u[l]), leaving.terms(old_u[l]));
+            self.flow[l] += new[0] - old[0];
+            self.supply[l] += new[1] - old[1];
+        }
+    }
+
+    /// One least-squares step of the block's candidates on `y`; returns how many learnt.
+    fn learn(&mut self, y: f64, s: &Step) -> usize {
+        let mut excited = 0;
+        let k = s.lambda - 1.0;
+        for l in 0..LANES {
+            let (f, p) = (self.flow[l], self.supply[l]);
+            let e = y - self.g[l] * f - self.h[l] * p;
+            self.residual[l] += s.residual_gain * (e * e - self.residual[l]);
+            // Learn (and forget) only while the valve's flow moves the joint.
+            let teaches = f.abs() >= s.min_excitation;
+            excited += usize::from(teaches);
+            let w = f64::from(u8::from(teaches));
+            let a = self.a[l] + w * (k * self.a[l] + s.prior[0] + f * f);
+            let b = self.b[l] + w * (k * self.b[l] + f * p);
+            let d = self.d[l] + w * (k * self.d[l] + s.prior[1] + p * p);
+            let ya = self.ya[l] + w * (k * self.ya[l] + s.prior_y[0] + f * y);
+            let yb = self.yb[l] + w * (k * self.yb[l] + s.prior_y[1] + p * y);
+            // Positive definite by the prior: the determinant never vanishes.
+            let inv = (a * d - b * b).recip();
+            self.g[l] = (d * ya - b * yb) * inv;
+            self.h[l] = (a * yb - b * ya) * inv;
+            (self.a[l], self.b[l], self.d[l], self.ya[l], self.yb[l]) = (a, b, d, ya, yb);
+        }
+        excited
+    }
+}
+
+/// Every candidate's estimator, the largest dead time first (the order of the currents
+/// they learn from); the last block's spare lanes see no flow (so never learn) and are
+/// never selected.
 #[derive(Clone, Debug)]
 pub struct Candidates {
-    /// The window's flow and supply terms (running sums), rad/s.
-    pub flow: Box<[f64]>,
-    pub supply: Box<[f64]>,
-    /// Information matrix [[a, b], [b, d]] and vector [ya, yb].
-    a: Box<[f64]>,
-    b: Box<[f64]>,
-    d: Box<[f64]>,
-    ya: Box<[f64]>,
-    yb: Box<[f64]>,
-    /// Relative flow gain g, and g times the relative supply change h.
-    pub g: Box<[f64]>,
-    pub h: Box<[f64]>,
-    /// Filtered squared prediction error (a priori), (rad/s)^2.
-    pub residual: Box<[f64]>,
+    blocks: Box<[Block]>,
+    count: usize,
 }
 
 impl Candidates {
     /// `count` candidates at the prior `prior_info` (diagonal) and `prior_x`.
     pub fn new(count: usize, prior_info: [f64; 2], prior_x: [f64; 2]) -> Self {
-        let col = |v: f64| vec![v; count].into_boxed_slice();
+        let blocks = vec![Block::new(prior_info, prior_x); count.div_ceil(LANES)];
         Self {
-            flow: col(0.0),
-            supply: col(0.0),
-            a: col(prior_info[0]),
-            b: col(0.0),
-            d: col(prior_info[1]),
-            ya: col(prior_info[0] * prior_x[0]),
-            yb: col(prior_info[1] * prior_x[1]),
-            g: col(prior_x[0]),
-            h: col(prior_x[1]),
-            residual: col(0.0),
+            blocks: blocks.into_boxed_slice(),
+            count,
         }
     }
 
     /// How many.
     pub fn len(&self) -> usize {
-        self.g.len()
+        self.count
+    }
+
+    /// Candidate `i`'s (in the order of the dead times) block and lane.
+    fn at(&self, i: usize) -> (&Block, usize) {
+        let at = self.count - 1 - i;
+        (&self.blocks[at / LANES], at % LANES)
+    }
+
+    /// Candidate `i`'s relative flow gain.
+    pub fn gain(&self, i: usize) -> f64 {
+        let (b, l) = self.at(i);
+        b.g[l]
+    }
+
+    /// Candidate `i`'s supply term, relative (h / g: the supply's relative change).
+    pub fn supply_change(&self, i: usize) -> f64 {
+        let (b, l) = self.at(i);
+        b.h[l] / b.g[l]
+    }
+
+    /// Candidate `i`'s filtered squared prediction error, (rad/s)^2.
+    pub fn residual(&self, i: usize) -> f64 {
+        let (b, l) = self.at(i);
+        b.residual[l]
+    }
+
+    /// Sets candidate `i`'s window sums (flow and supply terms, rad/s), recomputed.
+    pub fn set_window(&mut self, i: usize, terms: [f64; 2]) {
+        let at = self.count - 1 - i;
+        let b = &mut self.blocks[at / LANES];
+        (b.flow[at % LANES], b.supply[at % LANES]) = (terms[0], terms[1]);
     }
 
     /// Slides every window by one period: the currents entering (`entering_u`, oldest
@@ -91,70 +183,64 @@ impl Candidates {
         entering: PerAmp,
         leaving: PerAmp,
     ) {
-        let candidates = self.flow.iter_mut().zip(self.supply.iter_mut());
-        let currents = entering_u.iter().rev().zip(leaving_u.iter().rev());
-        for ((flow, supply), (&u_new, &u_old)) in candidates.zip(currents) {
-            let (new, old) = (entering.terms(u_new), leaving.terms(u_old));
-            *flow += new[0] - old[0];
-            *supply += new[1] - old[1];
+        let (new_u, old_u) = (entering_u.chunks(LANES), leaving_u.chunks(LANES));
+        for (b, (new_u, old_u)) in self.blocks.iter_mut().zip(new_u.zip(old_u)) {
+            if let (Ok(new_u), Ok(old_u)) = (<&Lane>::try_from(new_u), <&Lane>::try_from(old_u)) {
+                b.slide(new_u, old_u, &entering, &leaving);
+            } else {
+                // The last, partly used block: its spare lanes see no current.
+                b.slide(&lane(new_u), &lane(old_u), &entering, &leaving);
+            }
         }
     }
 
     /// The model's flow for candidate `i`, rad/s.
     pub fn fit(&self, i: usize) -> f64 {
-        self.g[i] * self.flow[i] + self.h[i] * self.supply[i]
+        let (b, l) = self.at(i);
+        b.g[l] * b.flow[l] + b.h[l] * b.supply[l]
     }
 
     /// One least-squares step of every candidate on the equation's left side `y`
     /// (rad/s); returns how many were excited enough to learn.
     pub fn learn(&mut self, y: f64, s: &Step) -> usize {
-        let n = self.len();
-        // Slices of one length: the loop runs without bounds checks.
-        let (flow, supply) = (&self.flow[..n], &self.supply[..n]);
-        let (a, b, d) = (&mut self.a[..n], &mut self.b[..n], &mut self.d[..n]);
-        let (ya, yb) = (&mut self.ya[..n], &mut self.yb[..n]);
-        let (g, h, residual) = (&mut self.g[..n], &mut self.h[..n], &mut self.residual[..n]);
-        let mut excited = 0;
-        let k = s.lambda - 1.0;
-        for i in 0..n {
-            let (f, p) = (flow[i], supply[i]);
-            let e = y - g[i] * f - h[i] * p;
-            residual[i] += s.residual_gain * (e * e - residual[i]);
-            // Learn (and forget) only while the valve's flow moves the joint.
-            let teaches = f.abs() >= s.min_excitation;
-            excited += usize::from(teaches);
-            let w = f64::from(u8::from(teaches));
-            a[i] += w * (k * a[i] + s.prior[0] + f * f);
-            b[i] += w * (k * b[i] + f * p);
-            d[i] += w * (k * d[i] + s.prior[1] + p * p);
-            ya[i] += w * (k * ya[i] + s.prior_y[0] + f * y);
-            yb[i] += w * (k * yb[i] + s.prior_y[1] + p * y);
-            // Positive definite by the prior: the determinant never vanishes.
-            let inv = (a[i] * d[i] - b[i] * b[i]).recip();
-            g[i] = (d[i] * ya[i] - b[i] * yb[i]) * inv;
-            h[i] = (a[i] * yb[i] - b[i] * ya[i]) * inv;
-        }
-        excited
+        self.blocks.iter_mut().map(|b| b.learn(y, s)).sum()
     }
 
     /// Re-expresses every estimate about a supply `ratio` times the present one.
     pub fn relinearise(&mut self, ratio: f64) {
-        for i in 0..self.g.len() {
-            // h/g = ratio_i - 1 about the old supply is ratio_i / ratio - 1 about the new.
-            let g = self.g[i];
-            let h = g * ((1.0 + self.h[i] / g) / ratio - 1.0);
-            self.h[i] = h;
-            self.ya[i] = self.a[i] * g + self.b[i] * h;
-            self.yb[i] = self.b[i] * g + self.d[i] * h;
+        for b in self.blocks.iter_mut() {
+            for l in 0..LANES {
+                // h/g = ratio_i - 1 about the old supply is ratio_i / ratio - 1 about
+                // the new.
+                let g = b.g[l];
+                let h = g * ((1.0 + b.h[l] / g) / ratio - 1.0);
+                b.h[l] = h;
+                b.ya[l] = b.a[l] * g + b.b[l] * h;
+                b.yb[l] = b.b[l] * g + b.d[l] * h;
+            }
         }
     }
 
-    /// The candidate with the smallest residual.
+    /// The candidate with the smallest residual (the shortest dead time of equals).
     pub fn best(&self) -> usize {
-        self.residual
-            .iter()
+        let residuals = self.blocks.iter().flat_map(|b| b.residual).take(self.count);
+        // Memory order is the longest dead time first: the last of equals wins.
+        let (at, _) = residuals
             .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
-            .map_or(0, |(i, _)| i)
+            .fold((0, f64::INFINITY), |(at, least), (j, r)| {
+                if r.total_cmp(&least).is_le() {
+                    (j, r)
+                } else {
+                    (at, least)
+                }
+            });
+        self.count - 1 - at
     }
+}
+
+/// Up to [`LANES`] values as a lane, zero-padded.
+fn lane(values: &[f64]) -> Lane {
+    let mut lane = [0.0; LANES];
+    lane[..values.len()].copy_from_slice(values);
+    lane
 }

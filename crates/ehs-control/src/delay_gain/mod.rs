@@ -188,8 +188,8 @@ impl DelayGainBank {
         let (i, c) = (self.selected, &self.candidates);
         DelayGain {
             delay_samples: self.d_min + self.selected,
-            gain: c.g[i],
-            supply: self.m.ps / self.nominal_ps * (1.0 + c.h[i] / c.g[i]),
+            gain: c.gain(i),
+            supply: self.m.ps / self.nominal_ps * (1.0 + c.supply_change(i)),
             // Weakly determined online: kept within a plausible range.
             leakage: self.hydraulics.leakage().clamp(0.1, 10.0),
             stiffness: (1.0 / self.hydraulics.compliance().max(0.1)).clamp(0.3, 3.0),
@@ -271,7 +271,7 @@ impl DelayGainBank {
     /// estimate about it.
     fn relinearise(&mut self) {
         let (i, c) = (self.selected, &self.candidates);
-        let ratio = 1.0 + c.h[i] / c.g[i];
+        let ratio = 1.0 + c.supply_change(i);
         if !ratio.is_finite() || (ratio - 1.0).abs() < RELINEARISE_BELOW {
             return;
         }
@@ -292,8 +292,7 @@ impl DelayGainBank {
                 let t = self.per_amp.ago(age).terms(self.currents.ago(d + age));
                 [acc[0] + t[0], acc[1] + t[1]]
             });
-            self.candidates.flow[i] = f;
-            self.candidates.supply[i] = s;
+            self.candidates.set_window(i, [f, s]);
         }
     }
 
@@ -302,7 +301,7 @@ impl DelayGainBank {
     /// grows with the square of the delay error.
     fn vertex(&self) -> f64 {
         let best = self.candidates.best();
-        let r = |i: usize| self.candidates.residual[i];
+        let r = |i: usize| self.candidates.residual(i);
         let offset = if best == 0 || best + 1 == self.candidates.len() {
             0.0
         } else {
