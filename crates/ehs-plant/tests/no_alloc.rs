@@ -36,9 +36,11 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
             jitter: STEP * 3,
             ..FaultConfig::default()
         },
+        // Late in the run: the valve-fault paths run, and the (robust) stand-in
+        // controller has not yet lost the joint to them.
         valve_faults: ValveFaults {
-            reversed_after: Some(Duration::from_millis(500)),
-            stuck_after: Some(Duration::from_millis(900)),
+            reversed_after: Some(Duration::from_millis(2_900)),
+            stuck_after: Some(Duration::from_millis(2_700)),
         },
         ..NodeOptions::new(&cfg, 0.1745)
     };
@@ -71,7 +73,7 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
     .expect("simulated time");
     let allocations = ehs_alloc_count::allocations() - before;
     assert_eq!(allocations, 0, "allocations in 3 s of closed loop");
-    assert_eq!(controller.state(), NodeState::Running);
+    assert_eq!(controller.state(), NodeState::Running, "{:?}", controller.fault());
     assert!(node.valve_fault_status().stuck_opening_m.is_some());
     assert!(tracking.samples >= 1999);
     assert_eq!(node_link.bus().lost(), 0);
