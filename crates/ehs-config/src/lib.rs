@@ -17,8 +17,10 @@ use ehs_trajectory::ReferenceParams;
 use serde::Deserialize;
 
 mod sections;
+mod sim;
 
 pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
+pub use sim::SimParams;
 
 /// The whole configuration.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -42,6 +44,8 @@ pub struct Config {
     pub telemetry: TelemetryParams,
     /// Control socket and daemon settings.
     pub daemon: DaemonParams,
+    /// The sim backend's joint: a plant file, valve faults.
+    pub sim: SimParams,
 }
 
 /// A configuration that could not be loaded: where and why.
@@ -75,8 +79,25 @@ impl Config {
         Self::parse(&text, path)
     }
 
-    /// Parses and validates `text`; `origin` names it in errors.
+    /// Parses and validates `text`, and reads the `[sim] plant_file` it names (relative
+    /// to the working directory); `origin` names `text` in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        let mut config = Self::parse_unresolved(text, origin)?;
+        let daemon_plant = config.plant.clone();
+        config
+            .sim
+            .load_plant(&daemon_plant)
+            .map_err(|reason| ConfigError {
+                path: origin.to_owned(),
+                location: locate(text, "sim", "plant_file"),
+                reason: format!("[sim] plant_file: {reason}"),
+            })?;
+        Ok(config)
+    }
+
+    /// Parses and validates `text` without reading the files it names (a plant file's
+    /// own `[sim] plant_file` is not followed).
+    fn parse_unresolved(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let config: Config = toml::from_str(text).map_err(|e| ConfigError {
             path: origin.to_owned(),
             location: e.span().map(|s| line_col(text, s.start)),
@@ -139,6 +160,21 @@ impl Config {
             .validate()
             .map_err(|(k, r)| ("telemetry", k, r))?;
         self.daemon.validate().map_err(|(k, r)| ("daemon", k, r))?;
+        self.sim
+            .validate(self.bus.backend)
+            .map_err(|(k, r)| ("sim", k, r))?;
+        let adaptation = &self.controller.adaptation;
+        if adaptation.enabled && self.safety.dead_time_band_s >= adaptation.dead_time_search_s {
+            return Err((
+                "safety",
+                "dead_time_band_s",
+                format!(
+                    "must be below [controller.adaptation] dead_time_search_s ({} s: the \
+                     estimate never leaves a band as wide as its search), got {} s",
+                    adaptation.dead_time_search_s, self.safety.dead_time_band_s
+                ),
+            ));
+        }
         Ok(())
     }
 

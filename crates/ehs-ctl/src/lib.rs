@@ -43,13 +43,15 @@ mod client;
 mod io;
 mod protocol;
 mod server;
+mod status;
 
 pub use client::{Client, ClientError, MAX_RESPONSE_BYTES, REPLY_TIMEOUT};
 pub use protocol::{
-    DEFAULT_TELEMETRY_HZ, FaultInfo, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, Request, RequestError,
-    Response, Status, Summary, TelemetryLine, is_csv_path,
+    DEFAULT_TELEMETRY_HZ, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, Request, RequestError, Response,
+    is_csv_path,
 };
 pub use server::{BindError, CLIENT_TIMEOUT, Handler, MAX_CLIENTS, MAX_TELEMETRY_STREAMS, Server};
+pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 
 /// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).
 pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";

@@ -5,6 +5,8 @@ use std::path::Path;
 use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+use crate::status::Status;
+
 /// Longest request line the server accepts, in bytes, not counting its newline.
 pub const MAX_REQUEST_BYTES: usize = 4096;
 /// Telemetry rate when the request names none, Hz.
@@ -43,7 +45,7 @@ pub enum Request {
         /// `sine`, `step`, `gait` or an absolute path to a `.csv` file.
         name: String,
     },
-    /// Stream [`TelemetryLine`]s after the ok response until the client disconnects.
+    /// Stream [`TelemetryLine`](crate::TelemetryLine)s after the ok response until the client disconnects.
     Telemetry {
         /// Lines per second, 1 to [`MAX_TELEMETRY_HZ`]; [`DEFAULT_TELEMETRY_HZ`] if absent.
         #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -189,7 +191,7 @@ pub enum Response {
     },
     /// `{"ok":true, ...}` with every [`Status`] field at the top level.
     Status(Box<Status>),
-    /// `{"ok":true,"rate_hz":N}`: [`TelemetryLine`]s follow, one per line.
+    /// `{"ok":true,"rate_hz":N}`: [`TelemetryLine`](crate::TelemetryLine)s follow, one per line.
     Telemetry {
         /// Lines per second.
         rate_hz: u32,
@@ -303,117 +305,10 @@ impl<'de> Deserialize<'de> for Response {
     }
 }
 
-/// Deserialises a number, or `null` (how JSON carries NaN) as NaN.
-fn nan_if_null<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
-}
-
-/// A latched fault as reported by `status`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FaultInfo {
-    /// The stable fault code, e.g. 302 (shown as `E302`).
-    pub code: u16,
-    /// The fault kind's name, e.g. `VelocityLimit`.
-    pub kind: String,
-    /// IEC 60204-1 stop category: 0 (energy removed at once) or 1 (controlled ramp).
-    pub category: u8,
-    /// One-line reason, e.g. "joint speed beyond its limit".
-    pub reason: String,
-    /// The offending value in SI units (rad, rad/s, Pa, N m, s or a count); None
-    /// (JSON `null`) where no single value applies.
-    pub value: Option<f64>,
-}
-
-/// Percentiles of a timing histogram, microseconds. NaN (JSON `null`) when empty.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Median, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p50: f64,
-    /// 99th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p99: f64,
-    /// 99.9th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p999: f64,
-    /// Largest sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max: f64,
-}
-
-/// The payload of a status response. Measurements that are unavailable (no valid
-/// sensor frame yet) are NaN, carried as JSON `null`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Status {
-    /// Safety state: `disabled`, `arming`, `armed`, `running`, `holding`, `stopping`,
-    /// `faulted` or `e-stopped`.
-    pub state: String,
-    /// The latched fault while `faulted` or `e-stopped`.
-    pub fault: Option<FaultInfo>,
-    /// True while the daemon runs with reduced guarantees (for example without
-    /// real-time priority); its log says why.
-    pub degraded: bool,
-    /// Time since the daemon started, s.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub uptime_s: f64,
-    /// Control cycles run since start.
-    pub cycles: u64,
-    /// Control cycles that missed their deadline since start.
-    pub overruns: u64,
-    /// The selected trajectory: `sine`, `step`, `gait` or the CSV file's path.
-    pub trajectory: String,
-    /// The configuration file in use.
-    pub config_path: String,
-    /// When the configuration was last reloaded (as the daemon formats it, RFC 3339
-    /// recommended); None if never since start.
-    pub last_reload: Option<String>,
-    /// Control-thread wake-up latency (actual minus scheduled wake-up), µs.
-    pub wakeup_latency_us: Summary,
-    /// Control-cycle execution time, µs.
-    pub exec_time_us: Summary,
-    /// Measured joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub theta_deg: f64,
-    /// Reference joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub ref_deg: f64,
-    /// Commanded valve current, mA.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub current_ma: f64,
-}
-
-/// One telemetry sample, streamed as a bare JSON object per line (no `ok` field).
-/// Unavailable measurements are NaN, carried as JSON `null`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TelemetryLine {
-    /// Time since the daemon started, s.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub t_s: f64,
-    /// Safety state name (as in [`Status::state`]).
-    pub state: String,
-    /// Measured joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub theta_deg: f64,
-    /// Reference joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub ref_deg: f64,
-    /// Commanded valve current, mA.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub current_ma: f64,
-    /// Load pressure (chamber pressure difference), MPa.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub pl_mpa: f64,
-    /// Wake-up latency of the cycle that produced this sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub latency_us: f64,
-    /// Execution time of the cycle that produced this sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub exec_us: f64,
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::status::{FaultInfo, OnlineEstimates, Summary, TelemetryLine, WarningInfo};
 
     fn summary(base: f64) -> Summary {
         Summary {
@@ -440,6 +335,23 @@ mod tests {
             theta_deg: 12.25,
             ref_deg: 12.5,
             current_ma: -3.75,
+            divergence_deg: 0.5,
+            estimates: OnlineEstimates {
+                dead_time_s: 0.107,
+                dead_time_at_limit: false,
+                flow_gain_ratio: 0.8,
+                supply_mpa: 11.0,
+                inertia_kg_m2: 1.2,
+                damping_nm_s_rad: 4.0,
+                gravity_torque_nm: 23.5,
+                external_torque_nm: 0.5,
+                implausible: Some("supply pressure 1.510 of the model's".into()),
+            },
+            warnings: vec![WarningInfo {
+                code: 201,
+                kind: "DeadTimeOutsideBand".into(),
+                message: "dead-time estimate 0.112 s".into(),
+            }],
         }
     }
 
@@ -545,6 +457,8 @@ mod tests {
             pl_mpa: 2.5,
             latency_us: 7.0,
             exec_us: 31.0,
+            divergence_deg: -0.25,
+            dead_time_est_s: 0.1,
         };
         let json = serde_json::to_string(&line).unwrap();
         assert_eq!(serde_json::from_str::<TelemetryLine>(&json).unwrap(), line);
@@ -572,6 +486,19 @@ mod tests {
         assert!(back.theta_deg.is_nan());
         assert!(back.wakeup_latency_us.max.is_nan());
         assert_eq!(back.fault.unwrap().value, None);
+    }
+
+    #[test]
+    fn an_older_daemons_status_without_estimates_parses() {
+        let mut json = serde_json::to_value(Response::status(status(None))).unwrap();
+        for key in ["divergence_deg", "estimates", "warnings"] {
+            json.as_object_mut().unwrap().remove(key);
+        }
+        let Response::Status(back) = serde_json::from_value(json).unwrap() else {
+            panic!("not a status");
+        };
+        assert!(back.divergence_deg.is_nan() && back.estimates.dead_time_s.is_nan());
+        assert!(back.warnings.is_empty() && back.estimates.implausible.is_none());
     }
 
     #[test]

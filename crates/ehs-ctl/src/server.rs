@@ -19,7 +19,7 @@ use serde::Serialize;
 use tracing::{debug, error, warn};
 
 use crate::io::{LineReader, POLL_SLICE, ReadError, describe, is_transient, send_all};
-use crate::protocol::{MAX_REQUEST_BYTES, Request, RequestError, Response, TelemetryLine};
+use crate::{MAX_REQUEST_BYTES, Request, RequestError, Response, TelemetryLine};
 
 /// How long a client may take to send a complete request, and the write timeout.
 pub const CLIENT_TIMEOUT: Duration = Duration::from_secs(2);

@@ -36,6 +36,9 @@ pub enum FaultKind {
     PredictorDivergence,
     /// The tracking error exceeded its bound.
     TrackingError,
+    /// An online estimate of the plant (flow gain, supply pressure, inertia) left its
+    /// plausible range: a reversed, stuck or disconnected valve, never adapted to.
+    EstimateImplausible,
     /// The angle crossed a hard limit.
     AngleLimit,
     /// The speed exceeded its limit.
@@ -65,6 +68,7 @@ impl FaultKind {
         Self::Overrun,
         Self::PredictorDivergence,
         Self::TrackingError,
+        Self::EstimateImplausible,
         Self::AngleLimit,
         Self::VelocityLimit,
         Self::PressureLimit,
@@ -88,6 +92,7 @@ impl FaultKind {
             Self::Overrun => 201,
             Self::PredictorDivergence => 202,
             Self::TrackingError => 203,
+            Self::EstimateImplausible => 204,
             Self::AngleLimit => 301,
             Self::VelocityLimit => 302,
             Self::PressureLimit => 303,
@@ -98,8 +103,9 @@ impl FaultKind {
         }
     }
 
-    /// The stop category: 0 when feedback or timing cannot be trusted, 1 when the
-    /// sensors are healthy and a controlled ramp is safe.
+    /// The stop category: 0 when feedback or timing cannot be trusted, or the valve
+    /// itself (an implausible estimate: reversed or stuck) cannot be trusted with a ramp;
+    /// 1 when the sensors are healthy and a controlled ramp is safe.
     pub const fn category(self) -> StopCategory {
         match self {
             Self::SensorTimeout
@@ -110,6 +116,7 @@ impl FaultKind {
             | Self::BusOff
             | Self::BusErrorPassive
             | Self::Overrun
+            | Self::EstimateImplausible
             | Self::EStopOperator
             | Self::EStopBus => StopCategory::Cat0,
             Self::PredictorDivergence
@@ -140,6 +147,9 @@ impl FaultKind {
             Self::Overrun => "consecutive control deadlines missed",
             Self::PredictorDivergence => "Smith predictor diverged from the measurement",
             Self::TrackingError => "tracking error beyond its bound",
+            Self::EstimateImplausible => {
+                "online plant estimate outside its plausible range (reversed or stuck valve?)"
+            }
             Self::AngleLimit => "joint angle beyond a hard limit",
             Self::VelocityLimit => "joint speed beyond its limit",
             Self::PressureLimit => "chamber pressure beyond its limit",
@@ -152,7 +162,8 @@ impl FaultKind {
 }
 
 /// A detected fault: its kind and the value that tripped it (SI units: rad, rad/s, Pa,
-/// N m, s, or a count; NaN where no single value applies).
+/// N m, s, or a count; for an implausible estimate its ratio to the model's value; NaN
+/// where no single value applies).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Fault {
     /// What happened.
@@ -206,6 +217,12 @@ mod tests {
         assert_eq!(FaultKind::SensorTimeout.category(), StopCategory::Cat0);
         assert_eq!(FaultKind::Overrun.category(), StopCategory::Cat0);
         assert_eq!(FaultKind::BusOff.category(), StopCategory::Cat0);
+        // A reversed or stuck valve must not be ramped: energy off at once.
+        assert_eq!(
+            FaultKind::EstimateImplausible.category(),
+            StopCategory::Cat0
+        );
+        assert_eq!(FaultKind::EstimateImplausible.code(), 204);
         assert_eq!(FaultKind::AngleLimit.category(), StopCategory::Cat1);
         assert_eq!(FaultKind::TorqueLimit.category(), StopCategory::Cat1);
     }

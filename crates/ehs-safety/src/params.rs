@@ -15,6 +15,9 @@ pub struct SafetyParams {
     pub tracking_error_max_deg: f64,
     /// Trip when the Smith predictor's |measured - model| angle gap exceeds this, deg.
     pub divergence_max_deg: f64,
+    /// Warn (no trip) when the online dead-time estimate is further than this from
+    /// `[plant] dead_time_s`, s.
+    pub dead_time_band_s: f64,
     /// Consecutive corrupted (bad CRC, wrong sequence, bad length) sensor frames that
     /// make feedback untrusted.
     pub corrupt_frames_max: u32,
@@ -36,6 +39,7 @@ impl Default for SafetyParams {
             ramp_s: 0.02,
             tracking_error_max_deg: 10.0,
             divergence_max_deg: 5.0,
+            dead_time_band_s: 0.010,
             corrupt_frames_max: 3,
             angle_step_max_deg: 2.0,
             error_passive_is_fault: true,
@@ -57,6 +61,7 @@ impl SafetyParams {
         check_range("ramp_s", self.ramp_s, 1.0e-3, 1.0)?;
         check_positive("tracking_error_max_deg", self.tracking_error_max_deg, 180.0)?;
         check_positive("divergence_max_deg", self.divergence_max_deg, 180.0)?;
+        check_positive("dead_time_band_s", self.dead_time_band_s, 1.0)?;
         if !(1..=1000).contains(&self.corrupt_frames_max) {
             return Err(Invalid::new(
                 "corrupt_frames_max",

@@ -3,15 +3,18 @@
 //! simulated joint behind a bus ([`SimBus`]), on simulated time that the control loop
 //! moves one period per cycle. Static dispatch, no allocation after start-up.
 
+use std::time::Duration;
+
 use anyhow::{Result, anyhow};
 use ehs_can::{BusError, BusState, CanBus, Frame, SocketCanBus};
 use ehs_config::{Backend, Config};
 use ehs_link::controller_receive_ids;
+use ehs_plant::valve_fault::ValveFaults;
 use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
 use nix::errno::Errno;
 
 use crate::bus::ControlBus;
-use crate::sim::SimBus;
+use crate::sim::{SimBus, SimJoint};
 
 /// One of the daemon's buses.
 pub enum DaemonBus {
@@ -38,10 +41,9 @@ pub fn open(config: &Config) -> Result<(DaemonBus, DaemonClock)> {
         Backend::Sim => {
             let clock = SimulatedClock::new(0);
             let joint = SimBus::new(
-                &config.plant,
+                &sim_joint(config),
                 &protocol,
                 config.controller.period_s,
-                0.0,
                 clock.clone(),
             )
             .map_err(|e| anyhow!("cannot start the simulated joint: {e}"))?;
@@ -58,6 +60,20 @@ pub fn open(config: &Config) -> Result<(DaemonBus, DaemonClock)> {
                 DaemonClock::Monotonic(MonotonicClock),
             ))
         }
+    }
+}
+
+/// The sim backend's joint: `[plant]`, or the `[sim] plant_file`'s, with the `[sim]`
+/// valve faults, at rest at 0 rad.
+pub fn sim_joint(config: &Config) -> SimJoint {
+    let sim = &config.sim;
+    let at = |s: Option<f64>| s.and_then(|s| Duration::try_from_secs_f64(s).ok());
+    SimJoint {
+        valve_faults: ValveFaults {
+            reversed_after: at(sim.reversed_valve_after_s),
+            stuck_after: at(sim.stuck_valve_after_s),
+        },
+        ..SimJoint::new(sim.joint_plant(&config.plant))
     }
 }
 

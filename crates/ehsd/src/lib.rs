@@ -5,6 +5,8 @@ pub mod backend;
 pub mod bus;
 pub mod control_socket;
 pub mod core;
+pub mod estimate_watch;
+pub mod estimates;
 pub mod plots;
 mod records;
 pub mod rt;

@@ -9,8 +9,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use ehs_config::Config;
-use tracing::{error, info};
+use ehs_ctl::WarningInfo;
+use tracing::{error, info, warn};
 
+use crate::estimate_watch::DeadTimeWatch;
 use crate::plots::History;
 use crate::summary::{FaultEntry, Tracking};
 use crate::telemetry::{CycleRecord, StateCode};
@@ -23,6 +25,7 @@ pub struct RunRecord {
     tracking: Tracking,
     running_since_s: Option<f64>,
     faults: Vec<FaultEntry>,
+    watch: DeadTimeWatch,
     /// The newest record.
     pub last: CycleRecord,
 }
@@ -41,12 +44,14 @@ impl RunRecord {
             tracking: Tracking::default(),
             running_since_s: None,
             faults: Vec::new(),
+            watch: DeadTimeWatch::default(),
             last: CycleRecord::default(),
         })
     }
 
     /// Takes one record: black box, history, state changes (logged; a fault writes the
-    /// black box), tracking error, CSV.
+    /// black box), the dead-time warnings (logged once per excursion), tracking error,
+    /// CSV.
     pub fn add(&mut self, r: CycleRecord, config: &Config) -> Result<()> {
         // The last `black_box_cycles` records (a reload may change the count).
         let keep = (config.safety.black_box_cycles as usize).max(1);
@@ -57,18 +62,15 @@ impl RunRecord {
         if let Some(h) = self.history.as_mut() {
             h.push(&r);
         }
+        self.watch_dead_time(&r, config);
         if r.state != self.last.state {
             match r.state {
                 StateCode::Faulted | StateCode::EStopped => {
-                    let kind = ehs_safety::FaultKind::ALL
-                        .iter()
-                        .find(|k| k.code() == r.fault_code);
-                    let reason = kind.map_or("unknown fault", |k| k.reason());
                     error!(
                         code = r.fault_code,
                         state = r.state.name(),
-                        "E{} {reason}",
-                        r.fault_code
+                        "{}",
+                        fault_line(&r)
                     );
                     self.faults.push(FaultEntry {
                         t_s: r.t_s,
@@ -97,6 +99,30 @@ impl RunRecord {
         }
         self.last = r;
         Ok(())
+    }
+
+    /// Logs the dead-time warnings that begin or end with `r`.
+    fn watch_dead_time(&mut self, r: &CycleRecord, config: &Config) {
+        let (nominal, band) = (config.plant.dead_time_s, config.safety.dead_time_band_s);
+        for c in self.watch.update(r, nominal, band) {
+            let code = c.warning.code();
+            if c.began {
+                let message = self.watch.message(c.warning, c.estimate_s);
+                warn!(code, "W{code} {}: {message}", c.warning.name());
+            } else {
+                info!(
+                    code,
+                    "W{code} {} cleared: dead-time estimate {:.3} s",
+                    c.warning.name(),
+                    c.estimate_s
+                );
+            }
+        }
+    }
+
+    /// The warnings in force.
+    pub fn warnings(&self) -> Vec<WarningInfo> {
+        self.watch.warnings()
     }
 
     fn write_black_box(&self, trigger: &CycleRecord, dir: &str) {
@@ -141,6 +167,28 @@ impl RunRecord {
     pub fn faults(&self) -> &[FaultEntry] {
         &self.faults
     }
+}
+
+/// `E204 <reason> [value 1.51]: supply pressure 1.510 of the model's`: code, reason,
+/// the value that tripped it, and for an implausible estimate which one.
+fn fault_line(r: &CycleRecord) -> String {
+    let kind = ehs_safety::FaultKind::ALL
+        .iter()
+        .find(|k| k.code() == r.fault_code);
+    let mut line = format!(
+        "E{} {}",
+        r.fault_code,
+        kind.map_or("unknown fault", |k| k.reason())
+    );
+    if r.fault_value.is_finite() {
+        line.push_str(&format!(" [value {:.6}]", r.fault_value));
+    }
+    if kind == Some(&ehs_safety::FaultKind::EstimateImplausible)
+        && let Some(i) = r.estimates.implausible()
+    {
+        line.push_str(&format!(": {i}"));
+    }
+    line
 }
 
 fn open_csv(path: &Path) -> Result<BufWriter<File>> {

@@ -12,8 +12,8 @@
 //! The loop drains the bus at each period's start and middle: the node's step at a
 //! period's start sees that period's command, and the sensor frame it sends then is read
 //! half a period later and used in the next period. The node's own dead time is
-//! therefore one period shorter than `[plant] dead_time_s`: the loop sees exactly the
-//! configured dead time, as the offline simulation does.
+//! therefore one period shorter than the joint's: the loop sees exactly the joint's dead
+//! time (`[plant] dead_time_s`, or the plant file's), as the offline simulation does.
 
 use std::time::Duration;
 
@@ -21,6 +21,7 @@ use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBus, MemoryBusEnd};
 use ehs_link::JointNodeLink;
 use ehs_model::PlantParams;
 use ehs_plant::node::{JointNode, NodeError, NodeOptions};
+use ehs_plant::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 
@@ -28,6 +29,28 @@ use crate::bus::ControlBus;
 
 /// Frames in flight each way; far more than one period's traffic.
 const RING_FRAMES: usize = 512;
+
+/// The simulated joint: its plant, where it starts, and the valve faults injected.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimJoint {
+    /// The joint's plant; its `dead_time_s` is the dead time the control loop sees.
+    pub plant: PlantParams,
+    /// Where the joint starts, at rest holding gravity, rad.
+    pub initial_angle_rad: f64,
+    /// Valve faults (reversed, stuck) at simulated times since the joint started.
+    pub valve_faults: ValveFaults,
+}
+
+impl SimJoint {
+    /// `plant` at rest at 0 rad, no valve fault.
+    pub fn new(plant: &PlantParams) -> Self {
+        Self {
+            plant: plant.clone(),
+            initial_angle_rad: 0.0,
+            valve_faults: ValveFaults::default(),
+        }
+    }
+}
 
 /// The controller's end of a bus with the simulated joint node on the other end.
 pub struct SimBus {
@@ -41,21 +64,23 @@ pub struct SimBus {
 }
 
 impl SimBus {
-    /// The joint for `plant` at rest at `initial_angle_rad`, on `clock`: the control
-    /// loop's simulated time, whose period is `period_s`. The node's first step is at
-    /// the first bus access.
+    /// The `joint` on `clock`: the control loop's simulated time, whose period is
+    /// `period_s`. The node's first step is at the first bus access.
     pub fn new(
-        plant: &PlantParams,
+        joint: &SimJoint,
         cfg: &ProtocolConfig,
         period_s: f64,
-        initial_angle_rad: f64,
         clock: SimulatedClock,
     ) -> Result<Self, NodeError> {
         let node_plant = PlantParams {
-            dead_time_s: (plant.dead_time_s - period_s).max(0.0),
-            ..plant.clone()
+            dead_time_s: (joint.plant.dead_time_s - period_s).max(0.0),
+            ..joint.plant.clone()
         };
-        let node = JointNode::new(&node_plant, cfg, &NodeOptions::new(cfg, initial_angle_rad))?;
+        let options = NodeOptions {
+            valve_faults: joint.valve_faults,
+            ..NodeOptions::new(cfg, joint.initial_angle_rad)
+        };
+        let node = JointNode::new(&node_plant, cfg, &options)?;
         let (controller, node_end) = MemoryBus::pair(RING_FRAMES);
         let link = JointNodeLink::new(node_end, cfg)
             .map_err(|e| NodeError::Setting(format!("protocol: {e}")))?;
@@ -121,7 +146,8 @@ mod tests {
         let plant = PlantParams::default();
         let cfg = ProtocolConfig::new(plant.rated_current);
         let clock = SimulatedClock::new(1_000_000);
-        let mut bus = SimBus::new(&plant, &cfg, 1e-3, 0.0, clock.clone()).expect("joint");
+        let mut bus =
+            SimBus::new(&SimJoint::new(&plant), &cfg, 1e-3, clock.clone()).expect("joint");
         // The node starts at the first access: nothing is due yet.
         assert_eq!(frames(&mut bus), 0);
         // Half a period later its first step (at 1 ms) has sent a sensor frame, and

@@ -11,8 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
-use ehs_ctl::{FaultInfo, Request, Response, Status, TelemetryLine};
-use ehs_rt::LatencySummary;
+use ehs_ctl::{Request, Response};
 use ehs_trajectory::Trajectory;
 use tracing::{error, info};
 
@@ -23,6 +22,8 @@ use crate::rt::{self, Ends, SafetyUpdate, Shared, Update};
 use crate::startup::{self, ControlThread, SocketThread};
 use crate::summary::Summary;
 use crate::telemetry::StateCode;
+
+mod status;
 
 /// How long the supervisor waits for the control thread to reach a state, s.
 const STATE_WAIT_S: f64 = 5.0;
@@ -168,45 +169,6 @@ impl Daemon {
         Ok(())
     }
 
-    fn status(&self) -> Status {
-        let r = &self.records.last;
-        let fault = ehs_safety::FaultKind::ALL
-            .iter()
-            .find(|k| r.fault_code != 0 && k.code() == r.fault_code)
-            .map(|k| FaultInfo {
-                code: k.code(),
-                kind: format!("{k:?}"),
-                category: match k.category() {
-                    ehs_safety::StopCategory::Cat0 => 0,
-                    ehs_safety::StopCategory::Cat1 => 1,
-                },
-                reason: k.reason().into(),
-                value: None,
-            });
-        let summary = |s: LatencySummary| ehs_ctl::Summary {
-            p50: s.p50_us,
-            p99: s.p99_us,
-            p999: s.p999_us,
-            max: s.max_us,
-        };
-        Status {
-            state: r.state.name().into(),
-            fault,
-            degraded: self.degraded,
-            uptime_s: self.started.elapsed().as_secs_f64(),
-            cycles: r.cycle,
-            overruns: u64::from(r.overruns),
-            trajectory: self.config.reference.trajectory.to_string(),
-            config_path: self.options.config_path.display().to_string(),
-            last_reload: self.last_reload.clone(),
-            wakeup_latency_us: summary(self.rings.samples.latency()),
-            exec_time_us: summary(self.rings.samples.exec_time()),
-            theta_deg: r.theta_meas_rad.to_degrees(),
-            ref_deg: r.ref_rad.to_degrees(),
-            current_ma: r.current_a * 1e3,
-        }
-    }
-
     /// The run's history, if `keep_history` was asked for.
     pub fn history(&self) -> Option<&History> {
         self.records.history()
@@ -286,11 +248,12 @@ impl Daemon {
         let needs_restart = new.realtime != self.config.realtime
             || new.bus != self.config.bus
             || new.plant != self.config.plant
+            || new.sim != self.config.sim
             || new.controller.kind != self.config.controller.kind
             || new.controller.period_s != self.config.controller.period_s;
         if needs_restart {
             bail!(
-                "reload refused: [plant], [bus], [realtime], the control law and the period need a restart of ehsd"
+                "reload refused: [plant], [bus], [sim] (and its plant file), [realtime], the control law and the period need a restart of ehsd"
             );
         }
         let safety_changed = new.limits != self.config.limits || new.safety != self.config.safety;
@@ -351,17 +314,7 @@ impl Daemon {
             self.records.add(r, &self.config)?;
         }
         if let Ok(mut snapshot) = self.socket.snapshot.lock() {
-            let r = &self.records.last;
-            *snapshot = Some(TelemetryLine {
-                t_s: r.t_s,
-                state: r.state.name().into(),
-                theta_deg: r.theta_meas_rad.to_degrees(),
-                ref_deg: r.ref_rad.to_degrees(),
-                current_ma: r.current_a * 1e3,
-                pl_mpa: r.pl_pa * 1e-6,
-                latency_us: r.latency_s * 1e6,
-                exec_us: r.exec_s * 1e6,
-            });
+            *snapshot = Some(self.telemetry_line());
         }
         while let Ok(old) = self.rings.retired.pop() {
             if let Update::Safety(u) = &old {

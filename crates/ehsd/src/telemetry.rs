@@ -3,6 +3,8 @@
 
 use serde::Serialize;
 
+use crate::estimates::{EstimateRecord, estimate_csv_header};
+
 /// Safety state as a small code (the order of `ehs_safety::State`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[repr(u8)]
@@ -72,6 +74,8 @@ pub struct CycleRecord {
     pub state: StateCode,
     /// Latched fault code (0: none).
     pub fault_code: u16,
+    /// The value that tripped the latched fault, SI units or a ratio (NaN: none).
+    pub fault_value: f64,
     /// Measured (delayed) angle, rad (NaN: no valid frame yet).
     pub theta_meas_rad: f64,
     /// True plant angle (simulated backend only; NaN on a real joint), rad.
@@ -86,6 +90,8 @@ pub struct CycleRecord {
     pub pl_pa: f64,
     /// Predictor divergence (measured - model, unfiltered), rad.
     pub divergence_rad: f64,
+    /// The controller's online plant estimates.
+    pub estimates: EstimateRecord,
     /// Age of the newest valid sensor frame, s.
     pub sensor_age_s: f64,
     /// Wake-up latency of this period, s.
@@ -100,12 +106,15 @@ pub struct CycleRecord {
 
 impl CycleRecord {
     /// CSV header matching [`CycleRecord::csv_row`].
-    pub const CSV_HEADER: &'static str = "cycle,t_s,state,fault_code,theta_meas_rad,theta_true_rad,theta_used_rad,ref_rad,current_a,pl_pa,divergence_rad,sensor_age_s,latency_s,exec_s,overruns,rejected_frames";
+    pub const CSV_HEADER: &'static str = concat!(
+        "cycle,t_s,state,fault_code,theta_meas_rad,theta_true_rad,theta_used_rad,ref_rad,current_a,pl_pa,divergence_rad,sensor_age_s,latency_s,exec_s,overruns,rejected_frames,fault_value,",
+        estimate_csv_header!()
+    );
 
     /// One CSV row (off the control thread: it formats).
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{:.6},{},{},{:.7},{:.7},{:.7},{:.7},{:.9},{:.0},{:.7},{:.6},{:.9},{:.9},{},{}",
+            "{},{:.6},{},{},{:.7},{:.7},{:.7},{:.7},{:.9},{:.0},{:.7},{:.6},{:.9},{:.9},{},{},{},{}",
             self.cycle,
             self.t_s,
             self.state.name(),
@@ -121,7 +130,9 @@ impl CycleRecord {
             self.latency_s,
             self.exec_s,
             self.overruns,
-            self.rejected_frames
+            self.rejected_frames,
+            self.fault_value,
+            self.estimates.csv_fields()
         )
     }
 }

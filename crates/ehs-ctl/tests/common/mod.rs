@@ -11,7 +11,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{
-    CLIENT_TIMEOUT, FaultInfo, Handler, Request, Response, Server, Status, Summary, TelemetryLine,
+    CLIENT_TIMEOUT, FaultInfo, Handler, OnlineEstimates, Request, Response, Server, Status,
+    Summary, TelemetryLine,
 };
 
 pub const ARM_REFUSAL: &str =
@@ -50,6 +51,19 @@ pub fn status() -> Status {
         theta_deg: 10.5,
         ref_deg: 10.75,
         current_ma: 3.25,
+        divergence_deg: 0.01,
+        estimates: OnlineEstimates {
+            dead_time_s: 0.1,
+            dead_time_at_limit: false,
+            flow_gain_ratio: 1.0,
+            supply_mpa: 10.0,
+            inertia_kg_m2: 1.0,
+            damping_nm_s_rad: 5.0,
+            gravity_torque_nm: 23.5,
+            external_torque_nm: 0.0,
+            implausible: None,
+        },
+        warnings: Vec::new(),
     }
 }
 
@@ -89,6 +103,8 @@ impl Handler for Fake {
             pl_mpa: 2.0,
             latency_us: 6.0,
             exec_us: 41.0,
+            divergence_deg: 0.01,
+            dead_time_est_s: 0.1,
         })
     }
 }

@@ -16,7 +16,11 @@ pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
         FaultKind::JointHeartbeatLost => FaultCode::CTRL_HEARTBEAT_LOST,
         FaultKind::BusOff | FaultKind::BusErrorPassive => FaultCode::CTRL_BUS_FAULT,
         FaultKind::Overrun => FaultCode::CTRL_DEADLINE_MISS,
-        FaultKind::TrackingError | FaultKind::PredictorDivergence => FaultCode::CTRL_TRACKING_ERROR,
+        // The protocol has no code of its own for an implausible model estimate: the
+        // model's closest, with the daemon's own code (E204) in the emergency data.
+        FaultKind::TrackingError
+        | FaultKind::PredictorDivergence
+        | FaultKind::EstimateImplausible => FaultCode::CTRL_TRACKING_ERROR,
         FaultKind::AngleLimit
         | FaultKind::VelocityLimit
         | FaultKind::PressureLimit

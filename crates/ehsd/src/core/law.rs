@@ -3,7 +3,7 @@
 //! valve gets.
 
 use ehs_can::CanBus;
-use ehs_control::Measurement;
+use ehs_control::{Implausible, Measurement};
 use ehs_protocol::{SensorFrame, ValveMode};
 use ehs_safety::{Drive, Fault, FaultKind, JointReading, State};
 use ehs_trajectory::{RefSample, Trajectory};
@@ -41,6 +41,13 @@ impl<B: CanBus> Core<B> {
             let used = self.controller.state_used();
             let divergence = self.controller.divergence().theta_rad;
             let delayed_ref = self.ref_history.push(r.pos_rad);
+            // First: a broken valve (category 0) outranks the trips it also causes.
+            if let Some(implausible) = self.controller.estimates().implausible {
+                note(
+                    Fault::new(FaultKind::EstimateImplausible, ratio(implausible)),
+                    fault,
+                );
+            }
             if divergence.abs() > self.cfg.safety.divergence_max_deg.to_radians() {
                 note(
                     Fault::new(FaultKind::PredictorDivergence, divergence),
@@ -125,5 +132,12 @@ impl<B: CanBus> Core<B> {
         } else {
             (current, mode)
         }
+    }
+}
+
+/// An implausible estimate's value, relative to the model's.
+fn ratio(implausible: Implausible) -> f64 {
+    match implausible {
+        Implausible::FlowGain(r) | Implausible::Supply(r) | Implausible::Inertia(r) => r,
     }
 }

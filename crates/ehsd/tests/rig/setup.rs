@@ -13,7 +13,7 @@ use ehs_trajectory::{Sine, Trajectory};
 use ehsd::bus::ControlBus;
 use ehsd::core::{Core, CoreConfig, SharedTrajectory};
 use ehsd::rt::{Channels, Ends};
-use ehsd::sim::SimBus;
+use ehsd::sim::{SimBus, SimJoint};
 
 pub const PERIOD_S: f64 = 1e-3;
 pub const PERIOD_NS: u64 = 1_000_000;
@@ -33,36 +33,54 @@ pub fn protocol(plant: &PlantParams) -> ProtocolConfig {
 
 /// The simulated joint at rest at 0 rad behind its bus, on simulated time from 0.
 pub fn joint(plant: &PlantParams) -> (SimBus, SimulatedClock) {
+    sim_joint(&SimJoint::new(plant), &protocol(plant))
+}
+
+/// `joint` behind its bus on simulated time from 0, with the protocol `protocol`.
+pub fn sim_joint(joint: &SimJoint, protocol: &ProtocolConfig) -> (SimBus, SimulatedClock) {
     let clock = SimulatedClock::new(0);
-    let bus = SimBus::new(plant, &protocol(plant), PERIOD_S, 0.0, clock.clone()).expect("joint");
+    let bus = SimBus::new(joint, protocol, PERIOD_S, clock.clone()).expect("joint");
     (bus, clock)
+}
+
+/// The loop rigs' core settings for the nominal `plant`: default gains and limits,
+/// quick arming (5 frames: the trials are about what follows), a 0.2 s blend.
+pub fn core_config(plant: &PlantParams) -> CoreConfig {
+    CoreConfig {
+        period_s: PERIOD_S,
+        plant: plant.clone(),
+        controller: ControllerParams::default(),
+        limits: LimitsParams::default().si(),
+        safety: SafetyParams {
+            arm_valid_frames: 5,
+            ..SafetyParams::default()
+        },
+        blend_s: 0.2,
+    }
+}
+
+/// A gentle sine: a thousand category-0 stops in motion must not leave load pressure
+/// (torque) beyond the limits for the next start.
+pub fn gentle_sine() -> SharedTrajectory {
+    let sine: Arc<dyn Trajectory> = Arc::new(Sine::new(0.0, 2f64.to_radians(), 0.5).expect("sine"));
+    SharedTrajectory(sine)
 }
 
 /// A control core over `bus`: a gentle sine, quick arming, deadline faults off (the
 /// loop rigs test what the loop does, not how fast the machine is).
 pub fn core<B: ControlBus>(bus: B, plant: &PlantParams, estop: Arc<AtomicBool>) -> Core<B> {
-    let link = ehs_link::ControllerLink::new(bus, &protocol(plant)).expect("protocol");
-    // Gentle: a thousand category-0 stops in motion must not leave load pressure
-    // (torque) beyond the limits for the next start.
-    let sine: Arc<dyn Trajectory> = Arc::new(Sine::new(0.0, 2f64.to_radians(), 0.5).expect("sine"));
-    Core::new(
-        link,
-        CoreConfig {
-            period_s: PERIOD_S,
-            plant: plant.clone(),
-            controller: ControllerParams::default(),
-            limits: LimitsParams::default().si(),
-            // Few frames to arm: the trials are about what follows.
-            safety: SafetyParams {
-                arm_valid_frames: 5,
-                ..SafetyParams::default()
-            },
-            blend_s: 0.2,
-        },
-        SharedTrajectory(sine),
-        u32::MAX,
-        estop,
-    )
+    core_with(bus, core_config(plant), gentle_sine(), estop)
+}
+
+/// A control core over `bus` with `cfg` and `trajectory`, deadline faults off.
+pub fn core_with<B: ControlBus>(
+    bus: B,
+    cfg: CoreConfig,
+    trajectory: SharedTrajectory,
+    estop: Arc<AtomicBool>,
+) -> Core<B> {
+    let link = ehs_link::ControllerLink::new(bus, &protocol(&cfg.plant)).expect("protocol");
+    Core::new(link, cfg, trajectory, u32::MAX, estop)
 }
 
 /// The loop's rings (`telemetry` records fit before the test must drain them).

@@ -20,7 +20,7 @@ use ehs_rt::{Clock, CycleCounters, RtConfig, SampleRecorder, SimulatedClock};
 use ehsd::bus::ControlBus;
 use ehsd::core::Command;
 use ehsd::rt::{Clocks, Reply, Shared, Update, run};
-use ehsd::sim::SimBus;
+use ehsd::sim::{SimBus, SimJoint};
 use ehsd::telemetry::{CycleRecord, StateCode};
 use nix::errno::Errno;
 use rtrb::{Consumer, Producer, RingBuffer};
@@ -215,7 +215,24 @@ impl Stepped {
 
     fn build(separate: bool) -> Self {
         let plant = setup::plant();
-        let (joint, control) = setup::joint(&plant);
+        Self::on(
+            &SimJoint::new(&plant),
+            setup::core_config(&plant),
+            setup::gentle_sine(),
+            separate,
+        )
+    }
+
+    /// The loop over `joint`, its core with `cfg` and `trajectory`; the wall clock is the
+    /// control clock unless `separate`.
+    pub fn on(
+        joint: &SimJoint,
+        cfg: ehsd::core::CoreConfig,
+        trajectory: ehsd::core::SharedTrajectory,
+        separate: bool,
+    ) -> Self {
+        let protocol = setup::protocol(&cfg.plant);
+        let (joint, control) = setup::sim_joint(joint, &protocol);
         let time = if separate {
             SimulatedClock::new(0)
         } else {
@@ -229,7 +246,7 @@ impl Stepped {
             sent: Vec::new(),
         };
         let shared = Arc::new(Shared::default());
-        let core = setup::core(bus, &plant, shared.estop.clone());
+        let core = setup::core_with(bus, cfg, trajectory, shared.estop.clone());
         let (channels, ends) = setup::rings(16);
         let Ends {
             commands,
@@ -256,7 +273,7 @@ impl Stepped {
             core,
             channels,
             _ends: (replies, updates, retired, samples),
-            protocol: setup::protocol(&plant),
+            protocol,
         }
     }
 

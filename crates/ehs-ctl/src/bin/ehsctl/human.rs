@@ -2,16 +2,15 @@
 
 use std::fmt::Write as _;
 
-use ehs_ctl::{FaultInfo, Status, Summary, TelemetryLine};
+use ehs_ctl::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 
 /// Column titles for [`telemetry_row`].
-pub const TELEMETRY_HEADER: &str =
-    "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  exec_us";
+pub const TELEMETRY_HEADER: &str = "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  exec_us  divergence_deg  dead_time_est_s";
 
 /// One telemetry sample under [`TELEMETRY_HEADER`].
 pub fn telemetry_row(t: &TelemetryLine) -> String {
     format!(
-        "{:>9}  {:<10} {:>10} {:>10} {:>11} {:>8} {:>11} {:>8}",
+        "{:>9}  {:<10} {:>10} {:>10} {:>11} {:>8} {:>11} {:>8} {:>15} {:>16}",
         num(t.t_s, 3),
         t.state,
         num(t.theta_deg, 3),
@@ -20,6 +19,8 @@ pub fn telemetry_row(t: &TelemetryLine) -> String {
         num(t.pl_mpa, 3),
         num(t.latency_us, 1),
         num(t.exec_us, 1),
+        num(t.divergence_deg, 4),
+        num(t.dead_time_est_s, 3),
     )
 }
 
@@ -54,7 +55,13 @@ pub fn status(s: &Status) -> String {
         ("angle", measure(s.theta_deg, 2, "deg")),
         ("reference", measure(s.ref_deg, 2, "deg")),
         ("current", measure(s.current_ma, 2, "mA")),
+        ("divergence", measure(s.divergence_deg, 4, "deg")),
     ];
+    let rows = rows
+        .into_iter()
+        .chain(estimate_rows(&s.estimates))
+        .chain([("warnings", warnings(&s.warnings))]);
+    let rows: Vec<(&str, String)> = rows.collect();
     let width = rows.iter().map(|(key, _)| key.len() + 1).max().unwrap_or(0);
     let mut text = String::new();
     for (key, value) in rows {
@@ -62,6 +69,39 @@ pub fn status(s: &Status) -> String {
         let _ = writeln!(text, "{:<width$} {value}", format!("{key}:"));
     }
     text
+}
+
+/// The online estimates, one row each.
+fn estimate_rows(e: &OnlineEstimates) -> [(&'static str, String); 8] {
+    let mut dead_time = measure(e.dead_time_s, 3, "s");
+    if e.dead_time_at_limit {
+        dead_time.push_str(" (at the end of its search band)");
+    }
+    [
+        ("dead time est", dead_time),
+        ("flow gain est", measure(e.flow_gain_ratio, 3, "x model")),
+        ("supply est", measure(e.supply_mpa, 2, "MPa")),
+        ("inertia est", measure(e.inertia_kg_m2, 3, "kg m^2")),
+        ("damping est", measure(e.damping_nm_s_rad, 3, "N m s/rad")),
+        ("gravity est", measure(e.gravity_torque_nm, 2, "N m")),
+        ("ext torque est", measure(e.external_torque_nm, 2, "N m")),
+        (
+            "implausible",
+            e.implausible.clone().unwrap_or_else(|| "none".into()),
+        ),
+    ]
+}
+
+/// `W201 DeadTimeOutsideBand: ...`, `; `-separated, or `none`.
+fn warnings(w: &[WarningInfo]) -> String {
+    if w.is_empty() {
+        return "none".into();
+    }
+    let each: Vec<String> = w
+        .iter()
+        .map(|w| format!("W{} {}: {}", w.code, w.kind, w.message))
+        .collect();
+    each.join("; ")
 }
 
 /// `E302 VelocityLimit (category 1): joint speed beyond its limit [value 4.5]`.
@@ -136,6 +176,23 @@ mod tests {
             theta_deg: 12.345,
             ref_deg: f64::NAN,
             current_ma: -1.5,
+            divergence_deg: 0.0123,
+            estimates: OnlineEstimates {
+                dead_time_s: 0.112,
+                dead_time_at_limit: true,
+                flow_gain_ratio: -0.8304,
+                supply_mpa: 10.8,
+                inertia_kg_m2: 1.2,
+                damping_nm_s_rad: 4.0,
+                gravity_torque_nm: 23.5,
+                external_torque_nm: -0.25,
+                implausible: Some("flow gain -0.830 of the model's".into()),
+            },
+            warnings: vec![WarningInfo {
+                code: 202,
+                kind: "DeadTimeAtSearchLimit".into(),
+                message: "dead-time estimate 0.112 s at the end of its search band".into(),
+            }],
         }
     }
 
@@ -157,6 +214,16 @@ exec time:      p50 8.3  p99 21.0  p99.9 35.5  max 60.0 us
 angle:          12.35 deg
 reference:      n/a
 current:        -1.50 mA
+divergence:     0.0123 deg
+dead time est:  0.112 s (at the end of its search band)
+flow gain est:  -0.830 x model
+supply est:     10.80 MPa
+inertia est:    1.200 kg m^2
+damping est:    4.000 N m s/rad
+gravity est:    23.50 N m
+ext torque est: -0.25 N m
+implausible:    flow gain -0.830 of the model's
+warnings:       W202 DeadTimeAtSearchLimit: dead-time estimate 0.112 s at the end of its search band
 ";
         assert_eq!(text, expected);
     }
@@ -172,10 +239,13 @@ current:        -1.50 mA
             pl_mpa: f64::NAN,
             latency_us: 7.0,
             exec_us: 30.0,
+            divergence_deg: 0.01,
+            dead_time_est_s: 0.107,
         });
         assert_eq!(row.len(), TELEMETRY_HEADER.len());
         assert!(row.contains("running"));
         assert!(row.contains("n/a"));
         assert!(row.trim_start().starts_with("1.500"));
+        assert!(row.ends_with(" 0.107"), "{row}");
     }
 }

@@ -1,0 +1,75 @@
+//! What the supervisor reports from its records: the `ehsctl status` answer and the
+//! streamed telemetry line.
+
+use ehs_ctl::{FaultInfo, Status, TelemetryLine};
+use ehs_rt::LatencySummary;
+use ehs_safety::{FaultKind, StopCategory};
+
+use super::Daemon;
+use crate::telemetry::CycleRecord;
+
+impl Daemon {
+    /// The answer to `status`.
+    pub(super) fn status(&self) -> Status {
+        let r = &self.records.last;
+        let summary = |s: LatencySummary| ehs_ctl::Summary {
+            p50: s.p50_us,
+            p99: s.p99_us,
+            p999: s.p999_us,
+            max: s.max_us,
+        };
+        Status {
+            state: r.state.name().into(),
+            fault: fault_info(r),
+            degraded: self.degraded,
+            uptime_s: self.started.elapsed().as_secs_f64(),
+            cycles: r.cycle,
+            overruns: u64::from(r.overruns),
+            trajectory: self.config.reference.trajectory.to_string(),
+            config_path: self.options.config_path.display().to_string(),
+            last_reload: self.last_reload.clone(),
+            wakeup_latency_us: summary(self.rings.samples.latency()),
+            exec_time_us: summary(self.rings.samples.exec_time()),
+            theta_deg: r.theta_meas_rad.to_degrees(),
+            ref_deg: r.ref_rad.to_degrees(),
+            current_ma: r.current_a * 1e3,
+            divergence_deg: r.divergence_rad.to_degrees(),
+            estimates: r.estimates.online(),
+            warnings: self.records.warnings(),
+        }
+    }
+
+    /// The newest record as a streamed telemetry line.
+    pub(super) fn telemetry_line(&self) -> TelemetryLine {
+        let r = &self.records.last;
+        TelemetryLine {
+            t_s: r.t_s,
+            state: r.state.name().into(),
+            theta_deg: r.theta_meas_rad.to_degrees(),
+            ref_deg: r.ref_rad.to_degrees(),
+            current_ma: r.current_a * 1e3,
+            pl_mpa: r.pl_pa * 1e-6,
+            latency_us: r.latency_s * 1e6,
+            exec_us: r.exec_s * 1e6,
+            divergence_deg: r.divergence_rad.to_degrees(),
+            dead_time_est_s: r.estimates.dead_time_s,
+        }
+    }
+}
+
+/// The latched fault of `r`, with the value that tripped it.
+fn fault_info(r: &CycleRecord) -> Option<FaultInfo> {
+    let kind = FaultKind::ALL
+        .iter()
+        .find(|k| r.fault_code != 0 && k.code() == r.fault_code)?;
+    Some(FaultInfo {
+        code: kind.code(),
+        kind: format!("{kind:?}"),
+        category: match kind.category() {
+            StopCategory::Cat0 => 0,
+            StopCategory::Cat1 => 1,
+        },
+        reason: kind.reason().into(),
+        value: r.fault_value.is_finite().then_some(r.fault_value),
+    })
+}
