@@ -78,6 +78,21 @@ pub struct CoreConfig {
     pub blend_s: f64,
 }
 
+impl CoreConfig {
+    /// The core's settings from the daemon's configuration (the controller's model is
+    /// `[plant]`, whatever the simulated joint is).
+    pub fn from_config(config: &ehs_config::Config) -> Self {
+        Self {
+            period_s: config.controller.period_s,
+            plant: config.plant.clone(),
+            controller: config.controller.clone(),
+            limits: config.limits.si(),
+            safety: config.safety.clone(),
+            blend_s: config.reference.blend_s,
+        }
+    }
+}
+
 /// Per-period timing, measured by the caller's timer.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timing {

@@ -14,7 +14,7 @@ use tracing::{error, info, warn};
 
 use crate::estimate_watch::DeadTimeWatch;
 use crate::plots::History;
-use crate::summary::{FaultEntry, Tracking};
+use crate::summary::{FaultEntry, Tracking, WarningEntry};
 use crate::telemetry::{CycleRecord, StateCode};
 
 /// What the supervisor keeps of the records.
@@ -26,6 +26,8 @@ pub struct RunRecord {
     running_since_s: Option<f64>,
     faults: Vec<FaultEntry>,
     watch: DeadTimeWatch,
+    raised: Vec<WarningEntry>,
+    divergence_peak_rad: Option<f64>,
     /// The newest record.
     pub last: CycleRecord,
 }
@@ -45,6 +47,8 @@ impl RunRecord {
             running_since_s: None,
             faults: Vec::new(),
             watch: DeadTimeWatch::default(),
+            raised: Vec::new(),
+            divergence_peak_rad: None,
             last: CycleRecord::default(),
         })
     }
@@ -63,6 +67,12 @@ impl RunRecord {
             h.push(&r);
         }
         self.watch_dead_time(&r, config);
+        if matches!(r.state, StateCode::Running | StateCode::Holding)
+            && r.divergence_rad.is_finite()
+        {
+            let peak = self.divergence_peak_rad.unwrap_or(0.0);
+            self.divergence_peak_rad = Some(peak.max(r.divergence_rad.abs()));
+        }
         if r.state != self.last.state {
             match r.state {
                 StateCode::Faulted | StateCode::EStopped => {
@@ -109,6 +119,12 @@ impl RunRecord {
             if c.began {
                 let message = self.watch.message(c.warning, c.estimate_s);
                 warn!(code, "W{code} {}: {message}", c.warning.name());
+                self.raised.push(WarningEntry {
+                    t_s: r.t_s,
+                    code,
+                    kind: c.warning.name().into(),
+                    message,
+                });
             } else {
                 info!(
                     code,
@@ -123,6 +139,16 @@ impl RunRecord {
     /// The warnings in force.
     pub fn warnings(&self) -> Vec<WarningInfo> {
         self.watch.warnings()
+    }
+
+    /// The warnings raised so far, each excursion once.
+    pub fn raised(&self) -> &[WarningEntry] {
+        &self.raised
+    }
+
+    /// The largest |divergence| while driving so far, deg.
+    pub fn divergence_peak_deg(&self) -> Option<f64> {
+        self.divergence_peak_rad.map(f64::to_degrees)
     }
 
     fn write_black_box(&self, trigger: &CycleRecord, dir: &str) {

@@ -44,14 +44,7 @@ pub(crate) fn control_core(
         .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
     let core = Core::new(
         link,
-        CoreConfig {
-            period_s: config.controller.period_s,
-            plant: config.plant.clone(),
-            controller: config.controller.clone(),
-            limits: config.limits.si(),
-            safety: config.safety.clone(),
-            blend_s: config.reference.blend_s,
-        },
+        CoreConfig::from_config(config),
         trajectory.clone(),
         config.realtime.max_consecutive_overruns,
         shared.estop.clone(),

@@ -1,5 +1,6 @@
 //! The `--summary` document of a run, and the tracking error it reports.
 
+use ehs_ctl::OnlineEstimates;
 use ehs_rt::LatencySummary;
 use serde::Serialize;
 
@@ -38,6 +39,19 @@ pub struct FaultEntry {
     pub state: String,
 }
 
+/// A warning raised during the run (once per excursion).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WarningEntry {
+    /// Time since start, s.
+    pub t_s: f64,
+    /// Warning code (201: shown as W201).
+    pub code: u16,
+    /// Its name.
+    pub kind: String,
+    /// The logged line, with the values.
+    pub message: String,
+}
+
 /// The `--summary` document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Summary {
@@ -63,6 +77,12 @@ pub struct Summary {
     pub exec_time_us: Percentiles,
     /// Faults latched during the run.
     pub faults: Vec<FaultEntry>,
+    /// Largest |Smith predictor divergence| while running or holding, deg.
+    pub max_abs_divergence_deg: Option<f64>,
+    /// The controller's online estimates when the daemon stopped.
+    pub estimates: OnlineEstimates,
+    /// Warnings raised during the run.
+    pub warnings: Vec<WarningEntry>,
     /// State when the daemon stopped.
     pub final_state: String,
     /// The start-up gate failed and the run was flagged degraded.

@@ -66,11 +66,14 @@ pub struct Daemon {
     safety_applied: Option<bool>,
 }
 
+/// The configured trajectory, refused if it demands more than `[limits]` allow (a CSV
+/// file's speed or angle, the excitation's angle band).
 fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
+    let limits = ehs_plant::controller::path_limits(config);
     let t = config
         .reference
         .trajectory
-        .build(&config.reference)
+        .build_within(&config.reference, &limits)
         .context("cannot build the [reference] trajectory")?;
     let shared: Arc<dyn Trajectory> = Arc::from(t);
     Ok(SharedTrajectory(shared))
@@ -464,6 +467,9 @@ impl Daemon {
             wakeup_latency_us: self.rings.samples.latency().into(),
             exec_time_us: self.rings.samples.exec_time().into(),
             faults: self.records.faults().to_vec(),
+            max_abs_divergence_deg: self.records.divergence_peak_deg(),
+            estimates: self.records.last.estimates.online(),
+            warnings: self.records.raised().to_vec(),
             final_state: final_state.name().into(),
             degraded: self.degraded,
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),

@@ -7,6 +7,7 @@
 
 pub mod live;
 pub mod rng;
+pub mod scenario;
 pub mod setup;
 pub mod stepped;
 
