@@ -1,0 +1,256 @@
+//! The `ehsd` binary on a simulated joint that is not its model (`[sim] plant_file`):
+//! timed runs of the gait with their summary, the telemetry CSV and the status over the
+//! socket (the estimates, the dead-time warnings), a reversed valve that trips, and the
+//! one-line errors for a bad plant file. What is asserted does not depend on how fast
+//! the machine is: the joint runs on simulated time, the waits are generous.
+
+use std::io::Read as _;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use ehs_ctl::{Client, Request, Response, Status};
+
+/// How long a test waits for something the daemon does (a busy machine is slow).
+const WAIT: Duration = Duration::from_secs(30);
+
+/// The repository's `config/FILE`.
+fn shipped(file: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../config")
+        .join(file)
+}
+
+/// A sim-backend config in `dir` running the gait on the joint of `plant_file`, with
+/// `extra` lines in `[sim]`. Deadline faults are relaxed as in `config/sim.toml`.
+fn config(dir: &Path, plant_file: &Path, extra: &str) -> PathBuf {
+    let text = format!(
+        r#"[plant]
+dead_time_s = 0.1
+
+[reference]
+trajectory = "gait"
+
+[bus]
+backend = "sim"
+
+[safety]
+black_box_dir = "{dir}/blackbox"
+
+[realtime]
+on_gate_failure = "degraded"
+max_consecutive_overruns = 1000
+
+[telemetry]
+csv_path = "{dir}/telemetry.csv"
+
+[daemon]
+socket_path = "{dir}/ehsd.sock"
+
+[sim]
+plant_file = "{plant}"
+{extra}
+"#,
+        dir = dir.display(),
+        plant = plant_file.display(),
+    );
+    let path = dir.join("ehsd.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `ehsd --config CONFIG --duration S --summary DIR/summary.json`, started.
+fn timed_run(config: &Path, seconds: f64) -> Child {
+    let summary = config.with_file_name("summary.json");
+    Command::new(env!("CARGO_BIN_EXE_ehsd"))
+        .arg("--config")
+        .arg(config)
+        .arg("--duration")
+        .arg(seconds.to_string())
+        .arg("--summary")
+        .arg(&summary)
+        .env_remove("JOURNAL_STREAM")
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ehsd starts")
+}
+
+/// Waits for the run to end: its summary and its log.
+fn finish(mut child: Child, config: &Path) -> (serde_json::Value, String) {
+    let mut log = String::new();
+    if let Some(mut stderr) = child.stderr.take() {
+        stderr.read_to_string(&mut log).unwrap();
+    }
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}\n{log}");
+    let summary = std::fs::read(config.with_file_name("summary.json")).unwrap();
+    (serde_json::from_slice(&summary).unwrap(), log)
+}
+
+/// The daemon's status over its socket.
+fn status(socket: &Path) -> Option<Status> {
+    let mut client = Client::connect(socket).ok()?;
+    match client.request(&Request::Status).ok()?.0 {
+        Response::Status(s) => Some(*s),
+        _ => None,
+    }
+}
+
+/// Polls the status until `done` holds for it.
+fn status_when(socket: &Path, done: impl Fn(&Status) -> bool) -> Status {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        if let Some(s) = status(socket).filter(|s| done(s)) {
+            return s;
+        }
+        assert!(Instant::now() < deadline, "status never got there");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), "");
+    let run = timed_run(&cfg, 4.0);
+    let socket = dir.path().join("ehsd.sock");
+    let s = status_when(&socket, |s| {
+        s.state == "running" && s.estimates.dead_time_s > 0.1
+    });
+    assert_eq!(s.estimates.dead_time_s, 0.107, "{s:?}");
+    assert!(
+        s.divergence_deg.is_finite() && s.warnings.is_empty(),
+        "{s:?}"
+    );
+    let (summary, log) = finish(run, &cfg);
+    assert_eq!(summary["final_state"], "disabled", "{summary}");
+    assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
+    assert!(
+        summary["rmse_deg"].as_f64().is_some_and(|e| e < 0.1),
+        "{summary}"
+    );
+    assert_eq!(summary["estimates"]["dead_time_s"], 0.107, "{summary}");
+    let gain = summary["estimates"]["flow_gain_ratio"].as_f64().unwrap();
+    assert!((gain - 0.8).abs() < 0.05, "{summary}");
+    assert_eq!(summary["warnings"], serde_json::json!([]), "{summary}");
+    assert!(!log.contains("W201") && !log.contains("W202"), "{log}");
+    // The telemetry CSV carries the estimates and the divergence, with units.
+    let csv = std::fs::read_to_string(dir.path().join("telemetry.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (dead_time, divergence) = (col("dead_time_est_s"), col("divergence_rad"));
+    let last_running = csv
+        .lines()
+        .filter(|l| l.split(',').nth(2) == Some("running"))
+        .last()
+        .expect("running rows");
+    let fields: Vec<&str> = last_running.split(',').collect();
+    assert_eq!(fields.len(), header.len());
+    assert_eq!(fields[dead_time], "0.107000", "{last_running}");
+    assert!(
+        fields[divergence]
+            .parse::<f64>()
+            .is_ok_and(|d| d.abs() < 0.05)
+    );
+}
+
+#[test]
+fn a_dead_time_beyond_the_band_is_a_warning_in_the_log_the_status_and_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let plant = dir.path().join("slow-plant.toml");
+    let text = std::fs::read_to_string(shipped("sim-mismatched-plant.toml")).unwrap();
+    std::fs::write(
+        &plant,
+        text.replace("dead_time_s = 0.107", "dead_time_s = 0.116"),
+    )
+    .unwrap();
+    let cfg = config(dir.path(), &plant, "");
+    let run = timed_run(&cfg, 5.0);
+    let socket = dir.path().join("ehsd.sock");
+    let s = status_when(&socket, |s| s.warnings.len() == 2);
+    let codes: Vec<u16> = s.warnings.iter().map(|w| w.code).collect();
+    assert_eq!(codes, [201, 202], "{s:?}");
+    assert!(
+        s.estimates.dead_time_at_limit && s.state == "running",
+        "{s:?}"
+    );
+    let (summary, log) = finish(run, &cfg);
+    // A warning, not a trip; each logged once with its code.
+    assert_eq!(summary["final_state"], "disabled", "{summary}");
+    assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
+    let raised: Vec<u64> = summary["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["code"].as_u64().unwrap())
+        .collect();
+    assert_eq!(raised.len(), 2, "{summary}");
+    assert_eq!(log.matches("W201 DeadTimeOutsideBand").count(), 1, "{log}");
+    assert_eq!(
+        log.matches("W202 DeadTimeAtSearchLimit").count(),
+        1,
+        "{log}"
+    );
+}
+
+#[test]
+fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let extra = "reversed_valve_after_s = 3.0";
+    let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), extra);
+    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg);
+    assert_eq!(summary["final_state"], "faulted", "{summary}");
+    let fault = &summary["faults"][0];
+    let t_s = fault["t_s"].as_f64().unwrap();
+    // Simulated time since the daemon started, as the injection's.
+    assert!((3.0..3.5).contains(&t_s), "{summary}");
+    let code = fault["code"].as_u64().unwrap();
+    assert!([202, 204, 304].contains(&code), "{summary}");
+    assert!(log.contains(&format!("E{code} ")), "{log}");
+    // The black box of the trip, with the estimates.
+    let boxes: Vec<_> = std::fs::read_dir(dir.path().join("blackbox"))
+        .unwrap()
+        .collect();
+    assert_eq!(boxes.len(), 1);
+}
+
+/// `ehsd --config CONFIG`, which must refuse to start: its error line.
+fn refused(config: &Path) -> String {
+    let out: Output = Command::new(env!("CARGO_BIN_EXE_ehsd"))
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    err.lines()
+        .find(|l| l.starts_with("ehsd: error:"))
+        .expect("error line")
+        .to_owned()
+}
+
+#[test]
+fn a_bad_plant_file_is_a_one_line_error_naming_the_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nowhere.toml");
+    let line = refused(&config(dir.path(), &missing, ""));
+    assert!(
+        line.contains("ehsd.toml:24:14: [sim] plant_file: "),
+        "{line}"
+    );
+    assert!(line.contains("nowhere.toml: cannot read"), "{line}");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[plant]\nrated_current = 0.02\ncurrent_limit = 0.02\n",
+    )
+    .unwrap();
+    let line = refused(&config(dir.path(), &bad, ""));
+    assert!(
+        line.contains("bad.toml: [plant] rated_current must equal"),
+        "{line}"
+    );
+}
