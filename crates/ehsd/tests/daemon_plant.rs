@@ -143,8 +143,8 @@ fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
     let (dead_time, divergence) = (col("dead_time_est_s"), col("divergence_rad"));
     let last_running = csv
         .lines()
-        .filter(|l| l.split(',').nth(2) == Some("running"))
-        .last()
+        .rev()
+        .find(|l| l.split(',').nth(2) == Some("running"))
         .expect("running rows");
     let fields: Vec<&str> = last_running.split(',').collect();
     assert_eq!(fields.len(), header.len());
