@@ -7,6 +7,7 @@ mod controllers;
 mod correction;
 mod delay_gain;
 mod estimator;
+mod gain_check;
 mod history;
 mod mechanics;
 mod params;
@@ -19,6 +20,7 @@ pub use controllers::{PidSp, Smc, SmcSp, build};
 pub use correction::{CorrectionFilter, Gap};
 pub use delay_gain::{DelayGain, DelayGainBank};
 pub use estimator::{KalmanEstimator, Kinematics};
+pub use gain_check::{GainRefusal, GainReport, check_gains};
 pub use mechanics::{Mechanics, MechanicsEstimator};
 pub use params::{
     AdaptationParams, ControllerKind, ControllerParams, EstimatorKind, EstimatorParams, PidGains,
@@ -45,7 +47,8 @@ pub struct Measurement {
 /// stuck or disconnected valve, a lost link), not to be adapted to.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Implausible {
-    /// The flow gain, relative to the model's.
+    /// The valve's flow gain at no load (gain times the square root of the relative
+    /// supply), relative to the model's.
     FlowGain(f64),
     /// The inertia, relative to the model's.
     Inertia(f64),

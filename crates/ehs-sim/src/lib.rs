@@ -5,6 +5,7 @@
 pub mod closed_loop;
 pub mod compare;
 pub mod disturbance;
+pub mod identify;
 pub mod metrics;
 pub mod mismatch;
 pub mod noise;
@@ -12,6 +13,7 @@ pub mod paper;
 pub mod progress;
 pub mod replay;
 pub mod report;
+pub mod robustness;
 pub mod study;
 
 /// The configuration at `path`, or the built-in defaults (as `config/ehsd.toml`).
