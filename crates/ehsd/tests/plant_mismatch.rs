@@ -108,8 +108,9 @@ fn a_reversed_valve_trips_within_half_a_second_and_is_never_adapted_to() {
             reversed_after: Some(Duration::from_secs_f64(onset_s)),
             stuck_after: None,
         });
-        // Divergence, an implausible estimate or the torque limit, whichever is first.
-        let (last, after_s) = tripped(&run, onset_s, TRIP_WITHIN_S, &[202, 204, 304]);
+        // Divergence, an implausible estimate or a pressure or torque limit, whichever is
+        // first.
+        let (last, after_s) = tripped(&run, onset_s, TRIP_WITHIN_S, &[202, 204, 303, 304]);
         println!(
             "reversed at {onset_s} s: E{} after {after_s:.3} s",
             last.fault_code
