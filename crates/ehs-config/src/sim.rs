@@ -256,6 +256,26 @@ mod tests {
     }
 
     #[test]
+    fn the_simulated_rig_is_valid_from_the_repositorys_root() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let text = std::fs::read_to_string(root.join("config/sim-rig.toml")).unwrap();
+        let relative = "config/sim-mismatched-plant.toml";
+        assert!(text.contains(&format!("plant_file = \"{relative}\"")));
+        // As ehsd run from the root reads it.
+        let absolute = root.join(relative).display().to_string();
+        let c = Config::parse(
+            &text.replace(relative, &absolute),
+            Path::new("sim-rig.toml"),
+        );
+        let c = c.unwrap();
+        assert_eq!(c.bus.backend, Backend::Sim);
+        assert_eq!(c.reference.trajectory.to_string(), "excitation");
+        assert!(!c.telemetry.csv_path.is_empty());
+        assert_eq!(c.sim.joint_plant(&c.plant).dead_time_s, 0.107);
+        assert_eq!(c.plant.dead_time_s, 0.1);
+    }
+
+    #[test]
     fn the_shipped_mismatched_plant_is_what_its_comments_say() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         let path = root.join("config/sim-mismatched-plant.toml");
