@@ -78,6 +78,21 @@ pub struct CoreConfig {
     pub blend_s: f64,
 }
 
+impl CoreConfig {
+    /// The core's settings from the daemon's configuration (the controller's model is
+    /// `[plant]`, whatever the simulated joint is).
+    pub fn from_config(config: &ehs_config::Config) -> Self {
+        Self {
+            period_s: config.controller.period_s,
+            plant: config.plant.clone(),
+            controller: config.controller.clone(),
+            limits: config.limits.si(),
+            safety: config.safety.clone(),
+            blend_s: config.reference.blend_s,
+        }
+    }
+}
+
 /// Per-period timing, measured by the caller's timer.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timing {
@@ -409,6 +424,7 @@ impl<B: CanBus> Core<B> {
             t_s: now,
             state: state_code(&state),
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
+            fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: theta_meas,
             theta_true_rad: f64::NAN,
             theta_used_rad: self.controller.state_used().theta_rad,
@@ -416,6 +432,7 @@ impl<B: CanBus> Core<B> {
             current_a: current,
             pl_pa: pl.unwrap_or(f64::NAN),
             divergence_rad: self.controller.divergence().theta_rad,
+            estimates: self.controller.estimates().into(),
             sensor_age_s: sensor_age,
             latency_s: timing.latency_s,
             exec_s: timing.exec_s,
