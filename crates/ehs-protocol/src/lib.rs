@@ -36,15 +36,20 @@
 mod codec;
 mod config;
 mod crc;
+mod e2e;
+mod frame;
 mod message;
 mod receiver;
+mod stream;
 
-pub use codec::{DecodeError, EncodeError, FRAME_LEN, FrameView, RawFrame, decode, encode};
+pub use codec::{DecodeError, EncodeError, decode, encode};
 pub use config::{
-    DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, ProtocolConfig, Stream, Timing,
+    DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, ProtocolConfig, Timing,
 };
+pub use frame::{FRAME_LEN, FrameView, RawFrame};
 pub use message::{
     EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Message, Node, NodeState,
     SensorFrame, SensorStatus, ValveCommand, ValveMode,
 };
 pub use receiver::{Classification, Receiver, Reception, RxCounters};
+pub use stream::Stream;

@@ -1,6 +1,6 @@
 //! Typed messages in physical units, and the value tables they use.
 
-use crate::config::Stream;
+use crate::stream::Stream;
 
 /// Declares a `u8` wire enum with `ALL`, `raw()` and `from_raw()`.
 macro_rules! wire_enum {

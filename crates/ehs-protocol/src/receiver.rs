@@ -1,8 +1,10 @@
 //! Per-stream receive state machine (AUTOSAR E2E Profile 2 semantics).
 
-use crate::codec::{self, FrameView, PayloadError};
-use crate::config::{ProtocolConfig, Stream};
+use crate::codec::{self, PayloadError};
+use crate::config::ProtocolConfig;
+use crate::frame::FrameView;
 use crate::message::Message;
+use crate::stream::Stream;
 
 /// How a received frame was classified.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -1,0 +1,148 @@
+//! Bus configuration: CAN IDs, E2E data ID lists, scaling and timing.
+//!
+//! This is the daemon's TOML `[bus]` section, one file per subsection
+//! ([`ids`], [`data_ids`], [`timing`]) and the rules in [`validate`]. Every
+//! key except `rated_current_a` has a documented default; unknown keys are
+//! rejected.
+
+mod data_ids;
+mod ids;
+mod timing;
+mod validate;
+
+#[cfg(test)]
+mod tests;
+
+use core::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::stream::Stream;
+
+pub use data_ids::{DataIdList, DataIds};
+pub use ids::{MAX_STANDARD_ID, MessageIds};
+pub use timing::Timing;
+pub use validate::Invalid;
+
+const fn default_max_delta_counter() -> u8 {
+    3
+}
+
+const fn default_resync_frames() -> u8 {
+    2
+}
+
+/// The protocol configuration (the daemon's `[bus]` section).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtocolConfig {
+    /// Rated valve coil current, A: the set point 16384 = 100 % of this.
+    /// Required (no default): it must match the valve node's own setting.
+    pub rated_current_a: f64,
+    /// Largest accepted alive-counter step (AUTOSAR MaxDeltaCounter): steps
+    /// 2..=this are `OkSomeLost`, larger ones `WrongSequence`. 1..=14,
+    /// default 3 (up to 2 lost frames in a row).
+    #[serde(default = "default_max_delta_counter")]
+    pub max_delta_counter: u8,
+    /// In-sequence frames needed after a `WrongSequence` before a stream is
+    /// trusted again. 0..=15, default 2.
+    #[serde(default = "default_resync_frames")]
+    pub resync_frames: u8,
+    /// CAN IDs.
+    #[serde(default)]
+    pub ids: MessageIds,
+    /// E2E data ID lists.
+    #[serde(default)]
+    pub data_ids: DataIds,
+    /// Periods and timeouts.
+    #[serde(default)]
+    pub timing: Timing,
+}
+
+impl ProtocolConfig {
+    /// All defaults, with the given rated valve current (A).
+    pub fn new(rated_current_a: f64) -> Self {
+        Self {
+            rated_current_a,
+            max_delta_counter: default_max_delta_counter(),
+            resync_frames: default_resync_frames(),
+            ids: MessageIds::default(),
+            data_ids: DataIds::default(),
+            timing: Timing::default(),
+        }
+    }
+
+    /// CAN ID of a stream.
+    pub fn id(&self, stream: Stream) -> u16 {
+        let ids = &self.ids;
+        match stream {
+            Stream::EStopButton => ids.estop_button,
+            Stream::EStopOperator => ids.estop_operator,
+            Stream::EStopController => ids.estop_controller,
+            Stream::EStopJoint => ids.estop_joint,
+            Stream::EmergencyController => ids.emergency_controller,
+            Stream::EmergencyJoint => ids.emergency_joint,
+            Stream::ValveCommand => ids.valve_command,
+            Stream::Sensor => ids.sensor,
+            Stream::HeartbeatController => ids.heartbeat_controller,
+            Stream::HeartbeatJoint => ids.heartbeat_joint,
+        }
+    }
+
+    /// Data ID list of a stream.
+    pub fn data_ids(&self, stream: Stream) -> &DataIdList {
+        let d = &self.data_ids;
+        match stream {
+            Stream::EStopButton => &d.estop_button,
+            Stream::EStopOperator => &d.estop_operator,
+            Stream::EStopController => &d.estop_controller,
+            Stream::EStopJoint => &d.estop_joint,
+            Stream::EmergencyController => &d.emergency_controller,
+            Stream::EmergencyJoint => &d.emergency_joint,
+            Stream::ValveCommand => &d.valve_command,
+            Stream::Sensor => &d.sensor,
+            Stream::HeartbeatController => &d.heartbeat_controller,
+            Stream::HeartbeatJoint => &d.heartbeat_joint,
+        }
+    }
+
+    /// The stream a standard CAN ID belongs to, if any.
+    pub fn stream_of(&self, id: u32) -> Option<Stream> {
+        Stream::ALL
+            .into_iter()
+            .find(|&s| u32::from(self.id(s)) == id)
+    }
+
+    /// Transmit period of a cyclic stream; `None` for event streams
+    /// (e-stop, emergency).
+    pub fn period(&self, stream: Stream) -> Option<Duration> {
+        let t = &self.timing;
+        let us = match stream {
+            Stream::ValveCommand => t.command_period_us,
+            Stream::Sensor => t.sensor_period_us,
+            Stream::HeartbeatController | Stream::HeartbeatJoint => t.heartbeat_period_us,
+            _ => return None,
+        };
+        Some(Duration::from_micros(u64::from(us)))
+    }
+
+    /// Receive timeout of a cyclic stream (sensor timeout, valve deadman,
+    /// heartbeat timeout); `None` for event streams.
+    pub fn timeout(&self, stream: Stream) -> Option<Duration> {
+        let t = &self.timing;
+        let us = match stream {
+            Stream::ValveCommand => t.valve_deadman_us,
+            Stream::Sensor => t.sensor_timeout_us,
+            Stream::HeartbeatController | Stream::HeartbeatJoint => t.heartbeat_timeout_us,
+            _ => return None,
+        };
+        Some(Duration::from_micros(u64::from(us)))
+    }
+
+    /// The time-to-live the controller puts in every valve command: the
+    /// valve deadman in ms, clamped to 1..=255 (exact once `validate` passed).
+    pub fn command_ttl_ms(&self) -> u8 {
+        let ms = (self.timing.valve_deadman_us / 1000).clamp(1, 255);
+        u8::try_from(ms).unwrap_or(u8::MAX)
+    }
+}
