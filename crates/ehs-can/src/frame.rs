@@ -9,6 +9,14 @@ const MAX_DLC: usize = 8;
 /// A classic CAN 2.0 frame: standard or extended ID, 0..=8 data bytes, or a
 /// remote request. `Copy`, fixed size, no heap.
 ///
+/// The bus layer has its own frame type because a bus delivers any frame,
+/// also those the protocol rejects (extended, remote, short), which the
+/// link must see to count them; because [`SocketCanBus`](crate::SocketCanBus)
+/// and [`MemoryBus`](crate::MemoryBus) must deliver the same type, whatever
+/// the socket crate's own frames are; and because the real-time thread needs
+/// it `Copy` and heap-free. It implements [`embedded_can::Frame`], which the
+/// protocol's decoder reads directly.
+///
 /// Invariants: `len <= 8`; data bytes past `len` are zero; a remote frame has
 /// no data bytes (its `len` is the requested DLC). So `==` compares frames as
 /// they appear on the bus.
@@ -46,6 +54,20 @@ impl Frame {
             len: dlc.min(MAX_DLC) as u8,
             remote: true,
         }
+    }
+}
+
+impl Frame {
+    /// A data frame carrying all of `data`. Cannot fail: that `N` is at most
+    /// 8 is checked at compile time.
+    pub fn from_array<const N: usize>(id: impl Into<Id>, data: [u8; N]) -> Self {
+        const {
+            assert!(
+                N <= MAX_DLC,
+                "a classic CAN frame carries at most 8 data bytes"
+            )
+        };
+        Self::data_frame(id.into(), &data)
     }
 }
 
@@ -211,6 +233,20 @@ mod tests {
         assert!(frame.is_extended());
         assert_eq!(frame.dlc(), 0);
         assert!(frame.data().is_empty());
+    }
+
+    #[test]
+    fn from_array_is_new_without_the_option() {
+        let id = std_id(0x101);
+        assert_eq!(
+            Frame::new(id, &[1, 2, 3]),
+            Some(Frame::from_array(id, [1, 2, 3]))
+        );
+        assert_eq!(
+            Frame::from_array(id, [0xAB; 8]).to_string(),
+            "101#ABABABABABABABAB"
+        );
+        assert_eq!(Frame::from_array(ext_id(5), []).to_string(), "00000005#");
     }
 
     #[test]

@@ -1,9 +1,8 @@
 //! What both links share: the bus, the inbox, the transmit counters.
 
-use ehs_can::{BusError, CanBus};
+use ehs_can::{BusError, CanBus, Frame};
 use ehs_protocol::{EStop, Message, ProtocolConfig, RawFrame, Reception, Stream, encode};
 
-use crate::frame::to_can_frame;
 use crate::inbox::Inbox;
 use crate::{LinkError, MAX_FRAMES_PER_POLL, Stamped};
 
@@ -103,9 +102,8 @@ impl<B: CanBus, const N: usize, const M: usize> Endpoint<B, N, M> {
 
     /// Puts `raw` on the bus as it is (fault injection may have changed it).
     pub(crate) fn send_raw(&mut self, raw: &RawFrame) -> Result<(), LinkError> {
-        let frame = to_can_frame(raw)?;
-        self.bus.send(&frame)?;
-        if let Some(tx) = self.tx.iter_mut().find(|t| t.id == raw.id) {
+        self.bus.send(&Frame::from_array(raw.id, raw.data))?;
+        if let Some(tx) = self.tx.iter_mut().find(|t| t.id == raw.id.as_raw()) {
             tx.sent += 1;
         }
         Ok(())

@@ -1,10 +1,9 @@
 //! Routing of received frames to the per-stream receivers, and the frames
 //! that belong to no receiver.
 
+use ehs_can::embedded_can::Frame as _;
 use ehs_can::{ExtendedId, Frame, Id, StandardId};
 use ehs_protocol::{ProtocolConfig, Receiver, Reception, RxCounters, Stream};
-
-use crate::frame::frame_view;
 
 /// Frames a link saw that no receiver classified, and its poll statistics.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -28,7 +27,7 @@ pub struct LinkCounters {
 #[derive(Clone, Debug)]
 pub(crate) struct Inbox<const N: usize> {
     receivers: [Receiver; N],
-    ids: [u32; N],
+    ids: [u16; N],
     cfg: ProtocolConfig,
     counters: LinkCounters,
 }
@@ -37,7 +36,7 @@ impl<const N: usize> Inbox<N> {
     pub(crate) fn new(streams: [Stream; N], cfg: &ProtocolConfig) -> Self {
         Self {
             receivers: streams.map(|s| Receiver::new(s, cfg)),
-            ids: streams.map(|s| u32::from(cfg.id(s))),
+            ids: streams.map(|s| cfg.id(s)),
             cfg: *cfg,
             counters: LinkCounters::default(),
         }
@@ -47,18 +46,18 @@ impl<const N: usize> Inbox<N> {
     /// takes its ID (counted in [`LinkCounters`]).
     pub(crate) fn route(&mut self, frame: &Frame) -> Option<(Stream, Reception)> {
         self.counters.frames += 1;
-        let view = frame_view(frame);
-        if view.extended {
+        let Id::Standard(id) = frame.id() else {
             self.counters.extended += 1;
             return None;
-        }
-        match self.ids.iter().position(|&id| id == view.id) {
+        };
+        let id = id.as_raw();
+        match self.ids.iter().position(|&own| own == id) {
             Some(i) => {
                 let receiver = &mut self.receivers[i];
-                Some((receiver.stream(), receiver.check(view)))
+                Some((receiver.stream(), receiver.check(frame)))
             }
             None => {
-                if self.cfg.stream_of(view.id).is_some() {
+                if self.cfg.stream_of(u32::from(id)).is_some() {
                     self.counters.other_stream += 1;
                 } else {
                     self.counters.unknown_id += 1;

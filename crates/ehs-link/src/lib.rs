@@ -71,12 +71,6 @@ pub enum LinkError {
         /// DBC message name of the stream.
         stream: &'static str,
     },
-    /// The frame's ID is not a standard 11-bit CAN ID.
-    #[error("0x{id:X} is not a standard CAN ID")]
-    BadId {
-        /// The ID.
-        id: u16,
-    },
     /// The bus refused the frame.
     #[error(transparent)]
     Bus(#[from] BusError),

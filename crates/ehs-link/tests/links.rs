@@ -8,11 +8,11 @@ use ehs_can::{
 };
 use ehs_link::{
     ControllerLink, JointNodeLink, LinkError, MAX_FRAMES_PER_POLL, controller_receive_ids,
-    joint_receive_ids, to_can_frame,
+    joint_receive_ids,
 };
 use ehs_protocol::{
     Classification, EStop, EStopCause, EStopSource, EncodeError, FaultCode, Message, NodeState,
-    ProtocolConfig, SensorFrame, SensorStatus, Stream, ValveMode, encode,
+    ProtocolConfig, RawFrame, SensorFrame, SensorStatus, Stream, ValveMode, encode,
 };
 
 const RATED_A: f64 = 0.01;
@@ -47,6 +47,11 @@ fn sensor(angle_rad: f64) -> SensorFrame {
         p1_pa: Some(5.2e6),
         p2_pa: Some(4.8e6),
     }
+}
+
+/// A protocol frame as it goes onto the bus.
+fn on_bus(raw: &RawFrame) -> Frame {
+    Frame::from_array(raw.id, raw.data)
 }
 
 fn frame(raw_id: u16, data: &[u8]) -> Frame {
@@ -118,8 +123,7 @@ fn every_kind_of_bad_frame_is_rejected_counted_and_ignored() {
         encode(&msg, counter, &cfg).expect("encodes")
     };
     let genuine = command(0.001, 0);
-    raw.send(&to_can_frame(&genuine).expect("ok"))
-        .expect("room");
+    raw.send(&on_bus(&genuine)).expect("room");
     assert!(node.poll(ms(1)).command.is_some());
 
     let mut bad_crc = command(0.009, 1);
@@ -128,13 +132,13 @@ fn every_kind_of_bad_frame_is_rejected_counted_and_ignored() {
     inverse.data[2] ^= 0x01;
     inverse.reseal(&cfg).expect("known id");
     let mut other_stream = encode(&Message::Sensor(sensor(0.5)), 1, &cfg).expect("encodes");
-    other_stream.id = cfg.id(Stream::ValveCommand);
+    other_stream.id = StandardId::new(cfg.id(Stream::ValveCommand)).expect("valid");
     let full = command(0.009, 1);
     let injected = [
-        to_can_frame(&bad_crc).expect("ok"),
-        to_can_frame(&inverse).expect("ok"),
-        to_can_frame(&other_stream).expect("ok"),
-        to_can_frame(&genuine).expect("ok"), // replay: Repeated
+        on_bus(&bad_crc),
+        on_bus(&inverse),
+        on_bus(&other_stream),
+        on_bus(&genuine), // replay: Repeated
         frame(0x100, &full.data[..7]),
         Frame::new_remote(StandardId::new(0x100).expect("valid"), 8).expect("fits"),
         Frame::new(ExtendedId::new(0x100).expect("valid"), &full.data).expect("fits"),
@@ -167,8 +171,7 @@ fn every_kind_of_bad_frame_is_rejected_counted_and_ignored() {
     assert_eq!(node.rx_totals().bad_crc, 2);
 
     // The next genuine frame is still in sequence.
-    raw.send(&to_can_frame(&command(0.002, 1)).expect("ok"))
-        .expect("room");
+    raw.send(&on_bus(&command(0.002, 1))).expect("room");
     let poll = node.poll(ms(3));
     assert!(poll.command.is_some());
     assert_eq!(
@@ -192,18 +195,18 @@ fn heartbeats_carry_the_receive_error_counts() {
     // Counters 0, 0 (repeat), 3 (two lost), then three bad CRCs.
     for counter in [0, 0, 3] {
         let f = encode(&msg(0.001), counter, &cfg).expect("encodes");
-        raw.send(&to_can_frame(&f).expect("ok")).expect("room");
+        raw.send(&on_bus(&f)).expect("room");
     }
     for _ in 0..3 {
         let mut f = encode(&msg(0.001), 4, &cfg).expect("encodes");
         f.data[0] ^= 0x80;
-        raw.send(&to_can_frame(&f).expect("ok")).expect("room");
+        raw.send(&on_bus(&f)).expect("room");
     }
     node.poll(ms(1));
     node.send_heartbeat(NodeState::Running, FaultCode::NONE)
         .expect("sent");
     let sent = raw.try_recv().expect("ok").expect("a heartbeat");
-    let (decoded, _) = ehs_protocol::decode(ehs_link::frame_view(&sent), &cfg).expect("valid");
+    let (decoded, _) = ehs_protocol::decode(&sent, &cfg).expect("valid");
     let Message::Heartbeat(h) = decoded else {
         panic!("expected a heartbeat, got {decoded:?}");
     };
@@ -218,7 +221,7 @@ fn heartbeats_carry_the_receive_error_counts() {
     node.send_heartbeat(NodeState::Fault, FaultCode::JOINT_COMMAND_TIMEOUT)
         .expect("passive nodes still send");
     let sent = raw.try_recv().expect("ok").expect("a heartbeat");
-    let (decoded, _) = ehs_protocol::decode(ehs_link::frame_view(&sent), &cfg).expect("valid");
+    let (decoded, _) = ehs_protocol::decode(&sent, &cfg).expect("valid");
     assert!(
         matches!(decoded, Message::Heartbeat(h) if h.error_passive && h.fault == FaultCode::JOINT_COMMAND_TIMEOUT)
     );
@@ -234,7 +237,7 @@ fn estops_count_in_any_sequence_state_and_engaged_wins() {
             cause: EStopCause::OperatorRequest,
             engaged,
         });
-        to_can_frame(&encode(&msg, counter, &cfg).expect("encodes")).expect("ok")
+        on_bus(&encode(&msg, counter, &cfg).expect("encodes"))
     };
     raw.send(&estop(false, 0)).expect("room");
     raw.send(&estop(true, 9)).expect("room"); // WrongSequence, still an e-stop

@@ -67,7 +67,7 @@ fn codec(c: &mut Criterion) {
             b.iter(|| {
                 counter = (counter + 1) & 0x0F;
                 let frame = encode(black_box(&msg), counter, &cfg);
-                frame.map(|f| decode(black_box(f.view()), &cfg).is_ok())
+                frame.map(|f| decode(black_box(&f), &cfg).is_ok())
             });
         });
         c.bench_function(&format!("receiver_check/{name}"), |b| {
@@ -78,7 +78,7 @@ fn codec(c: &mut Criterion) {
             let mut i = 0;
             b.iter(|| {
                 i = (i + 1) % frames.len();
-                rx.check(black_box(frames[i].view())).class
+                rx.check(black_box(&frames[i])).class
             });
         });
     }

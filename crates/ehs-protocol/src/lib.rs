@@ -5,8 +5,9 @@
 //! Profile 2 style: byte 0 is a CRC-8/AUTOSAR over bytes 1..=7 and a
 //! per-stream data ID chosen by the 4-bit alive counter in byte 1.
 //!
-//! - [`encode`] / [`decode`] convert between [`Message`]s in physical units
-//!   (A, rad, Pa) and [`RawFrame`]s.
+//! - [`encode`] converts a [`Message`] in physical units (A, rad, Pa) into a
+//!   sealed [`RawFrame`]; [`decode`] reads any [`embedded_can::Frame`] (a
+//!   bus's own received frame, or a `RawFrame`) back into one.
 //! - [`Receiver`] checks one stream: kind, ID, length, CRC, content and the
 //!   alive-counter sequence, and counts every [`Classification`].
 //! - [`ProtocolConfig`] is the daemon's `[bus]` TOML section; call
@@ -26,7 +27,7 @@
 //!     supervisor: NodeState::Running,
 //! });
 //! let frame = encode(&cmd, 7, &cfg)?;
-//! assert_eq!(decode(frame.view(), &cfg)?, (cmd, 7));
+//! assert_eq!(decode(&frame, &cfg)?, (cmd, 7));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -46,7 +47,9 @@ pub use codec::{DecodeError, EncodeError, decode, encode};
 pub use config::{
     DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, ProtocolConfig, Timing,
 };
-pub use frame::{FRAME_LEN, FrameView, RawFrame};
+/// The frame vocabulary the decoder reads and [`RawFrame`] implements.
+pub use embedded_can;
+pub use frame::{FRAME_LEN, RawFrame};
 pub use message::{
     EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Message, Node, NodeState,
     SensorFrame, SensorStatus, ValveCommand, ValveMode,

@@ -1,8 +1,9 @@
 //! Per-stream receive state machine (AUTOSAR E2E Profile 2 semantics).
 
+use embedded_can::{Frame, Id};
+
 use crate::codec::{self, PayloadError};
 use crate::config::ProtocolConfig;
-use crate::frame::FrameView;
 use crate::message::Message;
 use crate::stream::Stream;
 
@@ -144,8 +145,9 @@ impl Receiver {
         self.counters
     }
 
-    /// Checks one received frame and updates the sequence state.
-    pub fn check(&mut self, frame: FrameView<'_>) -> Reception {
+    /// Checks one received frame (any [`embedded_can::Frame`]) and updates
+    /// the sequence state.
+    pub fn check<F: Frame>(&mut self, frame: &F) -> Reception {
         let (class, message) = self.classify(frame);
         let c = &mut self.counters;
         let slot = match class {
@@ -168,14 +170,15 @@ impl Receiver {
         Reception { class, message }
     }
 
-    fn classify(&mut self, frame: FrameView<'_>) -> (Classification, Option<Message>) {
-        if frame.extended || frame.remote {
-            return (Classification::Foreign, None);
-        }
-        if frame.id != u32::from(self.cfg.id(self.stream)) {
+    fn classify<F: Frame>(&mut self, frame: &F) -> (Classification, Option<Message>) {
+        let id = match frame.id() {
+            Id::Standard(id) if !frame.is_remote_frame() => id.as_raw(),
+            _ => return (Classification::Foreign, None),
+        };
+        if id != self.cfg.id(self.stream) {
             return (Classification::UnknownId, None);
         }
-        let (message, counter) = match codec::decode_payload(self.stream, frame.data, &self.cfg) {
+        let (message, counter) = match codec::decode_payload(self.stream, frame.data(), &self.cfg) {
             Ok(ok) => ok,
             Err(e) => {
                 let class = match e {

@@ -47,14 +47,14 @@ fn encode_decode_and_receive_allocate_nothing() {
         });
         for msg in [&command, &sensor, &estop] {
             let frame = encode(msg, counter, &cfg).expect("valid message");
-            let (decoded, c) = decode(frame.view(), &cfg).expect("own frame decodes");
+            let (decoded, c) = decode(&frame, &cfg).expect("own frame decodes");
             assert_eq!(c, counter);
             assert_eq!(decoded.stream(), msg.stream());
         }
         let c = encode(&command, counter, &cfg).expect("valid");
         let s = encode(&sensor, counter, &cfg).expect("valid");
-        usable += u32::from(commands.check(c.view()).class.is_usable());
-        usable += u32::from(sensors.check(s.view()).class.is_usable());
+        usable += u32::from(commands.check(&c).class.is_usable());
+        usable += u32::from(sensors.check(&s).class.is_usable());
     }
     let used = allocations() - before;
     assert_eq!(used, 0, "the protocol path allocated {used} times");

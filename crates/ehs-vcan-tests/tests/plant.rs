@@ -270,11 +270,14 @@ fn offline_rms_deg(config: &Config) -> f64 {
         controller: config.controller.clone(),
         trajectory: trajectory.as_ref(),
         duration_s: LOOP_S,
+        noise: ehs_sim::noise::NoiseSpec::default(),
+        disturbance: &ehs_sim::disturbance::Disturbance::default(),
+        drift: ehs_sim::closed_loop::DeadTimeDrift::default(),
     };
     let mut errors = Vec::new();
     let outcome = ehs_sim::closed_loop::run(&case, |s| {
         if s.t_s >= SETTLE_S {
-            errors.push(s.theta_rad - s.ref_rad);
+            errors.push(s.theta_true_rad - s.ref_rad);
         }
     });
     assert_eq!(outcome, ehs_sim::closed_loop::Outcome::Completed);
@@ -732,7 +735,7 @@ fn corrupted_replayed_short_and_foreign_frames_are_rejected_and_counted() {
                         p2_pa: Some(5e6),
                     });
                     let mut f = encode(&sensor, next, &cfg).expect("encodes");
-                    f.id = cfg.id(Stream::ValveCommand);
+                    f.id = cmd_id;
                     to_can_frame(&f).expect("ok")
                 }
             };

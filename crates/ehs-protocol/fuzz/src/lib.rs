@@ -12,7 +12,53 @@
 //! exactly when `decode` accepts the frame, and only usable classes are
 //! usable.
 
-use ehs_protocol::{FrameView, ProtocolConfig, RawFrame, Receiver, Stream, decode, encode};
+use ehs_protocol::embedded_can::{ExtendedId, Frame, Id, StandardId};
+use ehs_protocol::{ProtocolConfig, RawFrame, Receiver, Stream, decode, encode};
+
+/// A received frame as the fuzz input describes it: any kind, 0..=9 bytes.
+struct FuzzFrame {
+    id: Id,
+    remote: bool,
+    data: Vec<u8>,
+}
+
+impl Frame for FuzzFrame {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        Some(Self {
+            id: id.into(),
+            remote: false,
+            data: data.to_vec(),
+        })
+    }
+
+    fn new_remote(id: impl Into<Id>, _dlc: usize) -> Option<Self> {
+        Some(Self {
+            id: id.into(),
+            remote: true,
+            data: Vec::new(),
+        })
+    }
+
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+
+    fn id(&self) -> Id {
+        self.id
+    }
+
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
 
 /// Runs the harness on `input` for frames of `streams` (not empty).
 pub fn run(streams: &[Stream], input: &[u8]) {
@@ -30,41 +76,44 @@ pub fn run(streams: &[Stream], input: &[u8]) {
 
 fn check_one(cfg: &ProtocolConfig, rx: &mut Receiver, flags: u8, data: &[u8]) {
     let stream = rx.stream();
-    let mut id = u32::from(cfg.id(stream));
-    if flags & 0x08 != 0 {
-        id ^= 1;
-    }
+    let own_id = cfg.id(stream);
+    let id = if flags & 0x08 != 0 { own_id ^ 1 } else { own_id };
+    // The default IDs, and their neighbours, are standard IDs.
+    let standard = StandardId::new(id).expect("standard ID");
     let mut bytes = data.to_vec();
     if let (true, Ok(fixed)) = (flags & 0x04 != 0, <[u8; 8]>::try_from(data)) {
         let mut frame = RawFrame {
-            id: cfg.id(stream),
-            len: 8,
+            id: StandardId::new(own_id).expect("standard ID"),
             data: fixed,
         };
         if frame.reseal(cfg).is_ok() {
             bytes = frame.data.to_vec();
         }
     }
-    let view = FrameView {
-        id,
-        extended: flags & 0x01 != 0,
-        remote: flags & 0x02 != 0,
-        data: &bytes,
+    let extended = flags & 0x01 != 0;
+    let remote = flags & 0x02 != 0;
+    let frame = FuzzFrame {
+        id: if extended {
+            Id::Extended(ExtendedId::new(u32::from(id)).expect("below 0x800"))
+        } else {
+            Id::Standard(standard)
+        },
+        remote,
+        data: if remote { Vec::new() } else { bytes.clone() },
     };
-    let decoded = decode(view, cfg);
+    let decoded = decode(&frame, cfg);
     if let Ok((msg, counter)) = decoded {
-        assert!(!view.extended && !view.remote, "foreign frame accepted");
+        assert!(!extended && !remote, "foreign frame accepted");
         match encode(&msg, counter, cfg) {
             Ok(frame) => {
-                assert_eq!(u32::from(frame.id), id, "re-encoded on another ID");
+                assert_eq!(frame.id.as_raw(), id, "re-encoded on another ID");
                 assert_eq!(&frame.data[..], &bytes[..], "decoding is not canonical");
             }
             Err(e) => panic!("decoded {msg:?} does not re-encode: {e}"),
         }
     }
-    let reception = rx.check(view);
-    let own_id = id == u32::from(cfg.id(stream));
-    if own_id {
+    let reception = rx.check(&frame);
+    if id == own_id {
         assert_eq!(
             reception.message,
             decoded.ok().map(|(m, _)| m),

@@ -26,6 +26,10 @@ pub enum EncodeError {
         /// One-line reason.
         reason: &'static str,
     },
+    /// The stream's configured CAN ID is above 0x7FF (a configuration that
+    /// did not pass `validate`).
+    #[error("CAN ID 0x{0:X} is not a standard 11-bit ID")]
+    NotStandardId(u16),
     /// `RawFrame::reseal` on an ID that no stream uses.
     #[error("no stream is configured with CAN ID 0x{0:03X}")]
     UnknownId(u16),

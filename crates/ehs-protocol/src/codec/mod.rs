@@ -13,9 +13,11 @@ mod valve_command;
 #[cfg(test)]
 mod tests;
 
+use embedded_can::{Frame, Id, StandardId};
+
 use crate::config::ProtocolConfig;
 use crate::e2e;
-use crate::frame::{FRAME_LEN, FrameView, RawFrame};
+use crate::frame::{FRAME_LEN, RawFrame};
 use crate::message::{Message, Node};
 use crate::stream::Stream;
 
@@ -43,26 +45,24 @@ pub fn encode(msg: &Message, counter: u8, cfg: &ProtocolConfig) -> Result<RawFra
     d[1] = high_nibble << 4;
     let stream = msg.stream();
     e2e::seal(&mut d, counter, cfg.data_ids(stream));
-    Ok(RawFrame {
-        id: cfg.id(stream),
-        len: FRAME_LEN as u8,
-        data: d,
-    })
+    let id = cfg.id(stream);
+    let id = StandardId::new(id).ok_or(EncodeError::NotStandardId(id))?;
+    Ok(RawFrame { id, data: d })
 }
 
-/// Decodes and verifies a received frame; returns the message and its
-/// alive counter. Sequence checking is the job of [`crate::Receiver`].
-pub fn decode(frame: FrameView<'_>, cfg: &ProtocolConfig) -> Result<(Message, u8), DecodeError> {
-    if frame.extended {
-        return Err(DecodeError::Extended { id: frame.id });
+/// Decodes and verifies a received frame (any [`embedded_can::Frame`], e.g.
+/// the bus's own); returns the message and its alive counter. Sequence
+/// checking is the job of [`crate::Receiver`].
+pub fn decode<F: Frame>(frame: &F, cfg: &ProtocolConfig) -> Result<(Message, u8), DecodeError> {
+    let id = match frame.id() {
+        Id::Extended(id) => return Err(DecodeError::Extended { id: id.as_raw() }),
+        Id::Standard(id) => u32::from(id.as_raw()),
+    };
+    if frame.is_remote_frame() {
+        return Err(DecodeError::Remote { id });
     }
-    if frame.remote {
-        return Err(DecodeError::Remote { id: frame.id });
-    }
-    let stream = cfg
-        .stream_of(frame.id)
-        .ok_or(DecodeError::UnknownId { id: frame.id })?;
-    decode_payload(stream, frame.data, cfg).map_err(|e| e.at(frame.id))
+    let stream = cfg.stream_of(id).ok_or(DecodeError::UnknownId { id })?;
+    decode_payload(stream, frame.data(), cfg).map_err(|e| e.at(id))
 }
 
 /// Length, CRC and content checks of a frame already known to belong to

@@ -1,5 +1,7 @@
 //! Tests of the byte layouts and of what the encoder and decoder reject.
 
+use embedded_can::{ExtendedId, Frame, Id, StandardId};
+
 use super::*;
 use crate::crc;
 use crate::message::{
@@ -22,8 +24,8 @@ fn command(mode: ValveMode, current_a: f64) -> Message {
 #[test]
 fn valve_command_layout() {
     let f = encode(&command(ValveMode::Active, 1.0), 5, &cfg()).unwrap();
-    assert_eq!(f.id, 0x100);
-    assert_eq!(f.len, 8);
+    assert_eq!(f.id.as_raw(), 0x100);
+    assert_eq!(f.dlc(), 8);
     // 1.0 A of 2.0 A rated = 50 % = 8192 = 0x2000.
     assert_eq!(f.data[1], 0x15);
     assert_eq!(&f.data[2..], &[0x00, 0x20, 0xFF, 0xDF, 3, 3]);
@@ -45,7 +47,7 @@ fn sensor_layout_and_special_values() {
     let f = encode(&msg, 0, &cfg()).unwrap();
     assert_eq!(f.data[1], 0x90);
     assert_eq!(&f.data[2..], &[0x00, 0x80, 0x08, 0x52, 0xFF, 0xFF]);
-    assert_eq!(decode(f.view(), &cfg()).unwrap(), (msg, 0));
+    assert_eq!(decode(&f, &cfg()).unwrap(), (msg, 0));
 }
 
 #[test]
@@ -125,7 +127,7 @@ fn decode_rejects_content_errors_behind_valid_crc() {
         let mut frame = base;
         f(&mut frame.data);
         frame.reseal(&c).unwrap();
-        decode(frame.view(), &c)
+        decode(&frame, &c)
     };
     assert_eq!(
         corrupt(|d| d[2] ^= 0x01),
@@ -165,12 +167,12 @@ fn decode_rejects_estop_with_foreign_source_or_reserved_bytes() {
         engaged: true,
     });
     let base = encode(&msg, 9, &c).unwrap();
-    assert_eq!(base.id, 0x013);
+    assert_eq!(base.id.as_raw(), 0x013);
     let mut wrong_source = base;
     wrong_source.data[2] = EStopSource::Controller.raw();
     wrong_source.reseal(&c).unwrap();
     assert!(matches!(
-        decode(wrong_source.view(), &c),
+        decode(&wrong_source, &c),
         Err(DecodeError::InvalidValue {
             signal: "Source",
             ..
@@ -180,7 +182,7 @@ fn decode_rejects_estop_with_foreign_source_or_reserved_bytes() {
     reserved.data[7] = 1;
     reserved.reseal(&c).unwrap();
     assert!(matches!(
-        decode(reserved.view(), &c),
+        decode(&reserved, &c),
         Err(DecodeError::InvalidValue {
             signal: "Reserved",
             ..
@@ -188,58 +190,93 @@ fn decode_rejects_estop_with_foreign_source_or_reserved_bytes() {
     ));
 }
 
+/// A received frame of any kind and length, as a driver might hand it over.
+struct Received {
+    id: Id,
+    remote: bool,
+    data: Vec<u8>,
+}
+
+impl Frame for Received {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        Some(received(id, false, data))
+    }
+
+    fn new_remote(id: impl Into<Id>, _dlc: usize) -> Option<Self> {
+        Some(received(id, true, &[]))
+    }
+
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+
+    fn id(&self) -> Id {
+        self.id
+    }
+
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+fn received(id: impl Into<Id>, remote: bool, data: &[u8]) -> Received {
+    Received {
+        id: id.into(),
+        remote,
+        data: data.to_vec(),
+    }
+}
+
 #[test]
 fn decode_checks_kind_id_and_length_first() {
     let c = cfg();
     let f = encode(&command(ValveMode::Disabled, 0.0), 0, &c).unwrap();
-    let v = f.view();
+    let extended = ExtendedId::new(0x100).unwrap();
     assert_eq!(
-        decode(
-            FrameView {
-                extended: true,
-                ..v
-            },
-            &c
-        ),
+        decode(&received(extended, false, &f.data), &c),
         Err(DecodeError::Extended { id: 0x100 })
     );
     assert_eq!(
-        decode(
-            FrameView {
-                remote: true,
-                data: &[],
-                ..v
-            },
-            &c
-        ),
+        decode(&received(f.id, true, &[]), &c),
         Err(DecodeError::Remote { id: 0x100 })
     );
+    let unknown = StandardId::new(0x7FF).unwrap();
     assert_eq!(
-        decode(FrameView { id: 0x7FF, ..v }, &c),
+        decode(&received(unknown, false, &f.data), &c),
         Err(DecodeError::UnknownId { id: 0x7FF })
     );
     assert_eq!(
-        decode(
-            FrameView {
-                data: &f.data[..7],
-                ..v
-            },
-            &c
-        ),
+        decode(&received(f.id, false, &f.data[..7]), &c),
         Err(DecodeError::BadLength { id: 0x100, len: 7 })
     );
-    let short = RawFrame { len: 7, ..f };
-    assert_eq!(short.payload().len(), 7);
-    let long = RawFrame { len: 15, ..f };
-    assert_eq!(decode(long.view(), &c), Ok(decode(v, &c).unwrap()));
+    assert_eq!(
+        decode(
+            &received(f.id, false, &[f.data.as_slice(), &[0]].concat()),
+            &c
+        ),
+        Err(DecodeError::BadLength { id: 0x100, len: 9 })
+    );
+    // A received copy decodes as the encoder's own frame does.
+    assert_eq!(
+        decode(&received(f.id, false, &f.data), &c),
+        Ok(decode(&f, &c).unwrap())
+    );
 }
 
 #[test]
-fn reseal_rejects_unknown_id() {
-    let mut f = RawFrame {
-        id: 0x555,
-        len: 8,
-        data: [0; 8],
-    };
-    assert_eq!(f.reseal(&cfg()), Err(EncodeError::UnknownId(0x555)));
+fn encode_needs_a_standard_id() {
+    let mut c = cfg();
+    c.ids.valve_command = 0x800;
+    assert_eq!(
+        encode(&command(ValveMode::Disabled, 0.0), 0, &c),
+        Err(EncodeError::NotStandardId(0x800))
+    );
 }

@@ -25,10 +25,10 @@ fn run(messages: &[Message], patterns: &[Vec<usize>]) -> (usize, usize) {
     for msg in messages {
         for counter in 0..16 {
             let frame = encode(msg, counter, &cfg).unwrap_or_else(|e| panic!("{e}"));
-            assert!(decode(frame.view(), &cfg).is_ok(), "clean frame rejected");
+            assert!(decode(&frame, &cfg).is_ok(), "clean frame rejected");
             for bits in patterns {
                 tried += 1;
-                match decode(flip(&frame, bits).view(), &cfg) {
+                match decode(&flip(&frame, bits), &cfg) {
                     Err(DecodeError::BadCrc { .. }) => rejected += 1,
                     other => panic!(
                         "flip of bits {bits:?} in {} counter {counter} ({:02x?}) gave {other:?}",

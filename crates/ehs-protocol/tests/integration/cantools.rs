@@ -24,7 +24,7 @@ fn cantools_decodes_every_frame_type_and_accepts_its_crc() {
         .map(|(n, original)| {
             let counter = (n % 16) as u8;
             let frame = encode(original, counter, &cfg).unwrap_or_else(|e| panic!("{e}"));
-            let (msg, _) = decode(frame.view(), &cfg).unwrap_or_else(|e| panic!("{e}"));
+            let (msg, _) = decode(&frame, &cfg).unwrap_or_else(|e| panic!("{e}"));
             let stream = msg.stream();
             let expected = expected_signals(&msg, counter, frame.data[0], cfg.rated_current_a);
             let signals: serde_json::Map<_, _> = expected
@@ -37,7 +37,7 @@ fn cantools_decodes_every_frame_type_and_accepts_its_crc() {
                 .collect();
             json!({
                 "name": stream.name(),
-                "id": frame.id,
+                "id": frame.id.as_raw(),
                 "data": frame.data.iter().map(|b| format!("{b:02x}")).collect::<String>(),
                 "data_id": cfg.data_ids(stream)[usize::from(counter)],
                 "signals": signals,

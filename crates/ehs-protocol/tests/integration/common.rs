@@ -1,6 +1,7 @@
-//! Shared fixtures: the test config, message generators and the expected
-//! DBC signal values of a message.
+//! Shared fixtures: the test config, message generators, a frame of any
+//! kind and length, and the expected DBC signal values of a message.
 
+use ehs_protocol::embedded_can::{Frame, Id, StandardId};
 use ehs_protocol::{
     EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Message, Node, NodeState,
     ProtocolConfig, SensorFrame, SensorStatus, ValveCommand, ValveMode,
@@ -14,6 +15,70 @@ pub const RATED_A: f64 = 1.3;
 
 pub fn cfg() -> ProtocolConfig {
     ProtocolConfig::new(RATED_A)
+}
+
+/// `raw` as a standard ID; panics above 0x7FF.
+pub fn standard_id(raw: u16) -> StandardId {
+    StandardId::new(raw).unwrap_or_else(|| panic!("0x{raw:X} is not a standard ID"))
+}
+
+/// A received frame of any kind and length, including lengths a classic
+/// CAN frame cannot have, as a misbehaving driver might hand it over.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AnyFrame {
+    id: Id,
+    remote: bool,
+    data: Vec<u8>,
+}
+
+impl AnyFrame {
+    /// A data frame with `data`, of any length.
+    pub fn data(id: impl Into<Id>, data: &[u8]) -> Self {
+        Self {
+            id: id.into(),
+            remote: false,
+            data: data.to_vec(),
+        }
+    }
+
+    /// A remote frame (no data).
+    pub fn remote(id: impl Into<Id>) -> Self {
+        Self {
+            id: id.into(),
+            remote: true,
+            data: Vec::new(),
+        }
+    }
+}
+
+impl Frame for AnyFrame {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        Some(Self::data(id, data))
+    }
+
+    fn new_remote(id: impl Into<Id>, _dlc: usize) -> Option<Self> {
+        Some(Self::remote(id))
+    }
+
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+
+    fn id(&self) -> Id {
+        self.id
+    }
+
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
 }
 
 fn pick<T: Copy + core::fmt::Debug + 'static>(all: &'static [T]) -> impl Strategy<Value = T> {

@@ -291,13 +291,13 @@ fn dbc_decodes_every_encoded_frame_to_the_same_physical_values() {
     for (n, original) in messages.iter().enumerate() {
         let counter = (n % 16) as u8;
         let frame = encode(original, counter, &cfg).unwrap_or_else(|e| panic!("{e}"));
-        let (msg, _) = decode(frame.view(), &cfg).unwrap_or_else(|e| panic!("{e}"));
-        let id = MessageId::Standard(frame.id);
+        let (msg, _) = decode(&frame, &cfg).unwrap_or_else(|e| panic!("{e}"));
+        let id = MessageId::Standard(frame.id.as_raw());
         let dbc_msg = dbc
             .messages
             .iter()
             .find(|m| m.id == id)
-            .unwrap_or_else(|| panic!("0x{:03X} not in DBC", frame.id));
+            .unwrap_or_else(|| panic!("0x{:03X} not in DBC", frame.id.as_raw()));
         let expected = expected_signals(&msg, counter, frame.data[0], cfg.rated_current_a);
         assert_eq!(
             dbc_msg

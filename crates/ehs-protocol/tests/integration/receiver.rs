@@ -2,12 +2,14 @@
 //! kind of rejected frame.
 
 use ehs_protocol::{
-    Classification as C, EStop, EStopCause, EStopSource, FaultCode, FrameView, Heartbeat, Message,
-    Node, NodeState, ProtocolConfig, RawFrame, Receiver, RxCounters, SensorFrame, SensorStatus,
-    Stream, ValveCommand, ValveMode, encode,
+    Classification as C, EStop, EStopCause, EStopSource, FaultCode, Heartbeat, Message, Node,
+    NodeState, ProtocolConfig, RawFrame, Receiver, RxCounters, SensorFrame, SensorStatus, Stream,
+    ValveCommand, ValveMode, encode,
 };
 
-use crate::common;
+use ehs_protocol::embedded_can::ExtendedId;
+
+use crate::common::{self, AnyFrame};
 
 fn sensor_msg() -> Message {
     Message::Sensor(SensorFrame {
@@ -38,7 +40,7 @@ fn classes_with(cfg: &ProtocolConfig, counters: &[u8]) -> (Vec<C>, RxCounters) {
     let mut rx = Receiver::new(Stream::Sensor, cfg);
     let classes = counters
         .iter()
-        .map(|&c| rx.check(f[usize::from(c)].view()).class)
+        .map(|&c| rx.check(&f[usize::from(c)]).class)
         .collect();
     (classes, rx.counters())
 }
@@ -66,11 +68,11 @@ fn usable_frames_carry_the_decoded_message() {
     let f = frames(&sensor_msg(), &cfg);
     let mut rx = Receiver::new(Stream::Sensor, &cfg);
     for c in [0, 1, 3] {
-        let r = rx.check(f[c].view());
+        let r = rx.check(&f[c]);
         assert!(r.class.is_usable(), "{:?}", r.class);
         assert_eq!(r.message, Some(sensor_msg()));
     }
-    let r = rx.check(f[3].view());
+    let r = rx.check(&f[3]);
     assert_eq!(r.class, C::Repeated);
     assert!(!r.class.is_usable());
     assert_eq!(
@@ -80,7 +82,7 @@ fn usable_frames_carry_the_decoded_message() {
     );
     let mut bad = f[4];
     bad.data[5] ^= 0x10;
-    assert_eq!(rx.check(bad.view()).message, None);
+    assert_eq!(rx.check(&bad).message, None);
 }
 
 #[test]
@@ -206,16 +208,16 @@ fn corrupted_frames_are_bad_crc_and_do_not_advance() {
     let cfg = common::cfg();
     let f = frames(&sensor_msg(), &cfg);
     let mut rx = Receiver::new(Stream::Sensor, &cfg);
-    assert_eq!(rx.check(f[3].view()).class, C::Initial);
+    assert_eq!(rx.check(&f[3]).class, C::Initial);
     let mut corrupt = f[4];
     corrupt.data[6] ^= 0x01;
-    assert_eq!(rx.check(corrupt.view()).class, C::BadCrc);
-    assert_eq!(rx.check(f[4].view()).class, C::Ok);
+    assert_eq!(rx.check(&corrupt).class, C::BadCrc);
+    assert_eq!(rx.check(&f[4]).class, C::Ok);
     // A corrupted counter nibble is caught by the CRC too.
     let mut counter_hit = f[5];
     counter_hit.data[1] ^= 0x04;
-    assert_eq!(rx.check(counter_hit.view()).class, C::BadCrc);
-    assert_eq!(rx.check(f[5].view()).class, C::Ok);
+    assert_eq!(rx.check(&counter_hit).class, C::BadCrc);
+    assert_eq!(rx.check(&f[5]).class, C::Ok);
 }
 
 #[test]
@@ -250,10 +252,10 @@ fn frame_of_another_stream_on_this_id_fails_the_crc_at_every_counter() {
         let mut rx = Receiver::new(victim, &cfg);
         for f in frames(&msg, &cfg) {
             let relabelled = RawFrame {
-                id: cfg.id(victim),
+                id: common::standard_id(cfg.id(victim)),
                 ..f
             };
-            assert_eq!(rx.check(relabelled.view()).class, C::BadCrc, "{msg:?}");
+            assert_eq!(rx.check(&relabelled).class, C::BadCrc, "{msg:?}");
         }
         assert_eq!(rx.counters().bad_crc, 16);
     }
@@ -266,7 +268,7 @@ fn sender_with_other_data_ids_is_rejected_at_every_counter() {
     sender_cfg.data_ids.sensor = [0xC5; 16];
     let mut rx = Receiver::new(Stream::Sensor, &receiver_cfg);
     for f in frames(&sensor_msg(), &sender_cfg) {
-        assert_eq!(rx.check(f.view()).class, C::BadCrc);
+        assert_eq!(rx.check(&f).class, C::BadCrc);
     }
 }
 
@@ -275,45 +277,23 @@ fn other_ids_short_and_long_frames_extended_and_remote_frames() {
     let cfg = common::cfg();
     let f = frames(&sensor_msg(), &cfg);
     let mut rx = Receiver::new(Stream::Sensor, &cfg);
-    assert_eq!(rx.check(f[0].view()).class, C::Initial);
-    let view = f[1].view();
+    assert_eq!(rx.check(&f[0]).class, C::Initial);
     let other = frames(&command_msg(), &cfg)[1];
-    assert_eq!(rx.check(other.view()).class, C::UnknownId);
-    for len in [0, 1, 7] {
-        let short = RawFrame {
-            len: len as u8,
-            ..f[1]
-        };
-        assert_eq!(rx.check(short.view()).class, C::BadLength, "len {len}");
+    assert_eq!(rx.check(&other).class, C::UnknownId);
+    let id = f[1].id;
+    for len in [0, 1, 7, 9] {
+        let data = [f[1].data.as_slice(), &[0]].concat();
+        let wrong_length = AnyFrame::data(id, &data[..len]);
+        assert_eq!(rx.check(&wrong_length).class, C::BadLength, "len {len}");
     }
-    let nine = [f[1].data.as_slice(), &[0]].concat();
+    let extended = ExtendedId::new(u32::from(id.as_raw())).unwrap_or_else(|| panic!("{id:?}"));
     assert_eq!(
-        rx.check(FrameView {
-            data: &nine,
-            ..view
-        })
-        .class,
-        C::BadLength
-    );
-    assert_eq!(
-        rx.check(FrameView {
-            extended: true,
-            ..view
-        })
-        .class,
+        rx.check(&AnyFrame::data(extended, &f[1].data)).class,
         C::Foreign
     );
-    assert_eq!(
-        rx.check(FrameView {
-            remote: true,
-            data: &[],
-            ..view
-        })
-        .class,
-        C::Foreign
-    );
+    assert_eq!(rx.check(&AnyFrame::remote(id)).class, C::Foreign);
     // None of them advanced the sequence.
-    assert_eq!(rx.check(view).class, C::Ok);
+    assert_eq!(rx.check(&f[1]).class, C::Ok);
     let c = rx.counters();
     assert_eq!(
         (c.unknown_id, c.bad_length, c.foreign, c.initial, c.ok),
@@ -326,12 +306,12 @@ fn valid_crc_with_invalid_content_is_invalid_and_does_not_advance() {
     let cfg = common::cfg();
     let f = frames(&command_msg(), &cfg);
     let mut rx = Receiver::new(Stream::ValveCommand, &cfg);
-    assert_eq!(rx.check(f[0].view()).class, C::Initial);
+    assert_eq!(rx.check(&f[0]).class, C::Initial);
     let mut inverse = f[1];
     inverse.data[4] ^= 0x01;
     inverse.reseal(&cfg).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(
-        rx.check(inverse.view()).class,
+        rx.check(&inverse).class,
         C::Invalid {
             signal: "SetPointInv"
         }
@@ -339,8 +319,8 @@ fn valid_crc_with_invalid_content_is_invalid_and_does_not_advance() {
     let mut mode = f[1];
     mode.data[1] = 0xF1;
     mode.reseal(&cfg).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(rx.check(mode.view()).class, C::Invalid { signal: "Mode" });
-    assert_eq!(rx.check(f[1].view()).class, C::Ok);
+    assert_eq!(rx.check(&mode).class, C::Invalid { signal: "Mode" });
+    assert_eq!(rx.check(&f[1]).class, C::Ok);
     assert_eq!(rx.counters().invalid, 2);
 }
 
@@ -352,7 +332,7 @@ fn counters_count_every_class_and_survive_reset() {
     let mut bad = f[2];
     bad.data[0] ^= 0x80;
     for frame in [f[0], f[1], f[1], bad, f[3], f[12], f[13], f[14], f[15]] {
-        rx.check(frame.view());
+        rx.check(&frame);
     }
     let expected = RxCounters {
         initial: 1,
@@ -367,7 +347,7 @@ fn counters_count_every_class_and_survive_reset() {
     };
     assert_eq!(rx.counters(), expected);
     rx.reset();
-    assert_eq!(rx.check(f[9].view()).class, C::Initial);
+    assert_eq!(rx.check(&f[9]).class, C::Initial);
     assert_eq!(
         rx.counters(),
         RxCounters {

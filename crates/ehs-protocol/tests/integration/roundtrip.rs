@@ -1,10 +1,11 @@
 //! Property tests: encode -> decode is the identity within quantisation,
 //! decoding is canonical, and arbitrary input never panics the decoder.
 
-use ehs_protocol::{FrameView, Message, ProtocolConfig, RawFrame, Stream, decode, encode};
+use ehs_protocol::embedded_can::{ExtendedId, Id, StandardId};
+use ehs_protocol::{Message, ProtocolConfig, RawFrame, Stream, decode, encode};
 use proptest::prelude::*;
 
-use crate::common::{self, RATED_A};
+use crate::common::{self, AnyFrame, RATED_A};
 
 fn opt_within(a: Option<f64>, b: Option<f64>, tol: f64) -> bool {
     match (a, b) {
@@ -37,11 +38,10 @@ fn within_quantisation(a: &Message, b: &Message) -> bool {
 fn round_trip(original: &Message, counter: u8) -> Result<(), TestCaseError> {
     let cfg = common::cfg();
     let frame = encode(original, counter, &cfg).map_err(|e| TestCaseError::fail(e.to_string()))?;
-    prop_assert_eq!(frame.id, cfg.id(original.stream()));
-    prop_assert_eq!(frame.len, 8);
+    prop_assert_eq!(frame.id.as_raw(), cfg.id(original.stream()));
     prop_assert_eq!(frame.data[1] & 0x0F, counter);
     let (decoded, got_counter) =
-        decode(frame.view(), &cfg).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        decode(&frame, &cfg).map_err(|e| TestCaseError::fail(e.to_string()))?;
     prop_assert_eq!(got_counter, counter);
     prop_assert_eq!(decoded.stream(), original.stream());
     prop_assert!(
@@ -117,16 +117,26 @@ proptest! {
         let id = Stream::ALL.get(pick).map_or(any_id, |&s| u32::from(cfg.id(s)));
         let mut bytes = data.clone();
         if let (true, Ok(fixed)) = (reseal, <[u8; 8]>::try_from(data.as_slice())) {
-            let mut frame = RawFrame { id: id as u16, len: 8, data: fixed };
+            let mut frame = RawFrame { id: common::standard_id(id as u16), data: fixed };
             if frame.reseal(&cfg).is_ok() {
                 bytes = frame.data.to_vec();
             }
         }
-        let view = FrameView { id, extended, remote, data: &bytes };
-        if let Ok((msg, counter)) = decode(view, &cfg) {
+        let can_id: Id = if extended {
+            ExtendedId::new(id).map(Id::Extended)
+        } else {
+            StandardId::new(id as u16).map(Id::Standard)
+        }
+        .unwrap_or_else(|| panic!("0x{id:X}"));
+        let frame = if remote {
+            AnyFrame::remote(can_id)
+        } else {
+            AnyFrame::data(can_id, &bytes)
+        };
+        if let Ok((msg, counter)) = decode(&frame, &cfg) {
             prop_assert!(!extended && !remote);
             let frame = encode(&msg, counter, &cfg).map_err(|e| TestCaseError::fail(e.to_string()))?;
-            prop_assert_eq!(u32::from(frame.id), id);
+            prop_assert_eq!(u32::from(frame.id.as_raw()), id);
             prop_assert_eq!(&frame.data[..], &bytes[..]);
         }
     }
