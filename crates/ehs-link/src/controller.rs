@@ -2,32 +2,49 @@
 
 use std::time::Duration;
 
-use ehs_can::{BusError, BusState, CanBus, Id};
+use ehs_can::{BusError, CanBus, Id};
 use ehs_protocol::{
-    EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Invalid, Message, Node,
-    NodeState, ProtocolConfig, RxCounters, SensorFrame, Stream, ValveCommand, ValveMode,
+    EStop, EStopSource, Emergency, Heartbeat, Message, Node, NodeState, ProtocolConfig,
+    SensorFrame, Stream, ValveCommand, ValveMode,
 };
 
-use crate::endpoint::{Endpoint, merge_estop, record_estop};
-use crate::inbox::{LinkCounters, receive_ids};
+use crate::inbox::receive_ids;
+use crate::link::Link;
+use crate::role::{RX_STREAMS, Role, TX_STREAMS};
 use crate::{LinkError, Stamped};
 
-/// Streams the controller receives.
-const RX: [Stream; 6] = [
-    Stream::Sensor,
-    Stream::HeartbeatJoint,
-    Stream::EmergencyJoint,
-    Stream::EStopButton,
-    Stream::EStopOperator,
-    Stream::EStopJoint,
-];
-/// Streams the controller sends.
-const TX: [Stream; 4] = [
-    Stream::ValveCommand,
-    Stream::HeartbeatController,
-    Stream::EStopController,
-    Stream::EmergencyController,
-];
+/// The controller's end: receives sensor frames, joint heartbeats and
+/// emergencies, and e-stops; sends valve commands, heartbeats, e-stops and
+/// emergencies. As a value, the joint's newest data.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ControllerEnd {
+    sensor: Option<Stamped<SensorFrame>>,
+    joint_heartbeat: Option<Stamped<Heartbeat>>,
+    joint_emergency: Option<Stamped<Emergency>>,
+}
+
+impl Role for ControllerEnd {
+    const NODE: Node = Node::Controller;
+    const ESTOP_SOURCE: EStopSource = EStopSource::Controller;
+    const RX: [Stream; RX_STREAMS] = [
+        Stream::Sensor,
+        Stream::HeartbeatJoint,
+        Stream::EmergencyJoint,
+        Stream::EStopButton,
+        Stream::EStopOperator,
+        Stream::EStopJoint,
+    ];
+    const TX: [Stream; TX_STREAMS] = [
+        Stream::ValveCommand,
+        Stream::HeartbeatController,
+        Stream::EStopController,
+        Stream::EmergencyController,
+    ];
+}
+
+/// The controller's protocol endpoint, each sent stream with its own alive
+/// counter.
+pub type ControllerLink<B> = Link<B, ControllerEnd>;
 
 /// What one [`ControllerLink::poll`] found.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -51,101 +68,54 @@ pub struct ControllerPoll {
     pub truncated: bool,
 }
 
-/// The controller's protocol endpoint: receives sensor frames, joint
-/// heartbeats and emergencies, and e-stops; sends valve commands,
-/// heartbeats, e-stops and emergencies, each with its own alive counter.
-#[derive(Debug)]
-pub struct ControllerLink<B> {
-    endpoint: Endpoint<B, 6, 4>,
-    sensor: Option<Stamped<SensorFrame>>,
-    joint_heartbeat: Option<Stamped<Heartbeat>>,
-    joint_emergency: Option<Stamped<Emergency>>,
-    estops: [Option<Stamped<EStop>>; 3],
-}
-
 /// The CAN IDs a controller's socket must receive (its kernel filter list).
 pub fn controller_receive_ids(cfg: &ProtocolConfig) -> Vec<Id> {
-    receive_ids(&RX, cfg)
+    receive_ids(&ControllerEnd::RX, cfg)
 }
 
 impl<B: CanBus> ControllerLink<B> {
-    /// A link over `bus`; fails if `cfg` does not validate.
-    pub fn new(bus: B, cfg: &ProtocolConfig) -> Result<Self, Invalid> {
-        cfg.validate()?;
-        Ok(Self {
-            endpoint: Endpoint::new(bus, cfg, RX, TX),
-            sensor: None,
-            joint_heartbeat: None,
-            joint_emergency: None,
-            estops: [None; 3],
-        })
-    }
-
     /// Drains the pending frames without blocking and classifies each; `now`
     /// is the caller's monotonic time, recorded as their arrival time.
     pub fn poll(&mut self, now: Duration) -> ControllerPoll {
         let mut out = ControllerPoll::default();
-        let Self {
-            endpoint,
-            sensor,
-            joint_heartbeat,
-            joint_emergency,
-            estops,
-        } = self;
-        let drain = endpoint.drain(|_, reception| {
-            let Some(message) = reception.message else {
-                return;
-            };
-            let class = reception.class;
-            match message {
-                Message::Sensor(s) if class.is_usable() => {
-                    *sensor = Some(Stamped::new(s, now, class));
-                    out.sensor = Some(s);
-                }
-                Message::Heartbeat(h) if class.is_usable() => {
-                    *joint_heartbeat = Some(Stamped::new(h, now, class));
-                    out.joint_heartbeat = Some(h);
-                }
-                Message::Emergency(e) => {
-                    *joint_emergency = Some(Stamped::new(e, now, class));
-                    out.joint_emergency = Some(e);
-                }
-                Message::EStop(e) => {
-                    record_estop(estops, Stamped::new(e, now, class));
-                    out.estop = merge_estop(out.estop, e);
-                }
-                _ => {}
+        let drain = self.drain(now, |end, message, class| match message {
+            Message::Sensor(s) if class.is_usable() => {
+                end.sensor = Some(Stamped::new(s, now, class));
+                out.sensor = Some(s);
             }
+            Message::Heartbeat(h) if class.is_usable() => {
+                end.joint_heartbeat = Some(Stamped::new(h, now, class));
+                out.joint_heartbeat = Some(h);
+            }
+            Message::Emergency(e) => {
+                end.joint_emergency = Some(Stamped::new(e, now, class));
+                out.joint_emergency = Some(e);
+            }
+            _ => {}
         });
-        out.frames = drain.frames;
-        out.rejected = drain.rejected;
-        out.bus_error = drain.bus_error;
-        out.truncated = drain.truncated;
-        out
+        ControllerPoll {
+            frames: drain.frames,
+            rejected: drain.rejected,
+            estop: drain.estop,
+            bus_error: drain.bus_error,
+            truncated: drain.truncated,
+            ..out
+        }
     }
 
     /// The newest usable sensor frame ever received, with its arrival time.
     pub fn latest_sensor(&self) -> Option<Stamped<SensorFrame>> {
-        self.sensor
+        self.end.sensor
     }
 
     /// The newest usable joint heartbeat.
     pub fn joint_heartbeat(&self) -> Option<Stamped<Heartbeat>> {
-        self.joint_heartbeat
+        self.end.joint_heartbeat
     }
 
     /// The newest joint emergency frame with a valid CRC.
     pub fn joint_emergency(&self) -> Option<Stamped<Emergency>> {
-        self.joint_emergency
-    }
-
-    /// The newest e-stop frame (valid CRC) from `source`.
-    pub fn estop(&self, source: EStopSource) -> Option<Stamped<EStop>> {
-        self.estops
-            .iter()
-            .flatten()
-            .find(|e| e.value.source == source)
-            .copied()
+        self.end.joint_emergency
     }
 
     /// Sends a valve command with the configured time-to-live.
@@ -155,82 +125,12 @@ impl<B: CanBus> ControllerLink<B> {
         mode: ValveMode,
         supervisor: NodeState,
     ) -> Result<(), LinkError> {
-        let ttl_ms = self.endpoint.cfg.command_ttl_ms();
-        self.endpoint.transmit(&Message::ValveCommand(ValveCommand {
+        let ttl_ms = self.config().command_ttl_ms();
+        self.transmit(&Message::ValveCommand(ValveCommand {
             mode,
             current_a,
             ttl_ms,
             supervisor,
         }))
-    }
-
-    /// Sends the controller heartbeat; the error counters come from this
-    /// link's receivers, the error-passive flag from the bus state.
-    pub fn send_heartbeat(&mut self, state: NodeState, fault: FaultCode) -> Result<(), LinkError> {
-        let (bad_crc_count, lost_count, sequence_error_count) =
-            self.endpoint.inbox.heartbeat_counts();
-        let error_passive = self.endpoint.bus.state() == BusState::ErrorPassive;
-        self.endpoint.transmit(&Message::Heartbeat(Heartbeat {
-            node: Node::Controller,
-            state,
-            fault,
-            bad_crc_count,
-            lost_count,
-            sequence_error_count,
-            error_passive,
-        }))
-    }
-
-    /// Sends one controller e-stop frame (repetition is the caller's job).
-    pub fn send_estop(&mut self, cause: EStopCause, engaged: bool) -> Result<(), LinkError> {
-        self.endpoint.transmit(&Message::EStop(EStop {
-            source: EStopSource::Controller,
-            cause,
-            engaged,
-        }))
-    }
-
-    /// Sends one controller emergency frame.
-    pub fn send_emergency(&mut self, fault: FaultCode, data: [u8; 4]) -> Result<(), LinkError> {
-        self.endpoint.transmit(&Message::Emergency(Emergency {
-            node: Node::Controller,
-            fault,
-            data,
-        }))
-    }
-
-    /// Per-class counts of a received stream; `None` if not received here.
-    pub fn counters(&self, stream: Stream) -> Option<RxCounters> {
-        self.endpoint.inbox.counters(stream)
-    }
-
-    /// Per-class counts summed over every received stream.
-    pub fn rx_totals(&self) -> RxCounters {
-        self.endpoint.inbox.totals()
-    }
-
-    /// Frames no receiver took, and poll statistics.
-    pub fn link_counters(&self) -> LinkCounters {
-        self.endpoint.inbox.link_counters()
-    }
-
-    /// Frames of `stream` put on the bus; `None` if not sent here.
-    pub fn sent(&self, stream: Stream) -> Option<u64> {
-        self.endpoint.sent(stream)
-    }
-
-    /// The protocol configuration.
-    pub fn config(&self) -> &ProtocolConfig {
-        &self.endpoint.cfg
-    }
-
-    /// The bus.
-    pub fn bus(&self) -> &B {
-        &self.endpoint.bus
-    }
-
-    /// The bus, mutably (e.g. to update a recording adapter's clock).
-    pub fn bus_mut(&mut self) -> &mut B {
-        &mut self.endpoint.bus
     }
 }

@@ -44,7 +44,7 @@ impl<const N: usize> Inbox<N> {
 
     /// Classifies one received frame; `None` if no receiver of this endpoint
     /// takes its ID (counted in [`LinkCounters`]).
-    pub(crate) fn route(&mut self, frame: &Frame) -> Option<(Stream, Reception)> {
+    pub(crate) fn route(&mut self, frame: &Frame) -> Option<Reception> {
         self.counters.frames += 1;
         let Id::Standard(id) = frame.id() else {
             self.counters.extended += 1;
@@ -52,10 +52,7 @@ impl<const N: usize> Inbox<N> {
         };
         let id = id.as_raw();
         match self.ids.iter().position(|&own| own == id) {
-            Some(i) => {
-                let receiver = &mut self.receivers[i];
-                Some((receiver.stream(), receiver.check(frame)))
-            }
+            Some(i) => Some(self.receivers[i].check(frame)),
             None => {
                 if self.cfg.stream_of(u32::from(id)).is_some() {
                     self.counters.other_stream += 1;

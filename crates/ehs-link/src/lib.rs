@@ -1,6 +1,6 @@
-//! The ehsd CAN protocol endpoints over any [`CanBus`]: [`ControllerLink`]
-//! (the controller daemon's side) and [`JointNodeLink`] (the valve/joint
-//! node's side).
+//! The ehsd CAN protocol endpoints over any [`CanBus`](ehs_can::CanBus):
+//! [`ControllerLink`] (the controller daemon's side) and [`JointNodeLink`]
+//! (the valve/joint node's side), both a [`Link`] with their own [`Role`].
 //!
 //! Each link owns its bus, one [`ehs_protocol::Receiver`] per stream it
 //! receives and one alive counter per stream it sends. `poll` drains the
@@ -8,70 +8,37 @@
 //! classifies each with the right receiver and keeps the newest usable data
 //! with its arrival time; the `send_*` methods encode, seal and queue one
 //! frame. After construction nothing allocates, locks or blocks, so both are
-//! meant for a 1 kHz real-time thread.
+//! meant for a 1 kHz real-time thread; the role is a type parameter, so
+//! nothing is dispatched dynamically either.
 //!
 //! Plausibility of values (range, rate, NaN-coded) is the caller's job: the
 //! links pass the decoded values and status bits on unchanged.
+//!
+//! Files: `link.rs` is what both ends share, `controller.rs` and `node.rs`
+//! what is particular to each; `inbox.rs` routes received frames to their
+//! receivers, `outbox.rs` keeps the alive counters of the sent streams,
+//! `estops.rs` the e-stops received.
 
+mod compat;
 mod controller;
-mod endpoint;
-mod frame;
+mod error;
+mod estops;
 mod inbox;
+mod link;
 mod node;
+mod outbox;
+mod role;
+mod stamped;
 
-use std::time::Duration;
-
-use ehs_can::BusError;
-use ehs_protocol::{Classification, EncodeError};
-
-pub use controller::{ControllerLink, ControllerPoll, controller_receive_ids};
-pub use frame::{frame_view, to_can_frame};
+pub use compat::{frame_view, to_can_frame};
+pub use controller::{ControllerEnd, ControllerLink, ControllerPoll, controller_receive_ids};
+pub use error::LinkError;
 pub use inbox::LinkCounters;
-pub use node::{JointNodeLink, NodePoll, joint_receive_ids};
+pub use link::Link;
+pub use node::{JointNodeEnd, JointNodeLink, NodePoll, joint_receive_ids};
+pub use role::Role;
+pub use stamped::Stamped;
 
 /// Most frames one `poll` drains, which bounds its run time while another
 /// node floods the bus; a poll that stops there reports `truncated`.
 pub const MAX_FRAMES_PER_POLL: usize = 64;
-
-/// A received value with its arrival time and sequence classification.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Stamped<T> {
-    /// The decoded value.
-    pub value: T,
-    /// The `now` of the poll that drained it (monotonic time).
-    pub received_at: Duration,
-    /// How its receiver classified it.
-    pub class: Classification,
-}
-
-impl<T> Stamped<T> {
-    pub(crate) fn new(value: T, received_at: Duration, class: Classification) -> Self {
-        Self {
-            value,
-            received_at,
-            class,
-        }
-    }
-}
-
-/// A per-cycle link error. `Copy` and allocation-free.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum LinkError {
-    /// The message could not be encoded (value out of range, NaN, ...).
-    #[error("cannot encode {stream}: {source}")]
-    Encode {
-        /// DBC message name of the stream.
-        stream: &'static str,
-        /// Why.
-        source: EncodeError,
-    },
-    /// This endpoint does not transmit that stream.
-    #[error("this endpoint does not transmit {stream}")]
-    NotTransmitted {
-        /// DBC message name of the stream.
-        stream: &'static str,
-    },
-    /// The bus refused the frame.
-    #[error(transparent)]
-    Bus(#[from] BusError),
-}
