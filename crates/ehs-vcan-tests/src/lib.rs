@@ -1,4 +1,7 @@
-//! Shared helpers for the integration tests that need a real vcan interface.
+//! The harness the integration tests that need a real vcan interface share:
+//! the interfaces ([`iface`]), child processes ([`process`]), candump logs
+//! ([`candump`]) and ehs-plant's trace CSV ([`trace`]). What only one test
+//! binary uses lives with it under `tests/`.
 //!
 //! Everything here is behind the `vcan` feature, as are the tests under
 //! `tests/` (each declared in Cargo.toml with `required-features = ["vcan"]`):
@@ -8,38 +11,22 @@
 //! tools and workspace binaries the tests need in environment variables.
 #![cfg(feature = "vcan")]
 
+pub mod candump;
+pub mod iface;
+pub mod process;
+pub mod trace;
+
 use std::path::PathBuf;
 
-use anyhow::Context as _;
-use socketcan::CanInterface;
+pub use candump::{Candump, LoggedFrame};
+pub use iface::{all_frame_receivers, ensure_vcan_up, set_link_up};
+pub use process::Proc;
+pub use trace::{TraceRow, read_trace};
 
 /// The first virtual CAN interface the runner provides.
 pub const VCAN0: &str = "vcan0";
 /// The second virtual CAN interface; tests that take an interface down use it.
 pub const VCAN1: &str = "vcan1";
-
-/// Creates `iface` as a vcan interface unless it exists, and brings it up.
-pub fn ensure_vcan_up(iface: &str) -> anyhow::Result<()> {
-    let interface = match CanInterface::open(iface) {
-        Ok(interface) => interface,
-        Err(_) => CanInterface::create_vcan(iface, None)
-            .with_context(|| format!("cannot create vcan interface {iface}"))?,
-    };
-    interface
-        .bring_up()
-        .with_context(|| format!("cannot bring {iface} up"))
-}
-
-/// Sets `iface` administratively up or down (netlink).
-pub fn set_link_up(iface: &str, up: bool) -> anyhow::Result<()> {
-    let interface = CanInterface::open(iface).with_context(|| format!("no interface {iface}"))?;
-    let changed = if up {
-        interface.bring_up()
-    } else {
-        interface.bring_down()
-    };
-    changed.with_context(|| format!("cannot set {iface} {}", if up { "up" } else { "down" }))
-}
 
 /// The path of a tool or workspace binary the runner passes in `env_var`
 /// (e.g. `EHS_CANDUMP`, `EHS_PLANT_BIN`), else `fallback` looked up in `PATH`.
@@ -47,14 +34,11 @@ pub fn tool(env_var: &str, fallback: &str) -> PathBuf {
     std::env::var_os(env_var).map_or_else(|| PathBuf::from(fallback), PathBuf::from)
 }
 
-/// How many sockets receive every frame of `iface` (the kernel's `rx_all`
-/// receive list, e.g. a `candump` without filters). Lets a test wait until a
-/// child process is listening before it sends.
-pub fn all_frame_receivers(iface: &str) -> anyhow::Result<usize> {
-    let path = "/proc/net/can/rcvlist_all";
-    let list = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
-    Ok(list
-        .lines()
-        .filter(|line| line.split_whitespace().next() == Some(iface))
-        .count())
+/// The 11-bit ID of a standard frame; `None` for an extended one.
+pub fn standard_id(frame: &ehs_can::Frame) -> Option<u16> {
+    use ehs_can::embedded_can::Frame as _;
+    match frame.id() {
+        ehs_can::Id::Standard(id) => Some(id.as_raw()),
+        ehs_can::Id::Extended(_) => None,
+    }
 }

@@ -1,15 +1,13 @@
 //! `SocketCanBus` against the kernel's CAN stack on vcan0/vcan1.
 //! Run with `cargo xtask vcan-test`.
 
-use std::io::Read as _;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ehs_can::embedded_can::Frame as _;
 use ehs_can::{
     BusError, BusState, CanBus, ExtendedId, Frame, Id, OpenError, SocketCanBus, StandardId,
 };
-use ehs_vcan_tests::{VCAN0, VCAN1, all_frame_receivers, set_link_up, tool};
+use ehs_vcan_tests::{Candump, VCAN0, VCAN1, set_link_up};
 use socketcan::{CanErrorFrame, CanSocket, Socket as _};
 
 /// How long a frame may take to arrive over vcan, even under software emulation.
@@ -162,73 +160,22 @@ fn candump_sees_the_frames_socketcanbus_sends() {
         Frame::new_remote(std_id(0x42), 0).expect("valid"),
         data_frame(std_id(0x001), &[0]),
     ];
-    let candump = tool("EHS_CANDUMP", "candump");
-    let listening_before = all_frame_receivers(VCAN0).expect("CAN proc files");
-    let mut child = Command::new(&candump)
-        .args(["-L", "-n", &frames.len().to_string(), VCAN0])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|error| panic!("cannot run {}: {error}", candump.display()));
-    wait_until_listening(&mut child, listening_before);
+    let count = frames.len().to_string();
+    let path = std::env::temp_dir().join("ehs-vcan-candump.log");
+    let candump = Candump::start(VCAN0, &["-n", &count], path).expect("candump starts");
 
     let mut sender = open(VCAN0, &[]);
     for frame in &frames {
         sender.send(frame).expect("send");
     }
-    let output = wait_for_exit(child, Duration::from_secs(10));
-    let logged: Vec<(String, Frame)> = output
-        .lines()
-        .map(|line| {
-            // "(1700000000.123456) vcan0 123#DEADBEEF"
-            let fields: Vec<&str> = line.split_whitespace().collect();
-            assert_eq!(fields.len(), 3, "unexpected candump line {line:?}");
-            let frame = fields[2]
-                .parse()
-                .unwrap_or_else(|error| panic!("candump line {line:?}: {error}"));
-            (fields[1].to_owned(), frame)
-        })
+    let logged: Vec<(String, Frame)> = candump
+        .finish(Duration::from_secs(10))
+        .expect("candump logs every frame")
+        .into_iter()
+        .map(|l| (l.iface.as_str().to_owned(), l.frame))
         .collect();
     let expected: Vec<(String, Frame)> = frames.iter().map(|f| (VCAN0.to_owned(), *f)).collect();
     assert_eq!(logged, expected);
-}
-
-/// Waits until `child` (a candump without filters) has bound its socket.
-fn wait_until_listening(child: &mut Child, listening_before: usize) {
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while all_frame_receivers(VCAN0).expect("CAN proc files") <= listening_before {
-        if let Ok(Some(status)) = child.try_wait() {
-            let mut stderr = String::new();
-            if let Some(mut pipe) = child.stderr.take() {
-                let _ = pipe.read_to_string(&mut stderr);
-            }
-            panic!("candump exited early ({status}): {stderr}");
-        }
-        assert!(Instant::now() < deadline, "candump did not start listening");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// Waits for `child` to exit successfully and returns its standard output.
-fn wait_for_exit(mut child: Child, timeout: Duration) -> String {
-    let deadline = Instant::now() + timeout;
-    let status = loop {
-        if let Some(status) = child.try_wait().expect("wait for candump") {
-            break status;
-        }
-        if Instant::now() >= deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("candump did not exit within {timeout:?}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    let mut stdout = String::new();
-    if let Some(mut pipe) = child.stdout.take() {
-        pipe.read_to_string(&mut stdout).expect("candump output");
-    }
-    assert!(status.success(), "candump failed: {status}");
-    stdout
 }
 
 #[test]

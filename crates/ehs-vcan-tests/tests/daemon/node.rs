@@ -1,0 +1,296 @@
+//! The joint node under test: the `ehs-plant` process on vcan0, and what it
+//! recorded (its trace and its record of frames, both on CLOCK_MONOTONIC).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitStatus};
+use std::time::{Duration, Instant};
+
+use ehs_can::SocketCanBus;
+use ehs_link::{ControllerLink, controller_receive_ids};
+use ehs_plant::clock::monotonic_now;
+use ehs_protocol::{Message, ProtocolConfig, Stream, ValveCommand, decode};
+use ehs_vcan_tests::candump::read_log;
+use ehs_vcan_tests::{Proc, TraceRow, VCAN0, read_trace, standard_id, tool};
+use nix::sched::{CpuSet, sched_setaffinity};
+use nix::sys::signal::Signal;
+use nix::unistd::Pid;
+use serde_json::Value;
+
+use crate::clock::ms;
+use crate::setup::{OTHER_CPU, RT_CPU, Setup, pin_to, utf8};
+use crate::trips::trip_context;
+
+/// The node's step (see the module documentation).
+pub(crate) const NODE_STEP: Duration = Duration::from_micros(500);
+/// Slack when a record entry is matched to a trace row (both are stamped
+/// with the same step time; the record has microsecond resolution).
+pub(crate) const MATCH_NS: u64 = 2_000;
+
+/// A frame the node received or sent, at the time of its step.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Logged {
+    pub(crate) at_ns: u64,
+    pub(crate) msg: Message,
+    /// The frame's alive counter.
+    pub(crate) counter: u8,
+}
+
+/// What the node saw and did, after it stopped.
+pub(crate) struct NodeView {
+    pub(crate) rows: Vec<TraceRow>,
+    pub(crate) frames: Vec<Logged>,
+    pub(crate) stats: Value,
+    /// The share of a CPU the node used.
+    pub(crate) cpu: f64,
+}
+
+impl NodeView {
+    pub(crate) fn commands(&self) -> impl Iterator<Item = (u64, ValveCommand)> + '_ {
+        self.counted_commands().map(|(at, c, _)| (at, c))
+    }
+
+    /// The valve commands with their alive counters.
+    pub(crate) fn counted_commands(&self) -> impl Iterator<Item = (u64, ValveCommand, u8)> + '_ {
+        self.frames.iter().filter_map(|f| match f.msg {
+            Message::ValveCommand(c) => Some((f.at_ns, c, f.counter)),
+            _ => None,
+        })
+    }
+}
+
+/// The ehs-plant process on vcan0 with its trace, record and stats.
+pub(crate) struct Plant {
+    proc: Proc,
+    trace: PathBuf,
+    record: PathBuf,
+    stats: PathBuf,
+}
+
+impl Plant {
+    pub(crate) fn spawn(setup: &Setup, tag: &str) -> Self {
+        let trace = setup.path(&format!("{tag}-trace.csv"));
+        let record = setup.path(&format!("{tag}-record.log"));
+        let stats = setup.path(&format!("{tag}-stats.json"));
+        let step_us = NODE_STEP.as_micros().to_string();
+        let mut command = Command::new(tool("EHS_PLANT_BIN", "ehs-plant"));
+        command
+            .args(["--iface", VCAN0, "--step-us", &step_us])
+            .args(["--config", utf8(&setup.config)])
+            .args(["--trace", utf8(&trace)])
+            .args(["--record", utf8(&record)])
+            .args(["--stats", utf8(&stats)]);
+        // The node's threads inherit the CPU of this thread at the spawn.
+        if setup.pinned {
+            pin_to(RT_CPU);
+        }
+        let proc = Proc::spawn(
+            format!("ehs-plant {tag}"),
+            &mut command,
+            setup.path(&format!("{tag}-plant.log")),
+        )
+        .expect("ehs-plant starts");
+        if setup.pinned {
+            pin_to(OTHER_CPU);
+        }
+        let plant = Self {
+            proc,
+            trace,
+            record,
+            stats,
+        };
+        plant.wait_for_sensor_frames(&setup.cfg);
+        if setup.pinned {
+            plant.move_helpers_to(OTHER_CPU);
+        }
+        plant
+    }
+
+    /// Moves the node's helper threads (its record and trace writers, its
+    /// signal thread: all but the loop, which keeps the process's name) to
+    /// `cpu`, off the real-time CPU.
+    fn move_helpers_to(&self, cpu: usize) {
+        let pid = self.proc.pid();
+        let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+            .unwrap_or_else(|e| panic!("threads of ehs-plant: {e}"));
+        let mut set = CpuSet::new();
+        set.set(cpu).expect("valid CPU");
+        for task in tasks {
+            let path = task.expect("task").path();
+            let name = std::fs::read_to_string(path.join("comm")).unwrap_or_default();
+            let tid: i32 = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.parse().ok())
+                .expect("thread id");
+            if name.trim() != "ehs-plant" {
+                sched_setaffinity(Pid::from_raw(tid), &set)
+                    .unwrap_or_else(|e| panic!("cannot move ehs-plant thread {name:?}: {e}"));
+            }
+        }
+    }
+
+    /// Polls (as a second controller-side receiver) until the node's first
+    /// sensor frame arrives.
+    fn wait_for_sensor_frames(&self, cfg: &ProtocolConfig) {
+        let bus = SocketCanBus::open(VCAN0, &controller_receive_ids(cfg))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut link = ControllerLink::new(bus, cfg).expect("valid protocol config");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while link.latest_sensor().is_none() {
+            assert!(
+                Instant::now() < deadline,
+                "no sensor frame from ehs-plant within 10 s:\n{}",
+                self.proc.log_tail()
+            );
+            std::thread::sleep(Duration::from_millis(1));
+            link.poll(monotonic_now().expect("clock"));
+        }
+    }
+
+    /// SIGTERM (the node then completes its outputs), then its exit status.
+    fn terminate(&mut self) -> ExitStatus {
+        self.proc.signal(Signal::SIGTERM).expect("signal ehs-plant");
+        self.proc
+            .wait(Duration::from_secs(20))
+            .expect("ehs-plant exits")
+    }
+
+    /// The node's outputs, read after it exited.
+    fn outputs(&self, cfg: &ProtocolConfig, cpu: f64) -> NodeView {
+        let stats: Value = serde_json::from_str(&read(&self.stats)).expect("stats JSON");
+        let rows = trace_rows(&self.trace);
+        let frames = record_frames(&self.record, &rows, cfg);
+        NodeView {
+            rows,
+            frames,
+            stats,
+            cpu,
+        }
+    }
+
+    /// Stops the node and summarises its timing and its last deadman trips
+    /// (for a spoiled attempt).
+    pub(crate) fn diagnose(mut self, cfg: &ProtocolConfig) -> String {
+        let cpu = self.proc.cpu_share();
+        let status = self.terminate();
+        if !status.success() {
+            return format!("ehs-plant failed ({status}):\n{}", self.proc.log_tail());
+        }
+        let node = self.outputs(cfg, f64::NAN);
+        let s = &node.stats;
+        let trips: Vec<usize> = (1..node.rows.len())
+            .filter(|&i| node.rows[i].fault && !node.rows[i - 1].fault)
+            .collect();
+        let last: Vec<String> = trips[trips.len().saturating_sub(2)..]
+            .iter()
+            .map(|&i| trip_context(&node, i))
+            .collect();
+        format!(
+            "node: {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up delay \
+             {} us, {} trips, command receive counters {}; {}",
+            cpu * 100.0,
+            s["timing"]["late_steps"],
+            s["timing"]["steps"],
+            s["timing"]["max_late_us"],
+            trips.len(),
+            s["node"]["rx"]["ValveCommand"],
+            last.join("; ")
+        )
+    }
+
+    /// Stops the node with SIGTERM and reads its outputs; panics unless it
+    /// exits successfully.
+    pub(crate) fn stop(mut self, cfg: &ProtocolConfig) -> NodeView {
+        let cpu = self.proc.cpu_share();
+        let status = self.terminate();
+        assert!(
+            status.success(),
+            "ehs-plant failed ({status}):\n{}",
+            self.proc.log_tail()
+        );
+        self.outputs(cfg, cpu)
+    }
+}
+
+/// The text of the file at `path`.
+pub(crate) fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn trace_rows(path: &Path) -> Vec<TraceRow> {
+    let rows = read_trace(path).expect("the node's trace");
+    assert!(
+        rows.len() > 100,
+        "{} trace rows in {}",
+        rows.len(),
+        path.display()
+    );
+    rows
+}
+
+/// The index of the row nearest to `at_ns`, if within [`MATCH_NS`].
+pub(crate) fn row_index(rows: &[TraceRow], at_ns: u64) -> Option<usize> {
+    let i = rows.partition_point(|r| r.at_ns < at_ns);
+    [i.checked_sub(1), Some(i)]
+        .into_iter()
+        .flatten()
+        .filter(|&j| j < rows.len())
+        .min_by_key(|&j| rows[j].at_ns.abs_diff(at_ns))
+        .filter(|&j| rows[j].at_ns.abs_diff(at_ns) <= MATCH_NS)
+}
+
+/// Parses the node's record and puts its entries on CLOCK_MONOTONIC. The
+/// trace row and the sensor frame of a step carry the same step time, so the
+/// first pair gives the wall-to-monotonic offset, and every other sensor
+/// frame must then land on a row (else the two do not line up, and the test
+/// says so rather than guess).
+fn record_frames(path: &Path, rows: &[TraceRow], cfg: &ProtocolConfig) -> Vec<Logged> {
+    let entries = read_log(path).expect("the node's record");
+    let sensor_id = cfg.id(Stream::Sensor);
+    let sensor_entries = || {
+        entries
+            .iter()
+            .filter(move |e| standard_id(&e.frame) == Some(sensor_id))
+    };
+    let first_us = sensor_entries()
+        .next()
+        .unwrap_or_else(|| panic!("no sensor frame in {}", path.display()))
+        .wall_us;
+    let offset_us = i128::from(first_us) - i128::from(rows[0].at_ns / 1000);
+    let at_ns =
+        |wall_us: u64| u64::try_from((i128::from(wall_us) - offset_us) * 1000).expect("after boot");
+    for entry in sensor_entries() {
+        let at = at_ns(entry.wall_us);
+        assert!(
+            row_index(rows, at).is_some(),
+            "{}: the sensor frame at {:.3} ms matches no trace row: record and trace do not line up",
+            path.display(),
+            ms(at)
+        );
+    }
+    entries
+        .iter()
+        .map(|entry| {
+            let (msg, counter) = decode(&entry.frame, cfg)
+                .unwrap_or_else(|e| panic!("undecodable frame {} in the record: {e}", entry.frame));
+            Logged {
+                at_ns: at_ns(entry.wall_us),
+                msg,
+                counter,
+            }
+        })
+        .collect()
+}
+
+/// `node: 45 % of a CPU, 12 of 9000 steps late by more than a step, max
+/// wake-up delay 5000 us`.
+pub(crate) fn node_load(node: &NodeView) -> String {
+    let t = &node.stats["timing"];
+    format!(
+        "node: {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up delay {} us",
+        node.cpu * 100.0,
+        t["late_steps"],
+        t["steps"],
+        t["max_late_us"]
+    )
+}

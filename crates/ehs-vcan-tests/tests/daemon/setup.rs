@@ -1,0 +1,137 @@
+//! Each test's directory, and the configuration ehsd and the node both
+//! read; which CPU the real-time loops run on.
+
+use std::path::{Path, PathBuf};
+
+use ehs_config::Config;
+use ehs_protocol::ProtocolConfig;
+use ehs_vcan_tests::VCAN0;
+use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+use nix::unistd::Pid;
+
+/// The deadman under test, us (the protocol default; ehsd sends it as TTL).
+pub(crate) const DEADMAN_US: u32 = 3_000;
+
+/// The CPU of ehsd's control thread and of the node's loop, and the CPU of
+/// everything else (this test, `ehsctl`, ehsd's supervisor, the node's
+/// writers), on a machine that has both. Under the VM's emulation starting
+/// a process is slow (an `ehsctl` call takes 80-400 ms there) and its
+/// kernel work delays a loop on the same CPU by milliseconds, which trips
+/// the node's deadman. With both loops on one CPU a stall of that CPU also
+/// delays both alike.
+pub(crate) const RT_CPU: usize = 1;
+pub(crate) const OTHER_CPU: usize = 0;
+
+/// Whether this thread may run on both [`RT_CPU`] and [`OTHER_CPU`].
+fn can_pin() -> bool {
+    sched_getaffinity(Pid::from_raw(0)).is_ok_and(|set| {
+        set.is_set(RT_CPU).unwrap_or(false) && set.is_set(OTHER_CPU).unwrap_or(false)
+    })
+}
+
+/// Moves this thread (and so the processes it starts from now on) to `cpu`.
+pub(crate) fn pin_to(cpu: usize) {
+    let mut set = CpuSet::new();
+    set.set(cpu).expect("valid CPU");
+    sched_setaffinity(Pid::from_raw(0), &set)
+        .unwrap_or_else(|e| panic!("cannot move to CPU {cpu}: {e}"));
+}
+
+/// A test's directory and the configuration both processes read.
+pub(crate) struct Setup {
+    pub(crate) dir: PathBuf,
+    pub(crate) config: PathBuf,
+    pub(crate) socket: PathBuf,
+    pub(crate) cfg: ProtocolConfig,
+    /// Whether the real-time loops run on their own CPU ([`RT_CPU`]).
+    pub(crate) pinned: bool,
+}
+
+impl Setup {
+    pub(crate) fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("ehs-vcan-daemon-{name}"));
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).expect("remove old test directory");
+        }
+        std::fs::create_dir_all(&dir).expect("test directory");
+        let socket = dir.join("ehsd.sock");
+        let config = dir.join("ehsd.toml");
+        let pinned = can_pin();
+        if pinned {
+            pin_to(OTHER_CPU);
+        }
+        let cpu = if pinned {
+            format!("cpu = {RT_CPU} # away from process starts (RT_CPU in tests/daemon/setup.rs)")
+        } else {
+            String::new()
+        };
+        // ehsd reads all of it, ehs-plant its [plant] and [bus.protocol] (so
+        // both use the same IDs, periods and 3 ms deadman). Everything not
+        // set here is the shipped default.
+        let text = format!(
+            r#"# The VM (software emulation on a shared host) stalls processes for 10 to
+# 100 ms and more at times. The three settings marked VM only keep ehsd from
+# faulting on such a stall of the node (sensor frames late, the protocol's
+# maximum is 15 sensor periods) or of its own loop, and let it arm on 5
+# frames in a row (each period without a fresh frame restarts the count).
+# The valve deadman under test keeps its 3 ms (and ehsd its 3 ms command
+# TTL); a stall of ehsd of more than 2 ms still trips it (see
+# tests/daemon/).
+
+[bus]
+backend = "socketcan"
+interface = "{VCAN0}"
+
+[bus.protocol]
+rated_current_a = 0.010
+
+[bus.protocol.timing]
+sensor_timeout_us = 15000 # VM only
+valve_deadman_us = {DEADMAN_US}
+
+[safety]
+arm_valid_frames = 5 # VM only
+black_box_dir = "{blackbox}"
+
+[realtime]
+max_consecutive_overruns = 1000 # VM only
+{cpu}
+# The VM's kernel is not PREEMPT_RT: the start-up gate fails, arm anyway
+# (flagged degraded).
+on_gate_failure = "degraded"
+
+[telemetry]
+csv_path = ""
+
+[daemon]
+socket_path = "{socket}"
+"#,
+            blackbox = dir.join("blackbox").display(),
+            socket = socket.display(),
+        );
+        std::fs::write(&config, text).expect("config");
+        let cfg = Config::load(&config)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .protocol();
+        assert_eq!(cfg.timing.valve_deadman_us, DEADMAN_US);
+        Self {
+            dir,
+            config,
+            socket,
+            cfg,
+            pinned,
+        }
+    }
+
+    pub(crate) fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    pub(crate) fn deadman_ms(&self) -> f64 {
+        f64::from(self.cfg.timing.valve_deadman_us) / 1e3
+    }
+}
+
+pub(crate) fn utf8(path: &Path) -> &str {
+    path.to_str().expect("UTF-8 path")
+}

@@ -1,0 +1,44 @@
+//! SIGKILL of a running ehsd: the node's deadman zeroes the current within
+//! 3 ms of the last command and stays latched.
+
+use std::os::unix::process::ExitStatusExt as _;
+use std::time::Duration;
+
+use nix::sys::signal::Signal;
+
+use crate::attempts::{attempts, report};
+use crate::clock::mono_ns;
+use crate::energise::{black_box, energise};
+use crate::node::node_load;
+use crate::setup::Setup;
+use crate::trips::{check_trip, deadman_trip};
+
+#[test]
+fn sigkill_of_a_running_ehsd_makes_the_node_deadman_zero_the_current_within_3_ms() {
+    let setup = Setup::new("sigkill");
+    attempts("SIGKILL", |n| {
+        let tag = format!("attempt{n}");
+        let (plant, mut ehsd) = energise(&setup, &tag)?;
+        let ehsd_cpu = ehsd.proc.cpu_share();
+        let killed_ns = mono_ns();
+        ehsd.proc.signal(Signal::SIGKILL).expect("signal ehsd");
+        let status = ehsd.proc.wait(Duration::from_secs(10)).expect("ehsd exits");
+        assert_eq!(status.signal(), Some(libc::SIGKILL), "ehsd exit: {status}");
+        // The node trips within a few ms; let it run latched for a while.
+        std::thread::sleep(Duration::from_millis(100));
+        let node = plant.stop(&setup.cfg);
+        let trip = deadman_trip(&node, killed_ns, "SIGKILL")
+            .map_err(|e| format!("{e} [{}]", black_box(&setup)))?;
+        report(&format!(
+            "SIGKILL of ehsd (attempt {n}; ehsctl calls took {}; ehsd {:.0} % of a CPU; {}): {}",
+            ehsd.ctl_times(),
+            ehsd_cpu * 100.0,
+            node_load(&node),
+            trip.summary()
+        ));
+        check_trip(&trip, &node, &setup, "SIGKILL");
+        let later = node.commands().filter(|(at, _)| *at > trip.trip_ns).count();
+        assert_eq!(later, 0, "valve commands after ehsd was killed");
+        Ok(trip)
+    });
+}

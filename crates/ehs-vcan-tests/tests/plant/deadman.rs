@@ -1,0 +1,238 @@
+//! The node's valve deadman over vcan0: the current is zero within 3 ms of
+//! the last valve command (timed on CLOCK_MONOTONIC), and the trip is on the
+//! bus as an emergency and latched sensor frames.
+
+use std::time::Duration;
+
+use ehs_can::SocketCanBus;
+use ehs_config::Config;
+use ehs_protocol::{FaultCode, Message, ProtocolConfig, ValveMode, decode};
+use ehs_vcan_tests::{Candump, LoggedFrame, TraceRow, VCAN0, read_trace};
+use serde_json::Value;
+
+use crate::commands::timed_send;
+use crate::node::{NODE_STEP, Plant, controller_link, stats, tmp, wait_for_plant};
+
+/// Trials per run.
+const TRIALS: usize = 20;
+
+/// What a run of trials left: per trial the times around the fault reset
+/// and the Active command (before and after each send, ms), what candump
+/// saw, and the node's trace and stats.
+struct Trials {
+    sends: Vec<[(f64, f64); 2]>,
+    frames: Vec<LoggedFrame>,
+    rows: Vec<TraceRow>,
+    stats: Value,
+}
+
+/// The trials' deadman trips, from the node's trace.
+struct Trips {
+    /// Per clean trial: the current zeroed at least and at most this long
+    /// after the last command, and the node's lateness at the poll and the
+    /// trip, ms.
+    clean: Vec<(f64, f64, f64, f64)>,
+    /// Per spoiled trial: the trip's time after the fault reset, ms.
+    spoiled: Vec<f64>,
+    /// Per trial: the tripping step's lateness, ms.
+    late_trips: Vec<f64>,
+}
+
+/// Runs `trials` trials against a fresh ehs-plant.
+fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
+    let cfg = *cfg;
+    let candump = Candump::start(VCAN0, &[], tmp("deadman.log")).expect("candump starts");
+    let trace = tmp("deadman-trace.csv");
+    let stats_path = tmp("deadman-stats.json");
+    let plant = Plant::spawn(
+        "deadman",
+        &[
+            "--trace",
+            trace.to_str().expect("utf-8"),
+            "--stats",
+            stats_path.to_str().expect("utf-8"),
+        ],
+    );
+    let mut link = controller_link(&cfg);
+    wait_for_plant(&mut link);
+    let mut bus = SocketCanBus::open(VCAN0, &[]).expect("send socket");
+    let mut counter = 0;
+    // Each trial: clear the latch and command current at once (both frames
+    // back to back: the node acts on a fault reset even if a newer command
+    // follows it in the same poll), then silence. Should this sender stall
+    // between the two frames, the node trips before the Active command: that
+    // trial is reported as spoiled, and still checked for a justified trip.
+    let mut sends = Vec::new();
+    for _ in 0..trials {
+        let reset = timed_send(&mut bus, ValveMode::FaultReset, &mut counter, &cfg);
+        let active = timed_send(&mut bus, ValveMode::Active, &mut counter, &cfg);
+        sends.push([reset, active]);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    plant.stop();
+    Trials {
+        sends,
+        frames: candump.stop().expect("candump log"),
+        rows: read_trace(&trace).expect("trace"),
+        stats: stats(&stats_path),
+    }
+}
+
+/// Finds each trial's trip on the node's trace.
+fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
+    let (sends, rows) = (&trials.sends, &trials.rows);
+    // Per trial, from the node's trace on the same CLOCK_MONOTONIC: the
+    // reset applied (the state leaves Fault), then the step that latched
+    // the deadman (the first Fault row after it).
+    let mut clean = Vec::new();
+    let mut spoiled = Vec::new();
+    let mut late_trips = Vec::new();
+    for (i, [reset, last]) in sends.iter().enumerate() {
+        let end = sends.get(i + 1).map_or(f64::INFINITY, |next| next[0].0);
+        let window: Vec<&TraceRow> = rows
+            .iter()
+            .filter(|r| r.at_ms() > reset.0 && r.at_ms() < end)
+            .collect();
+        let cleared = window
+            .iter()
+            .position(|r| !r.fault)
+            .expect("the fault reset clears the latch");
+        let trip = window[cleared..]
+            .iter()
+            .find(|r| r.fault)
+            .unwrap_or_else(|| panic!("trial {i}: no deadman trip"));
+        let late_trip = trip.late_ms;
+        late_trips.push(late_trip);
+        if trip.at_ms() < last.1 {
+            // The Active command may not have been polled before the trip:
+            // the node timed the reset out (this sender stalled).
+            let gap = trip.at_ms() - reset.0;
+            assert!(
+                gap >= deadman_ms - 2.0 * step_ms,
+                "trial {i}: tripped {gap:.3} ms after the reset"
+            );
+            spoiled.push(gap);
+            continue;
+        }
+        // The step that polled the last command ran at most a step after it, or, if
+        // the node stalled, late: the first trace row after the send carries that
+        // lateness, whenever it was written (after a stall the node runs its steps
+        // back to back, so the row may fall well after the send).
+        let from = window.partition_point(|r| r.at_ms() < last.0 - step_ms);
+        let after = window.partition_point(|r| r.at_ms() <= last.1 + 2.0 * step_ms);
+        let late_poll = window[from..(after + 1).min(window.len())]
+            .iter()
+            .map(|r| r.late_ms)
+            .fold(0.0, f64::max);
+        // The current is zero from the start of the trip step on.
+        let max_ms = trip.at_ms() - last.0; // the command left at `last.0` at the earliest
+        let min_ms = trip.at_ms() - last.1; // and at `last.1` at the latest
+        clean.push((min_ms, max_ms, late_poll, late_trip));
+    }
+    Trips {
+        clean,
+        spoiled,
+        late_trips,
+    }
+}
+
+/// Checks the trips on the bus, as candump saw them.
+fn check_bus(trials: &Trials, trips: &Trips, cfg: &ProtocolConfig, deadman_ms: f64, step_ms: f64) {
+    let (frames, late_trips) = (&trials.frames, &trips.late_trips);
+    // On the bus: one JOINT_COMMAND_TIMEOUT emergency per trip, and sensor
+    // frames with DeadmanLatched after each.
+    let silents: Vec<u16> = frames
+        .iter()
+        .filter_map(|logged| match decode(&logged.frame, cfg).map(|(m, _)| m) {
+            Ok(Message::Emergency(e)) if e.fault == FaultCode::JOINT_COMMAND_TIMEOUT => {
+                Some(u16::from_le_bytes([e.data[0], e.data[1]]))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut emergencies = 0;
+    let mut latched_reported = 0;
+    let mut waiting = false;
+    for logged in frames {
+        match decode(&logged.frame, cfg).map(|(m, _)| m) {
+            Ok(Message::Emergency(e)) if e.fault == FaultCode::JOINT_COMMAND_TIMEOUT => {
+                emergencies += 1;
+                waiting = true;
+            }
+            Ok(Message::Sensor(s)) if waiting && s.status.deadman_latched => {
+                latched_reported += 1;
+                waiting = false;
+            }
+            _ => {}
+        }
+    }
+    assert_eq!((emergencies, latched_reported), (TRIALS, TRIALS));
+    // By the node's own clock (the emergency's data) the trip came between
+    // deadman - 2 steps and deadman - 1 step after it polled the command,
+    // later only by the tripping step's lateness.
+    assert_eq!(silents.len(), late_trips.len());
+    for (&silent_us, &late_trip) in silents.iter().zip(late_trips) {
+        let silent = f64::from(silent_us) / 1e3;
+        assert!(
+            silent > deadman_ms - 2.0 * step_ms - 0.05,
+            "tripped {silent} ms after the poll"
+        );
+        assert!(
+            silent <= deadman_ms - step_ms + late_trip + 0.05,
+            "tripped {silent} ms after the poll"
+        );
+    }
+}
+
+#[test]
+fn the_plant_deadman_zeroes_the_current_within_3_ms_of_the_last_command() {
+    let cfg = ProtocolConfig::new(Config::default().plant.rated_current);
+    let deadman_ms = f64::from(cfg.timing.valve_deadman_us) / 1000.0;
+    let step_ms = NODE_STEP.as_secs_f64() * 1e3;
+    let trials = run_trials(&cfg, TRIALS);
+    let trips = trips(&trials, deadman_ms, step_ms);
+    let (clean, spoiled) = (&trips.clean, &trips.spoiled);
+    let s = &trials.stats;
+    println!(
+        "deadman over vcan0: {} clean trials (current zeroed after the last command, ms: \
+         min..max, node lateness at poll and trip) {clean:.2?}; {} spoiled by a stall \
+         of the sender (tripped {spoiled:.2?} ms after a command); plant {} late steps, max \
+         wake-up delay {} us",
+        clean.len(),
+        spoiled.len(),
+        s["timing"]["late_steps"],
+        s["timing"]["max_late_us"],
+    );
+    assert_eq!(
+        s["node"]["deadman_trips"], TRIALS as u64,
+        "one trip per trial"
+    );
+    assert!(
+        clean.len() >= TRIALS / 2,
+        "only {} clean trials",
+        clean.len()
+    );
+    // The node trips in the step that would end within one step of the
+    // deadline, so it zeroes the current between deadman - 2 steps and
+    // deadman after the command (1-3 ms with the VM's 1 ms steps, 2.8-3.0 ms
+    // with the default 100 us); later only by its own lateness at the
+    // polling and the tripping step, as its trace reports it. No other VM
+    // margin; 0.05 ms for the clock reads.
+    for &(min_ms, max_ms, late_poll, late_trip) in clean {
+        assert!(
+            min_ms <= deadman_ms + late_poll + late_trip + 0.05,
+            "zeroed {min_ms:.3} ms after the last command"
+        );
+        assert!(
+            max_ms >= deadman_ms - 2.0 * step_ms - 0.05,
+            "tripped early: {max_ms:.3} ms"
+        );
+    }
+    let within = clean.iter().filter(|c| c.0 <= deadman_ms).count();
+    println!(
+        "deadman over vcan0: {within} of {} clean trials zeroed within 3 ms",
+        clean.len()
+    );
+
+    check_bus(&trials, &trips, &cfg, deadman_ms, step_ms);
+}
