@@ -19,7 +19,9 @@ struct Loop {
 }
 
 impl Loop {
-    fn new(kind: ControllerKind, adaptation: bool) -> Self {
+    /// `robust`: the default robust SMC-SP's predictor; otherwise the paper's (fixed
+    /// model, no correction, no re-anchoring).
+    fn new(kind: ControllerKind, robust: bool) -> Self {
         let model = PlantParams {
             dead_time_s: 0.1,
             ..PlantParams::default()
@@ -32,7 +34,11 @@ impl Loop {
             kind,
             ..ControllerParams::default()
         };
-        params.adaptation.enabled = adaptation;
+        if !robust {
+            params.adaptation.enabled = false;
+            params.predictor.correction_hz = 0.0;
+            params.predictor.anchor_hz = 0.0;
+        }
         let mut controller = build(&params, &model);
         let start = PlantState {
             theta_rad: 10f64.to_radians(),
@@ -87,13 +93,13 @@ impl Loop {
 }
 
 fn controller_steps(c: &mut Criterion) {
-    for (kind, adaptation, name) in [
+    for (kind, robust, name) in [
         (ControllerKind::Smc, false, "smc_step"),
         (ControllerKind::SmcSp, true, "smc-sp_step"),
         (ControllerKind::SmcSp, false, "smc-sp_paper_step"),
         (ControllerKind::PidSp, true, "pid-sp_step"),
     ] {
-        let mut l = Loop::new(kind, adaptation);
+        let mut l = Loop::new(kind, robust);
         c.bench_function(name, |b| {
             b.iter_custom(|iters| (0..iters).map(|_| l.period()).sum())
         });
