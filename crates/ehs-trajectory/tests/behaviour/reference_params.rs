@@ -96,10 +96,21 @@ fn trajectory_names_parse() {
     }
 }
 
+type Edit = fn(&mut ReferenceParams);
+
+/// Each edit of the defaults is refused with its key and reason.
+fn check_refusals(cases: &[(Edit, &str, &str)]) {
+    for &(edit, key, reason) in cases {
+        let mut p = ReferenceParams::default();
+        edit(&mut p);
+        let err = p.validate().unwrap_err();
+        assert_eq!((err.key, err.reason.as_str()), (key, reason));
+    }
+}
+
 #[test]
-fn validate_names_the_key_and_the_reason() {
-    type Edit = fn(&mut ReferenceParams);
-    let cases: [(Edit, &str, &str); 23] = [
+fn validate_names_the_key_and_the_reason_for_sine_and_steps() {
+    check_refusals(&[
         (
             |p| p.sine_offset_deg = f64::NAN,
             "sine_offset_deg",
@@ -160,6 +171,12 @@ fn validate_names_the_key_and_the_reason() {
             "step_transition_s",
             "must be <= step_interval_s (2), got 2.5",
         ),
+    ]);
+}
+
+#[test]
+fn validate_names_the_key_and_the_reason_for_gait_excitation_and_csv() {
+    check_refusals(&[
         (
             |p| p.gait_period_s = 0.01,
             "gait_period_s",
@@ -211,13 +228,7 @@ fn validate_names_the_key_and_the_reason() {
             "blend_s",
             "must be finite, got NaN",
         ),
-    ];
-    for (edit, key, reason) in cases {
-        let mut p = ReferenceParams::default();
-        edit(&mut p);
-        let err = p.validate().unwrap_err();
-        assert_eq!((err.key, err.reason.as_str()), (key, reason));
-    }
+    ]);
 }
 
 #[test]
