@@ -1,3 +1,5 @@
+//! Rendering plots to PNG and SVG files: content, sizes, and refused inputs.
+
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -9,7 +9,9 @@ use crate::{MAX_ANGLE_DEG, MAX_ANGLE_RAD};
 #[derive(Clone, Debug, PartialEq, Error)]
 #[error("{key}: {reason}")]
 pub struct Invalid {
+    /// The parameter's name.
     pub key: &'static str,
+    /// Why its value is refused.
     pub reason: String,
 }
 
@@ -24,23 +26,39 @@ pub enum TrajectoryError {
         "step {step} at {start_s} s starts before the previous transition ends at {previous_end_s} s"
     )]
     StepsOverlap {
+        /// The step's number, 1-based.
         step: usize,
+        /// When it starts, s.
         start_s: f64,
+        /// When the previous transition ends, s.
         previous_end_s: f64,
     },
     /// A trajectory file could not be read.
     #[error("{file}: {error}")]
-    Io { file: String, error: std::io::Error },
+    Io {
+        /// The file's path.
+        file: String,
+        /// What the system said.
+        error: std::io::Error,
+    },
     /// A CSV line is malformed or out of range (`line` is 1-based).
     #[error("{file}:{line}: {reason}")]
     CsvLine {
+        /// The file's path.
         file: String,
+        /// The line, 1-based.
         line: usize,
+        /// What is wrong with it.
         reason: String,
     },
     /// A CSV file is unusable as a whole (for example too few rows).
     #[error("{file}: {reason}")]
-    CsvFile { file: String, reason: String },
+    CsvFile {
+        /// The file's path.
+        file: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The trajectory name is none of `sine`, `step`, `gait`, `excitation` or a `.csv` path.
     #[error(
         "unknown trajectory `{0}`: expected sine, step, gait, excitation or a path ending in .csv"

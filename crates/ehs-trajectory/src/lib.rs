@@ -66,9 +66,13 @@ const MIN_TRANSITION_S: f64 = 1e-3;
 /// Reference angle and its first three time derivatives (rad, rad/s, rad/s^2, rad/s^3).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RefSample {
+    /// Angle, rad.
     pub pos_rad: f64,
+    /// Angular speed, rad/s.
     pub vel_rad_s: f64,
+    /// Angular acceleration, rad/s^2.
     pub acc_rad_s2: f64,
+    /// Angular jerk, rad/s^3.
     pub jerk_rad_s3: f64,
 }
 

@@ -7,7 +7,9 @@ use crate::{MIN_TRANSITION_S, RefSample, Shape, Trajectory, TrajectoryError, dom
 /// One positioning step: start moving at `time_s` towards `target_rad`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Step {
+    /// When the move starts, s.
     pub time_s: f64,
+    /// Where it goes, rad.
     pub target_rad: f64,
 }
 

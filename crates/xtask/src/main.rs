@@ -51,7 +51,9 @@ fn main() -> ExitCode {
 
 /// The cargo workspace this xtask belongs to.
 pub struct Workspace {
+    /// The workspace's root directory.
     pub root: PathBuf,
+    /// Cargo's target directory.
     pub target_dir: PathBuf,
     cargo: PathBuf,
 }
