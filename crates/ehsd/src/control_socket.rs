@@ -2,10 +2,10 @@
 //! flag; every other request is forwarded to the supervisor loop, which answers it.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
 use ehs_ctl::{Handler, Request, Response, TelemetryLine};
 
 /// A request waiting for the supervisor, with the channel for its answer.
@@ -27,7 +27,7 @@ impl SocketHandler {
         estop: Arc<AtomicBool>,
         telemetry: Arc<Mutex<Option<TelemetryLine>>>,
     ) -> (Self, Receiver<Pending>) {
-        let (requests, rx) = channel();
+        let (requests, rx) = unbounded();
         (
             Self {
                 estop,
@@ -46,7 +46,7 @@ impl Handler for SocketHandler {
             self.estop.store(true, Ordering::Release);
             return Response::message("e-stop requested: valve de-energised");
         }
-        let (tx, rx) = channel();
+        let (tx, rx) = bounded(1);
         if self.requests.send((req, tx)).is_err() {
             return Response::error("ehsd is shutting down");
         }

@@ -5,15 +5,6 @@ use ehs_control::{Estimates, Implausible};
 use ehs_ctl::OnlineEstimates;
 use serde::Serialize;
 
-/// The CSV columns of an [`EstimateRecord`] (a macro, so that the telemetry's header can
-/// be one literal).
-macro_rules! estimate_csv_header {
-    () => {
-        "dead_time_est_s,flow_gain_est_ratio,supply_est_pa,inertia_est_kg_m2,damping_est_nm_s_rad,gravity_torque_est_nm,external_torque_est_nm,dead_time_at_limit,implausible,implausible_ratio"
-    };
-}
-pub(crate) use estimate_csv_header;
-
 /// Which online estimate left its plausible range.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[repr(u8)]
@@ -122,26 +113,6 @@ impl EstimateRecord {
             implausible: self.implausible().map(|i| i.to_string()),
         }
     }
-
-    /// CSV columns matching [`EstimateRecord::csv_fields`].
-    pub const CSV_HEADER: &'static str = estimate_csv_header!();
-
-    /// The CSV fields (off the control thread: it formats).
-    pub fn csv_fields(&self) -> String {
-        format!(
-            "{:.6},{:.5},{:.0},{:.5},{:.4},{:.4},{:.4},{},{},{:.4}",
-            self.dead_time_s,
-            self.flow_gain_ratio,
-            self.supply_pa,
-            self.inertia_kg_m2,
-            self.damping_nm_s_rad,
-            self.gravity_torque_nm,
-            self.external_torque_nm,
-            u8::from(self.dead_time_at_limit),
-            self.implausible.name(),
-            self.implausible_ratio,
-        )
-    }
 }
 
 #[cfg(test)]
@@ -161,17 +132,8 @@ mod tests {
             r.online().implausible.as_deref(),
             Some("flow gain -0.800 of the model's")
         );
-        assert!(r.csv_fields().contains(",flow_gain,-0.8000"));
         let none = EstimateRecord::default();
         assert_eq!(none.implausible, ImplausibleCode::None);
         assert!(none.dead_time_s.is_nan());
-    }
-
-    #[test]
-    fn csv_fields_match_the_header() {
-        assert_eq!(
-            EstimateRecord::default().csv_fields().split(',').count(),
-            EstimateRecord::CSV_HEADER.split(',').count()
-        );
     }
 }

@@ -8,14 +8,12 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ehs_config::Config;
-use ehsd::supervisor::{Daemon, RunOptions};
+use ehsd::supervisor::{Daemon, RunOptions, signals};
 use tracing::{error, info};
 
 #[derive(Parser)]
@@ -107,14 +105,7 @@ fn run(cli: Cli) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("--plots: cannot create {}", dir.display()))?;
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let reload = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(signal, stop.clone())
-            .context("cannot install signal handlers")?;
-    }
-    signal_hook::flag::register(signal_hook::consts::SIGHUP, reload.clone())
-        .context("cannot install signal handlers")?;
+    let signals = signals::listen()?;
     info!(config = %cli.config.display(), "starting");
     let mut daemon = Daemon::start(
         config,
@@ -122,20 +113,16 @@ fn run(cli: Cli) -> Result<()> {
             config_path: cli.config.clone(),
             duration_s,
             live: std::io::stderr().is_terminal(),
-            keep_history: cli.plots.is_some(),
+            plots: cli.plots.clone(),
         },
     )?;
-    let summary = daemon.run(&stop, &reload)?;
+    let summary = daemon.run(&signals)?;
     let json = serde_json::to_string_pretty(&summary)?;
     if duration_s.is_some() {
         println!("{json}");
     }
     if let Some(path) = &cli.summary {
         std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    if let (Some(dir), Some(history)) = (&cli.plots, daemon.history()) {
-        let png = history.render(dir)?;
-        info!(path = %png.display(), "plots written");
     }
     Ok(())
 }

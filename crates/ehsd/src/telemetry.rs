@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::estimates::{EstimateRecord, estimate_csv_header};
+use crate::estimates::EstimateRecord;
 
 /// Safety state as a small code (the order of `ehs_safety::State`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
@@ -104,39 +104,6 @@ pub struct CycleRecord {
     pub rejected_frames: u32,
 }
 
-impl CycleRecord {
-    /// CSV header matching [`CycleRecord::csv_row`].
-    pub const CSV_HEADER: &'static str = concat!(
-        "cycle,t_s,state,fault_code,theta_meas_rad,theta_true_rad,theta_used_rad,ref_rad,current_a,pl_pa,divergence_rad,sensor_age_s,latency_s,exec_s,overruns,rejected_frames,fault_value,",
-        estimate_csv_header!()
-    );
-
-    /// One CSV row (off the control thread: it formats).
-    pub fn csv_row(&self) -> String {
-        format!(
-            "{},{:.6},{},{},{:.7},{:.7},{:.7},{:.7},{:.9},{:.0},{:.7},{:.6},{:.9},{:.9},{},{},{},{}",
-            self.cycle,
-            self.t_s,
-            self.state.name(),
-            self.fault_code,
-            self.theta_meas_rad,
-            self.theta_true_rad,
-            self.theta_used_rad,
-            self.ref_rad,
-            self.current_a,
-            self.pl_pa,
-            self.divergence_rad,
-            self.sensor_age_s,
-            self.latency_s,
-            self.exec_s,
-            self.overruns,
-            self.rejected_frames,
-            self.fault_value,
-            self.estimates.csv_fields()
-        )
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,14 +114,5 @@ mod tests {
             assert_eq!(StateCode::from_raw(raw) as u8, raw);
         }
         assert_eq!(StateCode::from_raw(200), StateCode::Faulted);
-    }
-
-    #[test]
-    fn csv_row_has_a_field_per_header_column() {
-        let row = CycleRecord::default().csv_row();
-        assert_eq!(
-            row.split(',').count(),
-            CycleRecord::CSV_HEADER.split(',').count()
-        );
     }
 }

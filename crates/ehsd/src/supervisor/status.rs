@@ -9,9 +9,24 @@ use super::Daemon;
 use crate::telemetry::CycleRecord;
 
 impl Daemon {
+    /// A one-line status for the terminal and the systemd status.
+    pub(super) fn status_line(&self) -> String {
+        let r = &self.record.last;
+        format!(
+            "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{}",
+            r.state.name(),
+            r.t_s,
+            r.theta_meas_rad.to_degrees(),
+            r.ref_rad.to_degrees(),
+            r.current_a * 1e3,
+            r.latency_s * 1e6,
+            if self.degraded { "  DEGRADED" } else { "" }
+        )
+    }
+
     /// The answer to `status`.
     pub(super) fn status(&self) -> Status {
-        let r = &self.records.last;
+        let r = &self.record.last;
         let summary = |s: LatencySummary| ehs_ctl::Summary {
             p50: s.p50_us,
             p99: s.p99_us,
@@ -35,13 +50,13 @@ impl Daemon {
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
             estimates: r.estimates.online(),
-            warnings: self.records.warnings(),
+            warnings: self.record.warnings(),
         }
     }
 
     /// The newest record as a streamed telemetry line.
     pub(super) fn telemetry_line(&self) -> TelemetryLine {
-        let r = &self.records.last;
+        let r = &self.record.last;
         TelemetryLine {
             t_s: r.t_s,
             state: r.state.name().into(),

@@ -13,11 +13,11 @@ use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_link::frame_view;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, MonotonicClock, RtConfig};
-use ehsd::backend::{DaemonBus, DaemonClock};
 use ehsd::bus::ControlBus;
 use ehsd::core::{Command, Core};
 use ehsd::rt::{Clocks, Shared, Update, run};
 use ehsd::sim::SimBus;
+use ehsd::supervisor::backend::{DaemonBus, DaemonClock};
 use ehsd::telemetry::StateCode;
 use rtrb::{Consumer, Producer, RingBuffer};
 

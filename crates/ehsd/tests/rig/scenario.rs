@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use ehs_config::Config;
-use ehsd::backend::sim_joint;
 use ehsd::core::{Command, CoreConfig, SharedTrajectory};
+use ehsd::supervisor::backend::sim_joint;
 use ehsd::telemetry::{CycleRecord, StateCode};
 
 use super::setup::PERIOD_NS;

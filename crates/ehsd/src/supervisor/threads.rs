@@ -1,20 +1,20 @@
-//! Starting the daemon: the control core over the configured backend, the control thread
-//! (its start-up report and the gate's decision), and the control socket's thread.
+//! The daemon's threads: the control core over the configured backend on the control
+//! thread (its start-up report and the gate's decision), and the control socket's thread.
 
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use crossbeam_channel::Receiver;
 use ehs_config::Config;
 use ehs_ctl::{Server, TelemetryLine};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, MonotonicClock, StartupReport};
 use tracing::{error, info, warn};
 
-use crate::backend::{self, DaemonBus, DaemonClock};
+use super::backend::{self, DaemonBus, DaemonClock};
 use crate::control_socket::{Pending, SocketHandler};
 use crate::core::{Core, CoreConfig, SharedTrajectory};
 use crate::rt::{self, Channels, Clocks, Shared};
@@ -30,6 +30,7 @@ pub(crate) struct SocketThread {
     pub snapshot: Arc<Mutex<Option<TelemetryLine>>>,
     /// Ends the thread.
     pub stop: Arc<AtomicBool>,
+    /// The socket thread, until it is joined.
     pub thread: Option<JoinHandle<()>>,
 }
 
@@ -61,7 +62,7 @@ pub(crate) fn spawn_control(
     channels: Channels,
     shared: &Arc<Shared>,
 ) -> Result<(ControlThread, bool)> {
-    let (report_tx, report_rx) = std::sync::mpsc::channel::<(StartupReport, ArmDecision)>();
+    let (report_tx, report_rx) = crossbeam_channel::bounded::<(StartupReport, ArmDecision)>(1);
     let rt_config = config.realtime.clone();
     let thread_shared = shared.clone();
     let thread = std::thread::Builder::new()

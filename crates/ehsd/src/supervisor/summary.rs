@@ -1,8 +1,14 @@
 //! The `--summary` document of a run, and the tracking error it reports.
 
+use std::sync::atomic::Ordering;
+
 use ehs_ctl::OnlineEstimates;
-use ehs_rt::LatencySummary;
+use ehs_rt::{CycleCounters, LatencySummary};
 use serde::Serialize;
+
+use super::Daemon;
+use super::sinks::SinkFailure;
+use crate::telemetry::StateCode;
 
 /// The latency figures of a run, µs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -89,6 +95,34 @@ pub struct Summary {
     pub degraded: bool,
     /// Telemetry records the supervisor could not keep up with.
     pub telemetry_dropped: u64,
+    /// The telemetry sinks (CSV, black box, plots) that failed and were stopped.
+    pub sink_failures: Vec<SinkFailure>,
+}
+
+impl Daemon {
+    /// The summary of the run that ended in `final_state` with the deadline `counters`.
+    pub(super) fn summary(&self, counters: &CycleCounters, final_state: StateCode) -> Summary {
+        let r = &self.record;
+        Summary {
+            rmse_deg: r.tracking().rms_deg(),
+            max_abs_err_deg: r.tracking().peak_deg(),
+            cycles: counters.cycles,
+            overruns: counters.overruns,
+            missed_deadlines: counters.missed_deadlines,
+            worst_consecutive_missed: counters.worst_consecutive_missed,
+            dead_time_s: self.config.plant.dead_time_s,
+            wakeup_latency_us: self.rings.samples.latency().into(),
+            exec_time_us: self.rings.samples.exec_time().into(),
+            faults: r.faults().to_vec(),
+            max_abs_divergence_deg: r.divergence_peak_deg(),
+            estimates: r.last.estimates.online(),
+            warnings: r.raised().to_vec(),
+            final_state: final_state.name().into(),
+            degraded: self.degraded,
+            telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
+            sink_failures: self.sinks.failures().to_vec(),
+        }
+    }
 }
 
 /// Error accumulation for the summary.

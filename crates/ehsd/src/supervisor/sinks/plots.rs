@@ -1,14 +1,50 @@
 //! Plots of a run (`ehsd --plots DIR`): angle against reference, tracking error, valve
 //! current and wake-up latency over time, from a bounded history the supervisor keeps
 //! (when it fills, every other point is dropped and the stride doubles, so a run of any
-//! length plots in bounded memory).
+//! length plots in bounded memory), rendered when the run ends.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use ehs_config::Config;
 use ehs_plot::{Panel, Series, render};
+use tracing::info;
 
+use super::Sink;
 use crate::telemetry::{CycleRecord, StateCode};
+
+/// The plots sink: the history of the run, plotted into `DIR/ehsd-run.{png,svg}` at its end.
+pub struct Plots {
+    history: History,
+    dir: PathBuf,
+}
+
+impl Plots {
+    /// Plots into `dir` (created at the end if need be).
+    pub fn new(dir: &Path) -> Self {
+        Self {
+            history: History::new(),
+            dir: dir.to_path_buf(),
+        }
+    }
+}
+
+impl Sink for Plots {
+    fn name(&self) -> &'static str {
+        "plots"
+    }
+
+    fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
+        self.history.push(record);
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        let png = self.history.render(&self.dir)?;
+        info!(path = %png.display(), "plots written");
+        Ok(())
+    }
+}
 
 /// Most points kept per series.
 const CAPACITY: usize = 20_000;
@@ -99,7 +135,7 @@ impl History {
     }
 
     /// Writes `DIR/ehsd-run.png` and `.svg`; returns the PNG's path.
-    pub fn render(&self, dir: &Path) -> Result<std::path::PathBuf> {
+    pub fn render(&self, dir: &Path) -> Result<PathBuf> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let mut angle = vec![
             Series {

@@ -1,0 +1,325 @@
+//! The supervisor (not real-time), by role: the backend ([`backend`]), the threads
+//! (`threads`), operator requests (`requests`), reloads (`reload`), the telemetry
+//! sinks ([`sinks`]: black box, CSV, plots), the run's record (`run_record`), the status
+//! (`status`) and the summary ([`summary`]). Its loop waits on the socket's requests,
+//! the signals and a tick with `select!`; each tick drains the control thread's rings
+//! into the sinks, feeds the systemd watchdog while the control thread's heartbeat
+//! advances, and shows the status line.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use crossbeam_channel::{after, never, select, tick};
+use ehs_config::Config;
+use tracing::{error, info};
+
+use crate::core::{Command, SharedTrajectory};
+use crate::rt::{self, Ends, Shared, Update};
+use crate::telemetry::StateCode;
+use run_record::RunRecord;
+use signals::{SignalEvent, SignalEvents};
+use sinks::Sinks;
+use summary::Summary;
+use threads::{ControlThread, SocketThread};
+
+pub mod backend;
+mod reload;
+mod requests;
+mod run_record;
+pub mod signals;
+pub mod sinks;
+mod status;
+pub mod summary;
+mod threads;
+
+/// How long the supervisor waits for the control thread to reach a state, s.
+const STATE_WAIT_S: f64 = 5.0;
+/// The supervisor's tick: rings drained, watchdog fed.
+const TICK: Duration = Duration::from_millis(10);
+
+/// The control thread's heartbeat standing still this long ends the daemon (the VM this
+/// was developed on stalls everything for up to ~30 ms at times).
+const HEARTBEAT_STALL: Duration = Duration::from_millis(500);
+
+/// Options from the command line.
+pub struct RunOptions {
+    /// The configuration file (for reloads).
+    pub config_path: PathBuf,
+    /// Run the configured trajectory this long, then stop and exit.
+    pub duration_s: Option<f64>,
+    /// Print a live status line on the terminal.
+    pub live: bool,
+    /// Plot the run into this directory when it ends.
+    pub plots: Option<PathBuf>,
+}
+
+/// The control thread's heartbeat as the supervisor last saw it move.
+struct Heartbeat {
+    count: u64,
+    seen: Instant,
+}
+
+/// The running daemon, seen from the supervisor.
+pub struct Daemon {
+    config: Config,
+    options: RunOptions,
+    shared: Arc<Shared>,
+    rings: Ends,
+    control: Option<ControlThread>,
+    socket: SocketThread,
+    trajectory: SharedTrajectory,
+    seq: u64,
+    record: RunRecord,
+    sinks: Sinks,
+    degraded: bool,
+    heartbeat: Heartbeat,
+    started: Instant,
+    last_reload: Option<String>,
+    /// Set when the control thread hands back a safety update: whether it applied it.
+    safety_applied: Option<bool>,
+}
+
+impl Daemon {
+    /// Opens the sinks and the backend, starts the control thread and waits for its
+    /// start-up report, then opens the control socket.
+    pub fn start(config: Config, options: RunOptions) -> Result<Self> {
+        let trajectory = requests::build_trajectory(&config)?;
+        let sinks = Sinks::open(&config, options.plots.as_deref())?;
+        let shared = Arc::new(Shared::default());
+        let (core, control_clock) = threads::control_core(&config, &trajectory, &shared)?;
+        let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
+        let (control, degraded) =
+            threads::spawn_control(core, control_clock, &config, channels, &shared)?;
+        let socket = threads::serve_socket(&config, &shared)?;
+        Ok(Self {
+            config,
+            options,
+            shared,
+            rings,
+            control: Some(control),
+            socket,
+            trajectory,
+            seq: 0,
+            record: RunRecord::default(),
+            sinks,
+            degraded,
+            heartbeat: Heartbeat {
+                count: 0,
+                seen: Instant::now(),
+            },
+            started: Instant::now(),
+            last_reload: None,
+            safety_applied: None,
+        })
+    }
+
+    /// The state of the last period.
+    pub fn state(&self) -> StateCode {
+        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
+    }
+
+    /// Runs until a stop signal or the end of `--duration`, then stops cleanly: answers
+    /// requests, reloads on SIGHUP, drains the rings every tick.
+    pub fn run(&mut self, signals: &SignalEvents) -> Result<Summary> {
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+        let end = match self.options.duration_s {
+            Some(duration_s) => {
+                self.start_timed_run(duration_s)?;
+                after(Duration::from_secs_f64(duration_s))
+            }
+            None => never(),
+        };
+        let ticks = tick(TICK);
+        let mut requests = self.socket.requests.clone();
+        let mut last_status = Instant::now();
+        loop {
+            select! {
+                recv(requests) -> pending => match pending {
+                    Ok((request, reply)) => {
+                        let _ = reply.send(self.answer(request));
+                    }
+                    // The socket thread ended (and logged why): control goes on.
+                    Err(_) => requests = never(),
+                },
+                recv(signals.events) -> event => match event {
+                    Ok(SignalEvent::Reload) => self.reload_logged(),
+                    Ok(SignalEvent::Stop) | Err(_) => break,
+                },
+                recv(ticks) -> _ => {
+                    self.drain()?;
+                    if last_status.elapsed().as_secs_f64() >= self.config.telemetry.log_interval_s {
+                        last_status = Instant::now();
+                        self.show_status();
+                    }
+                }
+                recv(end) -> _ => break,
+            }
+        }
+        if self.options.live {
+            eprintln!();
+        }
+        self.shutdown()
+    }
+
+    /// `--duration`: waits for sensor frames, arms, starts the configured trajectory.
+    fn start_timed_run(&mut self, duration_s: f64) -> Result<()> {
+        self.wait_for_sensor()?;
+        self.command(Command::Arm)?;
+        self.wait_for(StateCode::Armed)?;
+        self.command(Command::Start)?;
+        info!(duration_s, "running the configured trajectory");
+        Ok(())
+    }
+
+    /// Drains the rings once: telemetry into the record and the sinks, freed updates,
+    /// latency samples; feeds the watchdog while the control thread's heartbeat moves.
+    fn drain(&mut self) -> Result<()> {
+        self.drain_telemetry();
+        if let Ok(mut snapshot) = self.socket.snapshot.lock() {
+            *snapshot = Some(self.telemetry_line());
+        }
+        while let Ok(old) = self.rings.retired.pop() {
+            if let Update::Safety(u) = &old {
+                self.safety_applied = Some(u.applied);
+            }
+            if let Update::Trajectory(t) = &old
+                && !Arc::ptr_eq(&t.0, &self.trajectory.0)
+            {
+                info!("trajectory replaced (takes effect at the next start)");
+            }
+            drop(old);
+        }
+        self.rings.samples.drain();
+        self.watch_heartbeat()
+    }
+
+    /// Every record waiting in the telemetry ring, into the run's record and the sinks.
+    fn drain_telemetry(&mut self) {
+        while let Ok(r) = self.rings.telemetry.pop() {
+            self.record.add(&r, &self.config);
+            self.sinks.take(&r, &self.config);
+        }
+    }
+
+    /// Feeds the systemd watchdog while the control thread's heartbeat advances; a
+    /// heartbeat that stands still, or a control thread that ended, ends the daemon.
+    fn watch_heartbeat(&mut self) -> Result<()> {
+        let count = self.shared.heartbeat.load(Ordering::Acquire);
+        if count != self.heartbeat.count {
+            self.heartbeat = Heartbeat {
+                count,
+                seen: Instant::now(),
+            };
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+        } else if self.heartbeat.seen.elapsed() > HEARTBEAT_STALL {
+            // The valve node's deadman has zeroed the current long ago; end the process
+            // (its CAN socket closes) so that systemd restarts it, disabled.
+            bail!(
+                "the control thread stalled: no heartbeat for {} ms",
+                self.heartbeat.seen.elapsed().as_millis()
+            );
+        }
+        if self.control.as_ref().is_some_and(|t| t.is_finished()) {
+            bail!("the control thread stopped unexpectedly");
+        }
+        Ok(())
+    }
+
+    /// The status line, on the terminal or in the log, and as the systemd status.
+    fn show_status(&self) {
+        let line = self.status_line();
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&line)]);
+        if self.options.live {
+            eprint!("\r\x1b[2K{line}");
+        } else {
+            info!("{line}");
+        }
+    }
+
+    /// Reloads the configuration, logging a refusal.
+    fn reload_logged(&mut self) {
+        if let Err(e) = self.reload() {
+            error!("{e:#}");
+        }
+    }
+
+    /// Pumps the rings every millisecond until `done` gives a value, or `wait_s` passes
+    /// (`None`).
+    fn pump_until<T>(
+        &mut self,
+        wait_s: f64,
+        mut done: impl FnMut(&mut Self) -> Option<T>,
+    ) -> Result<Option<T>> {
+        let deadline = Instant::now() + Duration::from_secs_f64(wait_s);
+        while Instant::now() < deadline {
+            self.drain()?;
+            if let Some(value) = done(self) {
+                return Ok(Some(value));
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        Ok(None)
+    }
+
+    /// Waits until the control thread reports `want`.
+    fn wait_for(&mut self, want: StateCode) -> Result<()> {
+        if self
+            .pump_until(STATE_WAIT_S, |d| (d.state() == want).then_some(()))?
+            .is_some()
+        {
+            return Ok(());
+        }
+        bail!(
+            "timed out waiting for {} (state {})",
+            want.name(),
+            self.state().name()
+        )
+    }
+
+    fn wait_for_sensor(&mut self) -> Result<()> {
+        let fresh = |d: &mut Self| {
+            let r = &d.record.last;
+            (r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01).then_some(())
+        };
+        if self.pump_until(STATE_WAIT_S, fresh)?.is_none() {
+            bail!("no sensor frames from the joint within {STATE_WAIT_S} s");
+        }
+        Ok(())
+    }
+
+    /// Controlled stop (valve ramped to zero), then ends the threads; the summary.
+    fn shutdown(&mut self) -> Result<Summary> {
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+        if matches!(self.state(), StateCode::Running | StateCode::Holding) {
+            self.command(Command::Stop)?;
+        }
+        if !matches!(self.state(), StateCode::Faulted | StateCode::EStopped) {
+            let _ = self.command(Command::Stop);
+            self.wait_for(StateCode::Disabled)?;
+        }
+        self.drain()?;
+        let final_state = self.state();
+        self.shared.stop.store(true, Ordering::Release);
+        self.socket.stop.store(true, Ordering::Release);
+        if let Some(server) = self.socket.thread.take() {
+            let _ = server.join();
+        }
+        let exit = match self.control.take().map(std::thread::JoinHandle::join) {
+            Some(Ok(Ok(exit))) => exit,
+            Some(Ok(Err(e))) => bail!("the control thread failed: {e}"),
+            Some(Err(_)) => bail!("the control thread panicked"),
+            None => bail!("the control thread is gone"),
+        };
+        self.drain_telemetry();
+        self.rings.samples.drain();
+        self.sinks.finish();
+        info!(
+            uptime_s = self.started.elapsed().as_secs_f64(),
+            "stopped; valve de-energised"
+        );
+        Ok(self.summary(&exit.counters, final_state))
+    }
+}

@@ -1,0 +1,119 @@
+//! Operator requests from the control socket: each becomes a command for the control
+//! thread (with its reply), a trajectory for the next start, a reload or a status.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use anyhow::{Context, Result, bail};
+use ehs_config::Config;
+use ehs_ctl::{Request, Response};
+use ehs_trajectory::Trajectory;
+
+use super::Daemon;
+use crate::core::{Command, SharedTrajectory};
+use crate::rt::Update;
+use crate::telemetry::StateCode;
+
+/// The configured trajectory, refused if it demands more than `[limits]` allow (a CSV
+/// file's speed or angle, the excitation's angle band).
+pub(super) fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
+    let limits = ehs_plant::controller::path_limits(config);
+    let t = config
+        .reference
+        .trajectory
+        .build_within(&config.reference, &limits)
+        .context("cannot build the [reference] trajectory")?;
+    let shared: Arc<dyn Trajectory> = Arc::from(t);
+    Ok(SharedTrajectory(shared))
+}
+
+impl Daemon {
+    /// Answers one socket request (on the supervisor thread).
+    pub(super) fn answer(&mut self, req: Request) -> Response {
+        let done = |r: Result<()>, what: &str| match r {
+            Ok(()) => Response::message(what),
+            Err(e) => Response::error(format!("{e:#}")),
+        };
+        match req {
+            Request::Status => Response::status(self.status()),
+            Request::Arm => done(
+                self.command(Command::Arm),
+                "arming: counting valid sensor frames",
+            ),
+            Request::Stop => done(self.command(Command::Stop), "stopping"),
+            Request::Reset => done(
+                self.command(Command::Reset),
+                "reset: disabled, de-energised",
+            ),
+            Request::Estop => done(self.command(Command::EStop), "e-stop requested"),
+            Request::Reload => {
+                let r = self.reload();
+                done(r, "configuration reloaded")
+            }
+            Request::Start { trajectory } => {
+                if let Some(name) = trajectory
+                    && let Err(e) = self.select_trajectory(&name)
+                {
+                    return Response::error(format!("{e:#}"));
+                }
+                done(self.command(Command::Start), "running")
+            }
+            Request::Trajectory { name } => {
+                let r = self.select_trajectory(&name);
+                done(r, "trajectory selected for the next start")
+            }
+            Request::Telemetry { .. } => Response::error("telemetry is streamed by the server"),
+        }
+    }
+
+    /// Selects the trajectory of the next start (refused while driving the valve).
+    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+        if matches!(
+            self.state(),
+            StateCode::Running | StateCode::Holding | StateCode::Stopping
+        ) {
+            bail!(
+                "cannot change the trajectory while {}: stop first",
+                self.state().name()
+            );
+        }
+        let mut config = self.config.clone();
+        config.reference.trajectory = name
+            .parse()
+            .with_context(|| format!("trajectory '{name}'"))?;
+        let t = build_trajectory(&config)?;
+        self.trajectory = t.clone();
+        self.push_update(Update::Trajectory(t))?;
+        self.config = config;
+        Ok(())
+    }
+
+    /// Sends a command to the control thread and waits for its reply (an e-stop only
+    /// sets the control thread's flag).
+    pub(super) fn command(&mut self, command: Command) -> Result<()> {
+        if command == Command::EStop {
+            self.shared.estop.store(true, Ordering::Release);
+            return Ok(());
+        }
+        self.seq += 1;
+        let seq = self.seq;
+        if self.rings.commands.push((seq, command)).is_err() {
+            bail!("the control thread is not taking commands");
+        }
+        let reply = self.pump_until(1.0, |d| {
+            std::iter::from_fn(|| d.rings.replies.pop().ok()).find(|r| r.seq == seq)
+        })?;
+        match reply {
+            Some(reply) => reply.result.map_err(|r| anyhow::anyhow!("{r}")),
+            None => bail!("no reply from the control thread within 1 s"),
+        }
+    }
+
+    /// Hands an update to the control thread.
+    pub(super) fn push_update(&mut self, update: Update) -> Result<()> {
+        self.rings
+            .updates
+            .push(update)
+            .map_err(|_| anyhow::anyhow!("the control thread is not taking updates"))
+    }
+}
