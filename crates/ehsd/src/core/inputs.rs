@@ -1,12 +1,12 @@
-//! The period's input checks: the sensor frame (plausibility, joint status, corrupt
+//! Phase 3, the input checks: the sensor frame (plausibility, joint status, corrupt
 //! streak, age), the bus state, e-stop frames, the joint's heartbeat and the deadline
 //! monitor. The first fault found is kept.
 
 use ehs_can::{BusState, CanBus};
-use ehs_link::ControllerPoll;
 use ehs_protocol::{NodeState, SensorFrame};
 use ehs_safety::{Fault, FaultKind, State};
 
+use super::inbox::Inbox;
 use super::{Core, Timing};
 
 impl<B: CanBus> Core<B> {
@@ -14,12 +14,12 @@ impl<B: CanBus> Core<B> {
     /// safety machine whether the sensor frame counts as valid; the sensor age, s.
     pub(super) fn check_inputs(
         &mut self,
-        poll: &ControllerPoll,
+        inbox: &Inbox,
         timing: &Timing,
         fault: &mut Option<Fault>,
     ) -> f64 {
         let now = timing.now_s;
-        let valid_frame = self.check_sensor(poll, now, fault);
+        let valid_frame = self.check_sensor(inbox, now, fault);
         let sensor_age = self.sensor_at_s.map_or(f64::INFINITY, |at| now - at);
         if sensor_age > self.sensor_timeout_s {
             note(Fault::new(FaultKind::SensorTimeout, sensor_age), fault);
@@ -35,7 +35,7 @@ impl<B: CanBus> Core<B> {
             }
             _ => {}
         }
-        if poll.estop.is_some_and(|e| e.engaged) {
+        if inbox.estop_engaged {
             self.machine
                 .fault(Fault::new(FaultKind::EStopBus, f64::NAN), self.applied_a);
         }
@@ -62,9 +62,9 @@ impl<B: CanBus> Core<B> {
 
     /// The sensor frame: protocol class (done by the link), plausibility, joint status;
     /// whether it counts towards arming.
-    fn check_sensor(&mut self, poll: &ControllerPoll, now: f64, fault: &mut Option<Fault>) -> bool {
+    fn check_sensor(&mut self, inbox: &Inbox, now: f64, fault: &mut Option<Fault>) -> bool {
         let mut valid_frame = false;
-        if let Some(s) = poll.sensor {
+        if let Some(s) = inbox.sensor {
             self.corrupt_streak = 0;
             match self.implausible(&s) {
                 Some(f) => note(f, fault),
@@ -86,8 +86,10 @@ impl<B: CanBus> Core<B> {
                     self.last_theta_rad = s.angle_rad;
                 }
             }
-        } else if poll.rejected > 0 {
-            self.corrupt_streak += u32::try_from(poll.rejected).unwrap_or(u32::MAX);
+        } else if inbox.rejected > 0 {
+            self.corrupt_streak = self
+                .corrupt_streak
+                .saturating_add(u32::try_from(inbox.rejected).unwrap_or(u32::MAX));
             if self.corrupt_streak >= self.cfg.safety.corrupt_frames_max {
                 note(
                     Fault::new(FaultKind::SensorCorrupt, f64::from(self.corrupt_streak)),

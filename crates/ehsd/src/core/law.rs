@@ -1,42 +1,31 @@
-//! The control law and the checks that need it (predictor divergence, tracking error,
-//! trip limits on the measured and the predicted state, the soft band), and what the
-//! valve gets.
+//! Phase 4, the control law and the checks that need it (predictor divergence, tracking
+//! error, trip limits on the measured and the predicted state, the soft band).
 
 use ehs_can::CanBus;
 use ehs_control::{Implausible, Measurement};
-use ehs_protocol::{SensorFrame, ValveMode};
-use ehs_safety::{Drive, Fault, FaultKind, JointReading, State};
+use ehs_protocol::SensorFrame;
+use ehs_safety::{Fault, FaultKind, JointReading, State};
 use ehs_trajectory::{RefSample, Trajectory};
 
+use super::Core;
 use super::inputs::note;
-use super::{Core, Timing};
 
 impl<B: CanBus> Core<B> {
     /// While running or holding and no fault was found: the law on the reference and
     /// the checks that need it (faults into `fault`). The desired current, A (0 when
     /// not driving).
-    pub(super) fn control(
-        &mut self,
-        now: f64,
-        theta_meas: f64,
-        pl: Option<f64>,
-        fault: &mut Option<Fault>,
-    ) -> f64 {
+    pub(super) fn control(&mut self, now: f64, y: &Measurement, fault: &mut Option<Fault>) -> f64 {
         let mut desired = 0.0;
         let driving = matches!(self.machine.state(), State::Running | State::Holding);
         if driving && fault.is_none() {
             let t = now - self.started_at_s;
+            let (theta_meas, pl) = (y.theta_rad, y.pl_pa);
             let r = match (self.machine.state(), &self.active) {
                 (State::Holding, _) => self.hold_ref,
                 (_, Some(blend)) => blend.sample(t),
                 (_, None) => RefSample::at_rest(theta_meas),
             };
-            let y = Measurement {
-                theta_rad: theta_meas,
-                pl_pa: pl,
-                applied_current_a: self.applied_a,
-            };
-            desired = self.controller.step(&y, &r);
+            desired = self.controller.step(y, &r);
             self.last_reference = r;
             let used = self.controller.state_used();
             let divergence = self.controller.divergence().theta_rad;
@@ -93,44 +82,6 @@ impl<B: CanBus> Core<B> {
         match (s.p1_pa, s.p2_pa) {
             (Some(p1), Some(p2)) => Some(p1 - self.cfg.plant.eta * p2),
             _ => None,
-        }
-    }
-
-    /// What the valve gets from the safety machine's decision: nothing, the limited
-    /// current, or the ramp. An energising command computed from data older than the
-    /// sensor timeout (`elapsed_s`, asked only then) is stale: a deadline fault, zero.
-    pub(super) fn valve_output(
-        &mut self,
-        desired: f64,
-        timing: &Timing,
-        elapsed_s: impl FnOnce() -> f64,
-    ) -> (f64, ValveMode) {
-        let (current, mode) = match self.machine.tick() {
-            Drive::Off => {
-                let mode = if matches!(self.machine.state(), State::Arming { .. }) {
-                    // Clears a latched deadman at the node; never energises.
-                    ValveMode::FaultReset
-                } else {
-                    ValveMode::Disabled
-                };
-                (0.0, mode)
-            }
-            Drive::Control | Drive::Hold => (
-                self.cfg
-                    .limits
-                    .limit_current(desired, self.applied_a, self.cfg.period_s),
-                ValveMode::Active,
-            ),
-            Drive::Ramp(u) => (u, ValveMode::Active),
-        };
-        if mode == ValveMode::Active && elapsed_s() > self.sensor_timeout_s {
-            self.machine.fault(
-                Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
-                self.applied_a,
-            );
-            (0.0, ValveMode::Disabled)
-        } else {
-            (current, mode)
         }
     }
 }

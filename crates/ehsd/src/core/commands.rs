@@ -1,0 +1,143 @@
+//! Operator commands (arm, start, stop, reset, e-stop) and the updates the supervisor
+//! hands over (trajectory, limits, gains), applied by the loop before the period runs.
+
+use ehs_can::CanBus;
+use ehs_control::{ControllerParams, Measurement};
+use ehs_protocol::EStopCause;
+use ehs_safety::{Fault, FaultKind, Limits, MachineParams, Refusal, Request, SafetyParams, State};
+use ehs_trajectory::Blend;
+
+use super::{Command, Core, SharedTrajectory};
+
+/// What a [`Core`] can be asked that it refuses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CoreRefusal {
+    /// The safety machine refused the request.
+    Safety(Refusal),
+    /// Start refused: the measured angle is outside the soft band or unknown.
+    NotAtAValidPosition,
+    /// Arm refused: the real-time start-up gate failed and the policy is `refuse`.
+    GateRefused,
+}
+
+impl std::fmt::Display for CoreRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Safety(r) => r.fmt(f),
+            Self::NotAtAValidPosition => {
+                write!(f, "start refused: no valid angle inside the soft limits")
+            }
+            Self::GateRefused => write!(
+                f,
+                "arm refused: the real-time start-up gate failed (see the start-up report; \
+                 [realtime] on_gate_failure = \"degraded\" allows arming on a bench)"
+            ),
+        }
+    }
+}
+
+impl<B: CanBus> Core<B> {
+    /// Applies an operator command at `now_s`.
+    pub fn command(&mut self, cmd: Command, now_s: f64) -> Result<(), CoreRefusal> {
+        let request = match cmd {
+            Command::EStop => {
+                self.machine.fault(
+                    Fault::new(FaultKind::EStopOperator, f64::NAN),
+                    self.applied_a,
+                );
+                return Ok(());
+            }
+            Command::Arm if !self.arm_allowed => return Err(CoreRefusal::GateRefused),
+            Command::Arm => Request::Arm,
+            Command::Stop => Request::Stop,
+            Command::Reset => Request::Reset,
+            Command::Start => Request::Start,
+        };
+        if request == Request::Start {
+            let theta = self
+                .fresh_angle(now_s)
+                .ok_or(CoreRefusal::NotAtAValidPosition)?;
+            if self.cfg.limits.outside_soft_band(theta) {
+                return Err(CoreRefusal::NotAtAValidPosition);
+            }
+            let blend = Blend::new(theta, self.cfg.blend_s, self.trajectory.clone())
+                .map_err(|_| CoreRefusal::NotAtAValidPosition)?;
+            self.machine
+                .request(request, self.applied_a)
+                .map_err(CoreRefusal::Safety)?;
+            // Bumpless start: re-seed estimator and predictor from the measurement.
+            let pl = self.sensor.and_then(|s| self.load_pressure(&s));
+            self.controller.reset(&Measurement {
+                theta_rad: theta,
+                pl_pa: pl,
+                applied_current_a: 0.0,
+            });
+            self.ref_history.fill(theta);
+            self.active = Some(blend);
+            self.started_at_s = now_s;
+            return Ok(());
+        }
+        let latched = self.machine.state().latched();
+        self.machine
+            .request(request, self.applied_a)
+            .map_err(CoreRefusal::Safety)?;
+        if request == Request::Reset {
+            self.reported_fault = None;
+            if latched.is_some_and(|f| f.kind == FaultKind::EStopOperator) {
+                // Release our e-stop request, so that the node's next fault reset
+                // (sent while arming) may clear its e-stop latch. Releasing never
+                // energises anything: the node stays off until an active command.
+                let _ = self.link.send_estop(EStopCause::OperatorRequest, false);
+            }
+        }
+        Ok(())
+    }
+
+    /// Replaces the trajectory used by the next `Start`; returns the previous one so
+    /// that the caller frees it off the control thread. Refused while driving the valve.
+    pub fn set_trajectory(
+        &mut self,
+        trajectory: SharedTrajectory,
+    ) -> Result<SharedTrajectory, SharedTrajectory> {
+        if matches!(
+            self.machine.state(),
+            State::Running | State::Holding | State::Stopping { .. }
+        ) {
+            return Err(trajectory);
+        }
+        self.active = None;
+        Ok(std::mem::replace(&mut self.trajectory, trajectory))
+    }
+
+    /// Swaps in new trip limits and monitoring bounds (`update` gets the old ones back,
+    /// for freeing off the control thread). Refused (false, nothing changed) while the
+    /// machine is active: limits change only while the valve cannot be driven.
+    pub fn set_safety(&mut self, limits: &mut Limits, safety: &mut SafetyParams) -> bool {
+        let params = MachineParams {
+            arm_valid_frames: safety.arm_valid_frames,
+            ramp_s: safety.ramp_s,
+            period_s: self.cfg.period_s,
+        };
+        if !self.machine.set_params(params) {
+            return false;
+        }
+        std::mem::swap(&mut self.cfg.limits, limits);
+        std::mem::swap(&mut self.cfg.safety, safety);
+        true
+    }
+
+    /// Applies new gains and filter settings at the next period.
+    pub fn retune(&mut self, params: &ControllerParams) {
+        self.controller.retune(params);
+        self.cfg.controller = params.clone();
+    }
+
+    /// The measured angle if the newest sensor frame is fresh and has one.
+    fn fresh_angle(&self, now_s: f64) -> Option<f64> {
+        let at = self.sensor_at_s?;
+        if now_s - at > self.sensor_timeout_s {
+            return None;
+        }
+        self.sensor?.angle_rad
+    }
+}
