@@ -9,7 +9,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ehs_can::CanBus;
+use crate::bus::ControlBus;
 use ehs_control::{Controller, ControllerParams, Measurement, build};
 use ehs_link::ControllerLink;
 use ehs_model::{DeadTime, PlantParams};
@@ -107,7 +107,7 @@ pub struct Timing {
 }
 
 /// The control core.
-pub struct Core<B: CanBus> {
+pub struct Core<B: ControlBus> {
     link: ControllerLink<B>,
     controller: Box<dyn Controller>,
     machine: Machine,
@@ -137,7 +137,7 @@ pub struct Core<B: CanBus> {
     cycle: u64,
 }
 
-impl<B: CanBus> Core<B> {
+impl<B: ControlBus> Core<B> {
     /// A core in `Disabled`. Allocates (controller, histories): call before the
     /// control thread enters its loop.
     pub fn new(

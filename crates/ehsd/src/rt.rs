@@ -215,11 +215,10 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
         };
-        let mut record = core.cycle_checked(timing, || match control.now_ns() {
+        let record = core.cycle_checked(timing, || match control.now_ns() {
             Ok(t) => t.saturating_sub(start_ns) as f64 * 1e-9,
             Err(_) => f64::INFINITY,
         });
-        record.theta_true_rad = core.link().bus().true_angle_rad().unwrap_or(f64::NAN);
         publish(shared, &mut ch, record);
         exec_ns = timer.since_wake_ns()?;
         ch.samples.push(CycleSample {

@@ -1,13 +1,13 @@
 //! Phase 7: the period's telemetry record.
 
-use ehs_can::CanBus;
+use crate::bus::ControlBus;
 use ehs_control::Measurement;
 
 use super::codes::state_code;
 use super::{Core, Timing};
 use crate::telemetry::CycleRecord;
 
-impl<B: CanBus> Core<B> {
+impl<B: ControlBus> Core<B> {
     /// The record of the period that measured `y`, commanded `current` and whose newest
     /// sensor frame was `sensor_age_s` old.
     pub(super) fn record(
@@ -25,7 +25,7 @@ impl<B: CanBus> Core<B> {
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
             fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: y.theta_rad,
-            theta_true_rad: f64::NAN,
+            theta_true_rad: self.link.bus().true_angle_rad().unwrap_or(f64::NAN),
             theta_used_rad: self.controller.state_used().theta_rad,
             ref_rad: self.last_reference.pos_rad,
             current_a: current,
