@@ -23,22 +23,9 @@ pub struct FaultInfo {
     pub value: Option<f64>,
 }
 
-/// Percentiles of a timing histogram, microseconds. NaN (JSON `null`) when empty.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    /// Median, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p50: f64,
-    /// 99th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p99: f64,
-    /// 99.9th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p999: f64,
-    /// Largest sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max: f64,
-}
+/// Percentiles of a timing histogram, microseconds: the daemon's one latency type
+/// (`ehs_rt::Percentiles`, the same JSON in the summary and the selftest).
+pub use ehs_rt::Percentiles as Summary;
 
 /// The payload of a status response. Measurements that are unavailable (no valid
 /// sensor frame yet) are NaN, carried as JSON `null`.

@@ -59,7 +59,7 @@ for round in $(seq 1 "$rounds"); do
         run_cyclictest
         run_ours
     fi
-    read -r o50 o99 omax < <(jq -r '.wake_latency | "\(.p50_us) \(.p99_us) \(.max_us)"' "$tmp/ours.json")
+    read -r o50 o99 omax < <(jq -r '.wakeup_latency_us | "\(.p50) \(.p99) \(.max)"' "$tmp/ours.json")
     read -r c50 c99 cmax < <(cyclictest_summary "$tmp/cyclictest.txt")
     printf '%-6s %-10s %8.1f %8.1f %8.1f\n' "$round" ehs-rt "$o50" "$o99" "$omax"
     printf '%-6s %-10s %8s %8s %8s\n' "$round" cyclictest "$c50" "$c99" "$cmax"

@@ -31,10 +31,10 @@ pub use config::{
 };
 pub use probe::{CpuCgroup, CpuGovernor, KernelCmdline, Rlimit, SystemInfo};
 pub use report::{ArmDecision, Gate, StartupReport};
-pub use selftest::{SelftestError, SelftestResult, selftest};
+pub use selftest::{SELFTEST_SCHEMA_VERSION, SelftestError, SelftestResult, selftest};
 pub use simulated::SimulatedClock;
 pub use stats::{
-    ChannelError, CycleCounters, CycleSample, CycleStats, Deadline, LatencySummary, SampleRecorder,
+    ChannelError, CycleCounters, CycleSample, CycleStats, Deadline, Percentiles, SampleRecorder,
     SampleSink, sample_channel,
 };
 pub use timer::{Clock, MonotonicClock, PeriodicTimer, Wake};

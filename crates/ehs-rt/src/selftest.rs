@@ -11,7 +11,7 @@ use crate::apply::apply_current_thread;
 use crate::config::{Invalid, RtConfig};
 use crate::report::{Gate, StartupReport};
 use crate::stats::{
-    ChannelError, CycleCounters, CycleSample, CycleStats, LatencySummary, sample_channel,
+    ChannelError, CycleCounters, CycleSample, CycleStats, Percentiles, sample_channel,
 };
 use crate::timer::PeriodicTimer;
 
@@ -22,9 +22,14 @@ const DRAIN_INTERVAL: Duration = Duration::from_millis(20);
 /// Stack of the selftest thread beyond the pre-faulted bytes.
 const STACK_MARGIN_BYTES: usize = 256 << 10;
 
+/// The version of the selftest's JSON document (`schema_version`).
+pub const SELFTEST_SCHEMA_VERSION: u32 = 2;
+
 /// What a selftest measured.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SelftestResult {
+    /// [`SELFTEST_SCHEMA_VERSION`].
+    pub schema_version: u32,
     /// The start-up report of the selftest thread.
     pub report: StartupReport,
     /// Its gate.
@@ -33,10 +38,12 @@ pub struct SelftestResult {
     pub period_ns: u64,
     /// Deadline counters of the loop.
     pub cycles: CycleCounters,
-    /// Wake-up latency (actual wake-up minus deadline).
-    pub wake_latency: LatencySummary,
-    /// Execution time of each cycle (here only the loop's own bookkeeping).
-    pub exec_time: LatencySummary,
+    /// Timing samples recorded (one per cycle, less those dropped).
+    pub samples: u64,
+    /// Wake-up latency (actual wake-up minus deadline), µs.
+    pub wakeup_latency_us: Percentiles,
+    /// Execution time of each cycle (here only the loop's own bookkeeping), µs.
+    pub exec_time_us: Percentiles,
     /// Samples the RT side dropped because the ring was full.
     pub dropped_samples: u64,
     /// Sleeps a signal interrupted (each resumed to its deadline).
@@ -114,12 +121,14 @@ pub fn selftest(cfg: &RtConfig, duration: Duration) -> Result<SelftestResult, Se
         rt_thread.join().map_err(|_| SelftestError::Panicked)??;
     recorder.drain();
     Ok(SelftestResult {
+        schema_version: SELFTEST_SCHEMA_VERSION,
+        samples: recorder.received(),
         gate: report.gate(),
         report,
         period_ns,
         cycles: counters,
-        wake_latency: recorder.latency(),
-        exec_time: recorder.exec_time(),
+        wakeup_latency_us: recorder.latency(),
+        exec_time_us: recorder.exec_time(),
         dropped_samples,
         signal_interruptions,
     })
@@ -142,8 +151,13 @@ impl fmt::Display for SelftestResult {
             c.cycles,
             self.period_ns as f64 / 1e3
         )?;
-        writeln!(f, "  wake-up latency   {}", self.wake_latency)?;
-        writeln!(f, "  execution time    {}", self.exec_time)?;
+        let n = self.samples;
+        writeln!(
+            f,
+            "  wake-up latency   {} ({n} samples)",
+            self.wakeup_latency_us
+        )?;
+        writeln!(f, "  execution time    {} ({n} samples)", self.exec_time_us)?;
         writeln!(
             f,
             "  deadlines         {} overruns, {} missed deadlines, worst run {}, {} deadline faults",

@@ -5,7 +5,7 @@ use std::fmt;
 
 use hdrhistogram::Histogram;
 use rtrb::{Consumer, Producer, RingBuffer};
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::timer::Wake;
 
@@ -213,14 +213,14 @@ impl SampleRecorder {
         n
     }
 
-    /// Summary of the wake-up latencies recorded so far.
-    pub fn latency(&self) -> LatencySummary {
-        LatencySummary::of(&self.latency)
+    /// Percentiles of the wake-up latencies recorded so far.
+    pub fn latency(&self) -> Percentiles {
+        Percentiles::of(&self.latency)
     }
 
-    /// Summary of the execution times recorded so far.
-    pub fn exec_time(&self) -> LatencySummary {
-        LatencySummary::of(&self.exec)
+    /// Percentiles of the execution times recorded so far.
+    pub fn exec_time(&self) -> Percentiles {
+        Percentiles::of(&self.exec)
     }
 
     /// Samples recorded so far.
@@ -239,43 +239,52 @@ impl SampleRecorder {
     }
 }
 
-/// Percentiles of a set of durations, in µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct LatencySummary {
-    /// Number of values.
-    pub samples: u64,
+/// Percentiles of a set of durations, µs: the one latency type of every output (the
+/// daemon's summary and status, the selftest), in JSON `{"p50", "p99", "p999", "max"}`
+/// under a name that carries the unit (`wakeup_latency_us`). NaN is carried as `null`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
     /// Median, µs.
-    pub p50_us: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub p50: f64,
     /// 99th percentile, µs.
-    pub p99_us: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub p99: f64,
     /// 99.9th percentile, µs.
-    pub p999_us: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub p999: f64,
     /// Largest value, µs.
-    pub max_us: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub max: f64,
 }
 
-impl LatencySummary {
+/// Deserialises a number, or `null` (how JSON carries NaN) as NaN.
+fn nan_if_null<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
+}
+
+impl Percentiles {
+    /// The percentiles of a histogram of ns (zeros when it is empty).
     fn of(h: &Histogram<u64>) -> Self {
         if h.is_empty() {
             return Self::default();
         }
         let us = |ns: u64| ns as f64 / 1e3;
         Self {
-            samples: h.len(),
-            p50_us: us(h.value_at_quantile(0.50)),
-            p99_us: us(h.value_at_quantile(0.99)),
-            p999_us: us(h.value_at_quantile(0.999)),
-            max_us: us(h.max()),
+            p50: us(h.value_at_quantile(0.50)),
+            p99: us(h.value_at_quantile(0.99)),
+            p999: us(h.value_at_quantile(0.999)),
+            max: us(h.max()),
         }
     }
 }
 
-impl fmt::Display for LatencySummary {
+impl fmt::Display for Percentiles {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us ({} samples)",
-            self.p50_us, self.p99_us, self.p999_us, self.max_us, self.samples
+            "p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us",
+            self.p50, self.p99, self.p999, self.max
         )
     }
 }
@@ -366,14 +375,14 @@ mod tests {
         }
         assert_eq!(rec.drain(), 1000);
         let l = rec.latency();
-        assert_eq!(l.samples, 1000);
+        assert_eq!(rec.received(), 1000);
         let close = |got: f64, want: f64| (got - want).abs() <= want * 2e-3;
-        assert!(close(l.p50_us, 500.0), "{l}");
-        assert!(close(l.p99_us, 990.0), "{l}");
-        assert!(close(l.p999_us, 999.0), "{l}");
-        assert!(close(l.max_us, 1000.0), "{l}");
+        assert!(close(l.p50, 500.0), "{l}");
+        assert!(close(l.p99, 990.0), "{l}");
+        assert!(close(l.p999, 999.0), "{l}");
+        assert!(close(l.max, 1000.0), "{l}");
         let e = rec.exec_time();
-        assert!(close(e.p50_us, 50.0) && close(e.max_us, 50.0), "{e}");
+        assert!(close(e.p50, 50.0) && close(e.max, 50.0), "{e}");
         assert_eq!((rec.received(), rec.lost()), (1000, 0));
     }
 
@@ -398,7 +407,7 @@ mod tests {
     #[test]
     fn empty_recorder_and_zero_capacity() {
         let (_sink, rec) = sample_channel(1).unwrap();
-        assert_eq!(rec.latency(), LatencySummary::default());
+        assert_eq!(rec.latency(), Percentiles::default());
         assert!(matches!(sample_channel(0), Err(ChannelError::ZeroCapacity)));
     }
 }

@@ -13,17 +13,14 @@ fn selftest_runs_and_summarises_the_loop() {
     let r = selftest(&cfg, Duration::from_millis(300)).unwrap();
     assert_eq!(r.period_ns, 1_000_000);
     assert_eq!(r.cycles.cycles, 300);
-    assert_eq!(r.wake_latency.samples, 300);
-    assert_eq!(r.exec_time.samples, 300);
+    assert_eq!(r.samples, 300);
     assert_eq!(r.dropped_samples, 0);
-    let l = r.wake_latency;
-    assert!(
-        0.0 < l.p50_us && l.p50_us <= l.p99_us && l.p99_us <= l.p999_us && l.p999_us <= l.max_us
-    );
+    let l = r.wakeup_latency_us;
+    assert!(0.0 < l.p50 && l.p50 <= l.p99 && l.p99 <= l.p999 && l.p999 <= l.max);
     // The histogram's maximum agrees with the RT side's own (to its 0.1 % resolution).
     let rt_max_us = r.cycles.max_latency_ns as f64 / 1e3;
     assert!(
-        (l.max_us - rt_max_us).abs() <= rt_max_us * 1e-3 + 1e-3,
+        (l.max - rt_max_us).abs() <= rt_max_us * 1e-3 + 1e-3,
         "{l} vs {rt_max_us}"
     );
 
@@ -51,7 +48,8 @@ fn selftest_runs_and_summarises_the_loop() {
     assert!(text.contains(verdict), "{text}");
     let json = serde_json::to_value(&r).unwrap();
     assert_eq!(json["cycles"]["cycles"], 300);
-    assert!(json["wake_latency"]["p99_us"].as_f64().is_some());
+    assert!(json["wakeup_latency_us"]["p99"].as_f64().is_some());
+    assert_eq!(json["schema_version"], ehs_rt::SELFTEST_SCHEMA_VERSION);
 }
 
 #[test]

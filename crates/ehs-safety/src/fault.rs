@@ -78,6 +78,11 @@ impl FaultKind {
         Self::Shutdown,
     ];
 
+    /// The kind whose [`code`](Self::code) is `code`, if any.
+    pub fn from_code(code: u16) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| k.code() == code)
+    }
+
     /// The stable numeric code, as logged and reported (`E1xx` sensing and bus, `E2xx`
     /// timing and model, `E3xx` limits, `E4xx` emergency stops and shutdown).
     pub const fn code(self) -> u16 {
@@ -210,6 +215,10 @@ mod tests {
         codes.dedup();
         assert_eq!(codes.len(), FaultKind::ALL.len());
         assert!(FaultKind::ALL.iter().all(|k| !k.reason().is_empty()));
+        for &k in FaultKind::ALL {
+            assert_eq!(FaultKind::from_code(k.code()), Some(k));
+        }
+        assert_eq!(FaultKind::from_code(0), None);
     }
 
     #[test]

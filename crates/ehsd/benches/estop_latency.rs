@@ -27,7 +27,7 @@ use std::time::Duration;
 use anyhow::{Context as _, Result, bail};
 use ehs_ctl::{Client, Handler, Request, Response, Server, TelemetryLine};
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
-use ehs_rt::{Clock, MonotonicClock};
+use ehs_rt::{Clock, MonotonicClock, Percentiles};
 use ehsd::control_socket::SocketHandler;
 use ehsd::telemetry::StateCode;
 use nix::errno::Errno;
@@ -123,26 +123,16 @@ struct Trial {
     beyond_check_ns: u64,
 }
 
-/// Quantiles of a sample, µs.
-#[derive(Serialize)]
-struct Quantiles {
-    p50: f64,
-    p99: f64,
-    max: f64,
-}
-
-impl Quantiles {
-    fn of(mut ns: Vec<u64>) -> Self {
-        ns.sort_unstable();
-        // To 0.1 us.
-        let q = |p: f64| {
-            (ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 100.0).round() / 10.0
-        };
-        Self {
-            p50: q(0.5),
-            p99: q(0.99),
-            max: q(1.0),
-        }
+/// The percentiles of a sample of ns, µs (to 0.1 us).
+fn percentiles(mut ns: Vec<u64>) -> Percentiles {
+    ns.sort_unstable();
+    let q =
+        |p: f64| (ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 100.0).round() / 10.0;
+    Percentiles {
+        p50: q(0.5),
+        p99: q(0.99),
+        p999: q(0.999),
+        max: q(1.0),
     }
 }
 
@@ -151,32 +141,36 @@ impl Quantiles {
 struct PathReport {
     trials: usize,
     /// Request to the first zero-current command.
-    latency_us: Quantiles,
+    latency_us: Percentiles,
     /// Trials within one period.
     within_period: usize,
     /// The zero-current command after the loop's scheduled check.
-    beyond_check_us: Quantiles,
+    beyond_check_us: Percentiles,
 }
 
 impl PathReport {
     fn of(trials: &[Trial]) -> Self {
         Self {
             trials: trials.len(),
-            latency_us: Quantiles::of(trials.iter().map(|t| t.latency_ns).collect()),
+            latency_us: percentiles(trials.iter().map(|t| t.latency_ns).collect()),
             within_period: trials.iter().filter(|t| t.latency_ns <= PERIOD_NS).count(),
-            beyond_check_us: Quantiles::of(trials.iter().map(|t| t.beyond_check_ns).collect()),
+            beyond_check_us: percentiles(trials.iter().map(|t| t.beyond_check_ns).collect()),
         }
     }
 }
 
+/// The version of the JSON document (`schema_version`).
+const SCHEMA_VERSION: u32 = 2;
+
 /// The JSON document.
 #[derive(Serialize)]
 struct Report {
+    schema_version: u32,
     period_us: f64,
     /// `ehsctl estop`, from the daemon's socket thread.
     socket: PathReport,
     /// `ehsctl estop`, from the client (through the kernel and the socket thread).
-    socket_client_to_valve_us: Quantiles,
+    socket_client_to_valve_us: Percentiles,
     /// Client to valve within one period.
     socket_client_within_period: usize,
     /// An engaged e-stop frame on the bus, from its arrival.
@@ -298,10 +292,11 @@ fn main() -> Result<()> {
     let (socket, client) = socket_path(trials)?;
     let bus = bus_path(trials)?;
     let report = Report {
+        schema_version: SCHEMA_VERSION,
         period_us: PERIOD_NS as f64 * 1e-3,
         socket: PathReport::of(&socket),
         socket_client_within_period: client.iter().filter(|l| **l <= PERIOD_NS).count(),
-        socket_client_to_valve_us: Quantiles::of(client),
+        socket_client_to_valve_us: percentiles(client),
         bus_frame: PathReport::of(&bus),
     };
     let text = serde_json::to_string_pretty(&report)?;

@@ -291,7 +291,7 @@ fn take_update<B: ControlBus>(
 /// Publishes a period's record: state and fault code through atomics, the record
 /// through the telemetry ring (counted when the ring is full).
 fn publish(shared: &Shared, ch: &mut Channels, record: CycleRecord) {
-    shared.state.store(record.state as u8, Ordering::Release);
+    shared.state.store(record.state.code(), Ordering::Release);
     shared
         .fault_code
         .store(record.fault_code, Ordering::Release);

@@ -5,8 +5,13 @@ use serde::Serialize;
 
 use crate::estimates::EstimateRecord;
 
-/// Safety state as a small code (the order of `ehs_safety::State`).
+/// The joint's safety state as the daemon reports it: in JSON and the CSV by its serde
+/// name (`disabled` .. `e-stopped`), in atomics and streams by its numeric [`code`]
+/// (the order of `ehs_safety::State`). The one state type of the daemon's outputs.
+///
+/// [`code`]: StateCode::code
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
 #[repr(u8)]
 pub enum StateCode {
     /// De-energised, waiting for arm.
@@ -29,12 +34,38 @@ pub enum StateCode {
 }
 
 impl StateCode {
+    /// Every state, at the index of its code.
+    pub const ALL: [Self; 8] = [
+        Self::Disabled,
+        Self::Arming,
+        Self::Armed,
+        Self::Running,
+        Self::Holding,
+        Self::Stopping,
+        Self::Faulted,
+        Self::EStopped,
+    ];
+
+    /// The numeric code (atomics, streams).
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The state of a numeric code; unknown codes read as `Faulted` (never as a benign
+    /// state).
+    pub fn from_code(code: u8) -> Self {
+        Self::ALL
+            .get(usize::from(code))
+            .copied()
+            .unwrap_or(Self::Faulted)
+    }
+
     /// Whether the valve may be energised in this state.
     pub fn drives_valve(self) -> bool {
         matches!(self, Self::Running | Self::Holding | Self::Stopping)
     }
 
-    /// The state's name as `ehsctl status` prints it.
+    /// The state's name as `ehsctl status` prints it: its serde name.
     pub fn name(self) -> &'static str {
         match self {
             Self::Disabled => "disabled",
@@ -47,18 +78,20 @@ impl StateCode {
             Self::EStopped => "e-stopped",
         }
     }
+}
 
-    /// From the raw code; unknown codes read as `Faulted` (never as a benign state).
-    pub fn from_raw(raw: u8) -> Self {
-        match raw {
-            0 => Self::Disabled,
-            1 => Self::Arming,
-            2 => Self::Armed,
-            3 => Self::Running,
-            4 => Self::Holding,
-            5 => Self::Stopping,
-            7 => Self::EStopped,
-            _ => Self::Faulted,
+impl From<&ehs_safety::State> for StateCode {
+    fn from(s: &ehs_safety::State) -> Self {
+        use ehs_safety::State;
+        match s {
+            State::Disabled => Self::Disabled,
+            State::Arming { .. } => Self::Arming,
+            State::Armed => Self::Armed,
+            State::Running => Self::Running,
+            State::Holding => Self::Holding,
+            State::Stopping { .. } => Self::Stopping,
+            State::Faulted(_) => Self::Faulted,
+            State::EStopped(_) => Self::EStopped,
         }
     }
 }
@@ -111,8 +144,17 @@ mod tests {
     #[test]
     fn state_codes_round_trip_and_unknown_is_faulted() {
         for raw in 0..8u8 {
-            assert_eq!(StateCode::from_raw(raw) as u8, raw);
+            assert_eq!(StateCode::from_code(raw) as u8, raw);
         }
-        assert_eq!(StateCode::from_raw(200), StateCode::Faulted);
+        assert_eq!(StateCode::from_code(200), StateCode::Faulted);
+    }
+
+    #[test]
+    fn the_name_is_the_serde_name_and_the_code_the_index() {
+        for (i, s) in StateCode::ALL.into_iter().enumerate() {
+            assert_eq!(usize::from(s.code()), i);
+            assert_eq!(serde_json::to_value(s).unwrap(), s.name());
+        }
+        assert_eq!(StateCode::EStopped.name(), "e-stopped");
     }
 }

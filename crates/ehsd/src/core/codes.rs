@@ -1,10 +1,8 @@
-//! Codes: the safety state as telemetry and node state, fault kinds as the protocol's
-//! fault codes, emergency frame data.
+//! Codes: the safety state as the node state of our frames, fault kinds as the
+//! protocol's fault codes, emergency frame data.
 
 use ehs_protocol::{FaultCode, NodeState};
 use ehs_safety::{FaultKind, State};
-
-use crate::telemetry::StateCode;
 
 /// The protocol's fault code for a fault kind (what the emergency and heartbeat frames
 /// carry).
@@ -27,19 +25,6 @@ pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
         | FaultKind::TorqueLimit => FaultCode::CTRL_LIMIT_TRIP,
         FaultKind::EStopOperator | FaultKind::EStopBus => FaultCode::CTRL_ESTOP,
         FaultKind::JointFault | FaultKind::Shutdown => FaultCode::NONE,
-    }
-}
-
-pub(super) fn state_code(s: &State) -> StateCode {
-    match s {
-        State::Disabled => StateCode::Disabled,
-        State::Arming { .. } => StateCode::Arming,
-        State::Armed => StateCode::Armed,
-        State::Running => StateCode::Running,
-        State::Holding => StateCode::Holding,
-        State::Stopping { .. } => StateCode::Stopping,
-        State::Faulted(_) => StateCode::Faulted,
-        State::EStopped(_) => StateCode::EStopped,
     }
 }
 

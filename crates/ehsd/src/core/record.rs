@@ -3,9 +3,8 @@
 use crate::bus::ControlBus;
 use ehs_control::Measurement;
 
-use super::codes::state_code;
 use super::{Core, Timing};
-use crate::telemetry::CycleRecord;
+use crate::telemetry::{CycleRecord, StateCode};
 
 impl<B: ControlBus> Core<B> {
     /// The record of the period that measured `y`, commanded `current` and whose newest
@@ -21,7 +20,7 @@ impl<B: ControlBus> Core<B> {
         CycleRecord {
             cycle: self.cycle,
             t_s: timing.now_s,
-            state: state_code(&state),
+            state: StateCode::from(&state),
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
             fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: y.theta_rad,

@@ -118,7 +118,7 @@ impl Daemon {
 
     /// The state of the last period.
     pub fn state(&self) -> StateCode {
-        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
+        StateCode::from_code(self.shared.state.load(Ordering::Acquire))
     }
 
     /// Runs until a stop signal or the end of `--duration`, then stops cleanly: answers

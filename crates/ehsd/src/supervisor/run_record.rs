@@ -4,6 +4,7 @@
 
 use ehs_config::Config;
 use ehs_ctl::WarningInfo;
+use ehs_safety::FaultKind;
 use tracing::{error, info, warn};
 
 use super::summary::{FaultEntry, Tracking, WarningEntry};
@@ -46,7 +47,7 @@ impl RunRecord {
                     self.faults.push(FaultEntry {
                         t_s: r.t_s,
                         code: r.fault_code,
-                        state: r.state.name().into(),
+                        state: r.state,
                     });
                 }
                 s => info!(state = s.name(), "state"),
@@ -121,9 +122,7 @@ impl RunRecord {
 /// `E204 <reason> [value 1.51]: supply pressure 1.510 of the model's`: code, reason,
 /// the value that tripped it, and for an implausible estimate which one.
 fn fault_line(r: &CycleRecord) -> String {
-    let kind = ehs_safety::FaultKind::ALL
-        .iter()
-        .find(|k| k.code() == r.fault_code);
+    let kind = FaultKind::from_code(r.fault_code);
     let mut line = format!(
         "E{} {}",
         r.fault_code,
@@ -132,7 +131,7 @@ fn fault_line(r: &CycleRecord) -> String {
     if r.fault_value.is_finite() {
         line.push_str(&format!(" [value {:.6}]", r.fault_value));
     }
-    if kind == Some(&ehs_safety::FaultKind::EstimateImplausible)
+    if kind == Some(FaultKind::EstimateImplausible)
         && let Some(i) = r.estimates.implausible()
     {
         line.push_str(&format!(": {i}"));

@@ -2,7 +2,6 @@
 //! streamed telemetry line.
 
 use ehs_ctl::{FaultInfo, Status, TelemetryLine};
-use ehs_rt::LatencySummary;
 use ehs_safety::{FaultKind, StopCategory};
 
 use super::Daemon;
@@ -27,12 +26,6 @@ impl Daemon {
     /// The answer to `status`.
     pub(super) fn status(&self) -> Status {
         let r = &self.record.last;
-        let summary = |s: LatencySummary| ehs_ctl::Summary {
-            p50: s.p50_us,
-            p99: s.p99_us,
-            p999: s.p999_us,
-            max: s.max_us,
-        };
         Status {
             state: r.state.name().into(),
             fault: fault_info(r),
@@ -43,8 +36,8 @@ impl Daemon {
             trajectory: self.config.reference.trajectory.to_string(),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),
-            wakeup_latency_us: summary(self.rings.samples.latency()),
-            exec_time_us: summary(self.rings.samples.exec_time()),
+            wakeup_latency_us: self.rings.samples.latency(),
+            exec_time_us: self.rings.samples.exec_time(),
             theta_deg: r.theta_meas_rad.to_degrees(),
             ref_deg: r.ref_rad.to_degrees(),
             current_ma: r.current_a * 1e3,
@@ -74,9 +67,7 @@ impl Daemon {
 
 /// The latched fault of `r`, with the value that tripped it.
 fn fault_info(r: &CycleRecord) -> Option<FaultInfo> {
-    let kind = FaultKind::ALL
-        .iter()
-        .find(|k| r.fault_code != 0 && k.code() == r.fault_code)?;
+    let kind = FaultKind::from_code(r.fault_code)?;
     Some(FaultInfo {
         code: kind.code(),
         kind: format!("{kind:?}"),

@@ -3,36 +3,12 @@
 use std::sync::atomic::Ordering;
 
 use ehs_ctl::OnlineEstimates;
-use ehs_rt::{CycleCounters, LatencySummary};
+use ehs_rt::{CycleCounters, Percentiles};
 use serde::Serialize;
 
 use super::Daemon;
 use super::sinks::SinkFailure;
 use crate::telemetry::StateCode;
-
-/// The latency figures of a run, µs.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct Percentiles {
-    /// Median.
-    pub p50: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// 99.9th percentile.
-    pub p999: f64,
-    /// Maximum.
-    pub max: f64,
-}
-
-impl From<LatencySummary> for Percentiles {
-    fn from(s: LatencySummary) -> Self {
-        Self {
-            p50: s.p50_us,
-            p99: s.p99_us,
-            p999: s.p999_us,
-            max: s.max_us,
-        }
-    }
-}
 
 /// One fault as the summary lists it.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -42,7 +18,7 @@ pub struct FaultEntry {
     /// Fault code.
     pub code: u16,
     /// The state it latched.
-    pub state: String,
+    pub state: StateCode,
 }
 
 /// A warning raised during the run (once per excursion).
@@ -58,9 +34,14 @@ pub struct WarningEntry {
     pub message: String,
 }
 
+/// The version of the `--summary` document (`schema_version`).
+pub const SUMMARY_SCHEMA_VERSION: u32 = 2;
+
 /// The `--summary` document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Summary {
+    /// [`SUMMARY_SCHEMA_VERSION`].
+    pub schema_version: u32,
     /// RMS of (true angle - reference) while running after the blend and the first
     /// second of the trajectory, deg (`null` without a true angle, i.e. on a real joint:
     /// then the measured angle against the reference one dead time earlier).
@@ -90,7 +71,7 @@ pub struct Summary {
     /// Warnings raised during the run.
     pub warnings: Vec<WarningEntry>,
     /// State when the daemon stopped.
-    pub final_state: String,
+    pub final_state: StateCode,
     /// The start-up gate failed and the run was flagged degraded.
     pub degraded: bool,
     /// Telemetry records the supervisor could not keep up with.
@@ -104,6 +85,7 @@ impl Daemon {
     pub(super) fn summary(&self, counters: &CycleCounters, final_state: StateCode) -> Summary {
         let r = &self.record;
         Summary {
+            schema_version: SUMMARY_SCHEMA_VERSION,
             rmse_deg: r.tracking().rms_deg(),
             max_abs_err_deg: r.tracking().peak_deg(),
             cycles: counters.cycles,
@@ -111,13 +93,13 @@ impl Daemon {
             missed_deadlines: counters.missed_deadlines,
             worst_consecutive_missed: counters.worst_consecutive_missed,
             dead_time_s: self.config.plant.dead_time_s,
-            wakeup_latency_us: self.rings.samples.latency().into(),
-            exec_time_us: self.rings.samples.exec_time().into(),
+            wakeup_latency_us: self.rings.samples.latency(),
+            exec_time_us: self.rings.samples.exec_time(),
             faults: r.faults().to_vec(),
             max_abs_divergence_deg: r.divergence_peak_deg(),
             estimates: r.last.estimates.online(),
             warnings: r.raised().to_vec(),
-            final_state: final_state.name().into(),
+            final_state,
             degraded: self.degraded,
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
             sink_failures: self.sinks.failures().to_vec(),

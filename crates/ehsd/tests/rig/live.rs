@@ -227,7 +227,7 @@ impl Loop {
 
     /// The state of the last period.
     pub fn state(&self) -> StateCode {
-        StateCode::from_raw(self.shared.state.load(Ordering::Acquire))
+        StateCode::from_code(self.shared.state.load(Ordering::Acquire))
     }
 
     /// Waits for a state.

@@ -86,7 +86,7 @@ impl Script {
         let Some(driver) = driver.as_mut() else {
             return;
         };
-        let state = StateCode::from_raw(self.shared.state.load(Ordering::Acquire));
+        let state = StateCode::from_code(self.shared.state.load(Ordering::Acquire));
         let now_ns = self.time.ns();
         if let Some((t_ns, action)) = driver(now_ns, state) {
             Self::schedule(&mut self.actions.borrow_mut(), t_ns.max(now_ns), action);

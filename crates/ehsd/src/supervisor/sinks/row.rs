@@ -3,7 +3,7 @@
 
 use serde::{Serialize, Serializer};
 
-use crate::telemetry::CycleRecord;
+use crate::telemetry::{CycleRecord, StateCode};
 
 /// A number written with `N` decimals (`NaN` as `NaN`).
 #[derive(Clone, Copy, Debug)]
@@ -30,7 +30,7 @@ impl Serialize for Shortest {
 pub struct Row {
     cycle: u64,
     t_s: Fixed<6>,
-    state: &'static str,
+    state: StateCode,
     fault_code: u16,
     theta_meas_rad: Fixed<7>,
     theta_true_rad: Fixed<7>,
@@ -63,7 +63,7 @@ impl From<&CycleRecord> for Row {
         Self {
             cycle: r.cycle,
             t_s: Fixed(r.t_s),
-            state: r.state.name(),
+            state: r.state,
             fault_code: r.fault_code,
             theta_meas_rad: Fixed(r.theta_meas_rad),
             theta_true_rad: Fixed(r.theta_true_rad),
