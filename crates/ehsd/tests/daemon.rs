@@ -2,11 +2,14 @@
 //! arm and start, reloads (invalid, then a gain change) while running, e-stop, reset,
 //! a reload of limits while disabled, and a clean SIGTERM stop.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod rig;
 
-use ehs_ctl::{Client, Request, Response, Status};
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use ehs_ctl::{Request, Response};
+use rig::process::Daemon;
 
 /// A config for the sim backend in `dir`, with its telemetry CSV there. Deadline faults
 /// are relaxed: these tests are about the socket and reloads, and a shared machine
@@ -44,10 +47,6 @@ socket_path = "{sock}"
     )
 }
 
-/// How long a test waits for the daemon to reach a state: generous, for a busy machine
-/// (what is asserted is that it gets there, not how fast).
-const WAIT: Duration = Duration::from_secs(30);
-
 /// The lengths, in cycles, of the runs of consecutive `state` rows in the telemetry CSV.
 fn runs_of(csv: &str, state: &str) -> Vec<u64> {
     let mut runs = Vec::new();
@@ -68,75 +67,6 @@ fn runs_of(csv: &str, state: &str) -> Vec<u64> {
     }
     runs.extend(current.map(|(first, last)| last - first + 1));
     runs
-}
-
-struct Daemon {
-    child: Child,
-    socket: PathBuf,
-}
-
-impl Daemon {
-    fn start(config_path: &Path, socket: PathBuf) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_ehsd"))
-            .arg("--config")
-            .arg(config_path)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("ehsd starts");
-        let deadline = Instant::now() + WAIT;
-        while !socket.exists() {
-            assert!(Instant::now() < deadline, "ehsd did not open its socket");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Self { child, socket }
-    }
-
-    fn request(&self, req: Request) -> Response {
-        let mut client = Client::connect(&self.socket).expect("connects");
-        client.request(&req).expect("answers").0
-    }
-
-    fn status(&self) -> Status {
-        match self.request(Request::Status) {
-            Response::Status(s) => *s,
-            other => panic!("not a status: {other:?}"),
-        }
-    }
-
-    fn wait_state(&self, state: &str) -> Status {
-        let deadline = Instant::now() + WAIT;
-        loop {
-            let s = self.status();
-            if s.state == state {
-                return s;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "state {} instead of {state}",
-                s.state
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    fn ok(&self, req: Request) {
-        let r = self.request(req.clone());
-        assert!(r.is_ok(), "{req:?}: {r:?}");
-    }
-
-    fn terminate(mut self) -> std::process::ExitStatus {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("signal");
-        let deadline = Instant::now() + WAIT;
-        loop {
-            if let Some(status) = self.child.try_wait().expect("wait") {
-                return status;
-            }
-            assert!(Instant::now() < deadline, "ehsd did not stop on SIGTERM");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
 }
 
 #[test]

@@ -4,22 +4,13 @@
 //! one-line errors for a bad plant file. What is asserted does not depend on how fast
 //! the machine is: the joint runs on simulated time, the waits are generous.
 
+mod rig;
+
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, Output, Stdio};
 
-use ehs_ctl::{Client, Request, Response, Status};
-
-/// How long a test waits for something the daemon does (a busy machine is slow).
-const WAIT: Duration = Duration::from_secs(30);
-
-/// The repository's `config/FILE`.
-fn shipped(file: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(file)
-}
+use rig::process::{ehsd, shipped, status_when};
 
 /// A sim-backend config in `dir` running the gait on the joint of `plant_file`, with
 /// `extra` lines in `[sim]`. Deadline faults are relaxed as in `config/sim.toml`.
@@ -62,15 +53,8 @@ plant_file = "{plant}"
 /// `ehsd --config CONFIG --duration S --summary DIR/summary.json`, started.
 fn timed_run(config: &Path, seconds: f64) -> Child {
     let summary = config.with_file_name("summary.json");
-    Command::new(env!("CARGO_BIN_EXE_ehsd"))
-        .arg("--config")
-        .arg(config)
-        .arg("--duration")
-        .arg(seconds.to_string())
-        .arg("--summary")
+    ehsd(config, &["--duration", &seconds.to_string(), "--summary"])
         .arg(&summary)
-        .env_remove("JOURNAL_STREAM")
-        .env("RUST_LOG", "info")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -87,27 +71,6 @@ fn finish(mut child: Child, config: &Path) -> (serde_json::Value, String) {
     assert!(status.success(), "{status:?}\n{log}");
     let summary = std::fs::read(config.with_file_name("summary.json")).unwrap();
     (serde_json::from_slice(&summary).unwrap(), log)
-}
-
-/// The daemon's status over its socket.
-fn status(socket: &Path) -> Option<Status> {
-    let mut client = Client::connect(socket).ok()?;
-    match client.request(&Request::Status).ok()?.0 {
-        Response::Status(s) => Some(*s),
-        _ => None,
-    }
-}
-
-/// Polls the status until `done` holds for it.
-fn status_when(socket: &Path, done: impl Fn(&Status) -> bool) -> Status {
-    let deadline = Instant::now() + WAIT;
-    loop {
-        if let Some(s) = status(socket).filter(|s| done(s)) {
-            return s;
-        }
-        assert!(Instant::now() < deadline, "status never got there");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 #[test]
@@ -218,11 +181,7 @@ fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
 
 /// `ehsd --config CONFIG`, which must refuse to start: its error line.
 fn refused(config: &Path) -> String {
-    let out: Output = Command::new(env!("CARGO_BIN_EXE_ehsd"))
-        .arg("--config")
-        .arg(config)
-        .output()
-        .unwrap();
+    let out: Output = ehsd(config, &[]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!err.contains("panicked"), "{err}");

@@ -6,6 +6,7 @@
 #![allow(dead_code)]
 
 pub mod live;
+pub mod process;
 pub mod rng;
 pub mod scenario;
 pub mod setup;
@@ -182,4 +183,9 @@ impl Rig {
     pub fn true_angle(&self) -> f64 {
         self.plant.state().theta_rad
     }
+}
+
+/// Steps `rig` until a period's record is in `want`, at most `max` periods.
+pub fn run_until_state(rig: &mut Rig, want: ehsd::telemetry::StateCode, max: usize) -> bool {
+    (0..max).any(|_| rig.step().state == want)
 }
