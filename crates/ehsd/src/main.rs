@@ -13,7 +13,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ehs_config::Config;
-use ehsd::supervisor::{Daemon, RunOptions, signals};
+use ehsd::supervisor::{Daemon, RunOptions, exit, signals};
 use tracing::{error, info};
 
 #[derive(Parser)]
@@ -78,8 +78,9 @@ fn check_duration(d: f64) -> Result<f64> {
     Ok(d)
 }
 
-fn run(cli: Cli) -> Result<()> {
-    let config = Config::load(&cli.config)?;
+/// Runs the command; the exit status of a run that ended (errors are returned).
+fn run(cli: Cli) -> Result<u8> {
+    let config = Config::load(&cli.config).map_err(|e| exit::refused(e.into()))?;
     if let Some(Sub::Selftest { duration, json }) = cli.command {
         let duration = check_duration(duration)?;
         let result = ehs_rt::selftest(&config.realtime, Duration::from_secs_f64(duration))?;
@@ -88,9 +89,13 @@ fn run(cli: Cli) -> Result<()> {
         } else {
             println!("{result}");
         }
-        return Ok(());
+        return Ok(if result.passed() { 0 } else { 2 });
     }
-    let duration_s = cli.duration.map(check_duration).transpose()?;
+    let duration_s = cli
+        .duration
+        .map(check_duration)
+        .transpose()
+        .map_err(exit::refused)?;
     // Where the results go must exist before the run, not be found missing after it.
     if let Some(dir) = cli
         .summary
@@ -124,14 +129,14 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(path) = &cli.summary {
         std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    Ok(())
+    Ok(summary.exit_status())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(status) => ExitCode::from(status),
         Err(e) => {
             let line = e
                 .chain()
@@ -140,7 +145,7 @@ fn main() -> ExitCode {
                 .join(": ");
             error!("{line}");
             eprintln!("ehsd: error: {line}");
-            ExitCode::FAILURE
+            ExitCode::from(exit::of_error(&e))
         }
     }
 }

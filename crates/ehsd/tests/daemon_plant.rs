@@ -61,14 +61,15 @@ fn timed_run(config: &Path, seconds: f64) -> Child {
         .expect("ehsd starts")
 }
 
-/// Waits for the run to end: its summary and its log.
-fn finish(mut child: Child, config: &Path) -> (serde_json::Value, String) {
+/// Waits for the run to end with the exit status `code` (0: clean; 3: ended with a
+/// latched fault, `ehsd::supervisor::exit::FAULTED`): its summary and its log.
+fn finish(mut child: Child, config: &Path, code: i32) -> (serde_json::Value, String) {
     let mut log = String::new();
     if let Some(mut stderr) = child.stderr.take() {
         stderr.read_to_string(&mut log).unwrap();
     }
     let status = child.wait().unwrap();
-    assert!(status.success(), "{status:?}\n{log}");
+    assert_eq!(status.code(), Some(code), "{status:?}\n{log}");
     let summary = std::fs::read(config.with_file_name("summary.json")).unwrap();
     (serde_json::from_slice(&summary).unwrap(), log)
 }
@@ -87,7 +88,7 @@ fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
         s.divergence_deg.is_finite() && s.warnings.is_empty(),
         "{s:?}"
     );
-    let (summary, log) = finish(run, &cfg);
+    let (summary, log) = finish(run, &cfg, 0);
     assert_eq!(summary["final_state"], "disabled", "{summary}");
     assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
     assert!(
@@ -139,7 +140,7 @@ fn a_dead_time_beyond_the_band_is_a_warning_in_the_log_the_status_and_the_summar
         s.estimates.dead_time_at_limit && s.state == "running",
         "{s:?}"
     );
-    let (summary, log) = finish(run, &cfg);
+    let (summary, log) = finish(run, &cfg, 0);
     // A warning, not a trip; each logged once with its code.
     assert_eq!(summary["final_state"], "disabled", "{summary}");
     assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
@@ -163,7 +164,7 @@ fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
     let dir = tempfile::tempdir().unwrap();
     let extra = "reversed_valve_after_s = 3.0";
     let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), extra);
-    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg);
+    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg, 3);
     assert_eq!(summary["final_state"], "faulted", "{summary}");
     let fault = &summary["faults"][0];
     let t_s = fault["t_s"].as_f64().unwrap();

@@ -126,7 +126,8 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
             "the latched fault changed"
         );
         assert_eq!(current_ma(&watched), 0.0, "{}", describe(&watched));
-        assert!(exit.success(), "ehsd on SIGTERM: {exit}\n{log}");
+        // A clean stop of a daemon with a latched fault: its own exit status, 3.
+        assert_eq!(exit.code(), Some(3), "ehsd on SIGTERM: {exit}\n{log}");
         Ok(trip)
     });
 }

@@ -6,7 +6,7 @@
 //! into the sinks, feeds the systemd watchdog while the control thread's heartbeat
 //! advances, and shows the status line.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -19,6 +19,7 @@ use tracing::{error, info};
 use crate::core::{Command, SharedTrajectory};
 use crate::rt::{self, Ends, Shared, Update};
 use crate::telemetry::StateCode;
+use lock::InstanceLock;
 use run_record::RunRecord;
 use signals::{SignalEvent, SignalEvents};
 use sinks::Sinks;
@@ -26,6 +27,8 @@ use summary::Summary;
 use threads::{ControlThread, SocketThread};
 
 pub mod backend;
+pub mod exit;
+mod lock;
 mod reload;
 mod requests;
 mod run_record;
@@ -64,6 +67,7 @@ struct Heartbeat {
 
 /// The running daemon, seen from the supervisor.
 pub struct Daemon {
+    _lock: InstanceLock,
     config: Config,
     options: RunOptions,
     shared: Arc<Shared>,
@@ -83,11 +87,14 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Opens the sinks and the backend, starts the control thread and waits for its
-    /// start-up report, then opens the control socket.
+    /// Takes the instance lock, builds the trajectory and opens the sinks (failures
+    /// there are refused starts, [`exit::RefusedStart`]), opens the backend, starts the
+    /// control thread and waits for its start-up report, then opens the control socket.
     pub fn start(config: Config, options: RunOptions) -> Result<Self> {
-        let trajectory = requests::build_trajectory(&config)?;
-        let sinks = Sinks::open(&config, options.plots.as_deref())?;
+        let lock =
+            InstanceLock::take(Path::new(&config.daemon.socket_path)).map_err(exit::refused)?;
+        let trajectory = requests::build_trajectory(&config).map_err(exit::refused)?;
+        let sinks = Sinks::open(&config, options.plots.as_deref()).map_err(exit::refused)?;
         let shared = Arc::new(Shared::default());
         let (core, control_clock) = threads::control_core(&config, &trajectory, &shared)?;
         let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
@@ -95,6 +102,7 @@ impl Daemon {
             threads::spawn_control(core, control_clock, &config, channels, &shared)?;
         let socket = threads::serve_socket(&config, &shared)?;
         Ok(Self {
+            _lock: lock,
             config,
             options,
             shared,

@@ -6,8 +6,8 @@ use ehs_ctl::OnlineEstimates;
 use ehs_rt::{CycleCounters, Percentiles};
 use serde::Serialize;
 
-use super::Daemon;
 use super::sinks::SinkFailure;
+use super::{Daemon, exit};
 use crate::telemetry::StateCode;
 
 /// One fault as the summary lists it.
@@ -76,8 +76,25 @@ pub struct Summary {
     pub degraded: bool,
     /// Telemetry records the supervisor could not keep up with.
     pub telemetry_dropped: u64,
-    /// The telemetry sinks (CSV, black box, plots) that failed and were stopped.
+    /// The telemetry sinks (CSV, black box, plots) that failed and were stopped, in one
+    /// line (`null` while every sink worked).
+    pub telemetry_error: Option<String>,
+    /// The same, one entry per failed sink.
     pub sink_failures: Vec<SinkFailure>,
+}
+
+impl Summary {
+    /// The exit status of this run: [`exit::FAULTED`] if it ended with a latched fault
+    /// or e-stop, else [`exit::SINK_LOST`] if a sink failed, else [`exit::CLEAN`].
+    pub fn exit_status(&self) -> u8 {
+        if matches!(self.final_state, StateCode::Faulted | StateCode::EStopped) {
+            exit::FAULTED
+        } else if self.telemetry_error.is_some() {
+            exit::SINK_LOST
+        } else {
+            exit::CLEAN
+        }
+    }
 }
 
 impl Daemon {
@@ -102,9 +119,21 @@ impl Daemon {
             final_state,
             degraded: self.degraded,
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
+            telemetry_error: telemetry_error(self.sinks.failures()),
             sink_failures: self.sinks.failures().to_vec(),
         }
     }
+}
+
+/// The failed sinks in one line: `telemetry CSV at 0.071 s: cannot write ...; ...`.
+fn telemetry_error(failures: &[SinkFailure]) -> Option<String> {
+    (!failures.is_empty()).then(|| {
+        failures
+            .iter()
+            .map(|f| format!("{} at {:.3} s: {}", f.sink, f.t_s, f.error))
+            .collect::<Vec<_>>()
+            .join("; ")
+    })
 }
 
 /// Error accumulation for the summary.

@@ -130,3 +130,44 @@ impl Drop for Daemon {
         let _ = self.child.wait();
     }
 }
+
+/// `config/sim.toml` as shipped, with its socket and black box in `dir`, the telemetry
+/// CSV at `csv` and `extra` appended; written to `dir/ehsd.toml`.
+pub fn shipped_sim(dir: &Path, csv: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(shipped("sim.toml")).expect("config/sim.toml");
+    let text = text
+        .replace(
+            "black_box_dir = \"out/blackbox\"",
+            &format!("black_box_dir = \"{}/blackbox\"", dir.display()),
+        )
+        .replace(
+            "csv_path = \"out/ehsd-telemetry.csv\"",
+            &format!("csv_path = \"{csv}\""),
+        )
+        .replace(
+            "socket_path = \"out/ehsd.sock\"",
+            &format!("socket_path = \"{}/ehsd.sock\"", dir.display()),
+        );
+    assert!(
+        text.contains(&format!("csv_path = \"{csv}\"")),
+        "config/sim.toml changed"
+    );
+    let path = dir.join("ehsd.toml");
+    std::fs::write(&path, format!("{text}\n{extra}")).expect("config");
+    path
+}
+
+/// A `--duration` run of `config` to its end: the exit code, the summary, the log.
+pub fn timed(config: &Path, seconds: f64) -> (Option<i32>, serde_json::Value, String) {
+    let summary = config.with_file_name("summary.json");
+    let out = ehsd(config, &["--duration", &seconds.to_string(), "--summary"])
+        .arg(&summary)
+        .output()
+        .expect("ehsd runs");
+    let log = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json = std::fs::read(&summary)
+        .ok()
+        .and_then(|s| serde_json::from_slice(&s).ok())
+        .unwrap_or(serde_json::Value::Null);
+    (out.status.code(), json, log)
+}
