@@ -87,12 +87,14 @@ pub struct Daemon {
 }
 
 impl Daemon {
-    /// Takes the instance lock, builds the trajectory and opens the sinks (failures
-    /// there are refused starts, [`exit::RefusedStart`]), opens the backend, starts the
+    /// Takes the instance lock, checks the gains (on the controller's model, from rest at
+    /// 0 rad), builds the trajectory and opens the sinks (failures there are refused
+    /// starts, [`exit::RefusedStart`]), opens the backend, starts the
     /// control thread and waits for its start-up report, then opens the control socket.
     pub fn start(config: Config, options: RunOptions) -> Result<Self> {
         let lock =
             InstanceLock::take(Path::new(&config.daemon.socket_path)).map_err(exit::refused)?;
+        reload::check_controller(&config, 0.0).map_err(exit::refused)?;
         let trajectory = requests::build_trajectory(&config).map_err(exit::refused)?;
         let sinks = Sinks::open(&config, options.plots.as_deref()).map_err(exit::refused)?;
         let shared = Arc::new(Shared::default());

@@ -1,5 +1,6 @@
-//! Reload policy: what a new configuration file may change while the daemon runs, and
-//! how the changes reach the control thread.
+//! Reload policy: what a new configuration file may change while the daemon runs, how
+//! the changes reach the control thread, and the closed-loop check new gains must pass
+//! first (at start-up too).
 
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
@@ -22,6 +23,12 @@ impl Daemon {
             bail!(
                 "reload refused: [plant], [bus], [sim] (and its plant file), [realtime], the control law and the period need a restart of ehsd"
             );
+        }
+        if new.controller != self.config.controller {
+            // Before anything is handed over: a refusal leaves everything as it was.
+            let theta = self.record.last.theta_meas_rad;
+            check_controller(&new, if theta.is_finite() { theta } else { 0.0 })
+                .context("reload refused")?;
         }
         let safety_changed = new.limits != self.config.limits || new.safety != self.config.safety;
         if armed && safety_changed {
@@ -67,6 +74,16 @@ impl Daemon {
         self.pump_until(STATE_WAIT_S, |d| d.safety_applied.take())?
             .context("the control thread did not take the new [limits] and [safety]")
     }
+}
+
+/// The closed-loop check of `config`'s controller settings on its own model (`[plant]`,
+/// the dead time included) from rest at `theta_rad` (`ehs_control::check_gains`):
+/// settings that let the joint run away, saturate the valve or chatter are refused with
+/// the figure that fails.
+pub(super) fn check_controller(config: &Config, theta_rad: f64) -> Result<()> {
+    ehs_control::check_gains(&config.controller, &config.plant, theta_rad)
+        .map(|_| ())
+        .map_err(|refusal| anyhow::anyhow!("[controller] gains refused: {refusal}"))
 }
 
 /// Whether `new` changes what only a restart may change: the plant, the bus, the
