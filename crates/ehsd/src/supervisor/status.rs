@@ -2,22 +2,30 @@
 //! streamed telemetry line.
 
 use ehs_ctl::{FaultInfo, Status, TelemetryLine};
-use ehs_rt::LatencySummary;
 use ehs_safety::{FaultKind, StopCategory};
 
 use super::Daemon;
 use crate::telemetry::CycleRecord;
 
 impl Daemon {
+    /// A one-line status for the terminal and the systemd status.
+    pub(super) fn status_line(&self) -> String {
+        let r = &self.record.last;
+        format!(
+            "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{}",
+            r.state.name(),
+            r.t_s,
+            r.theta_meas_rad.to_degrees(),
+            r.ref_rad.to_degrees(),
+            r.current_a * 1e3,
+            r.latency_s * 1e6,
+            if self.degraded { "  DEGRADED" } else { "" }
+        )
+    }
+
     /// The answer to `status`.
     pub(super) fn status(&self) -> Status {
-        let r = &self.records.last;
-        let summary = |s: LatencySummary| ehs_ctl::Summary {
-            p50: s.p50_us,
-            p99: s.p99_us,
-            p999: s.p999_us,
-            max: s.max_us,
-        };
+        let r = &self.record.last;
         Status {
             state: r.state.name().into(),
             fault: fault_info(r),
@@ -28,20 +36,20 @@ impl Daemon {
             trajectory: self.config.reference.trajectory.to_string(),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),
-            wakeup_latency_us: summary(self.rings.samples.latency()),
-            exec_time_us: summary(self.rings.samples.exec_time()),
+            wakeup_latency_us: self.rings.samples.latency(),
+            exec_time_us: self.rings.samples.exec_time(),
             theta_deg: r.theta_meas_rad.to_degrees(),
             ref_deg: r.ref_rad.to_degrees(),
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
             estimates: r.estimates.online(),
-            warnings: self.records.warnings(),
+            warnings: self.record.warnings(),
         }
     }
 
     /// The newest record as a streamed telemetry line.
     pub(super) fn telemetry_line(&self) -> TelemetryLine {
-        let r = &self.records.last;
+        let r = &self.record.last;
         TelemetryLine {
             t_s: r.t_s,
             state: r.state.name().into(),
@@ -59,9 +67,7 @@ impl Daemon {
 
 /// The latched fault of `r`, with the value that tripped it.
 fn fault_info(r: &CycleRecord) -> Option<FaultInfo> {
-    let kind = FaultKind::ALL
-        .iter()
-        .find(|k| r.fault_code != 0 && k.code() == r.fault_code)?;
+    let kind = FaultKind::from_code(r.fault_code)?;
     Some(FaultInfo {
         code: kind.code(),
         kind: format!("{kind:?}"),
