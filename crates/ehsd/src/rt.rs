@@ -25,6 +25,12 @@ use crate::bus::ControlBus;
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing};
 use crate::telemetry::CycleRecord;
 
+/// Fault injection for the supervisor's tests (compiled only into the library's own
+/// unit tests, never into the daemon): while set, the control thread stalls at the top
+/// of each period, as a thread that is starved or hung would.
+#[cfg(test)]
+pub(crate) static STALL: AtomicBool = AtomicBool::new(false);
+
 /// Data handed to the control thread; it comes back through the retired ring so that it
 /// is freed off the control thread.
 pub enum Update {
@@ -196,6 +202,10 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
     let mut scheduled_ns = t0_ns;
     let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
     while !shared.stop.load(Ordering::Acquire) {
+        #[cfg(test)]
+        while STALL.load(Ordering::Acquire) {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
         let wake = timer.wait()?;
         stats.record(&wake);
         scheduled_ns += period_ns;

@@ -333,3 +333,6 @@ impl Daemon {
         Ok(self.summary(&exit.counters, final_state))
     }
 }
+
+#[cfg(test)]
+mod tests;
