@@ -102,8 +102,10 @@ pub struct Timing {
     pub latency_s: f64,
     /// Execution time of the previous period, s.
     pub exec_s: f64,
-    /// Consecutive overruns up to this period.
+    /// Consecutive missed deadlines up to this period.
     pub consecutive_overruns: u32,
+    /// Periods that overran their deadline since start (the summary's `overruns`).
+    pub overruns: u64,
 }
 
 /// The control core.

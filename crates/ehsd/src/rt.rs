@@ -224,6 +224,7 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
             latency_s: wake.latency_ns as f64 * 1e-9,
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
+            overruns: stats.counters().overruns,
         };
         let record = core.cycle_checked(timing, || match control.now_ns() {
             Ok(t) => t.saturating_sub(start_ns) as f64 * 1e-9,

@@ -131,8 +131,10 @@ pub struct CycleRecord {
     pub latency_s: f64,
     /// Execution time of the previous period, s.
     pub exec_s: f64,
-    /// Consecutive overruns so far.
-    pub overruns: u32,
+    /// Periods that overran their deadline since start.
+    pub overruns: u64,
+    /// Deadlines missed in a row up to this period.
+    pub consecutive_missed: u32,
     /// Received frames (all streams) that failed the E2E CRC check so far.
     pub rejected_frames: u32,
 }

@@ -74,6 +74,10 @@ fn a_stall_of_the_machine_pauses_joint_and_controller_together_and_is_counted() 
     let last = run.records.last().expect("records");
     assert_eq!(last.state, StateCode::Running, "{last:?}");
     assert!(run.commands.windows(2).all(|w| w[1].t_ns > w[0].t_ns));
+    // The record (and so `ehsctl status`) carries the total, as the summary counts it;
+    // the run of missed deadlines is over by the end.
+    assert_eq!(last.overruns, run.counters.overruns, "{last:?}");
+    assert_eq!(last.consecutive_missed, 0, "{last:?}");
 }
 
 #[test]

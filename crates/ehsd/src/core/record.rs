@@ -34,7 +34,8 @@ impl<B: ControlBus> Core<B> {
             sensor_age_s,
             latency_s: timing.latency_s,
             exec_s: timing.exec_s,
-            overruns: timing.consecutive_overruns,
+            overruns: timing.overruns,
+            consecutive_missed: timing.consecutive_overruns,
             rejected_frames: u32::try_from(self.link.rx_totals().bad_crc).unwrap_or(u32::MAX),
         }
     }

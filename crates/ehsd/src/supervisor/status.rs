@@ -32,7 +32,7 @@ impl Daemon {
             degraded: self.degraded,
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
-            overruns: u64::from(r.overruns),
+            overruns: r.overruns,
             trajectory: self.config.reference.trajectory.to_string(),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),

@@ -141,6 +141,7 @@ impl Rig {
             latency_s: 0.0,
             exec_s: 0.0,
             consecutive_overruns: self.overruns,
+            overruns: u64::from(self.overruns),
         };
         let record = self.core.cycle_checked(timing, || elapsed_s);
         self.node_receive();
