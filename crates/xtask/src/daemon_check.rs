@@ -211,10 +211,22 @@ fn daemon(
         .status()
         .context("cannot run ehsd")?;
     if !status.success() {
-        bail!("ehsd failed ({status})");
+        // docs/daemon.md#exit-status: 3 faulted, 4 a telemetry sink lost, 78 refused.
+        bail!("ehsd failed ({status}; docs/daemon.md#exit-status)");
     }
-    json(&summary_path)
+    let summary = json(&summary_path)?;
+    if summary["schema_version"] != SUMMARY_SCHEMA_VERSION {
+        bail!(
+            "ehsd's summary has schema_version {}, this check reads {SUMMARY_SCHEMA_VERSION}",
+            summary["schema_version"]
+        );
+    }
+    Ok(summary)
 }
+
+/// The `schema_version` of ehsd's summary this check reads (`wakeup_latency_us` etc. as
+/// `{"p50", "p99", "p999", "max"}`).
+const SUMMARY_SCHEMA_VERSION: u32 = 2;
 
 /// The e-stop latency benchmark on the real loop: its JSON report.
 fn estop_latency(
