@@ -22,7 +22,9 @@ struct Estimators {
 }
 
 impl Estimators {
-    /// The first estimate outside its plausible range, if any.
+    /// The first estimate outside its plausible range, if any. The valve's are judged
+    /// once the data have taught the bank (`converged`: a few samples after a start, or
+    /// of a stalled sensor, prove nothing).
     fn implausible(
         &self,
         dg: &DelayGain,
@@ -34,9 +36,9 @@ impl Estimators {
         // The valve's flow at no load: what gain and supply give together (the split
         // between them is weakly determined; a reversed valve drives either negative).
         let flow = dg.gain * dg.supply.max(0.0).sqrt();
-        if !(b.flow_gain_min..=b.flow_gain_max).contains(&flow) {
+        if dg.converged && !(b.flow_gain_min..=b.flow_gain_max).contains(&flow) {
             Some(Implausible::FlowGain(flow))
-        } else if !(b.supply_min..=b.supply_max).contains(&dg.supply) {
+        } else if dg.converged && !(b.supply_min..=b.supply_max).contains(&dg.supply) {
             Some(Implausible::Supply(dg.supply))
         } else if !(1.0 / b.inertia_ratio_max..=b.inertia_ratio_max).contains(&inertia) {
             Some(Implausible::Inertia(inertia))
@@ -115,14 +117,27 @@ impl AdaptivePredictor {
         }
     }
 
-    /// Re-seeds the predictor from a measured state at rest (bumpless start); what the
-    /// estimators learnt is kept.
+    /// Re-seeds the predictor from a measured state at rest (bumpless start). What the
+    /// estimators learnt is kept, unless it was implausible (the run ended on a broken
+    /// valve, or on data that were not the plant's): then they start over from the
+    /// model as configured, so that a fault reset never restarts on a rejected estimate.
     pub fn reset(&mut self, state: PlantState) {
-        self.predictor.reset(state);
         if let Some(e) = self.estimators.as_mut() {
+            if self.implausible.take().is_some() {
+                e.delay_gain.forget();
+                e.mechanics.forget();
+                self.delay_gain = e.delay_gain.estimate();
+                self.mechanics = e.mechanics.estimate();
+                self.model = *self.predictor.nominal();
+                self.predictor.set_model(self.model);
+                self.predictor.set_delay(self.delay_gain.delay_samples);
+                self.predictor.set_external_torque(0.0);
+                self.generation += 1;
+            }
             e.delay_gain.restart(state.theta_rad, state.pl_pa);
             e.mechanics.restart(state.theta_rad, state.pl_pa);
         }
+        self.predictor.reset(state);
     }
 
     /// Learns from the measurement, applies converged, plausible estimates, and returns

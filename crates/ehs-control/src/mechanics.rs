@@ -217,6 +217,16 @@ impl MechanicsEstimator {
         self.push_nm = 0.0;
     }
 
+    /// Back to the prior (the model as configured), in place; the filters are refilled
+    /// by [`Self::restart`].
+    pub fn forget(&mut self) {
+        self.info = self.prior;
+        self.info_y = self.prior * self.prior_x;
+        self.x = self.prior_x;
+        self.residual_sq = RESIDUAL_START_RAD_S2 * RESIDUAL_START_RAD_S2;
+        self.push_nm = 0.0;
+    }
+
     /// The estimated mechanics.
     pub fn estimate(&self) -> Mechanics {
         let [alpha, beta, gamma, tau] = [self.x[0], self.x[1], self.x[2], self.x[3]];

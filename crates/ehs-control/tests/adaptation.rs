@@ -1,7 +1,9 @@
 //! The robust SMC-SP's online estimates as a rig sees them: they find the plant, freeze
 //! during a hold, and call a broken valve implausible instead of adapting to it.
 
-use ehs_control::{ControllerParams, Estimates, Implausible, Measurement, RefSample, build};
+use ehs_control::{
+    Controller, ControllerParams, Estimates, Implausible, Measurement, RefSample, build,
+};
 use ehs_model::{FractionalDeadTime, Plant, PlantParams};
 
 /// How the simulated valve misbehaves.
@@ -17,11 +19,32 @@ enum Valve {
 /// Runs the default controller (nominal model, 0.1 s) on `truth` for `seconds`: a sine
 /// until `hold_after`, then a hold. Returns the estimates at every second.
 fn run(truth: &PlantParams, valve: Valve, seconds: f64, hold_after: f64) -> Vec<Estimates> {
+    run_on(
+        &mut *default_controller(),
+        truth,
+        valve,
+        seconds,
+        hold_after,
+    )
+}
+
+/// The default controller for the nominal model at 0.1 s.
+fn default_controller() -> Box<dyn Controller> {
     let model = PlantParams {
         dead_time_s: 0.1,
         ..PlantParams::default()
     };
-    let mut controller = build(&ControllerParams::default(), &model);
+    build(&ControllerParams::default(), &model)
+}
+
+/// [`run`] on a given controller (started afresh from rest at 0 rad).
+fn run_on(
+    controller: &mut dyn Controller,
+    truth: &PlantParams,
+    valve: Valve,
+    seconds: f64,
+    hold_after: f64,
+) -> Vec<Estimates> {
     let mut plant = Plant::new(truth);
     let mut delay = FractionalDeadTime::new(truth.dead_time_s, 1e-3, plant.state());
     controller.reset(&Measurement::default());
@@ -132,4 +155,30 @@ fn a_stuck_valve_is_implausible_not_adapted_to() {
         "{:?}",
         all.last()
     );
+}
+
+#[test]
+fn a_start_after_an_implausible_estimate_learns_again_from_the_configured_model() {
+    let mut controller = default_controller();
+    let broken = run_on(
+        &mut *controller,
+        &nominal_at(0.1),
+        Valve::ReversedAfter(3.0),
+        6.0,
+        99.0,
+    );
+    assert!(broken.last().unwrap().implausible.is_some());
+    // The valve repaired, the fault reset and the joint started again: no fault on the
+    // rejected estimate, the model as configured, then the plant learnt again.
+    let again = run_on(
+        &mut *controller,
+        &nominal_at(0.1),
+        Valve::Healthy,
+        4.0,
+        99.0,
+    );
+    assert!(again.iter().all(|e| e.implausible.is_none()), "{again:?}");
+    let e = again.last().unwrap();
+    assert!((e.flow_gain - 1.0).abs() < 0.05, "{e:?}");
+    assert!((e.dead_time_s - 0.1).abs() < 1.5e-3, "{e:?}");
 }

@@ -158,8 +158,9 @@ fn a_mismatched_rig_is_identified_within_its_intervals_and_written_into_the_name
     assert!(text.contains(log.to_str().unwrap()), "names the log");
 }
 
-/// Rewrites an ehs-sim log as ehsd telemetry (`CycleRecord::CSV_HEADER`), with rows
-/// before arming and a lost frame that must be skipped.
+/// Rewrites an ehs-sim log as ehsd telemetry (the rows of
+/// `crates/ehsd/src/supervisor/sinks/row.rs`), with rows before arming and a lost frame
+/// that must be skipped.
 fn as_telemetry(sim: &Path, out: &Path) {
     let mut r = csv::Reader::from_path(sim).unwrap();
     let h = r.headers().unwrap().clone();

@@ -125,16 +125,25 @@ impl Block {
 pub struct Candidates {
     blocks: Box<[Block]>,
     count: usize,
+    /// A block at the prior (what [`Candidates::forget`] returns to).
+    initial: Block,
 }
 
 impl Candidates {
     /// `count` candidates at the prior `prior_info` (diagonal) and `prior_x`.
     pub fn new(count: usize, prior_info: [f64; 2], prior_x: [f64; 2]) -> Self {
-        let blocks = vec![Block::new(prior_info, prior_x); count.div_ceil(LANES)];
+        let initial = Block::new(prior_info, prior_x);
+        let blocks = vec![initial; count.div_ceil(LANES)];
         Self {
             blocks: blocks.into_boxed_slice(),
             count,
+            initial,
         }
+    }
+
+    /// Back to the prior: every estimate, residual and window sum (in place).
+    pub fn forget(&mut self) {
+        self.blocks.fill(self.initial);
     }
 
     /// How many.

@@ -55,6 +55,14 @@ impl Hydraulics {
         }
     }
 
+    /// Back to the model's values (the prior).
+    pub fn forget(&mut self) {
+        self.info = self.prior;
+        self.info_y = Vector3::zeros();
+        self.x = Vector3::zeros();
+        self.steps = 0;
+    }
+
     /// The compliance (1/kh) relative to the model's.
     pub fn compliance(&self) -> f64 {
         1.0 + self.x[0]

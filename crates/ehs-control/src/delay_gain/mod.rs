@@ -109,6 +109,8 @@ pub struct DelayGainBank {
     /// Excited time a new best candidate must stay best before it is selected, s.
     dwell_s: f64,
     selected: usize,
+    /// The candidate of the nominal dead time.
+    nominal: usize,
     /// The candidate with the smallest residual, and for how long (excited time) it has
     /// been.
     leader: usize,
@@ -163,6 +165,7 @@ impl DelayGainBank {
             },
             dwell_s: params.dead_time_dwell_s,
             selected: nominal_delay - d_min,
+            nominal: nominal_delay - d_min,
             leader: nominal_delay - d_min,
             leader_for_s: 0.0,
             vertex_samples: nominal_delay as f64,
@@ -181,6 +184,19 @@ impl DelayGainBank {
         self.per_amp.fill(PerAmp::default());
         self.resum();
         self.samples_seen = 0;
+    }
+
+    /// Back to the prior (the model as configured, the nominal dead time), as if new;
+    /// in place. The windows are emptied too: [`Self::restart`] refills them.
+    pub fn forget(&mut self) {
+        self.m.ps = self.nominal_ps;
+        self.hydraulics.forget();
+        self.candidates.forget();
+        (self.selected, self.leader) = (self.nominal, self.nominal);
+        self.leader_for_s = 0.0;
+        self.vertex_samples = (self.d_min + self.nominal) as f64;
+        self.settled_for_s = 0.0;
+        self.informative = 0.0;
     }
 
     /// The current estimates.

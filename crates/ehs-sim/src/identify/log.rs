@@ -22,7 +22,7 @@ const MIN_STEP_PERIODS: f64 = 0.5;
 pub enum LogFormat {
     /// `ehs-sim compare --out DIR`: `DIR/<controller>_<trajectory>_d<delay>.csv`.
     Sim,
-    /// ehsd's telemetry CSV (`CycleRecord::CSV_HEADER`).
+    /// ehsd's telemetry CSV (the rows of `crates/ehsd/src/supervisor/sinks/row.rs`).
     Telemetry,
 }
 

@@ -10,8 +10,8 @@ use crate::ehsd::{Ehsd, describe, latched, state};
 use crate::node::Plant;
 use crate::setup::Setup;
 
-/// The columns of ehsd's black box CSV (`CycleRecord::CSV_HEADER`) shown
-/// for a spoiled try.
+/// The columns of ehsd's black box CSV (its rows are written by
+/// `crates/ehsd/src/supervisor/sinks/row.rs`) shown for a spoiled try.
 #[derive(Deserialize)]
 struct BlackBoxRow {
     state: String,
@@ -114,10 +114,10 @@ pub(crate) fn black_box(setup: &Setup) -> String {
     let Some((_, path)) = newest else {
         return "no black box".into();
     };
-    let rows: Vec<BlackBoxRow> = match csv::Reader::from_path(&path)
-        .and_then(|reader| reader.into_deserialize().collect())
-    {
-        Ok(rows) => rows,
+    // The newest may still be being written (or was cut by a SIGKILL): the
+    // rows up to the first incomplete one.
+    let rows: Vec<BlackBoxRow> = match csv::Reader::from_path(&path) {
+        Ok(reader) => reader.into_deserialize().map_while(Result::ok).collect(),
         Err(e) => return format!("black box {}: {e}", path.display()),
     };
     let max_ms =
