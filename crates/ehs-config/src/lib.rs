@@ -301,6 +301,24 @@ mod tests {
     }
 
     #[test]
+    fn the_socket_limits_are_checked() {
+        let e = parse("[daemon]\nsocket_connections_per_uid = 0\n").unwrap_err();
+        assert_eq!(
+            e.reason,
+            "[daemon] socket_connections_per_uid: must be 1 to 64, got 0"
+        );
+        assert_eq!(e.location.map(|l| l.0), Some(2));
+        let e = parse("[daemon]\nsocket_idle_timeout_s = 0.01\n").unwrap_err();
+        assert_eq!(
+            e.reason,
+            "[daemon] socket_idle_timeout_s: must be in [0.1, 60] s, got 0.01"
+        );
+        let c = parse("[daemon]\noperator_group = \"ehsd-operator\"\n").unwrap();
+        assert_eq!(c.daemon.operator_group, "ehsd-operator");
+        assert_eq!(c.daemon.socket_connections_per_uid, 8);
+    }
+
+    #[test]
     fn protocol_defaults_take_the_plants_rated_current() {
         let c = parse("[plant]\nrated_current = 0.02\ncurrent_limit = 0.02\n").unwrap();
         assert_eq!(c.protocol().rated_current_a, 0.02);
@@ -323,5 +341,6 @@ mod tests {
         let c = Config::load(&path).unwrap();
         assert_eq!(c.plant, PlantParams::default());
         assert_eq!(c.controller, ControllerParams::default());
+        assert_eq!(c.daemon, DaemonParams::default());
     }
 }

@@ -120,8 +120,16 @@ impl TelemetryParams {
 pub struct DaemonParams {
     /// Path of the `ehsctl` Unix socket (mode 0660).
     pub socket_path: String,
-    /// Group owning the socket (empty: the daemon's group).
+    /// Group owning the socket (empty: the daemon's group). Its members may connect:
+    /// status, telemetry and estop.
     pub socket_group: String,
+    /// Group whose members may also arm, start, stop, reset, reload and select or
+    /// upload trajectories (empty: none; root and the daemon's own user always may).
+    pub operator_group: String,
+    /// Control connections one user may have open at once.
+    pub socket_connections_per_uid: usize,
+    /// How long a connection may go without a complete request before it is closed, s.
+    pub socket_idle_timeout_s: f64,
 }
 
 impl Default for DaemonParams {
@@ -129,12 +137,15 @@ impl Default for DaemonParams {
         Self {
             socket_path: "/run/ehsd/ehsd.sock".into(),
             socket_group: String::new(),
+            operator_group: String::new(),
+            socket_connections_per_uid: 8,
+            socket_idle_timeout_s: 2.0,
         }
     }
 }
 
 impl DaemonParams {
-    /// Checks the socket path.
+    /// Checks the socket path and the socket's limits.
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         if self.socket_path.is_empty() || self.socket_path.len() > 100 {
             return Err((
@@ -143,6 +154,19 @@ impl DaemonParams {
                     "must be 1-100 bytes (a Unix socket path), got {} bytes",
                     self.socket_path.len()
                 ),
+            ));
+        }
+        if !(1..=64).contains(&self.socket_connections_per_uid) {
+            return Err((
+                "socket_connections_per_uid",
+                format!("must be 1 to 64, got {}", self.socket_connections_per_uid),
+            ));
+        }
+        let timeout = self.socket_idle_timeout_s;
+        if !(timeout.is_finite() && (0.1..=60.0).contains(&timeout)) {
+            return Err((
+                "socket_idle_timeout_s",
+                format!("must be in [0.1, 60] s, got {timeout}"),
             ));
         }
         Ok(())

@@ -5,8 +5,10 @@ use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use serde::{Deserialize, Serialize};
+
 use crate::io::{LineReader, ReadError, describe, send_all};
-use crate::protocol::{Request, Response};
+use crate::protocol::{Request, Response, SCHEMA_VERSION, SchemaError, check_response_schema};
 
 /// How long the client waits for each line from the daemon.
 pub const REPLY_TIMEOUT: Duration = Duration::from_secs(5);
@@ -36,6 +38,17 @@ pub enum ClientError {
     /// The daemon sent something that is not a valid response.
     #[error("invalid response from ehsd: {0}")]
     Invalid(String),
+    /// The daemon speaks another version of the protocol.
+    #[error(transparent)]
+    Schema(#[from] SchemaError),
+}
+
+/// A request as `ehsctl` sends it: with this crate's [`SCHEMA_VERSION`].
+#[derive(Serialize)]
+struct Versioned<'a> {
+    #[serde(flatten)]
+    request: &'a Request,
+    schema_version: u32,
 }
 
 fn connect_hint(cause: &io::Error) -> &'static str {
@@ -70,10 +83,14 @@ impl Client {
         })
     }
 
-    /// Sends `request` as one line.
+    /// Sends `request` as one line, with the protocol's `schema_version`.
     pub fn send(&mut self, request: &Request) -> Result<(), ClientError> {
+        let versioned = Versioned {
+            request,
+            schema_version: SCHEMA_VERSION,
+        };
         let mut line =
-            serde_json::to_vec(request).map_err(|e| ClientError::Invalid(e.to_string()))?;
+            serde_json::to_vec(&versioned).map_err(|e| ClientError::Invalid(e.to_string()))?;
         line.push(b'\n');
         send_all(&self.stream, &line).map_err(ClientError::Io)
     }
@@ -81,14 +98,12 @@ impl Client {
     /// The next line from the daemon, without its newline.
     pub fn read_line(&mut self) -> Result<String, ClientError> {
         let deadline = Instant::now() + REPLY_TIMEOUT;
-        match self.reader.read_line(&self.stream, deadline, None) {
+        match self.reader.read_line(&self.stream, deadline) {
             Ok(Some(line)) => {
                 String::from_utf8(line).map_err(|_| ClientError::Invalid("not valid UTF-8".into()))
             }
             Ok(None) => Err(ClientError::Closed),
-            Err(ReadError::TimedOut | ReadError::Shutdown) => {
-                Err(ClientError::TimedOut(REPLY_TIMEOUT))
-            }
+            Err(ReadError::TimedOut) => Err(ClientError::TimedOut(REPLY_TIMEOUT)),
             Err(ReadError::TooLong) => Err(ClientError::Invalid(format!(
                 "line longer than {MAX_RESPONSE_BYTES} bytes"
             ))),
@@ -99,12 +114,15 @@ impl Client {
         }
     }
 
-    /// Sends `request` and reads its response, returning it with its raw line.
+    /// Sends `request` and reads its response, returning it with its raw line. A
+    /// response of another `schema_version` is an error naming both versions.
     pub fn request(&mut self, request: &Request) -> Result<(Response, String), ClientError> {
         self.send(request)?;
         let line = self.read_line()?;
-        let response =
-            serde_json::from_str(&line).map_err(|e| ClientError::Invalid(e.to_string()))?;
+        let invalid = |e: serde_json::Error| ClientError::Invalid(e.to_string());
+        let value: serde_json::Value = serde_json::from_str(&line).map_err(invalid)?;
+        check_response_schema(&value)?;
+        let response = Response::deserialize(value).map_err(invalid)?;
         Ok((response, line))
     }
 }
@@ -134,12 +152,25 @@ mod tests {
             stream: a,
             reader: LineReader::new(MAX_RESPONSE_BYTES),
         };
-        send_all(&b, b"{\"ok\":1}\n").unwrap();
+        send_all(&b, b"{\"ok\":1,\"schema_version\":2}\n").unwrap();
         let err = client.request(&Request::Status).unwrap_err();
         assert_eq!(
             err.to_string(),
             "invalid response from ehsd: `ok` must be true or false"
         );
+        send_all(&b, b"{\"ok\":true,\"schema_version\":1}\n").unwrap();
+        let err = client.request(&Request::Status).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("ehsd speaks socket schema_version 1,")
+        );
+        let mut sent = Vec::new();
+        let mut byte = [0u8; 1];
+        while sent.last() != Some(&b'\n') {
+            std::io::Read::read_exact(&mut &b, &mut byte).unwrap();
+            sent.push(byte[0]);
+        }
+        assert_eq!(sent, b"{\"cmd\":\"status\",\"schema_version\":2}\n");
         drop(b);
         assert!(matches!(client.read_line(), Err(ClientError::Closed)));
     }

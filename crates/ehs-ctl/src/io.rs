@@ -1,17 +1,16 @@
-//! Socket I/O shared by the server and the client: bounded line reads with a deadline,
-//! writes that never raise SIGPIPE, and error texts without "(os error N)".
+//! The client's socket I/O: bounded line reads with a deadline, writes that never raise
+//! SIGPIPE, and error texts without "(os error N)" (the server's too).
 
 use std::io::{self, Read};
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixStream;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use nix::errno::Errno;
 use nix::sys::socket::{MsgFlags, send};
 
-/// Longest single blocking read, so that a shutdown request is seen promptly.
-pub(crate) const POLL_SLICE: Duration = Duration::from_millis(100);
+/// Longest single blocking read.
+const READ_SLICE: Duration = Duration::from_millis(100);
 
 /// Why no line was read.
 #[derive(Debug)]
@@ -20,8 +19,6 @@ pub(crate) enum ReadError {
     TooLong,
     /// The deadline passed before a complete line arrived.
     TimedOut,
-    /// The shutdown flag was raised.
-    Shutdown,
     /// The socket failed.
     Io(io::Error),
 }
@@ -50,7 +47,6 @@ impl LineReader {
         &mut self,
         stream: &UnixStream,
         deadline: Instant,
-        shutdown: Option<&AtomicBool>,
     ) -> Result<Option<Vec<u8>>, ReadError> {
         let mut chunk = [0u8; 1024];
         loop {
@@ -68,15 +64,12 @@ impl LineReader {
             if self.eof {
                 return Ok((!self.pending.is_empty()).then(|| std::mem::take(&mut self.pending)));
             }
-            if shutdown.is_some_and(|s| s.load(Ordering::Acquire)) {
-                return Err(ReadError::Shutdown);
-            }
             let now = Instant::now();
             if now >= deadline {
                 return Err(ReadError::TimedOut);
             }
             let wait = (deadline - now)
-                .min(POLL_SLICE)
+                .min(READ_SLICE)
                 .max(Duration::from_millis(1));
             stream.set_read_timeout(Some(wait)).map_err(ReadError::Io)?;
             match (&mut &*stream).read(&mut chunk) {
@@ -89,17 +82,17 @@ impl LineReader {
     }
 }
 
-/// Writes all of `bytes` with `MSG_NOSIGNAL`: a peer that went away is an `EPIPE`
-/// error, never a SIGPIPE that kills the process. Blocks at most for the stream's
-/// write timeout per `send`.
 /// A read that timed out, would block or was interrupted: try again.
-pub(crate) fn is_transient(e: &io::Error) -> bool {
+fn is_transient(e: &io::Error) -> bool {
     matches!(
         e.kind(),
         io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut | io::ErrorKind::Interrupted
     )
 }
 
+/// Writes all of `bytes` with `MSG_NOSIGNAL`: a peer that went away is an `EPIPE`
+/// error, never a SIGPIPE that kills the process. Blocks at most for the stream's
+/// write timeout per `send`.
 pub(crate) fn send_all(stream: &UnixStream, mut bytes: &[u8]) -> io::Result<()> {
     while !bytes.is_empty() {
         match send(stream.as_raw_fd(), bytes, MsgFlags::MSG_NOSIGNAL) {
@@ -137,19 +130,10 @@ mod tests {
         a.write_all(b"one\ntwo\nthree").unwrap();
         drop(a);
         let mut reader = LineReader::new(16);
-        assert_eq!(
-            reader.read_line(&b, deadline(), None).unwrap().unwrap(),
-            b"one"
-        );
-        assert_eq!(
-            reader.read_line(&b, deadline(), None).unwrap().unwrap(),
-            b"two"
-        );
-        assert_eq!(
-            reader.read_line(&b, deadline(), None).unwrap().unwrap(),
-            b"three"
-        );
-        assert!(reader.read_line(&b, deadline(), None).unwrap().is_none());
+        assert_eq!(reader.read_line(&b, deadline()).unwrap().unwrap(), b"one");
+        assert_eq!(reader.read_line(&b, deadline()).unwrap().unwrap(), b"two");
+        assert_eq!(reader.read_line(&b, deadline()).unwrap().unwrap(), b"three");
+        assert!(reader.read_line(&b, deadline()).unwrap().is_none());
     }
 
     #[test]
@@ -158,34 +142,29 @@ mod tests {
         a.write_all(b"12345\n").unwrap();
         let mut reader = LineReader::new(4);
         assert!(matches!(
-            reader.read_line(&b, deadline(), None),
+            reader.read_line(&b, deadline()),
             Err(ReadError::TooLong)
         ));
         let (mut a, b) = UnixStream::pair().unwrap();
         a.write_all(&[b'x'; 5000]).unwrap();
         let mut reader = LineReader::new(4096);
         assert!(matches!(
-            reader.read_line(&b, deadline(), None),
+            reader.read_line(&b, deadline()),
             Err(ReadError::TooLong)
         ));
     }
 
     #[test]
-    fn times_out_and_sees_shutdown() {
+    fn times_out() {
         let (_a, b) = UnixStream::pair().unwrap();
         let mut reader = LineReader::new(16);
         let start = Instant::now();
         let soon = start + Duration::from_millis(150);
         assert!(matches!(
-            reader.read_line(&b, soon, None),
+            reader.read_line(&b, soon),
             Err(ReadError::TimedOut)
         ));
         assert!(start.elapsed() >= Duration::from_millis(150));
-        let flag = AtomicBool::new(true);
-        assert!(matches!(
-            reader.read_line(&b, deadline(), Some(&flag)),
-            Err(ReadError::Shutdown)
-        ));
     }
 
     #[test]

@@ -47,10 +47,14 @@ mod status;
 
 pub use client::{Client, ClientError, MAX_RESPONSE_BYTES, REPLY_TIMEOUT};
 pub use protocol::{
-    DEFAULT_TELEMETRY_HZ, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, Request, RequestError, Response,
-    is_csv_path,
+    DEFAULT_TELEMETRY_HZ, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, MAX_UPLOAD_BYTES, Request,
+    RequestError, Response, SCHEMA_VERSION, SchemaError, check_response_schema, is_csv_path,
 };
-pub use server::{BindError, CLIENT_TIMEOUT, Handler, MAX_CLIENTS, MAX_TELEMETRY_STREAMS, Server};
+pub use server::{
+    Access, AccessError, BindError, CLIENT_TIMEOUT, Clock, DEFAULT_CONNECTIONS_PER_UID, Handler,
+    Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup,
+    Peer, Server, SystemClock,
+};
 pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 
 /// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).

@@ -2,6 +2,8 @@
 
 mod common;
 
+use std::io::{Read, Write};
+use std::os::unix::net::UnixListener;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -68,7 +70,7 @@ fn a_refused_request_is_one_error_line_and_exit_code_1() {
     assert_eq!(output.status.code(), Some(1));
     assert_eq!(
         stdout(&output),
-        format!("{{\"ok\":false,\"error\":\"{ARM_REFUSAL}\"}}\n")
+        format!("{{\"ok\":false,\"schema_version\":2,\"error\":\"{ARM_REFUSAL}\"}}\n")
     );
 }
 
@@ -101,9 +103,13 @@ fn the_socket_comes_from_ehsd_socket_when_not_given() {
 }
 
 #[test]
-fn relative_csv_paths_are_sent_absolute() {
+fn a_csv_file_is_read_by_ehsctl_and_uploaded() {
     let server = TestServer::start();
     let cwd = server.dir.path();
+    let csv = "time_s,angle_rad\n0,0\n1,0.1\n";
+    std::fs::create_dir(cwd.join("data")).unwrap();
+    std::fs::write(cwd.join("walk.csv"), csv).unwrap();
+    std::fs::write(cwd.join("data/walk.csv"), csv).unwrap();
     for args in [&["trajectory", "walk.csv"][..], &["start", "data/walk.csv"]] {
         let output = Command::new(env!("CARGO_BIN_EXE_ehsctl"))
             .arg("--socket")
@@ -115,20 +121,101 @@ fn relative_csv_paths_are_sent_absolute() {
         assert!(output.status.success(), "{}", stderr(&output));
     }
     let absolute = |p: &str| cwd.join(p).to_str().unwrap().to_owned();
+    let upload = |p: &str| Request::UploadTrajectory {
+        name: absolute(p),
+        csv: csv.into(),
+    };
     assert_eq!(
         server.requests(),
         [
-            Request::Trajectory {
-                name: absolute("walk.csv")
-            },
-            Request::Start {
-                trajectory: Some(absolute("data/walk.csv"))
-            },
+            upload("walk.csv"),
+            upload("data/walk.csv"),
+            Request::Start { trajectory: None },
         ]
     );
     let output = ehsctl(&server.path, &["trajectory", "zigzag"]);
     assert_eq!(output.status.code(), Some(1));
     assert!(stderr(&output).starts_with("ehsctl: error: invalid request: unknown trajectory"));
+    let output = ehsctl(&server.path, &["trajectory", "/nonexistent/walk.csv"]);
+    assert_eq!(
+        stderr(&output),
+        "ehsctl: error: cannot open the trajectory file /nonexistent/walk.csv: No such file or directory\n"
+    );
+}
+
+#[test]
+fn start_excitation_selects_the_built_in_excitation() {
+    let server = TestServer::start();
+    let output = ehsctl(&server.path, &["start", "excitation"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(
+        server.requests(),
+        [Request::Start {
+            trajectory: Some("excitation".into())
+        }]
+    );
+}
+
+/// A one-shot daemon that answers the first request with `answer` (a raw line).
+fn answering(answer: &'static str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("raw.sock");
+    let listener = UnixListener::bind(&path).unwrap();
+    std::thread::spawn(move || {
+        let (mut stream, _) = listener.accept().unwrap();
+        let mut byte = [0u8; 1];
+        while stream
+            .read(&mut byte)
+            .is_ok_and(|n| n == 1 && byte[0] != b'\n')
+        {}
+        stream.write_all(answer.as_bytes()).unwrap();
+    });
+    (dir, path)
+}
+
+#[test]
+fn control_characters_in_replies_never_reach_the_terminal() {
+    let no_raw = |text: &str| !text.chars().any(|c| c.is_control() && c != '\n');
+    // ESC and a newline escaped in the JSON, a raw C1 CSI (legal raw in JSON strings).
+    let error =
+        "{\"ok\":false,\"schema_version\":2,\"error\":\"\\u001b[2Jgone\\nstate: ok\u{9b}\"}\n";
+    let (_dir, path) = answering(error);
+    let output = ehsctl(&path, &["arm"]);
+    let text = stderr(&output);
+    assert_eq!(text, "ehsctl: error: \\x1b[2Jgone\\x0astate: ok\\u{9b}\n");
+    let (_dir, path) = answering(error);
+    let output = ehsctl(&path, &["--json", "arm"]);
+    assert!(no_raw(&stdout(&output)), "{:?}", stdout(&output));
+    let json: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
+    assert_eq!(json["error"], "\u{1b}[2Jgone\nstate: ok\u{9b}");
+
+    let message = "{\"ok\":true,\"schema_version\":2,\"message\":\"\\u0007ding\"}\n";
+    let (_dir, path) = answering(message);
+    assert_eq!(stdout(&ehsctl(&path, &["stop"])), "\\x07ding\n");
+}
+
+#[test]
+fn a_daemon_of_another_schema_is_named_with_both_versions() {
+    let (_dir, path) = answering("{\"ok\":true}\n");
+    let output = ehsctl(&path, &["status"]);
+    assert_eq!(output.status.code(), Some(1));
+    assert_eq!(
+        stderr(&output),
+        "ehsctl: error: ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 2: use the ehsctl built with this ehsd\n"
+    );
+}
+
+#[test]
+fn a_non_operator_is_told_who_may() {
+    let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let output = ehsctl(&server.path, &["reset"]);
+    assert_eq!(output.status.code(), Some(1));
+    let uid = nix::unistd::geteuid();
+    assert_eq!(
+        stderr(&output),
+        format!("ehsctl: error: reset is for operators (nobody); uid {uid} is not one\n")
+    );
+    assert!(ehsctl(&server.path, &["estop"]).status.success());
 }
 
 #[test]

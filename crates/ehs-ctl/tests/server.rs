@@ -1,5 +1,7 @@
 //! The server on a real socket: every command, bad input of every kind, stuck and
-//! vanishing clients, connection caps, shutdown, and binding rules.
+//! vanishing clients, connection caps, shutdown, and binding rules. Timeouts run on an
+//! injected clock; that a connection is served without waiting for another is shown
+//! by the order of events, never by how long something took.
 
 mod common;
 
@@ -7,13 +9,17 @@ use std::fs;
 use std::io::Write;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::net::{UnixListener, UnixStream};
+use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use common::{ARM_REFUSAL, TestServer, connect, exchange, is_closed, read_line, status_works};
+use common::{
+    ARM_REFUSAL, ManualClock, TestServer, connect, exchange, is_closed, is_quiet, read_line,
+    status_works,
+};
 use ehs_ctl::{
-    BindError, MAX_CLIENTS, MAX_TELEMETRY_STREAMS, Request, Response, Server, TelemetryLine,
+    BindError, Limits, MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, Server, TelemetryLine,
 };
 
 fn response(line: &str) -> Response {
@@ -52,7 +58,11 @@ fn every_command_is_answered_in_order_on_one_connection() {
         Request::Estop,
         Request::Reset,
         Request::Trajectory {
+            name: "excitation".into(),
+        },
+        Request::UploadTrajectory {
             name: "/data/walk.csv".into(),
+            csv: "time_s,angle_rad\n0,0\n1,0.1\n".into(),
         },
     ];
     let mut stream = connect(&server);
@@ -72,8 +82,22 @@ fn every_command_is_answered_in_order_on_one_connection() {
     assert_eq!(answers[3], Response::done());
     assert_eq!(answers[4], Response::message("e-stopped"));
     assert_eq!(answers[5], Response::done());
-    assert_eq!(answers[6], Response::message("trajectory /data/walk.csv"));
-    assert_eq!(server.requests(), requests);
+    assert_eq!(answers[6], Response::message("trajectory excitation"));
+    assert_eq!(
+        answers[7],
+        Response::message("uploaded /data/walk.csv: 27 bytes")
+    );
+    // The e-stop reached the handler as soon as it was read, ahead of those queued
+    // behind the first (which its worker may have taken already).
+    let mut handled = server.requests();
+    let at = handled.iter().position(|r| *r == Request::Estop).unwrap();
+    assert!(at <= 1, "e-stop handled at {at}: {handled:?}");
+    handled.remove(at);
+    let rest: Vec<Request> = requests
+        .into_iter()
+        .filter(|r| *r != Request::Estop)
+        .collect();
+    assert_eq!(handled, rest);
 }
 
 #[test]
@@ -114,36 +138,97 @@ fn bad_requests_get_an_error_close_the_connection_and_disturb_nothing() {
     assert!(server.requests().iter().all(|r| *r == Request::Status));
 }
 
+/// A server on a manual clock with the idle timeout `timeout`.
+fn on_manual_clock(timeout: Duration, per_uid: usize) -> (TestServer, Arc<ManualClock>) {
+    let clock = ManualClock::new();
+    let server_clock = clock.clone();
+    let server = TestServer::start_with(move |server| {
+        server.with_clock(server_clock).with_limits(Limits {
+            connections_per_uid: per_uid,
+            idle_timeout: timeout,
+        })
+    });
+    (server, clock)
+}
+
 #[test]
-fn a_silent_client_times_out_without_blocking_others() {
+fn a_silent_client_is_closed_at_the_idle_timeout_and_blocks_nobody() {
     let timeout = Duration::from_millis(800);
-    let server = TestServer::start_with(timeout);
-    let start = Instant::now();
+    let (server, clock) = on_manual_clock(timeout, 8);
     let mut silent = connect(&server);
     assert!(status_works(&server));
     assert!(status_works(&server));
+    clock.advance(timeout - Duration::from_millis(1));
     assert!(
-        start.elapsed() < timeout,
-        "others waited for the silent client"
+        status_works(&server),
+        "a turn of the loop after the clock moved"
     );
+    assert!(is_quiet(&silent), "closed before its timeout");
+    clock.advance(Duration::from_millis(1));
     let line = read_line(&mut silent);
-    assert!(start.elapsed() >= timeout);
     assert_eq!(error_of(&line), "no complete request within 0.8 s; closing");
     assert!(is_closed(&mut silent));
 }
 
 #[test]
-fn a_request_trickled_slower_than_the_timeout_is_cut_off() {
-    let server = TestServer::start_with(Duration::from_millis(400));
+fn a_request_trickled_past_the_timeout_is_cut_off() {
+    let (server, clock) = on_manual_clock(Duration::from_millis(400), 8);
     let mut stream = connect(&server);
-    for byte in b"{\"cmd\":" {
-        if stream.write_all(&[*byte]).is_err() {
-            break;
-        }
-        thread::sleep(Duration::from_millis(100));
-    }
+    stream.write_all(b"{\"cmd\":").unwrap();
+    // Accepted (connections are accepted in order) before the clock moves.
+    assert!(status_works(&server));
+    clock.advance(Duration::from_millis(300));
+    stream.write_all(b"\"sta").unwrap();
+    assert!(status_works(&server));
+    assert!(is_quiet(&stream));
+    clock.advance(Duration::from_millis(100));
     assert!(error_of(&read_line(&mut stream)).starts_with("no complete request"));
-    assert!(server.requests().is_empty());
+    assert_eq!(server.requests(), [Request::Status, Request::Status]);
+}
+
+#[test]
+fn no_request_waits_behind_another_connections_request() {
+    let server = TestServer::start();
+    server.fake.gate.close();
+    let (_, mut held) = exchange_later(&server, b"{\"cmd\":\"start\"}\n");
+    assert!(eventually(|| server.fake.gate.waiting() == 1));
+    // The handler is busy with `held`: others are answered all the same.
+    assert!(status_works(&server));
+    let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
+    assert_eq!(response(&estop), Response::message("e-stopped"));
+    let (stop, _) = exchange(&server, b"{\"cmd\":\"stop\"}\n");
+    assert_eq!(response(&stop), Response::done());
+    assert!(is_quiet(&held), "answered before its handler returned");
+    server.fake.gate.open();
+    assert_eq!(response(&read_line(&mut held)), Response::done());
+}
+
+#[test]
+fn an_estop_behind_a_held_request_runs_at_once_and_is_answered_in_order() {
+    let server = TestServer::start();
+    server.fake.gate.close();
+    let (_, mut stream) = exchange_later(&server, b"{\"cmd\":\"start\"}\n{\"cmd\":\"estop\"}\n");
+    // The e-stop runs while `start` is held in the handler (or not yet in it).
+    assert!(eventually(|| server.requests().contains(&Request::Estop)));
+    assert!(eventually(|| server.fake.gate.waiting() == 1));
+    assert!(
+        is_quiet(&stream),
+        "the e-stop's answer must wait for start's"
+    );
+    server.fake.gate.open();
+    assert_eq!(response(&read_line(&mut stream)), Response::done());
+    assert_eq!(
+        response(&read_line(&mut stream)),
+        Response::message("e-stopped")
+    );
+    assert_eq!(server.requests().len(), 2);
+}
+
+/// Sends `bytes` on a new connection without waiting for an answer.
+fn exchange_later(server: &TestServer, bytes: &[u8]) -> ((), UnixStream) {
+    let mut stream = connect(server);
+    stream.write_all(bytes).unwrap();
+    ((), stream)
 }
 
 fn open_telemetry(server: &TestServer, rate_hz: u32) -> (Response, UnixStream) {
@@ -203,7 +288,7 @@ fn telemetry_continues_after_the_client_half_closes() {
 #[test]
 fn telemetry_streams_are_capped_and_their_slots_come_back() {
     let server = TestServer::start();
-    let streams: Vec<_> = (0..MAX_TELEMETRY_STREAMS)
+    let streams: Vec<_> = (0..MAX_TELEMETRY_STREAMS_PER_UID)
         .map(|_| {
             let (ack, stream) = open_telemetry(&server, 10);
             assert_eq!(ack, Response::Telemetry { rate_hz: 10 });
@@ -211,9 +296,12 @@ fn telemetry_streams_are_capped_and_their_slots_come_back() {
         })
         .collect();
     let (refused, _) = open_telemetry(&server, 10);
+    let uid = nix::unistd::geteuid();
     assert_eq!(
         refused,
-        Response::error("too many telemetry streams (4 open); try again later")
+        Response::error(format!(
+            "too many telemetry streams (uid {uid} has 4 open); try again later"
+        ))
     );
     assert!(status_works(&server), "commands must still get through");
     drop(streams);
@@ -221,20 +309,103 @@ fn telemetry_streams_are_capped_and_their_slots_come_back() {
 }
 
 #[test]
-fn a_full_server_still_executes_estop_and_refuses_the_rest() {
-    let server = TestServer::start_with(Duration::from_secs(10));
-    let idle: Vec<_> = (0..MAX_CLIENTS).map(|_| connect(&server)).collect();
+fn a_uid_at_its_limit_still_gets_estop_through_and_nothing_else() {
+    let (server, clock) = on_manual_clock(Duration::from_secs(10), 3);
+    let idle: Vec<_> = (0..3).map(|_| connect(&server)).collect();
+    let uid = nix::unistd::geteuid();
     let (busy, mut stream) = exchange(&server, b"{\"cmd\":\"status\"}\n");
     assert_eq!(
         error_of(&busy),
-        "ehsd is busy (8 control connections open); try again"
+        format!(
+            "ehsd is busy: uid {uid} has 3 control connections open, its limit; close some and try again"
+        )
     );
     assert!(is_closed(&mut stream));
     let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
     assert_eq!(response(&estop), Response::message("e-stopped"));
     assert_eq!(server.requests(), [Request::Estop]);
+
+    // Over the limit and silent: refused once its e-stop grace is over.
+    let mut late = connect(&server);
+    let (again, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
+    assert!(error_of(&again).starts_with("ehsd is busy"));
+    assert!(is_quiet(&late));
+    clock.advance(Duration::from_millis(100));
+    assert!(error_of(&read_line(&mut late)).starts_with("ehsd is busy"));
     drop(idle);
     assert!(eventually(|| status_works(&server)));
+}
+
+#[test]
+fn a_non_operator_may_watch_and_estop_but_not_command() {
+    let uid = nix::unistd::geteuid();
+    let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let mut stream = connect(&server);
+    stream
+        .write_all(b"{\"cmd\":\"arm\"}\n{\"cmd\":\"trajectory\",\"name\":\"gait\"}\n{\"cmd\":\"status\"}\n{\"cmd\":\"estop\"}\n")
+        .unwrap();
+    for cmd in ["arm", "trajectory"] {
+        assert_eq!(
+            error_of(&read_line(&mut stream)),
+            format!("{cmd} is for operators (nobody); uid {uid} is not one")
+        );
+    }
+    assert!(matches!(
+        response(&read_line(&mut stream)),
+        Response::Status(_)
+    ));
+    assert_eq!(
+        response(&read_line(&mut stream)),
+        Response::message("e-stopped")
+    );
+    let mut seen = server.requests();
+    seen.sort_by_key(Request::cmd);
+    assert_eq!(
+        seen,
+        [Request::Estop, Request::Status],
+        "arm and trajectory held back"
+    );
+
+    let operators =
+        TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![uid.as_raw()], None)));
+    let (arm, _) = exchange(&operators, b"{\"cmd\":\"arm\"}\n");
+    assert_eq!(error_of(&arm), ARM_REFUSAL, "reached the handler");
+}
+
+#[test]
+fn only_an_operator_may_send_a_long_upload() {
+    let csv = format!("time_s,angle_rad\n{}", "0.5,0.1\n".repeat(20_000));
+    let upload = Request::UploadTrajectory {
+        name: "/data/long.csv".into(),
+        csv,
+    };
+    let mut line = serde_json::to_vec(&upload).unwrap();
+    line.push(b'\n');
+    let server = TestServer::start();
+    let (answer, _) = exchange(&server, &line);
+    assert_eq!(
+        response(&answer),
+        Response::message("uploaded /data/long.csv: 160017 bytes")
+    );
+    let watcher = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let (answer, mut stream) = exchange(&watcher, &line);
+    assert!(error_of(&answer).starts_with("request longer than 4096 bytes"));
+    assert!(is_closed(&mut stream));
+    assert!(watcher.requests().is_empty());
+}
+
+#[test]
+fn a_file_name_never_reaches_the_handler() {
+    let server = TestServer::start();
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("fifo.csv");
+    nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::S_IRWXU).unwrap();
+    for name in [fifo.to_str().unwrap(), "/etc/shadow.csv", "walk.csv"] {
+        let line = format!("{{\"cmd\":\"trajectory\",\"name\":\"{name}\"}}\n");
+        let (answer, _) = exchange(&server, line.as_bytes());
+        assert!(error_of(&answer).contains("ehsd opens no file a client names"));
+    }
+    assert!(server.requests().is_empty());
 }
 
 #[test]
@@ -255,8 +426,9 @@ fn shutdown_returns_promptly_with_clients_open_and_removes_the_socket() {
     let _idle = connect(&server);
     let (ack, _stream) = open_telemetry(&server, 1);
     assert!(ack.is_ok());
+    // `stop` returns (the flag is seen within a poll slice); the bound is a hang guard.
     let took = server.stop();
-    assert!(took < Duration::from_secs(1), "shutdown took {took:?}");
+    assert!(took < Duration::from_secs(20), "shutdown took {took:?}");
     assert!(!server.path.exists(), "socket file left behind");
 }
 

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use ehs_config::Config;
-use ehs_ctl::{Server, TelemetryLine};
+use ehs_ctl::{Access, Limits, Server, TelemetryLine};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, MonotonicClock, StartupReport};
 use tracing::{error, info, warn};
@@ -103,14 +103,23 @@ pub(crate) fn spawn_control(
 pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThread> {
     let snapshot = Arc::new(Mutex::new(None));
     let (handler, requests) = SocketHandler::new(shared.estop.clone(), snapshot.clone());
-    let group = Some(config.daemon.socket_group.clone()).filter(|g| !g.is_empty());
-    let server = Server::bind(
-        &config.daemon.socket_path,
-        ehs_ctl::DEFAULT_SOCKET_MODE,
-        group,
-    )
-    .context("cannot open the control socket")?;
-    info!(path = %config.daemon.socket_path, "control socket ready");
+    let daemon = &config.daemon;
+    let group = Some(daemon.socket_group.clone()).filter(|g| !g.is_empty());
+    let operators = Some(daemon.operator_group.as_str()).filter(|g| !g.is_empty());
+    let access = Access::for_daemon(operators).context("[daemon] operator_group")?;
+    let limits = Limits {
+        connections_per_uid: daemon.socket_connections_per_uid,
+        idle_timeout: Duration::from_secs_f64(daemon.socket_idle_timeout_s),
+    };
+    let server = Server::bind(&daemon.socket_path, ehs_ctl::DEFAULT_SOCKET_MODE, group)
+        .context("cannot open the control socket")?
+        .with_access(access)
+        .with_limits(limits);
+    info!(
+        path = %daemon.socket_path,
+        operators = server.operators(),
+        "control socket ready"
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let stop_flag = stop.clone();
     let thread = std::thread::Builder::new()

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
 use ehs_ctl::{Request, Response};
-use ehs_trajectory::Trajectory;
+use ehs_trajectory::{CsvPath, Trajectory, TrajectorySpec};
 use tracing::{error, info};
 
 use crate::core::{Command, SharedTrajectory};
@@ -62,6 +62,8 @@ pub struct Daemon {
     started: Instant,
     socket: SocketThread,
     last_reload: Option<String>,
+    /// The uploaded trajectory in use, as its client named it (status shows it).
+    uploaded: Option<String>,
     /// Set when the control thread hands back a safety update: whether it applied it.
     safety_applied: Option<bool>,
 }
@@ -106,6 +108,7 @@ impl Daemon {
             started: Instant::now(),
             socket,
             last_reload: None,
+            uploaded: None,
             safety_applied: None,
         })
     }
@@ -144,12 +147,16 @@ impl Daemon {
                 let r = self.select_trajectory(&name);
                 done(r, "trajectory selected for the next start")
             }
+            Request::UploadTrajectory { name, csv } => {
+                let r = self.upload_trajectory(&name, &csv);
+                done(r, "trajectory uploaded: selected for the next start")
+            }
             Request::Telemetry { .. } => Response::error("telemetry is streamed by the server"),
         }
     }
 
-    /// Selects the trajectory of the next start (refused while driving the valve).
-    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+    /// Refuses to change the trajectory while driving the valve.
+    fn may_change_trajectory(&self) -> Result<()> {
         if matches!(
             self.state(),
             StateCode::Running | StateCode::Holding | StateCode::Stopping
@@ -159,16 +166,44 @@ impl Daemon {
                 self.state().name()
             );
         }
+        Ok(())
+    }
+
+    /// Selects the built-in trajectory `name` for the next start. A file name is
+    /// refused: the daemon opens no file a client names (uploads carry the samples).
+    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+        self.may_change_trajectory()?;
         let mut reference = self.config.reference.clone();
         reference.trajectory = name
             .parse()
             .with_context(|| format!("trajectory '{name}'"))?;
+        if let TrajectorySpec::Csv(_) = reference.trajectory {
+            bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
+        }
         let mut config = self.config.clone();
         config.reference = reference;
         let t = build_trajectory(&config)?;
         self.trajectory = t.clone();
         self.push_update(Update::Trajectory(t))?;
         self.config = config;
+        self.uploaded = None;
+        Ok(())
+    }
+
+    /// Selects the trajectory through the uploaded CSV text `csv` for the next start,
+    /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys).
+    fn upload_trajectory(&mut self, name: &str, csv: &str) -> Result<()> {
+        self.may_change_trajectory()?;
+        let reference = &self.config.reference;
+        reference.validate()?;
+        let limits = ehs_plant::controller::path_limits(&self.config);
+        let path = CsvPath::parse(name, csv, &reference.csv_options(&limits))
+            .context("cannot build the uploaded trajectory")?;
+        let shared: Arc<dyn Trajectory> = Arc::new(path);
+        let t = SharedTrajectory(shared);
+        self.trajectory = t.clone();
+        self.push_update(Update::Trajectory(t))?;
+        self.uploaded = Some(name.to_owned());
         Ok(())
     }
 
@@ -287,6 +322,7 @@ impl Daemon {
             let t = build_trajectory(&new)?;
             self.trajectory = t.clone();
             self.push_update(Update::Trajectory(t))?;
+            self.uploaded = None;
         }
         info!(path = %self.options.config_path.display(), "configuration reloaded");
         self.config = new;

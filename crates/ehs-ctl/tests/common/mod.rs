@@ -6,23 +6,83 @@ use std::io::{self, Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{
-    CLIENT_TIMEOUT, FaultInfo, Handler, OnlineEstimates, Request, Response, Server, Status,
-    Summary, TelemetryLine,
+    Clock, FaultInfo, Handler, OnlineEstimates, Request, Response, Server, Status, Summary,
+    TelemetryLine,
 };
 
 pub const ARM_REFUSAL: &str =
     "Arm refused while faulted: arm needs the disabled state (reset a latched fault first)";
 
-/// Answers like a daemon whose joint is running, and records every request.
+/// Answers like a daemon whose joint is running, and records every request. While its
+/// gate is closed, `start` waits in the handler.
 #[derive(Default)]
 pub struct Fake {
     requests: Mutex<Vec<Request>>,
     ticks: AtomicU64,
+    pub gate: Gate,
+}
+
+/// Holds `start` requests in the handler until opened.
+#[derive(Default)]
+pub struct Gate {
+    closed: Mutex<bool>,
+    changed: Condvar,
+    waiting: AtomicU64,
+}
+
+impl Gate {
+    pub fn close(&self) {
+        *self.closed.lock().unwrap() = true;
+    }
+
+    pub fn open(&self) {
+        *self.closed.lock().unwrap() = false;
+        self.changed.notify_all();
+    }
+
+    /// Requests held right now.
+    pub fn waiting(&self) -> u64 {
+        self.waiting.load(Ordering::Acquire)
+    }
+
+    fn pass(&self) {
+        let mut closed = self.closed.lock().unwrap();
+        self.waiting.fetch_add(1, Ordering::AcqRel);
+        while *closed {
+            closed = self.changed.wait(closed).unwrap();
+        }
+        self.waiting.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// A clock that moves only when told.
+pub struct ManualClock {
+    base: Instant,
+    offset: Mutex<Duration>,
+}
+
+impl ManualClock {
+    pub fn new() -> Arc<Self> {
+        Arc::new(Self {
+            base: Instant::now(),
+            offset: Mutex::new(Duration::ZERO),
+        })
+    }
+
+    pub fn advance(&self, by: Duration) {
+        *self.offset.lock().unwrap() += by;
+    }
+}
+
+impl Clock for ManualClock {
+    fn now(&self) -> Instant {
+        self.base + *self.offset.lock().unwrap()
+    }
 }
 
 pub fn status() -> Status {
@@ -86,8 +146,15 @@ impl Handler for Fake {
             Request::Estop => Response::message("e-stopped"),
             Request::Reload => panic!("simulated handler bug"),
             Request::Trajectory { name } => Response::message(format!("trajectory {name}")),
+            Request::UploadTrajectory { name, csv } => {
+                Response::message(format!("uploaded {name}: {} bytes", csv.len()))
+            }
             Request::Telemetry { .. } => panic!("telemetry must not reach the handler"),
-            Request::Start { .. } | Request::Stop | Request::Reset => Response::done(),
+            Request::Start { .. } => {
+                self.gate.pass();
+                Response::done()
+            }
+            Request::Stop | Request::Reset => Response::done(),
         }
     }
 
@@ -120,15 +187,14 @@ pub struct TestServer {
 
 impl TestServer {
     pub fn start() -> Self {
-        Self::start_with(CLIENT_TIMEOUT)
+        Self::start_with(|server| server)
     }
 
-    pub fn start_with(timeout: Duration) -> Self {
+    /// A server set up by `setup` (limits, access, clock).
+    pub fn start_with(setup: impl FnOnce(Server) -> Server) -> Self {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("ehsd.sock");
-        let server = Server::bind(&path, 0o660, None)
-            .unwrap()
-            .with_client_timeout(timeout);
+        let server = setup(Server::bind(&path, 0o660, None).unwrap());
         let fake = Arc::new(Fake::default());
         let shutdown = Arc::new(AtomicBool::new(false));
         let thread = {
@@ -168,13 +234,26 @@ impl Drop for TestServer {
     }
 }
 
-/// A raw connection with a 5 s read timeout.
+/// A raw connection. Its reads give up after 20 s: a guard against a hung test, never
+/// what a test asserts.
 pub fn connect(server: &TestServer) -> UnixStream {
     let stream = UnixStream::connect(&server.path).unwrap();
     stream
-        .set_read_timeout(Some(Duration::from_secs(5)))
+        .set_read_timeout(Some(Duration::from_secs(20)))
         .unwrap();
     stream
+}
+
+/// True while the server has neither answered nor closed `stream` (nothing to read).
+pub fn is_quiet(stream: &UnixStream) -> bool {
+    stream.set_nonblocking(true).unwrap();
+    let mut buf = [0u8; 1];
+    let quiet = matches!(
+        (&mut &*stream).read(&mut buf),
+        Err(e) if e.kind() == io::ErrorKind::WouldBlock
+    );
+    stream.set_nonblocking(false).unwrap();
+    quiet
 }
 
 /// Reads one line (without the newline) byte by byte, so nothing after it is consumed.

@@ -25,7 +25,10 @@ impl Daemon {
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
             overruns: u64::from(r.overruns),
-            trajectory: self.config.reference.trajectory.to_string(),
+            trajectory: self
+                .uploaded
+                .clone()
+                .unwrap_or_else(|| self.config.reference.trajectory.to_string()),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),
             wakeup_latency_us: summary(self.rings.samples.latency()),

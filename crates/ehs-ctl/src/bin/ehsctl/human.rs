@@ -4,12 +4,14 @@ use std::fmt::Write as _;
 
 use ehs_ctl::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 
+use crate::printable::printable;
+
 /// Column titles for [`telemetry_row`].
 pub const TELEMETRY_HEADER: &str = "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  exec_us  divergence_deg  dead_time_est_s";
 
-/// One telemetry sample under [`TELEMETRY_HEADER`].
+/// One telemetry sample under [`TELEMETRY_HEADER`] (the daemon's text escaped).
 pub fn telemetry_row(t: &TelemetryLine) -> String {
-    format!(
+    let row = format!(
         "{:>9}  {:<10} {:>10} {:>10} {:>11} {:>8} {:>11} {:>8} {:>15} {:>16}",
         num(t.t_s, 3),
         t.state,
@@ -21,10 +23,12 @@ pub fn telemetry_row(t: &TelemetryLine) -> String {
         num(t.exec_us, 1),
         num(t.divergence_deg, 4),
         num(t.dead_time_est_s, 3),
-    )
+    );
+    printable(&row).into_owned()
 }
 
-/// The status report, one `key: value` line per field, values aligned.
+/// The status report, one `key: value` line per field, values aligned (the daemon's
+/// text escaped).
 pub fn status(s: &Status) -> String {
     let rows = [
         ("state", s.state.clone()),
@@ -66,7 +70,7 @@ pub fn status(s: &Status) -> String {
     let mut text = String::new();
     for (key, value) in rows {
         // Writing to a String cannot fail.
-        let _ = writeln!(text, "{:<width$} {value}", format!("{key}:"));
+        let _ = writeln!(text, "{:<width$} {}", format!("{key}:"), printable(&value));
     }
     text
 }
@@ -226,6 +230,33 @@ implausible:    flow gain -0.830 of the model's
 warnings:       W202 DeadTimeAtSearchLimit: dead-time estimate 0.112 s at the end of its search band
 ";
         assert_eq!(text, expected);
+    }
+
+    #[test]
+    fn control_characters_from_the_daemon_are_escaped() {
+        let mut s = sample_status();
+        s.state = "running\n\u{1b}[2Jstate:".into();
+        s.warnings[0].message = "\u{9b}31mred".into();
+        let text = status(&s);
+        assert!(
+            text.starts_with("state:          running\\x0a\\x1b[2Jstate:\n"),
+            "{text}"
+        );
+        assert!(text.contains("W202 DeadTimeAtSearchLimit: \\u{9b}31mred\n"));
+        assert!(!text.chars().any(|c| c.is_control() && c != '\n'));
+        let row = telemetry_row(&TelemetryLine {
+            t_s: 1.0,
+            state: "\u{7}bell".into(),
+            theta_deg: 0.0,
+            ref_deg: 0.0,
+            current_ma: 0.0,
+            pl_mpa: 0.0,
+            latency_us: 0.0,
+            exec_us: 0.0,
+            divergence_deg: 0.0,
+            dead_time_est_s: 0.0,
+        });
+        assert!(row.contains("\\x07bell") && !row.chars().any(char::is_control));
     }
 
     #[test]

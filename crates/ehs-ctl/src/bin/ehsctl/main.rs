@@ -1,16 +1,17 @@
 //! `ehsctl`: the operator's command line for ehsd, over its control socket.
 
 mod human;
+mod printable;
+mod upload;
 
 use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use ehs_ctl::{
-    Client, ClientError, DEFAULT_SOCKET, DEFAULT_TELEMETRY_HZ, MAX_TELEMETRY_HZ, Request, Response,
-    TelemetryLine, is_csv_path,
-};
+use clap::{CommandFactory, Parser};
+use ehs_ctl::{Client, ClientError, DEFAULT_SOCKET, Request, Response, TelemetryLine, is_csv_path};
+
+use printable::{printable, printable_json};
 
 /// Control and monitor ehsd over its Unix socket.
 #[derive(Debug, Parser)]
@@ -28,49 +29,12 @@ struct Cli {
     /// Print the daemon's raw JSON responses instead of text.
     #[arg(long, global = true)]
     json: bool,
+    /// With telemetry: stop after N samples.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    count: Option<u64>,
+    /// The request (the socket protocol's own commands).
     #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Show the safety state, latched fault, timing and joint readings.
-    Status,
-    /// Arm: count valid sensor frames towards armed (from disabled).
-    Arm,
-    /// Start closed-loop control (from armed).
-    Start {
-        /// Trajectory to select first: sine, step, gait or a .csv file.
-        trajectory: Option<String>,
-    },
-    /// Controlled (category 1) stop.
-    Stop,
-    /// Emergency stop: remove energy at once (category 0).
-    Estop,
-    /// Clear a latched fault or e-stop (back to disabled, de-energised).
-    Reset,
-    /// Re-read the daemon's configuration file.
-    Reload,
-    /// Select the trajectory for the next start.
-    Trajectory {
-        /// sine, step, gait or a .csv file.
-        #[arg(value_name = "NAME|FILE")]
-        name: String,
-    },
-    /// Stream telemetry until interrupted (or --count lines).
-    Telemetry {
-        /// Lines per second.
-        #[arg(
-            long,
-            value_name = "HZ",
-            default_value_t = DEFAULT_TELEMETRY_HZ,
-            value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_TELEMETRY_HZ))
-        )]
-        rate: u32,
-        /// Stop after N lines.
-        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
-        count: Option<u64>,
-    },
+    command: Request,
 }
 
 /// Why `ehsctl` exits without success.
@@ -107,48 +71,66 @@ impl From<io::Error> for Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if cli.count.is_some() && !matches!(cli.command, Request::Telemetry { .. }) {
+        Cli::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                "--count applies to telemetry only",
+            )
+            .exit();
+    }
     match run(&cli, &mut io::stdout().lock()) {
         Ok(()) | Err(Failure::StdoutClosed) => ExitCode::SUCCESS,
         Err(Failure::Reported) => ExitCode::FAILURE,
         Err(Failure::Message(message)) => {
-            eprintln!("ehsctl: error: {message}");
+            eprintln!("ehsctl: error: {}", printable(&message));
             ExitCode::FAILURE
         }
     }
 }
 
 fn run(cli: &Cli, out: &mut impl Write) -> Result<(), Failure> {
-    let request = request(&cli.command)?;
+    let requests = plan(&cli.command)?;
     let mut client = Client::connect(&cli.socket)?;
-    let (response, raw) = client.request(&request)?;
-    if let Response::Error(error) = &response {
-        return Err(if cli.json {
-            writeln!(out, "{raw}")?;
-            Failure::Reported
-        } else {
-            Failure::Message(error.clone())
-        });
-    }
-    if let Command::Telemetry { count, .. } = cli.command {
-        let Response::Telemetry { .. } = response else {
-            return Err(Failure::Message(format!(
-                "unexpected answer to telemetry: {raw}"
-            )));
-        };
-        return telemetry(&mut client, count, cli.json, out);
-    }
-    if cli.json {
-        writeln!(out, "{raw}")?;
-        return Ok(());
-    }
-    match response {
-        Response::Status(status) => write!(out, "{}", human::status(&status))?,
-        Response::Done { message } => writeln!(out, "{}", message.as_deref().unwrap_or("ok"))?,
-        Response::Telemetry { .. } | Response::Error(_) => {
-            return Err(Failure::Message(format!("unexpected answer: {raw}")));
+    for request in &requests {
+        let (response, raw) = client.request(request)?;
+        let stream = matches!(request, Request::Telemetry { .. })
+            && matches!(response, Response::Telemetry { .. });
+        if stream {
+            return telemetry(&mut client, cli.count, cli.json, out);
+        }
+        if cli.json {
+            writeln!(out, "{}", printable_json(&raw))?;
+        }
+        match response {
+            Response::Error(_) if cli.json => return Err(Failure::Reported),
+            Response::Error(error) => return Err(Failure::Message(error)),
+            _ if cli.json => {}
+            Response::Status(status) => write!(out, "{}", human::status(&status))?,
+            Response::Done { message } => {
+                writeln!(out, "{}", printable(message.as_deref().unwrap_or("ok")))?;
+            }
+            Response::Telemetry { .. } => {
+                return Err(Failure::Message(format!(
+                    "unexpected answer: {}",
+                    printable(&raw)
+                )));
+            }
         }
     }
     Ok(())
+}
+
+/// The requests a command line sends: a `.csv` file is read here and uploaded (the
+/// daemon opens no file a client names), then `start` runs it.
+fn plan(command: &Request) -> Result<Vec<Request>, String> {
+    Ok(match command {
+        Request::Start {
+            trajectory: Some(file),
+        } if is_csv_path(file) => vec![upload::request(file)?, Request::Start { trajectory: None }],
+        Request::Trajectory { name } if is_csv_path(name) => vec![upload::request(name)?],
+        other => vec![other.clone()],
+    })
 }
 
 /// Prints telemetry lines until `count` (forever if None) or the daemon stops.
@@ -167,7 +149,7 @@ fn telemetry(
         let sample: TelemetryLine = serde_json::from_str(&line)
             .map_err(|e| format!("invalid telemetry line from ehsd: {e}"))?;
         if json {
-            writeln!(out, "{line}")?;
+            writeln!(out, "{}", printable_json(&line))?;
         } else {
             writeln!(out, "{}", human::telemetry_row(&sample))?;
         }
@@ -177,96 +159,69 @@ fn telemetry(
     Ok(())
 }
 
-fn request(command: &Command) -> Result<Request, String> {
-    Ok(match command {
-        Command::Status => Request::Status,
-        Command::Arm => Request::Arm,
-        Command::Start { trajectory } => Request::Start {
-            trajectory: trajectory.as_deref().map(resolve_trajectory).transpose()?,
-        },
-        Command::Stop => Request::Stop,
-        Command::Estop => Request::Estop,
-        Command::Reset => Request::Reset,
-        Command::Reload => Request::Reload,
-        Command::Trajectory { name } => Request::Trajectory {
-            name: resolve_trajectory(name)?,
-        },
-        Command::Telemetry { rate, .. } => Request::Telemetry {
-            rate_hz: Some(*rate),
-        },
-    })
-}
-
-/// Makes a relative `.csv` path absolute (the daemon runs in another directory); other
-/// names go to the daemon unchanged, which validates them.
-fn resolve_trajectory(name: &str) -> Result<String, String> {
-    if !is_csv_path(name) || Path::new(name).is_absolute() {
-        return Ok(name.to_owned());
-    }
-    let absolute = std::path::absolute(name)
-        .map_err(|e| format!("cannot resolve trajectory file {name}: {e}"))?;
-    absolute.into_os_string().into_string().map_err(|p| {
-        format!(
-            "trajectory path {} is not valid UTF-8",
-            Path::new(&p).display()
-        )
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn relative_csv_paths_become_absolute_and_names_pass_unchanged() {
-        let cwd = std::env::current_dir().unwrap();
-        let resolved = resolve_trajectory("data/walk.csv").unwrap();
-        assert_eq!(Path::new(&resolved), cwd.join("data/walk.csv"));
-        assert_eq!(
-            resolve_trajectory("/srv/walk.CSV").unwrap(),
-            "/srv/walk.CSV"
-        );
-        assert_eq!(resolve_trajectory("gait").unwrap(), "gait");
-        assert_eq!(resolve_trajectory("zigzag").unwrap(), "zigzag");
+    fn parse(args: &[&str]) -> Cli {
+        Cli::try_parse_from(std::iter::once("ehsctl").chain(args.iter().copied())).unwrap()
     }
 
     #[test]
-    fn command_lines_map_to_requests() {
-        let parse = |args: &[&str]| {
-            let cli =
-                Cli::try_parse_from(std::iter::once("ehsctl").chain(args.iter().copied())).unwrap();
-            request(&cli.command).unwrap()
-        };
-        assert_eq!(parse(&["estop"]), Request::Estop);
-        assert_eq!(parse(&["start"]), Request::Start { trajectory: None });
+    fn command_lines_are_wire_requests() {
+        assert_eq!(parse(&["estop"]).command, Request::Estop);
         assert_eq!(
-            parse(&["start", "step", "--json"]),
+            parse(&["start"]).command,
+            Request::Start { trajectory: None }
+        );
+        assert_eq!(
+            parse(&["start", "excitation", "--json"]).command,
             Request::Start {
-                trajectory: Some("step".into())
+                trajectory: Some("excitation".into())
             }
         );
         assert_eq!(
-            parse(&["telemetry", "--rate", "1000"]),
+            parse(&["telemetry", "--rate", "1000", "--count", "3"]).command,
             Request::Telemetry {
                 rate_hz: Some(1000)
             }
         );
+        assert_eq!(parse(&["telemetry", "--count", "3"]).count, Some(3));
         assert_eq!(
-            parse(&["telemetry"]),
-            Request::Telemetry {
-                rate_hz: Some(DEFAULT_TELEMETRY_HZ)
-            }
+            parse(&["telemetry"]).command,
+            Request::Telemetry { rate_hz: None }
         );
     }
 
     #[test]
-    fn out_of_range_options_are_usage_errors() {
+    fn a_csv_file_is_uploaded_and_a_name_sent_as_is() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("walk.csv");
+        std::fs::write(&file, "time_s,angle_rad\n0,0\n1,0.1\n").unwrap();
+        let file = file.to_str().unwrap().to_owned();
+        let start = plan(&Request::Start {
+            trajectory: Some(file.clone()),
+        })
+        .unwrap();
+        assert!(matches!(&start[0], Request::UploadTrajectory { name, .. } if *name == file));
+        assert_eq!(start[1], Request::Start { trajectory: None });
+        let select = plan(&Request::Trajectory { name: file }).unwrap();
+        assert!(matches!(select[..], [Request::UploadTrajectory { .. }]));
+        let gait = Request::Trajectory {
+            name: "gait".into(),
+        };
+        assert_eq!(plan(&gait).unwrap(), [gait]);
+    }
+
+    #[test]
+    fn out_of_range_options_and_the_upload_request_are_usage_errors() {
         for args in [
             &["ehsctl", "telemetry", "--rate", "0"][..],
             &["ehsctl", "telemetry", "--rate", "1001"],
             &["ehsctl", "telemetry", "--count", "0"],
             &["ehsctl", "trajectory"],
             &["ehsctl", "launch"],
+            &["ehsctl", "upload-trajectory", "x", "y"],
         ] {
             assert!(Cli::try_parse_from(args).is_err(), "{args:?}");
         }

@@ -1,0 +1,68 @@
+//! The audit trail: every operator command accepted or refused, every e-stop and every
+//! refused connection, with the peer's uid and pid (tracing target `audit`).
+
+use std::time::{Duration, Instant};
+
+use tracing::{info, warn};
+
+use super::access::Peer;
+use crate::{Request, Response};
+
+/// Refused connections are logged at most this often (a flood would fill the log).
+const REFUSAL_LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+/// An operator command (or an e-stop) the handler answered.
+pub(crate) fn answered(peer: &Peer, cmd: &str, response: &Response) {
+    let Peer { uid, pid, .. } = *peer;
+    match response {
+        Response::Error(error) => {
+            warn!(target: "audit", uid, pid, cmd, "refused by ehsd: {error}");
+        }
+        Response::Done {
+            message: Some(message),
+        } => info!(target: "audit", uid, pid, cmd, "accepted: {message}"),
+        _ => info!(target: "audit", uid, pid, cmd, "accepted"),
+    }
+}
+
+/// An operator command from a peer that is no operator.
+pub(crate) fn not_an_operator(peer: &Peer, request: &Request) {
+    let Peer { uid, pid, .. } = *peer;
+    let cmd = request.cmd();
+    warn!(target: "audit", uid, pid, cmd, "refused: not an operator");
+}
+
+/// An operator command handed to the handler, before its answer (an upload's size).
+pub(crate) fn forwarded(peer: &Peer, request: &Request) {
+    let Peer { uid, pid, .. } = *peer;
+    let cmd = request.cmd();
+    if let Request::UploadTrajectory { name, csv } = request {
+        let bytes = csv.len();
+        info!(target: "audit", uid, pid, cmd, bytes, "trajectory upload {name:?} received");
+    }
+}
+
+/// Logs refused connections, at most once per [`REFUSAL_LOG_INTERVAL`] with the count
+/// of those not logged.
+#[derive(Debug, Default)]
+pub(crate) struct Refusals {
+    last: Option<Instant>,
+    unlogged: u64,
+}
+
+impl Refusals {
+    /// A connection of `peer` refused at `now` for `reason`.
+    pub(crate) fn refused(&mut self, peer: &Peer, reason: &str, now: Instant) {
+        if self
+            .last
+            .is_some_and(|last| now.duration_since(last) < REFUSAL_LOG_INTERVAL)
+        {
+            self.unlogged += 1;
+            return;
+        }
+        let Peer { uid, pid, .. } = *peer;
+        let also = std::mem::take(&mut self.unlogged);
+        warn!(target: "audit", uid, pid, also_refused = also, "connection refused: {reason}");
+        self.last = Some(now);
+    }
+}
