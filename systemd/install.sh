@@ -7,10 +7,12 @@
 #
 # Binaries go to /usr/local/bin, the RT-budget helper to /usr/local/lib/ehsd, the units
 # to /etc/systemd/system, the sysusers and udev files to their directories, and
-# config/ehsd.toml to /etc/ehsd/ehsd.toml (root:ehsd 0640) unless a config is already
-# there: an existing config is never overwritten. --bench adds the simulated joint node's
-# unit and the vcan0 netdev/network files. Nothing is enabled or started; when installing
-# into the live root (no DESTDIR) it creates the ehsd user and reloads systemd and udev.
+# config/ehsd.toml to /etc/ehsd/ehsd.toml (root:ehsd 0640, with [daemon] operator_group
+# set to ehsd-operator) unless a config is already there: an existing config is never
+# overwritten. --bench adds the simulated joint node's unit and the vcan0
+# netdev/network files. Nothing is enabled or started; when installing into the live
+# root (no DESTDIR) it creates the ehsd user and the ehsd-operator group and reloads
+# systemd and udev.
 set -euo pipefail
 
 here=$(cd "$(dirname "$0")" && pwd)
@@ -21,7 +23,7 @@ for arg in "$@"; do
     case "$arg" in
     --bench) bench=yes ;;
     -h | --help)
-        sed -n '2,13p' "$0" | sed 's/^# \{0,1\}//'
+        sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'
         exit 0
         ;;
     *)
@@ -64,6 +66,12 @@ if [ -e "$config" ]; then
     echo "install.sh: keeping the existing $config"
 else
     install -m 0640 "$repo/config/ehsd.toml" "$config"
+    # The operators: the group ehsd.sysusers creates (the shipped file has none).
+    sed -i 's/^operator_group = ""/operator_group = "ehsd-operator"/' "$config"
+    grep -q '^operator_group = "ehsd-operator"' "$config" || {
+        echo "install.sh: cannot set [daemon] operator_group in $config" >&2
+        exit 1
+    }
     if getent group ehsd >/dev/null; then
         chgrp ehsd "$config"
     fi
@@ -77,4 +85,5 @@ if [ -z "$dest" ]; then
     fi
 fi
 echo "install.sh: installed ${bins[*]} and the units under ${dest:-/}"
+echo "install.sh: operators: usermod -aG ehsd,ehsd-operator NAME (ehsd alone: status, telemetry, estop)"
 echo "install.sh: edit /etc/ehsd/ehsd.toml, then: systemctl enable --now ehsd"
