@@ -337,6 +337,20 @@ fn a_uid_at_its_limit_still_gets_estop_through_and_nothing_else() {
 }
 
 #[test]
+fn a_flood_over_the_limit_cannot_crowd_out_an_estop() {
+    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 1);
+    let _held = connect(&server);
+    // Silent connections over the limit, more than are kept: the oldest make room
+    // (the clock stands still, so no grace has run out).
+    let mut flood: Vec<_> = (0..40).map(|_| connect(&server)).collect();
+    let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
+    assert_eq!(response(&estop), Response::message("e-stopped"));
+    assert!(error_of(&read_line(&mut flood[0])).starts_with("ehsd is busy"));
+    assert!(is_closed(&mut flood[0]));
+    assert!(is_quiet(&flood[39]), "the newest is kept for its grace");
+}
+
+#[test]
 fn a_non_operator_may_watch_and_estop_but_not_command() {
     let uid = nix::unistd::geteuid();
     let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));

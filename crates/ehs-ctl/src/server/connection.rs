@@ -113,7 +113,6 @@ impl Conn {
     pub(crate) fn new(stream: UnixStream, peer: Peer, admitted: Admit, now: Instant) -> Self {
         let phase = match &admitted {
             Admit::Refused(reason) => Phase::Refused(reason.clone()),
-            Admit::Dropped(_) => Phase::Closing,
             Admit::Served => Phase::Requests,
         };
         Self {

@@ -220,19 +220,13 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
             }
         };
         let admitted = self.admission.admit(peer.uid, &self.setup.limits);
-        if let Admit::Refused(reason) | Admit::Dropped(reason) = &admitted {
+        if let Admit::Refused(reason) = &admitted {
             self.refusals.refused(&peer, reason, now);
+            if self.admission.too_many_refused() {
+                self.evict_oldest_refused(now);
+            }
         }
-        let dropped = match &admitted {
-            Admit::Dropped(reason) => Some(Response::error(reason.clone())),
-            Admit::Served | Admit::Refused(_) => None,
-        };
         let mut conn = Conn::new(stream, peer, admitted, now);
-        if let Some(answer) = dropped {
-            conn.send_line(&answer, now);
-            let _ = conn.flush(now);
-            return;
-        }
         conn.operator = self.setup.access.is_operator(&peer);
         if conn.operator {
             conn.allow_lines_of(MAX_UPLOAD_BYTES);
@@ -241,6 +235,23 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
         self.next_id += 1;
         self.conns.insert(id, conn);
         self.serve_io(id, PollFlags::POLLIN, now);
+    }
+
+    /// Closes the connection over a limit kept longest (with its reason), to make room
+    /// for a newer one's e-stop.
+    fn evict_oldest_refused(&mut self, now: Instant) {
+        let oldest = self
+            .conns
+            .values_mut()
+            .find(|c| matches!(c.phase, Phase::Refused(_)) && !c.gone);
+        if let Some(conn) = oldest {
+            if let Phase::Refused(reason) = &conn.phase {
+                let reason = Response::error(reason.clone());
+                conn.send_line(&reason, now);
+            }
+            let _ = conn.flush(now);
+            conn.gone = true;
+        }
     }
 
     /// Reads, runs and answers what connection `id` is ready for.

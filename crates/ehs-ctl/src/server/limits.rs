@@ -14,8 +14,8 @@ pub const MAX_CONNECTIONS: usize = 128;
 pub const MAX_TELEMETRY_STREAMS_PER_UID: usize = 4;
 /// Telemetry streams open at once, all uids together.
 pub const MAX_TELEMETRY_STREAMS: usize = 16;
-/// Connections over a limit kept at once, each for [`ESTOP_GRACE`], to run an `estop`
-/// they send; beyond this a connection over a limit is closed at once.
+/// Connections over a limit kept at once, each for at most [`ESTOP_GRACE`], to run an
+/// `estop` they send; a new one beyond this makes room by closing the oldest.
 pub(crate) const MAX_REFUSED: usize = 32;
 /// How long a connection over a limit may take to send an `estop`.
 pub(crate) const ESTOP_GRACE: Duration = Duration::from_millis(100);
@@ -47,8 +47,6 @@ pub(crate) enum Admit {
     Served,
     /// Over a limit: it may still send an `estop` within [`ESTOP_GRACE`]; the reason.
     Refused(String),
-    /// Over every limit: closed at once with the reason.
-    Dropped(String),
 }
 
 /// Counts of open connections and streams, by uid.
@@ -77,12 +75,13 @@ impl Admission {
             self.served += 1;
             return Admit::Served;
         };
-        if self.refused < MAX_REFUSED {
-            self.refused += 1;
-            Admit::Refused(reason)
-        } else {
-            Admit::Dropped(reason)
-        }
+        self.refused += 1;
+        Admit::Refused(reason)
+    }
+
+    /// True while more connections over a limit are kept than [`MAX_REFUSED`].
+    pub(crate) fn too_many_refused(&self) -> bool {
+        self.refused > MAX_REFUSED
     }
 
     /// A connection that [`Admit`] counted has closed.
@@ -93,7 +92,6 @@ impl Admission {
                 self.served -= 1;
             }
             Admit::Refused(_) => self.refused -= 1,
-            Admit::Dropped(_) => {}
         }
     }
 
@@ -159,7 +157,7 @@ mod tests {
     }
 
     #[test]
-    fn refusals_are_kept_only_up_to_their_own_cap() {
+    fn refusals_past_their_cap_are_flagged() {
         let limits = Limits {
             connections_per_uid: 1,
             ..Limits::default()
@@ -169,7 +167,11 @@ mod tests {
         for _ in 0..MAX_REFUSED {
             assert!(matches!(admission.admit(7, &limits), Admit::Refused(_)));
         }
-        assert!(matches!(admission.admit(7, &limits), Admit::Dropped(_)));
+        assert!(!admission.too_many_refused());
+        let one_more = admission.admit(7, &limits);
+        assert!(admission.too_many_refused());
+        admission.release(7, &one_more);
+        assert!(!admission.too_many_refused());
     }
 
     #[test]
