@@ -28,7 +28,7 @@ impl Log {
     fn audit_lines(&self) -> Vec<String> {
         let text = String::from_utf8(self.0.lock().unwrap().clone()).unwrap();
         text.lines()
-            .filter(|l| l.contains(" audit:"))
+            .filter(|l| l.contains(" audit: "))
             .map(str::to_owned)
             .collect()
     }
@@ -52,6 +52,7 @@ fn operator_commands_refusals_and_estops_are_logged_with_the_uid() {
     let subscriber = tracing_subscriber::fmt()
         .with_writer(move || writer.clone())
         .with_ansi(false)
+        .with_target(false)
         .without_time()
         .finish();
     tracing::subscriber::set_global_default(subscriber).unwrap();

@@ -1,5 +1,6 @@
 //! The audit trail: every operator command accepted or refused, every e-stop and every
-//! refused connection, with the peer's uid and pid (tracing target `audit`).
+//! refused connection, with the peer's uid and pid (tracing target `audit`, each
+//! message starting `audit: ` for logs that do not show targets).
 
 use std::time::{Duration, Instant};
 
@@ -16,12 +17,12 @@ pub(crate) fn answered(peer: &Peer, cmd: &str, response: &Response) {
     let Peer { uid, pid, .. } = *peer;
     match response {
         Response::Error(error) => {
-            warn!(target: "audit", uid, pid, cmd, "refused by ehsd: {error}");
+            warn!(target: "audit", uid, pid, cmd, "audit: refused by ehsd: {error}");
         }
         Response::Done {
             message: Some(message),
-        } => info!(target: "audit", uid, pid, cmd, "accepted: {message}"),
-        _ => info!(target: "audit", uid, pid, cmd, "accepted"),
+        } => info!(target: "audit", uid, pid, cmd, "audit: accepted: {message}"),
+        _ => info!(target: "audit", uid, pid, cmd, "audit: accepted"),
     }
 }
 
@@ -29,7 +30,7 @@ pub(crate) fn answered(peer: &Peer, cmd: &str, response: &Response) {
 pub(crate) fn not_an_operator(peer: &Peer, request: &Request) {
     let Peer { uid, pid, .. } = *peer;
     let cmd = request.cmd();
-    warn!(target: "audit", uid, pid, cmd, "refused: not an operator");
+    warn!(target: "audit", uid, pid, cmd, "audit: refused: not an operator");
 }
 
 /// An operator command handed to the handler, before its answer (an upload's size).
@@ -38,7 +39,7 @@ pub(crate) fn forwarded(peer: &Peer, request: &Request) {
     let cmd = request.cmd();
     if let Request::UploadTrajectory { name, csv } = request {
         let bytes = csv.len();
-        info!(target: "audit", uid, pid, cmd, bytes, "trajectory upload {name:?} received");
+        info!(target: "audit", uid, pid, cmd, bytes, "audit: trajectory upload {name:?} received");
     }
 }
 
@@ -62,7 +63,7 @@ impl Refusals {
         }
         let Peer { uid, pid, .. } = *peer;
         let also = std::mem::take(&mut self.unlogged);
-        warn!(target: "audit", uid, pid, also_refused = also, "connection refused: {reason}");
+        warn!(target: "audit", uid, pid, also_refused = also, "audit: connection refused: {reason}");
         self.last = Some(now);
     }
 }
