@@ -2,9 +2,12 @@
 //! socket, one JSON request per line, one JSON response per line (`docs/ehsctl.md`).
 //!
 //! * [`Request`], [`Response`], [`Status`], [`TelemetryLine`]: the protocol, as plain
-//!   serde types with no dependency on the daemon.
+//!   serde types with no dependency on the daemon, versioned by [`SCHEMA_VERSION`].
+//!   [`Request`] is also `ehsctl`'s command line.
 //! * [`Server`]: binds the socket (mode, group, stale-file handling) and serves it on a
-//!   non-real-time thread through a [`Handler`] the daemon implements.
+//!   non-real-time thread through a [`Handler`] the daemon implements; who may send
+//!   which request ([`Access`], from the peer's `SO_PEERCRED`) and how much one client
+//!   may hold ([`Limits`]).
 //! * [`Client`]: the blocking client `ehsctl` uses.
 //!
 //! ```no_run
