@@ -4,22 +4,13 @@
 //! one-line errors for a bad plant file. What is asserted does not depend on how fast
 //! the machine is: the joint runs on simulated time, the waits are generous.
 
+mod rig;
+
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, Output, Stdio};
 
-use ehs_ctl::{Client, Request, Response, Status};
-
-/// How long a test waits for something the daemon does (a busy machine is slow).
-const WAIT: Duration = Duration::from_secs(30);
-
-/// The repository's `config/FILE`.
-fn shipped(file: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../config")
-        .join(file)
-}
+use rig::process::{ehsd, shipped, status_when};
 
 /// A sim-backend config in `dir` running the gait on the joint of `plant_file`, with
 /// `extra` lines in `[sim]`. Deadline faults are relaxed as in `config/sim.toml`.
@@ -62,52 +53,25 @@ plant_file = "{plant}"
 /// `ehsd --config CONFIG --duration S --summary DIR/summary.json`, started.
 fn timed_run(config: &Path, seconds: f64) -> Child {
     let summary = config.with_file_name("summary.json");
-    Command::new(env!("CARGO_BIN_EXE_ehsd"))
-        .arg("--config")
-        .arg(config)
-        .arg("--duration")
-        .arg(seconds.to_string())
-        .arg("--summary")
+    ehsd(config, &["--duration", &seconds.to_string(), "--summary"])
         .arg(&summary)
-        .env_remove("JOURNAL_STREAM")
-        .env("RUST_LOG", "info")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .expect("ehsd starts")
 }
 
-/// Waits for the run to end: its summary and its log.
-fn finish(mut child: Child, config: &Path) -> (serde_json::Value, String) {
+/// Waits for the run to end with the exit status `code` (0: clean; 3: ended with a
+/// latched fault, `ehsd::supervisor::exit::FAULTED`): its summary and its log.
+fn finish(mut child: Child, config: &Path, code: i32) -> (serde_json::Value, String) {
     let mut log = String::new();
     if let Some(mut stderr) = child.stderr.take() {
         stderr.read_to_string(&mut log).unwrap();
     }
     let status = child.wait().unwrap();
-    assert!(status.success(), "{status:?}\n{log}");
+    assert_eq!(status.code(), Some(code), "{status:?}\n{log}");
     let summary = std::fs::read(config.with_file_name("summary.json")).unwrap();
     (serde_json::from_slice(&summary).unwrap(), log)
-}
-
-/// The daemon's status over its socket.
-fn status(socket: &Path) -> Option<Status> {
-    let mut client = Client::connect(socket).ok()?;
-    match client.request(&Request::Status).ok()?.0 {
-        Response::Status(s) => Some(*s),
-        _ => None,
-    }
-}
-
-/// Polls the status until `done` holds for it.
-fn status_when(socket: &Path, done: impl Fn(&Status) -> bool) -> Status {
-    let deadline = Instant::now() + WAIT;
-    loop {
-        if let Some(s) = status(socket).filter(|s| done(s)) {
-            return s;
-        }
-        assert!(Instant::now() < deadline, "status never got there");
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 #[test]
@@ -124,7 +88,7 @@ fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
         s.divergence_deg.is_finite() && s.warnings.is_empty(),
         "{s:?}"
     );
-    let (summary, log) = finish(run, &cfg);
+    let (summary, log) = finish(run, &cfg, 0);
     assert_eq!(summary["final_state"], "disabled", "{summary}");
     assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
     assert!(
@@ -176,7 +140,7 @@ fn a_dead_time_beyond_the_band_is_a_warning_in_the_log_the_status_and_the_summar
         s.estimates.dead_time_at_limit && s.state == "running",
         "{s:?}"
     );
-    let (summary, log) = finish(run, &cfg);
+    let (summary, log) = finish(run, &cfg, 0);
     // A warning, not a trip; each logged once with its code.
     assert_eq!(summary["final_state"], "disabled", "{summary}");
     assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
@@ -200,7 +164,7 @@ fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
     let dir = tempfile::tempdir().unwrap();
     let extra = "reversed_valve_after_s = 3.0";
     let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), extra);
-    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg);
+    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg, 3);
     assert_eq!(summary["final_state"], "faulted", "{summary}");
     let fault = &summary["faults"][0];
     let t_s = fault["t_s"].as_f64().unwrap();
@@ -218,11 +182,7 @@ fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
 
 /// `ehsd --config CONFIG`, which must refuse to start: its error line.
 fn refused(config: &Path) -> String {
-    let out: Output = Command::new(env!("CARGO_BIN_EXE_ehsd"))
-        .arg("--config")
-        .arg(config)
-        .output()
-        .unwrap();
+    let out: Output = ehsd(config, &[]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!err.contains("panicked"), "{err}");
