@@ -82,6 +82,8 @@ pub struct Daemon {
     heartbeat: Heartbeat,
     started: Instant,
     last_reload: Option<String>,
+    /// The uploaded trajectory in use, as its client named it (status shows it).
+    uploaded: Option<String>,
     /// Set when the control thread hands back a safety update: whether it applied it.
     safety_applied: Option<bool>,
 }
@@ -122,6 +124,7 @@ impl Daemon {
             },
             started: Instant::now(),
             last_reload: None,
+            uploaded: None,
             safety_applied: None,
         })
     }

@@ -56,6 +56,7 @@ impl Daemon {
         }
         if new.reference != self.config.reference {
             let t = requests::build_trajectory(&new)?;
+            self.uploaded = None;
             self.trajectory = t.clone();
             self.push_update(Update::Trajectory(t))?;
         }

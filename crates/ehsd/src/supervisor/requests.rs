@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
 use ehs_ctl::{Request, Response};
-use ehs_trajectory::Trajectory;
+use ehs_trajectory::{CsvPath, Trajectory, TrajectorySpec};
 
 use super::Daemon;
 use crate::core::{Command, SharedTrajectory};
@@ -62,12 +62,16 @@ impl Daemon {
                 let r = self.select_trajectory(&name);
                 done(r, "trajectory selected for the next start")
             }
+            Request::UploadTrajectory { name, csv } => {
+                let r = self.upload_trajectory(&name, &csv);
+                done(r, "trajectory uploaded: selected for the next start")
+            }
             Request::Telemetry { .. } => Response::error("telemetry is streamed by the server"),
         }
     }
 
-    /// Selects the trajectory of the next start (refused while driving the valve).
-    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+    /// Refuses to change the trajectory while driving the valve.
+    fn may_change_trajectory(&self) -> Result<()> {
         if matches!(
             self.state(),
             StateCode::Running | StateCode::Holding | StateCode::Stopping
@@ -77,14 +81,42 @@ impl Daemon {
                 self.state().name()
             );
         }
+        Ok(())
+    }
+
+    /// Selects the built-in trajectory `name` for the next start. A file name is
+    /// refused: the daemon opens no file a client names (uploads carry the samples).
+    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+        self.may_change_trajectory()?;
         let mut config = self.config.clone();
         config.reference.trajectory = name
             .parse()
             .with_context(|| format!("trajectory '{name}'"))?;
+        if let TrajectorySpec::Csv(_) = config.reference.trajectory {
+            bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
+        }
         let t = build_trajectory(&config)?;
         self.trajectory = t.clone();
         self.push_update(Update::Trajectory(t))?;
         self.config = config;
+        self.uploaded = None;
+        Ok(())
+    }
+
+    /// Selects the trajectory through the uploaded CSV text `csv` for the next start,
+    /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys).
+    fn upload_trajectory(&mut self, name: &str, csv: &str) -> Result<()> {
+        self.may_change_trajectory()?;
+        let reference = &self.config.reference;
+        reference.validate()?;
+        let limits = ehs_plant::controller::path_limits(&self.config);
+        let path = CsvPath::parse(name, csv, &reference.csv_options(&limits))
+            .context("cannot build the uploaded trajectory")?;
+        let shared: Arc<dyn Trajectory> = Arc::new(path);
+        let t = SharedTrajectory(shared);
+        self.trajectory = t.clone();
+        self.push_update(Update::Trajectory(t))?;
+        self.uploaded = Some(name.to_owned());
         Ok(())
     }
 
