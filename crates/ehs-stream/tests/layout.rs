@@ -1,0 +1,70 @@
+//! The PlotJuggler layouts under docs/plotjuggler: well-formed as PlotJuggler reads them
+//! (each splitter's `count` and `sizes` match its children), every curve a field of the
+//! stream (live) or of the MCAP telemetry channel (`/telemetry/...`), the same plots in
+//! both.
+
+use std::collections::BTreeSet;
+
+use ehs_telemetry::Telemetry;
+
+const LIVE: &str = include_str!("../../../docs/plotjuggler/ehsd-live.xml");
+const MCAP: &str = include_str!("../../../docs/plotjuggler/ehsd-mcap.xml");
+
+/// The curve names of a layout, in order, after checking its splitters.
+fn curves(xml: &str) -> Vec<String> {
+    let doc = roxmltree::Document::parse(xml).unwrap();
+    let root = doc.root_element();
+    assert_eq!(root.tag_name().name(), "root");
+    assert!(root.children().any(|n| n.has_tag_name("tabbed_widget")));
+    for splitter in doc.descendants().filter(|n| n.has_tag_name("DockSplitter")) {
+        let count: usize = splitter.attribute("count").unwrap().parse().unwrap();
+        let children = splitter
+            .children()
+            .filter(|n| n.has_tag_name("DockArea") || n.has_tag_name("DockSplitter"))
+            .count();
+        assert_eq!(children, count);
+        let sizes: Vec<f64> = splitter
+            .attribute("sizes")
+            .unwrap()
+            .split(';')
+            .map(|s| s.parse().unwrap())
+            .collect();
+        assert_eq!(sizes.len(), count);
+        assert!((sizes.iter().sum::<f64>() - 1.0).abs() < 1e-3);
+    }
+    doc.descendants()
+        .filter(|n| n.has_tag_name("curve"))
+        .map(|n| n.attribute("name").unwrap().to_owned())
+        .collect()
+}
+
+#[test]
+fn every_curve_of_the_layouts_is_a_telemetry_field() {
+    let schema = serde_json::to_value(schemars::schema_for!(Telemetry)).unwrap();
+    let fields: BTreeSet<String> = schema["properties"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| format!("/{k}"))
+        .collect();
+    let live = curves(LIVE);
+    for c in &live {
+        assert!(fields.contains(c), "{c} is not a field of the stream");
+    }
+    // The signals that matter are there.
+    for c in [
+        "/ref_rad",
+        "/theta_meas_rad",
+        "/error_used_rad",
+        "/current_a",
+        "/pl_pa",
+        "/latency_s",
+        "/dead_time_est_s",
+        "/flow_gain_est_ratio",
+    ] {
+        assert!(live.iter().any(|l| l == c), "{c} is not plotted");
+    }
+    let mcap = curves(MCAP);
+    let expected: Vec<String> = live.iter().map(|c| format!("/telemetry{c}")).collect();
+    assert_eq!(mcap, expected);
+}
