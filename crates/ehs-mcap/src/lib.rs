@@ -19,9 +19,6 @@
 //! Nothing here panics on bad input: a failing writer or an unencodable message is an
 //! [`Error`]. The recorder does no real-time work: it belongs on a thread that may block.
 
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
-
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};

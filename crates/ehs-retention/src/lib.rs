@@ -8,9 +8,6 @@
 //! and whether the running files alone are over the cap. Sizes are the files' lengths.
 //! It may block on the file system: call it off the real-time thread.
 
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
-
 use std::io;
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;

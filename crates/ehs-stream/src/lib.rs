@@ -9,9 +9,6 @@
 //! unauthenticated and unencrypted: it carries a person's movement data to whoever is at
 //! the target address.
 
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
-
 use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 

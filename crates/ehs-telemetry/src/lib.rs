@@ -11,9 +11,6 @@
 //! so that a rig run and its simulation open side by side. Each type has a JSON schema
 //! (`schemars::JsonSchema`), with the doc comments below as the fields' descriptions.
 
-#![forbid(unsafe_code)]
-#![warn(missing_docs)]
-
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
