@@ -149,8 +149,11 @@ impl<W: Write + Seek> Recorder<W> {
         };
         self.writer.write_to_known_channel(&header, &data)?;
         let last = *self.last_flush_ns.get_or_insert(log_time_ns);
-        if self.options.flush_interval_ns > 0
-            && log_time_ns.saturating_sub(last) >= self.options.flush_interval_ns
+        if log_time_ns < last {
+            // A new run's clock (several runs in one file): count from its time.
+            self.last_flush_ns = Some(log_time_ns);
+        } else if self.options.flush_interval_ns > 0
+            && log_time_ns - last >= self.options.flush_interval_ns
         {
             self.flush()?;
             self.last_flush_ns = Some(log_time_ns);

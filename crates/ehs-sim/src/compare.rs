@@ -64,6 +64,11 @@ pub struct CompareArgs {
     /// Output directory.
     #[arg(long, default_value = "out/compare")]
     pub out: PathBuf,
+    /// Also write every run to this MCAP file: one `/<run>/telemetry` channel per run
+    /// (ehsd's telemetry schema, for Foxglove and PlotJuggler), each run's metrics and
+    /// the configuration as metadata and attachments.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Parses `--dead-time-drift AMPLITUDE_S[,PERIOD_S]`.
@@ -223,7 +228,18 @@ pub fn run(args: &CompareArgs) -> Result<()> {
     );
     let runs = plan.execute(progress::printer());
     print!("{}", report::table(&runs));
-    write_outputs(&args.out, &spec, &delays, &runs)
+    write_outputs(&args.out, &spec, &delays, &runs)?;
+    if let Some(path) = &args.mcap {
+        let files: Vec<&Path> = [&args.config, &args.plant]
+            .into_iter()
+            .flatten()
+            .map(PathBuf::as_path)
+            .collect();
+        let command: Vec<String> = std::env::args().collect();
+        report::write_mcap(path, &runs, &files, &command.join(" "))?;
+        eprintln!("ehs-sim: wrote {} ({} runs)", path.display(), runs.len());
+    }
+    Ok(())
 }
 
 /// What the run adds to the nominal case, for the first line.

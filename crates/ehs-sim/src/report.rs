@@ -1,12 +1,17 @@
-//! Outputs of a study: one CSV per run, `metrics.json`, a text table and plots.
+//! Outputs of a study: one CSV per run, `metrics.json`, a text table, plots and an MCAP
+//! recording of every run.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use ehs_control::{Estimates, Implausible};
+use ehs_mcap::{Options, Recorder, config_record, log_time_ns, run_metadata};
 use ehs_plot::{Panel, Series, render};
+use ehs_telemetry::{Telemetry, finite};
 use serde::Serialize;
 
+use crate::closed_loop::Sample;
 use crate::metrics::Metrics;
 use crate::study::RunRecord;
 
@@ -66,6 +71,86 @@ pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
     }
     w.flush()
         .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// One period of a run as ehsd's telemetry (no safety state or timing offline).
+fn telemetry(cycle: u64, s: &Sample) -> Telemetry {
+    let e: &Estimates = &s.estimates;
+    // Only a law that estimates has the flags.
+    let estimating = e.dead_time_s.is_finite();
+    let (implausible_code, implausible_ratio) = match e.implausible {
+        None => (0, None),
+        Some(Implausible::FlowGain(r)) => (1, finite(r)),
+        Some(Implausible::Supply(r)) => (2, finite(r)),
+        Some(Implausible::Inertia(r)) => (3, finite(r)),
+    };
+    Telemetry {
+        cycle,
+        t_s: s.t_s,
+        ref_rad: finite(s.ref_rad),
+        theta_meas_rad: finite(s.theta_meas_rad),
+        theta_true_rad: finite(s.theta_true_rad),
+        theta_used_rad: finite(s.theta_used_rad),
+        error_rad: finite(s.theta_true_rad - s.ref_rad),
+        error_used_rad: finite(s.theta_used_rad - s.ref_rad),
+        current_a: finite(s.current_a),
+        pl_pa: finite(s.pl_meas_pa),
+        pl_true_pa: finite(s.pl_true_pa),
+        disturbance_nm: finite(s.disturbance_nm),
+        dead_time_est_s: finite(e.dead_time_s),
+        flow_gain_est_ratio: finite(e.flow_gain),
+        supply_est_pa: finite(e.supply_pressure_pa),
+        inertia_est_kg_m2: finite(e.inertia_kg_m2),
+        damping_est_nm_s_rad: finite(e.damping_nm_s_rad),
+        gravity_torque_est_nm: finite(e.gravity_torque_nm),
+        external_torque_est_nm: finite(e.external_torque_nm),
+        dead_time_at_limit: estimating.then_some(u8::from(e.dead_time_at_limit)),
+        implausible_code: estimating.then_some(implausible_code),
+        implausible_ratio,
+        ..Telemetry::default()
+    }
+}
+
+/// Writes every run to one MCAP file: `/<label>/telemetry` per run (every period, ehsd's
+/// telemetry schema), a `metrics` metadata record per run, a `run` record (the
+/// `command`), and each of `files` (the configuration, the plant file) attached.
+pub fn write_mcap(path: &Path, runs: &[RunRecord], files: &[&Path], command: &str) -> Result<()> {
+    let context = || format!("cannot write {}", path.display());
+    let mut r = Recorder::create(path, Options::default()).with_context(context)?;
+    let extra = [("command".to_owned(), command.to_owned())];
+    r.metadata(
+        "run",
+        run_metadata("ehs-sim", env!("CARGO_PKG_VERSION"), extra),
+    )
+    .with_context(context)?;
+    for file in files {
+        let content =
+            std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+        config_record(&mut r, &file.display().to_string(), &content, 0, "start")
+            .with_context(context)?;
+    }
+    for run in runs {
+        let prefix = format!("/{}", run.label());
+        let channel = r
+            .channel::<Telemetry>(&format!("{prefix}/telemetry"))
+            .with_context(context)?;
+        for (cycle, s) in (0u64..).zip(&run.samples) {
+            r.write(&channel, log_time_ns(s.t_s), &telemetry(cycle, s))
+                .with_context(context)?;
+        }
+        let mut entries = vec![
+            ("topic_prefix".to_owned(), prefix),
+            ("controller".to_owned(), run.controller.name().to_owned()),
+            ("trajectory".to_owned(), run.trajectory.clone()),
+            ("delay_s".to_owned(), run.delay_s.to_string()),
+        ];
+        if let serde_json::Value::Object(m) = serde_json::to_value(&run.metrics)? {
+            entries.extend(m.into_iter().map(|(k, v)| (k, v.to_string())));
+        }
+        r.metadata("metrics", entries.into_iter().collect())
+            .with_context(context)?;
+    }
+    r.finish().with_context(context)
 }
 
 #[derive(Serialize)]
