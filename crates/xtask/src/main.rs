@@ -120,8 +120,13 @@ const CI_STEPS: &[&[&str]] = &[
 ];
 
 /// Python packages the tests use: cantools (independent DBC decoding and AUTOSAR E2E
-/// checks) and scipy (the independent integration of the plant model).
-const PYTHON_PACKAGES: &[(&str, &str)] = &[("cantools", "cantools"), ("scipy", "scipy")];
+/// checks), scipy (the independent integration of the plant model) and mcap (the
+/// reference reader of the MCAP recordings).
+const PYTHON_PACKAGES: &[(&str, &str)] = &[
+    ("cantools", "cantools"),
+    ("scipy", "scipy"),
+    ("mcap", "mcap"),
+];
 
 /// Installs the missing [`PYTHON_PACKAGES`] with pip.
 fn ensure_python_packages() -> anyhow::Result<()> {
