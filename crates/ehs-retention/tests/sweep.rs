@@ -119,3 +119,43 @@ fn a_directory_that_cannot_be_listed_is_an_error() {
     let e = sweep(0, &kinds, &[]).unwrap_err();
     assert!(matches!(e, Error::List { .. }), "{e}");
 }
+
+#[test]
+fn a_run_path_names_each_run_by_its_start_in_utc_and_its_kind_finds_them_all() {
+    use ehs_retention::RunPath;
+    let at = |secs: u64| SystemTime::UNIX_EPOCH + Duration::from_secs(secs);
+    let p = RunPath::new("/var/log/ehsd/ehsd-{start}.mcap").unwrap();
+    assert_eq!(
+        p.at(at(0)),
+        Path::new("/var/log/ehsd/ehsd-19700101T000000Z.mcap")
+    );
+    // 2000-02-29 12:34:56, 2026-12-16 19:03:12, 2100-03-01 00:00:00.
+    assert_eq!(
+        p.at(at(951_827_696)).file_name().unwrap(),
+        "ehsd-20000229T123456Z.mcap"
+    );
+    assert_eq!(
+        p.at(at(1_797_447_792)).file_name().unwrap(),
+        "ehsd-20261216T190312Z.mcap"
+    );
+    assert_eq!(
+        p.at(at(4_107_542_400)).file_name().unwrap(),
+        "ehsd-21000301T000000Z.mcap"
+    );
+    let fixed = RunPath::new("out/run.mcap").unwrap();
+    assert_eq!(fixed.at(at(5)), Path::new("out/run.mcap"));
+    for bad in ["/var/{start}/x.mcap", "a-{start}-{start}.mcap"] {
+        assert!(RunPath::new(bad).is_err(), "{bad}");
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let template = RunPath::new(dir.path().join("ehsd-{start}.mcap")).unwrap();
+    let old = file(dir.path(), "ehsd-20260101T000000Z.mcap", 600, 100);
+    let running = template.at(SystemTime::now());
+    std::fs::write(&running, vec![0u8; 600]).unwrap();
+    file(dir.path(), "other.mcap", 600, 200);
+    let s = sweep(1_000, &[template.kind().unwrap()], &[&running]).unwrap();
+    assert_eq!(s.removed.len(), 1);
+    assert_eq!(s.removed[0].path, old);
+    assert!(running.exists());
+}
