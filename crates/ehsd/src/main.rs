@@ -8,14 +8,12 @@
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use ehs_config::Config;
-use ehsd::supervisor::{Daemon, RunOptions};
+use ehsd::supervisor::{Daemon, RunOptions, exit, signals};
 use tracing::{error, info};
 
 #[derive(Parser)]
@@ -80,8 +78,9 @@ fn check_duration(d: f64) -> Result<f64> {
     Ok(d)
 }
 
-fn run(cli: Cli) -> Result<()> {
-    let config = Config::load(&cli.config)?;
+/// Runs the command; the exit status of a run that ended (errors are returned).
+fn run(cli: Cli) -> Result<u8> {
+    let config = Config::load(&cli.config).map_err(|e| exit::refused(e.into()))?;
     if let Some(Sub::Selftest { duration, json }) = cli.command {
         let duration = check_duration(duration)?;
         let result = ehs_rt::selftest(&config.realtime, Duration::from_secs_f64(duration))?;
@@ -90,9 +89,13 @@ fn run(cli: Cli) -> Result<()> {
         } else {
             println!("{result}");
         }
-        return Ok(());
+        return Ok(if result.passed() { 0 } else { 2 });
     }
-    let duration_s = cli.duration.map(check_duration).transpose()?;
+    let duration_s = cli
+        .duration
+        .map(check_duration)
+        .transpose()
+        .map_err(exit::refused)?;
     // Where the results go must exist before the run, not be found missing after it.
     if let Some(dir) = cli
         .summary
@@ -107,14 +110,7 @@ fn run(cli: Cli) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("--plots: cannot create {}", dir.display()))?;
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    let reload = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(signal, stop.clone())
-            .context("cannot install signal handlers")?;
-    }
-    signal_hook::flag::register(signal_hook::consts::SIGHUP, reload.clone())
-        .context("cannot install signal handlers")?;
+    let signals = signals::listen()?;
     info!(config = %cli.config.display(), "starting");
     let mut daemon = Daemon::start(
         config,
@@ -122,10 +118,10 @@ fn run(cli: Cli) -> Result<()> {
             config_path: cli.config.clone(),
             duration_s,
             live: std::io::stderr().is_terminal(),
-            keep_history: cli.plots.is_some(),
+            plots: cli.plots.clone(),
         },
     )?;
-    let summary = daemon.run(&stop, &reload)?;
+    let summary = daemon.run(&signals)?;
     let json = serde_json::to_string_pretty(&summary)?;
     if duration_s.is_some() {
         println!("{json}");
@@ -133,18 +129,14 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(path) = &cli.summary {
         std::fs::write(path, &json).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    if let (Some(dir), Some(history)) = (&cli.plots, daemon.history()) {
-        let png = history.render(dir)?;
-        info!(path = %png.display(), "plots written");
-    }
-    Ok(())
+    Ok(summary.exit_status())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(status) => ExitCode::from(status),
         Err(e) => {
             let line = e
                 .chain()
@@ -153,7 +145,7 @@ fn main() -> ExitCode {
                 .join(": ");
             error!("{line}");
             eprintln!("ehsd: error: {line}");
-            ExitCode::FAILURE
+            ExitCode::from(exit::of_error(&e))
         }
     }
 }

@@ -215,11 +215,10 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
             exec_s: exec_ns as f64 * 1e-9,
             consecutive_overruns: stats.counters().consecutive_missed,
         };
-        let mut record = core.cycle_checked(timing, || match control.now_ns() {
+        let record = core.cycle_checked(timing, || match control.now_ns() {
             Ok(t) => t.saturating_sub(start_ns) as f64 * 1e-9,
             Err(_) => f64::INFINITY,
         });
-        record.theta_true_rad = core.link().bus().true_angle_rad().unwrap_or(f64::NAN);
         publish(shared, &mut ch, record);
         exec_ns = timer.since_wake_ns()?;
         ch.samples.push(CycleSample {
@@ -292,7 +291,7 @@ fn take_update<B: ControlBus>(
 /// Publishes a period's record: state and fault code through atomics, the record
 /// through the telemetry ring (counted when the ring is full).
 fn publish(shared: &Shared, ch: &mut Channels, record: CycleRecord) {
-    shared.state.store(record.state as u8, Ordering::Release);
+    shared.state.store(record.state.code(), Ordering::Release);
     shared
         .fault_code
         .store(record.fault_code, Ordering::Release);
