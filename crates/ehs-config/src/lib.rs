@@ -284,6 +284,35 @@ mod tests {
     }
 
     #[test]
+    fn the_telemetry_sinks_are_off_by_default_and_checked_with_their_keys() {
+        let t = Config::default().telemetry;
+        assert!(t.mcap_path.is_empty() && t.stream_udp.is_empty());
+        assert_eq!((t.stream_hz, t.disk_cap_mb), (200.0, 0.0));
+        let ok = parse(
+            "[telemetry]\nmcap_path = \"/var/log/ehsd/ehsd-{start}.mcap\"\nstream_udp = \"[::1]:9870\"\nstream_hz = 50\ndisk_cap_mb = 500\n",
+        )
+        .unwrap();
+        assert_eq!(ok.telemetry.stream_udp, "[::1]:9870");
+        for (text, key) in [
+            ("stream_hz = 0", "stream_hz"),
+            ("stream_hz = 20000", "stream_hz"),
+            ("stream_udp = \"localhost\"", "stream_udp"),
+            ("stream_udp = \":9870\"", "stream_udp"),
+            ("stream_udp = \"host:0\"", "stream_udp"),
+            ("disk_cap_mb = -1", "disk_cap_mb"),
+            ("mcap_path = \"/var/{start}/run.mcap\"", "mcap_path"),
+            ("mcap_path = \"{start}-{start}.mcap\"", "mcap_path"),
+        ] {
+            let e = parse(&format!("[telemetry]\n{text}\n")).unwrap_err();
+            assert!(
+                e.reason.contains(&format!("[telemetry] {key}")),
+                "{text}: {e}"
+            );
+            assert_eq!(e.location.map(|l| l.0), Some(2), "{text}: {e}");
+        }
+    }
+
+    #[test]
     fn daemon_sections_are_checked_with_their_keys() {
         let e = parse("[realtime]\npriority = 0\n").unwrap_err();
         assert!(e.reason.contains("[realtime] priority"), "{e}");

@@ -79,6 +79,17 @@ impl BusParams {
 pub struct TelemetryParams {
     /// CSV file of every period (empty: none).
     pub csv_path: String,
+    /// MCAP recording of the run (empty: none); `{start}` in the file name is the run's
+    /// start time (UTC), so that every run keeps its own file.
+    pub mcap_path: String,
+    /// Live stream of the telemetry to PlotJuggler, `HOST:PORT` (empty: none). It is
+    /// unauthenticated: a person's movement data in clear.
+    pub stream_udp: String,
+    /// Rate of the live stream (decimated on the run's clock), Hz.
+    pub stream_hz: f64,
+    /// Cap on the total size of the telemetry CSV, the MCAP recordings and the black
+    /// boxes kept, MB (0: no cap); the oldest go first, never a running file.
+    pub disk_cap_mb: f64,
     /// Interval of the status line in the log, s.
     pub log_interval_s: f64,
     /// Capacity of the control thread's telemetry ring, records.
@@ -89,6 +100,10 @@ impl Default for TelemetryParams {
     fn default() -> Self {
         Self {
             csv_path: String::new(),
+            mcap_path: String::new(),
+            stream_udp: String::new(),
+            stream_hz: 200.0,
+            disk_cap_mb: 0.0,
             log_interval_s: 1.0,
             ring_capacity: 16_384,
         }
@@ -110,8 +125,49 @@ impl TelemetryParams {
                 format!("must be in 1024..=4194304, got {}", self.ring_capacity),
             ));
         }
+        if !(self.stream_hz.is_finite() && self.stream_hz > 0.0 && self.stream_hz <= 10_000.0) {
+            return Err((
+                "stream_hz",
+                format!("must be in (0, 10000] Hz, got {}", self.stream_hz),
+            ));
+        }
+        if !self.stream_udp.is_empty() && !has_port(&self.stream_udp) {
+            return Err((
+                "stream_udp",
+                format!(
+                    "must be HOST:PORT (or \"\" for none), got '{}'",
+                    self.stream_udp
+                ),
+            ));
+        }
+        if !(self.disk_cap_mb.is_finite() && (0.0..=1e9).contains(&self.disk_cap_mb)) {
+            return Err((
+                "disk_cap_mb",
+                format!(
+                    "must be in [0, 1e9] MB (0: no cap), got {}",
+                    self.disk_cap_mb
+                ),
+            ));
+        }
+        let start = self.mcap_path.matches("{start}").count();
+        let in_name = std::path::Path::new(&self.mcap_path)
+            .file_name()
+            .map_or(0, |n| n.to_string_lossy().matches("{start}").count());
+        if start > 1 || start != in_name {
+            return Err((
+                "mcap_path",
+                "{start} may appear once, in the file name".into(),
+            ));
+        }
         Ok(())
     }
+}
+
+/// `HOST:PORT` with a port number (the host is resolved when the stream opens).
+fn has_port(target: &str) -> bool {
+    target
+        .rsplit_once(':')
+        .is_some_and(|(host, port)| !host.is_empty() && port.parse::<u16>().is_ok_and(|p| p > 0))
 }
 
 /// `[daemon]`: the control socket.

@@ -14,7 +14,7 @@ use crate::{Channel, Error, Recorder, sha256_hex, wall_clock_ns};
 pub struct RunChannels {
     /// Every period.
     pub telemetry: Channel<Telemetry>,
-    /// State changes, faults, operator commands, reloads, warnings.
+    /// State changes, faults, operator commands, reloads, sink failures.
     pub events: Channel<Event>,
     /// The latency statistics, once at the end.
     pub latency: Channel<LatencyStats>,

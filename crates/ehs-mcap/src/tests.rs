@@ -35,7 +35,7 @@ fn the_message_schemas_are_in_the_subset_foxglove_reads() {
     assert_foxglove_reads("Event", &event);
     assert_eq!(
         event["properties"]["kind"]["enum"],
-        serde_json::json!(["state", "fault", "command", "reload", "warning", "sink"])
+        serde_json::json!(["state", "fault", "command", "reload", "sink"])
     );
     let telemetry = json_schema::<Telemetry>();
     assert_eq!(telemetry["properties"]["current_a"]["type"], "number");

@@ -134,8 +134,6 @@ pub enum EventKind {
     Command,
     /// The configuration was reloaded (or the reload refused).
     Reload,
-    /// A warning began or ended.
-    Warning,
     /// A telemetry sink failed and was stopped.
     Sink,
 }
@@ -157,7 +155,8 @@ pub struct Event {
     pub text: String,
 }
 
-/// A run's timing at its end: the control thread's wake-up latency and execution time.
+/// A run's timing at its end: the control thread's wake-up latency and execution time
+/// (the percentiles absent when nothing was measured).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LatencyStats {
     /// Control periods run.
@@ -167,21 +166,29 @@ pub struct LatencyStats {
     /// Deadlines skipped in total (an overrun skips one or more).
     pub missed_deadlines: u64,
     /// Wake-up latency, median, us.
-    pub wakeup_p50_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wakeup_p50_us: Option<f64>,
     /// Wake-up latency, 99th percentile, us.
-    pub wakeup_p99_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wakeup_p99_us: Option<f64>,
     /// Wake-up latency, 99.9th percentile, us.
-    pub wakeup_p999_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wakeup_p999_us: Option<f64>,
     /// Wake-up latency, largest, us.
-    pub wakeup_max_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wakeup_max_us: Option<f64>,
     /// Execution time, median, us.
-    pub exec_p50_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exec_p50_us: Option<f64>,
     /// Execution time, 99th percentile, us.
-    pub exec_p99_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exec_p99_us: Option<f64>,
     /// Execution time, 99.9th percentile, us.
-    pub exec_p999_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exec_p999_us: Option<f64>,
     /// Execution time, largest, us.
-    pub exec_max_us: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exec_max_us: Option<f64>,
 }
 
 #[cfg(test)]

@@ -94,7 +94,7 @@ fn events_name_their_kind_in_snake_case() {
     assert_eq!(v["kind"], "fault");
     assert_eq!(serde_json::from_value::<Event>(v).unwrap(), e);
     let schema = serde_json::to_string(&schema::<Event>()).unwrap();
-    for k in ["state", "fault", "command", "reload", "warning", "sink"] {
+    for k in ["state", "fault", "command", "reload", "sink"] {
         assert!(
             schema.contains(&format!("\"const\":\"{k}\"")),
             "{k} missing: {schema}"

@@ -36,6 +36,10 @@ struct Cli {
     /// when it ends.
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
+    /// Record the run as MCAP to FILE (instead of `[telemetry] mcap_path`; `{start}` in
+    /// the name is the start time): every period, the events, the configuration.
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
     #[command(subcommand)]
     command: Option<Sub>,
 }
@@ -119,6 +123,7 @@ fn run(cli: Cli) -> Result<u8> {
             duration_s,
             live: std::io::stderr().is_terminal(),
             plots: cli.plots.clone(),
+            mcap: cli.mcap.clone(),
         },
     )?;
     let summary = daemon.run(&signals)?;

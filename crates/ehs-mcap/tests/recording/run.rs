@@ -149,14 +149,14 @@ pub fn record<W: Write + Seek>(
 pub fn latency(cycles: u64) -> LatencyStats {
     LatencyStats {
         cycles,
-        wakeup_p50_us: 13.9,
-        wakeup_p99_us: 24.6,
-        wakeup_p999_us: 40.0,
-        wakeup_max_us: 342.0,
-        exec_p50_us: 3.1,
-        exec_p99_us: 6.7,
-        exec_p999_us: 9.0,
-        exec_max_us: 30.0,
+        wakeup_p50_us: Some(13.9),
+        wakeup_p99_us: Some(24.6),
+        wakeup_p999_us: Some(40.0),
+        wakeup_max_us: Some(342.0),
+        exec_p50_us: Some(3.1),
+        exec_p99_us: Some(6.7),
+        exec_p999_us: Some(9.0),
+        exec_max_us: Some(30.0),
         ..LatencyStats::default()
     }
 }

@@ -57,6 +57,8 @@ pub struct RunOptions {
     pub live: bool,
     /// Plot the run into this directory when it ends.
     pub plots: Option<PathBuf>,
+    /// Record the run as MCAP here (instead of `[telemetry] mcap_path`).
+    pub mcap: Option<PathBuf>,
 }
 
 /// The control thread's heartbeat as the supervisor last saw it move.
@@ -96,7 +98,12 @@ impl Daemon {
             InstanceLock::take(Path::new(&config.daemon.socket_path)).map_err(exit::refused)?;
         reload::check_controller(&config, 0.0).map_err(exit::refused)?;
         let trajectory = requests::build_trajectory(&config).map_err(exit::refused)?;
-        let sinks = Sinks::open(&config, options.plots.as_deref()).map_err(exit::refused)?;
+        let outputs = sinks::Outputs {
+            config_path: &options.config_path,
+            plots: options.plots.as_deref(),
+            mcap: options.mcap.as_deref(),
+        };
+        let sinks = Sinks::open(&config, outputs).map_err(exit::refused)?;
         let shared = Arc::new(Shared::default());
         let (core, control_clock) = threads::control_core(&config, &trajectory, &shared)?;
         let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
@@ -251,7 +258,7 @@ impl Daemon {
 
     /// Reloads the configuration, logging a refusal.
     fn reload_logged(&mut self) {
-        if let Err(e) = self.reload() {
+        if let Err(e) = self.reload_noted() {
             error!("{e:#}");
         }
     }
@@ -325,6 +332,10 @@ impl Daemon {
         };
         self.drain_telemetry();
         self.rings.samples.drain();
+        self.sinks.note(&sinks::Note::End(&summary::latency_stats(
+            &exit.counters,
+            &self.rings.samples,
+        )));
         self.sinks.finish();
         info!(
             uptime_s = self.started.elapsed().as_secs_f64(),

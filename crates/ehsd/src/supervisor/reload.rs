@@ -6,11 +6,29 @@ use anyhow::{Context, Result, bail};
 use ehs_config::Config;
 use tracing::info;
 
+use super::sinks::Note;
 use super::{Daemon, STATE_WAIT_S, requests};
 use crate::rt::{SafetyUpdate, Update};
 use crate::telemetry::StateCode;
 
 impl Daemon {
+    /// [`Daemon::reload`], told to the sinks: the file as read when applied, why when
+    /// refused.
+    pub(super) fn reload_noted(&mut self) -> Result<()> {
+        let result = self.reload();
+        match &result {
+            Ok(()) => match std::fs::read(&self.options.config_path) {
+                Ok(content) => self.sinks.note(&Note::Reload(Ok(&content))),
+                Err(e) => self.sinks.note(&Note::Reload(Err(&format!(
+                    "applied, but cannot read {} again: {e}",
+                    self.options.config_path.display()
+                )))),
+            },
+            Err(e) => self.sinks.note(&Note::Reload(Err(&format!("{e:#}")))),
+        }
+        result
+    }
+
     /// Reloads the configuration file: invalid files and changes that are unsafe while
     /// the joint is armed are rejected and the running configuration stays.
     pub(super) fn reload(&mut self) -> Result<()> {

@@ -10,6 +10,7 @@ use ehs_ctl::{Request, Response};
 use ehs_trajectory::Trajectory;
 
 use super::Daemon;
+use super::sinks::Note;
 use crate::core::{Command, SharedTrajectory};
 use crate::rt::Update;
 use crate::telemetry::StateCode;
@@ -47,7 +48,7 @@ impl Daemon {
             ),
             Request::Estop => done(self.command(Command::EStop), "e-stop requested"),
             Request::Reload => {
-                let r = self.reload();
+                let r = self.reload_noted();
                 done(r, "configuration reloaded")
             }
             Request::Start { trajectory } => {
@@ -91,6 +92,18 @@ impl Daemon {
     /// Sends a command to the control thread and waits for its reply (an e-stop only
     /// sets the control thread's flag).
     pub(super) fn command(&mut self, command: Command) -> Result<()> {
+        let result = self.command_unnoted(command);
+        let name = format!("{command:?}").to_lowercase();
+        let line = match &result {
+            Ok(()) => format!("{name}: accepted"),
+            Err(e) => format!("{name}: refused: {e:#}"),
+        };
+        self.sinks.note(&Note::Command(&line));
+        result
+    }
+
+    /// [`Daemon::command`] without telling the sinks.
+    fn command_unnoted(&mut self, command: Command) -> Result<()> {
         if command == Command::EStop {
             self.shared.estop.store(true, Ordering::Release);
             return Ok(());

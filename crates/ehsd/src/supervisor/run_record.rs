@@ -121,7 +121,7 @@ impl RunRecord {
 
 /// `E204 <reason> [value 1.51]: supply pressure 1.510 of the model's`: code, reason,
 /// the value that tripped it, and for an implausible estimate which one.
-fn fault_line(r: &CycleRecord) -> String {
+pub(super) fn fault_line(r: &CycleRecord) -> String {
     let kind = FaultKind::from_code(r.fault_code);
     let mut line = format!(
         "E{} {}",

@@ -1,9 +1,11 @@
 //! The `--summary` document of a run, and the tracking error it reports.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
 use ehs_ctl::OnlineEstimates;
 use ehs_rt::{CycleCounters, Percentiles};
+use ehs_telemetry::{LatencyStats, finite};
 use serde::Serialize;
 
 use super::sinks::SinkFailure;
@@ -81,6 +83,9 @@ pub struct Summary {
     pub telemetry_error: Option<String>,
     /// The same, one entry per failed sink.
     pub sink_failures: Vec<SinkFailure>,
+    /// What the sinks that report did (the MCAP recording, the UDP stream's counters, the
+    /// disk cap), by name.
+    pub sinks: BTreeMap<&'static str, serde_json::Value>,
 }
 
 impl Summary {
@@ -121,6 +126,7 @@ impl Daemon {
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),
             telemetry_error: telemetry_error(self.sinks.failures()),
             sink_failures: self.sinks.failures().to_vec(),
+            sinks: self.sinks.reports().clone(),
         }
     }
 }
@@ -134,6 +140,25 @@ fn telemetry_error(failures: &[SinkFailure]) -> Option<String> {
             .collect::<Vec<_>>()
             .join("; ")
     })
+}
+
+/// The run's timing as the MCAP recording's `/latency` carries it (an empty
+/// histogram's percentiles left out).
+pub(super) fn latency_stats(c: &CycleCounters, samples: &ehs_rt::SampleRecorder) -> LatencyStats {
+    let (w, e) = (samples.latency(), samples.exec_time());
+    LatencyStats {
+        cycles: c.cycles,
+        overruns: c.overruns,
+        missed_deadlines: c.missed_deadlines,
+        wakeup_p50_us: finite(w.p50),
+        wakeup_p99_us: finite(w.p99),
+        wakeup_p999_us: finite(w.p999),
+        wakeup_max_us: finite(w.max),
+        exec_p50_us: finite(e.p50),
+        exec_p99_us: finite(e.p99),
+        exec_p999_us: finite(e.p999),
+        exec_max_us: finite(e.max),
+    }
 }
 
 /// Error accumulation for the summary.
