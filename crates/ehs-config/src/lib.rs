@@ -352,5 +352,6 @@ mod tests {
         let c = Config::load(&path).unwrap();
         assert_eq!(c.plant, PlantParams::default());
         assert_eq!(c.controller, ControllerParams::default());
+        assert_eq!(c.telemetry, TelemetryParams::default());
     }
 }
