@@ -25,6 +25,7 @@ fn daemon(dir: &Path) -> Daemon {
         duration_s: None,
         live: false,
         plots: None,
+        mcap: None,
     };
     Daemon::start(config, options).unwrap()
 }
