@@ -480,38 +480,43 @@ fn invalid_steps_and_deadmen_are_refused() {
 }
 
 #[test]
-fn one_stray_out_of_sequence_frame_trips_the_default_deadman() {
-    // A stale frame far out of sequence is WrongSequence; the next genuine
-    // frame is too, and two Resync frames follow (resync_frames = 2): four
-    // genuine commands are not usable, more than the 3 ms deadman allows.
+fn one_stray_or_late_frame_costs_at_most_one_command_and_the_deadman_holds() {
+    // The default deadman (3 ms) allows two missing commands at 1 kHz. A
+    // stale frame far out of sequence (counter 12 after 2) is WrongSequence
+    // and leaves the reference, so the next genuine frame is Ok; a frame
+    // delivered one late (3 before 2) costs only itself.
     let mut rig = Rig::default();
     let cfg = rig.cfg;
     let command = |counter| {
         let msg = Message::ValveCommand(ValveCommand {
-            mode: ValveMode::Disabled,
-            current_a: 0.0,
+            mode: ValveMode::Active,
+            current_a: 0.002,
             ttl_ms: 3,
-            supervisor: NodeState::Disarmed,
+            supervisor: NodeState::Running,
         });
         to_can_frame(&encode(&msg, counter, &cfg).expect("encodes")).expect("ok")
     };
-    for counter in 0..8u8 {
+    let order = [0u8, 1, 2, 12, 3, 4, 6, 5, 7, 8, 9, 10];
+    for counter in order {
         rig.controller
             .bus_mut()
             .send(&command(counter))
             .expect("room");
-        if counter == 2 {
-            rig.controller.bus_mut().send(&command(12)).expect("room");
-        }
         rig.steps(10);
+        assert!(
+            !rig.node.deadman_latched(),
+            "tripped after counter {counter}"
+        );
+        assert!((rig.node.current_a() - 0.002).abs() < 1e-6);
     }
     let c = rig.link.counters(Stream::ValveCommand).expect("received");
-    assert_eq!((c.wrong_sequence, c.resync, c.ok), (2, 2, 4));
-    assert!(
-        rig.node.deadman_latched(),
-        "four unusable commands in a row trip it"
+    assert_eq!(
+        (c.initial, c.ok, c.ok_some_lost, c.wrong_sequence, c.resync),
+        (1, 8, 1, 2, 0),
+        "{c:?}"
     );
-    assert_eq!(rig.node.stats().deadman_trips, 1);
+    assert_eq!(rig.node.stats().commands, 10);
+    assert_eq!(rig.node.stats().deadman_trips, 0);
 }
 
 #[test]

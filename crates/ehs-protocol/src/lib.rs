@@ -41,6 +41,7 @@ mod e2e;
 mod frame;
 mod message;
 mod receiver;
+mod sequence;
 mod stream;
 
 pub use codec::{DecodeError, EncodeError, decode, encode};

@@ -5,6 +5,7 @@ use embedded_can::{Frame, Id};
 use crate::codec::{self, PayloadError};
 use crate::config::ProtocolConfig;
 use crate::message::Message;
+use crate::sequence::Sequence;
 use crate::stream::Stream;
 
 /// How a received frame was classified.
@@ -23,12 +24,12 @@ pub enum Classification {
     },
     /// Same counter as the last accepted frame: stale copy, not usable.
     Repeated,
-    /// Counter jumped by more than `max_delta_counter` (or backwards): not
-    /// usable. The counter becomes the new reference and the stream
-    /// re-synchronises.
+    /// Counter outside the window (more than `max_delta_counter` ahead, or
+    /// backwards): not usable. The reference stays; only if the next frame
+    /// continues from this one does the stream re-synchronise from there.
     WrongSequence,
     /// In sequence, but still within the `resync_frames` frames that must
-    /// follow a `WrongSequence`: not usable yet.
+    /// follow a confirmed jump: not usable yet.
     Resync,
     /// E2E CRC mismatch (corruption, or a frame of another stream put on
     /// this ID). Sequence state unchanged.
@@ -75,8 +76,8 @@ pub struct RxCounters {
     pub ok: u64,
     /// `OkSomeLost` frames.
     pub ok_some_lost: u64,
-    /// Frames reported missing by `OkSomeLost` and by in-window steps
-    /// during re-synchronisation.
+    /// Frames reported missing by `OkSomeLost`, by in-window steps during
+    /// re-synchronisation and by the frame that confirms a jump.
     pub lost_frames: u64,
     /// `Repeated` frames.
     pub repeated: u64,
@@ -96,17 +97,6 @@ pub struct RxCounters {
     pub foreign: u64,
 }
 
-/// Sequence state of a stream.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Sequence {
-    /// No valid frame yet.
-    WaitFirst,
-    /// Trusted; `last` is the counter of the last accepted frame.
-    Synced { last: u8 },
-    /// After a `WrongSequence`: `remaining` in-window frames still needed.
-    Resync { last: u8, remaining: u8 },
-}
-
 /// Receive-side checker of one stream: frame kind, ID, length, E2E CRC,
 /// content, then the alive counter. See `docs/protocol.md`.
 #[derive(Clone, Debug)]
@@ -124,7 +114,7 @@ impl Receiver {
         Self {
             stream,
             cfg: *cfg,
-            sequence: Sequence::WaitFirst,
+            sequence: Sequence::default(),
             counters: RxCounters::default(),
         }
     }
@@ -137,7 +127,7 @@ impl Receiver {
     /// Forgets the sequence state (the next valid frame is `Initial`), e.g.
     /// after the peer rebooted. Counters are kept.
     pub fn reset(&mut self) {
-        self.sequence = Sequence::WaitFirst;
+        self.sequence = Sequence::default();
     }
 
     /// Per-class frame counts.
@@ -148,15 +138,13 @@ impl Receiver {
     /// Checks one received frame (any [`embedded_can::Frame`]) and updates
     /// the sequence state.
     pub fn check<F: Frame>(&mut self, frame: &F) -> Reception {
-        let (class, message) = self.classify(frame);
+        let (class, message, lost) = self.classify(frame);
         let c = &mut self.counters;
+        c.lost_frames = c.lost_frames.wrapping_add(u64::from(lost));
         let slot = match class {
             Classification::Initial => &mut c.initial,
             Classification::Ok => &mut c.ok,
-            Classification::OkSomeLost { lost } => {
-                c.lost_frames = c.lost_frames.wrapping_add(u64::from(lost));
-                &mut c.ok_some_lost
-            }
+            Classification::OkSomeLost { .. } => &mut c.ok_some_lost,
             Classification::Repeated => &mut c.repeated,
             Classification::WrongSequence => &mut c.wrong_sequence,
             Classification::Resync => &mut c.resync,
@@ -170,13 +158,14 @@ impl Receiver {
         Reception { class, message }
     }
 
-    fn classify<F: Frame>(&mut self, frame: &F) -> (Classification, Option<Message>) {
+    /// The class, the message if valid, and the frames reported lost.
+    fn classify<F: Frame>(&mut self, frame: &F) -> (Classification, Option<Message>, u8) {
         let id = match frame.id() {
             Id::Standard(id) if !frame.is_remote_frame() => id.as_raw(),
-            _ => return (Classification::Foreign, None),
+            _ => return (Classification::Foreign, None, 0),
         };
         if id != self.cfg.id(self.stream) {
-            return (Classification::UnknownId, None);
+            return (Classification::UnknownId, None, 0);
         }
         let (message, counter) = match codec::decode_payload(self.stream, frame.data(), &self.cfg) {
             Ok(ok) => ok,
@@ -189,58 +178,12 @@ impl Receiver {
                     },
                     PayloadError::Invalid(v) => Classification::Invalid { signal: v.signal },
                 };
-                return (class, None);
+                return (class, None, 0);
             }
         };
-        (self.sequence_step(counter), Some(message))
-    }
-
-    /// Alive-counter rules; see `docs/protocol.md` ("Receiver").
-    fn sequence_step(&mut self, counter: u8) -> Classification {
-        let max_delta = self.cfg.max_delta_counter;
-        let resync = |sequence: &mut Sequence, resync_frames: u8| {
-            *sequence = match resync_frames {
-                0 => Sequence::Synced { last: counter },
-                n => Sequence::Resync {
-                    last: counter,
-                    remaining: n,
-                },
-            };
-            Classification::WrongSequence
-        };
-        match self.sequence {
-            Sequence::WaitFirst => {
-                self.sequence = Sequence::Synced { last: counter };
-                Classification::Initial
-            }
-            Sequence::Synced { last } => match counter.wrapping_sub(last) & 0x0F {
-                0 => Classification::Repeated,
-                1 => {
-                    self.sequence = Sequence::Synced { last: counter };
-                    Classification::Ok
-                }
-                delta if delta <= max_delta => {
-                    self.sequence = Sequence::Synced { last: counter };
-                    Classification::OkSomeLost { lost: delta - 1 }
-                }
-                _ => resync(&mut self.sequence, self.cfg.resync_frames),
-            },
-            Sequence::Resync { last, remaining } => match counter.wrapping_sub(last) & 0x0F {
-                0 => Classification::Repeated,
-                delta if delta <= max_delta => {
-                    self.counters.lost_frames =
-                        self.counters.lost_frames.wrapping_add(u64::from(delta - 1));
-                    self.sequence = match remaining.saturating_sub(1) {
-                        0 => Sequence::Synced { last: counter },
-                        left => Sequence::Resync {
-                            last: counter,
-                            remaining: left,
-                        },
-                    };
-                    Classification::Resync
-                }
-                _ => resync(&mut self.sequence, self.cfg.resync_frames),
-            },
-        }
+        let (class, lost) =
+            self.sequence
+                .step(counter, self.cfg.max_delta_counter, self.cfg.resync_frames);
+        (class, Some(message), lost)
     }
 }

@@ -60,3 +60,45 @@ fn encode_decode_and_receive_allocate_nothing() {
     assert_eq!(used, 0, "the protocol path allocated {used} times");
     assert_eq!(usable, 4000);
 }
+
+#[test]
+fn strays_jumps_and_re_synchronisation_allocate_nothing() {
+    let cfg = ProtocolConfig::new(0.01);
+    let sensor = Message::Sensor(SensorFrame {
+        status: SensorStatus::default(),
+        angle_rad: Some(0.1),
+        p1_pa: Some(5.0e6),
+        p2_pa: Some(4.0e6),
+    });
+    let frames: [_; 16] =
+        core::array::from_fn(|c| encode(&sensor, c as u8, &cfg).expect("valid message"));
+    let mut rx = Receiver::new(Stream::Sensor, &cfg);
+    let before = allocations();
+    let mut counter = 0u8;
+    for k in 0..4000u32 {
+        // In sequence, with a stray (8 ahead) every 7th frame, a repeat every
+        // 11th, a loss every 13th and a confirmed jump every 101st.
+        counter = (counter + if k % 13 == 0 { 2 } else { 1 }) % 16;
+        if k % 101 == 0 {
+            counter = (counter + 6) % 16;
+        }
+        rx.check(&frames[usize::from(counter)]);
+        if k % 7 == 0 {
+            rx.check(&frames[usize::from((counter + 8) % 16)]);
+        }
+        if k % 11 == 0 {
+            rx.check(&frames[usize::from(counter)]);
+        }
+        if k % 1000 == 999 {
+            rx.reset();
+        }
+    }
+    let used = allocations() - before;
+    assert_eq!(used, 0, "the receiver allocated {used} times");
+    let c = rx.counters();
+    assert!(c.ok > 0 && c.ok_some_lost > 0 && c.repeated > 0, "{c:?}");
+    assert!(
+        c.wrong_sequence > 0 && c.resync > 0 && c.initial == 4,
+        "{c:?}"
+    );
+}

@@ -40,12 +40,14 @@ pub struct ProtocolConfig {
     /// Required (no default): it must match the valve node's own setting.
     pub rated_current_a: f64,
     /// Largest accepted alive-counter step (AUTOSAR MaxDeltaCounter): steps
-    /// 2..=this are `OkSomeLost`, larger ones `WrongSequence`. 1..=14,
-    /// default 3 (up to 2 lost frames in a row).
+    /// 2..=this are `OkSomeLost`, larger ones `WrongSequence`. 1..=14 and at
+    /// most every cyclic stream's timeout in periods; default 3 (up to 2
+    /// lost frames in a row, the 3 ms timeouts at 1 kHz).
     #[serde(default = "default_max_delta_counter")]
     pub max_delta_counter: u8,
-    /// In-sequence frames needed after a `WrongSequence` before a stream is
-    /// trusted again. 0..=15, default 2.
+    /// In-sequence frames needed after a confirmed jump (a `WrongSequence`
+    /// frame continued by the next one) before a stream is trusted again.
+    /// 0..=15, default 2.
     #[serde(default = "default_resync_frames")]
     pub resync_frames: u8,
     /// CAN IDs.

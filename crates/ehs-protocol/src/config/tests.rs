@@ -53,6 +53,25 @@ fn rejects_bad_scalars() {
 }
 
 #[test]
+fn the_counter_window_is_bounded_by_every_timeout_in_periods() {
+    let mut c = cfg();
+    c.max_delta_counter = 4;
+    let e = c
+        .validate()
+        .expect_err("4 periods exceed the 3 ms timeouts");
+    assert_eq!(e.key, "bus.max_delta_counter");
+    assert!(e.reason.contains("at most 3, the sensor timeout"), "{e}");
+    c.timing.sensor_timeout_us = 4_000;
+    let e = c.validate().expect_err("the deadman is still 3 ms");
+    assert!(e.reason.contains("valve command timeout"), "{e}");
+    c.timing.valve_deadman_us = 4_000;
+    assert_eq!(c.validate(), Ok(()));
+    c.timing.heartbeat_timeout_us = 60_000;
+    let e = c.validate().expect_err("60 ms / 20 ms = 3 < 4");
+    assert!(e.reason.contains("heartbeat timeout"), "{e}");
+}
+
+#[test]
 fn rejects_id_above_11_bits() {
     let mut c = cfg();
     c.ids.heartbeat_joint = 0x800;

@@ -108,7 +108,35 @@ impl ProtocolConfig {
         }
         self.validate_ids()?;
         self.validate_data_ids()?;
-        self.validate_timing()
+        self.validate_timing()?;
+        self.validate_window()
+    }
+
+    /// A counter step of `max_delta_counter` frames is a gap of as many
+    /// periods: it must not exceed any cyclic stream's receive timeout, which
+    /// would have expired anyway, and every step wider than needed accepts
+    /// one more counter value of a stale replay as fresh.
+    fn validate_window(&self) -> Result<(), Invalid> {
+        let t = &self.timing;
+        let streams = [
+            ("sensor", t.sensor_timeout_us, t.sensor_period_us),
+            ("valve command", t.valve_deadman_us, t.command_period_us),
+            ("heartbeat", t.heartbeat_timeout_us, t.heartbeat_period_us),
+        ];
+        for (name, timeout, period) in streams {
+            let widest = timeout / period;
+            if u32::from(self.max_delta_counter) > widest {
+                return Err(Invalid::new(
+                    "bus.max_delta_counter",
+                    format!(
+                        "must be at most {widest}, the {name} timeout in periods \
+                         ({timeout} us / {period} us): a longer gap is a timeout anyway, got {}",
+                        self.max_delta_counter
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn validate_ids(&self) -> Result<(), Invalid> {

@@ -7,3 +7,4 @@ mod config;
 mod dbc;
 mod receiver;
 mod roundtrip;
+mod tolerance;

@@ -185,21 +185,36 @@ fn resync_needs_resync_frames_in_sequence_frames() {
 }
 
 #[test]
-fn a_single_replayed_old_frame_costs_one_resync() {
+fn a_single_replayed_old_frame_costs_no_genuine_frame() {
     // Synced at 7, an old frame with counter 2 is replayed, then the genuine
-    // stream goes on: the replay and the next genuine frame are sequence
-    // errors, two frames re-synchronise, then Ok.
+    // stream goes on: the replay is a sequence error, the reference stays at
+    // 7, and the next genuine frame is Ok.
     assert_eq!(
-        classes(&[6, 7, 2, 8, 9, 10, 11]),
+        classes(&[6, 7, 2, 8, 9]),
+        [C::Initial, C::Ok, C::WrongSequence, C::Ok, C::Ok]
+    );
+}
+
+#[test]
+fn a_jump_confirmed_by_the_next_frame_re_synchronises_from_there() {
+    // The sender really jumped (e.g. lost more than the window): 12 is out
+    // of the window of 7, 13 continues 12, so the stream follows the new
+    // sequence after resync_frames = 2 Resync frames, as before.
+    assert_eq!(
+        classes(&[6, 7, 12, 13, 14, 15]),
         [
             C::Initial,
             C::Ok,
-            C::WrongSequence,
             C::WrongSequence,
             C::Resync,
             C::Resync,
             C::Ok
         ]
+    );
+    // Two strays that do not continue each other confirm nothing.
+    assert_eq!(
+        classes(&[6, 7, 12, 2, 8]),
+        [C::Initial, C::Ok, C::WrongSequence, C::WrongSequence, C::Ok]
     );
 }
 

@@ -99,8 +99,8 @@ fn corrupted_replayed_short_and_foreign_frames_are_rejected_and_counted() {
         }
     }
     genuine_commands(20, &mut bus, &mut counter, &mut genuine);
-    // Finally one stale frame far out of sequence: WrongSequence, and the
-    // genuine frames after it re-synchronise (not usable for 3 frames).
+    // Finally one stale frame far out of sequence: WrongSequence, and it
+    // leaves the reference, so the genuine frames after it stay usable.
     let stale = bad((counter + 8) & 0x0F, &cfg);
     bus.send(&on_bus(&stale)).expect("send");
     genuine_commands(100, &mut bus, &mut counter, &mut genuine);
@@ -127,17 +127,14 @@ fn corrupted_replayed_short_and_foreign_frames_are_rejected_and_counted() {
     // The kernel filter (the node receives only its protocol IDs) drops the
     // unknown ID before the node sees it.
     assert_eq!(l["unknown_id"], 0);
-    assert_eq!(
-        rx["wrong_sequence"], 2,
-        "the stale frame and the genuine one after it"
-    );
-    assert_eq!(rx["resync"], 2);
+    assert_eq!(rx["wrong_sequence"], 1, "the stale frame only");
+    assert_eq!(rx["resync"], 0);
     assert_eq!(rx["ok_some_lost"], 0);
     let usable: u64 = ["initial", "ok"]
         .iter()
         .map(|k| rx[k].as_u64().expect("count"))
         .sum();
-    assert_eq!(usable, genuine - 3);
+    assert_eq!(usable, genuine);
 
     // No injected frame moved the valve: no current at any node step.
     let trace = read_trace(&trace).expect("trace");
