@@ -13,12 +13,14 @@ use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::RtConfig;
 use ehs_safety::{LimitsParams, SafetyParams};
-use ehs_trajectory::ReferenceParams;
+use ehs_trajectory::{PathLimits, ReferenceParams};
 use serde::Deserialize;
 
+mod file;
 mod sections;
 mod sim;
 
+use file::read_config_file;
 pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
 pub use sim::SimParams;
 
@@ -69,12 +71,13 @@ impl fmt::Display for ConfigError {
 }
 
 impl Config {
-    /// Reads and validates the file at `path`.
+    /// Reads and validates the file at `path`, which must be a regular file (a FIFO,
+    /// device or directory is refused without blocking).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        let text = read_config_file(path).map_err(|reason| ConfigError {
             path: path.to_owned(),
             location: None,
-            reason: format!("cannot read: {e}"),
+            reason,
         })?;
         Self::parse(&text, path)
     }
@@ -182,6 +185,18 @@ impl Config {
     /// of `[plant]`.
     pub fn protocol(&self) -> ProtocolConfig {
         self.bus.protocol(&self.plant)
+    }
+
+    /// What a loaded trajectory may demand of this joint: the `[limits]` soft band and
+    /// speed trip, and the trajectory crate's own acceleration and duration caps
+    /// ([`PathLimits::default`]).
+    pub fn path_limits(&self) -> PathLimits {
+        PathLimits {
+            velocity_max_rad_s: self.limits.velocity_max_rad_s,
+            angle_min_rad: self.limits.angle_soft_min_deg.to_radians(),
+            angle_max_rad: self.limits.angle_soft_max_deg.to_radians(),
+            ..PathLimits::default()
+        }
     }
 }
 
@@ -318,10 +333,61 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_config_is_valid_and_nominal() {
+    fn the_shipped_config_documents_exactly_the_defaults() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ehsd.toml");
-        let c = Config::load(&path).unwrap();
-        assert_eq!(c.plant, PlantParams::default());
-        assert_eq!(c.controller, ControllerParams::default());
+        let shipped = std::fs::read_to_string(&path).unwrap();
+        let empty = parse("").unwrap();
+        assert_eq!(empty.bus.backend, Backend::Socketcan);
+        // Every value it writes is the default ...
+        assert_eq!(Config::load(&path).unwrap(), empty);
+        // ... so deleting (here: commenting out) every value line changes nothing.
+        let commented: String = shipped
+            .lines()
+            .map(|line| {
+                let code = line.split('#').next().unwrap_or("");
+                if code.contains('=') {
+                    format!("# {line}\n")
+                } else {
+                    format!("{line}\n")
+                }
+            })
+            .collect();
+        assert!(
+            commented
+                .lines()
+                .filter(|l| l.contains('='))
+                .all(|l| l.starts_with('#'))
+        );
+        assert_eq!(parse(&commented).unwrap(), empty);
+    }
+
+    #[test]
+    fn a_fifo_as_config_is_a_clear_error_not_a_hang() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("ehsd.toml");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        assert!(made.unwrap().success());
+        let e = Config::load(&fifo).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "{}: cannot read: a FIFO, not a regular file",
+                fifo.display()
+            )
+        );
+    }
+
+    #[test]
+    fn the_path_limits_are_the_limits_soft_band_and_speed() {
+        let c = parse("[limits]\nvelocity_max_rad_s = 4.0\nangle_soft_min_deg = -10.0\n").unwrap();
+        let limits = c.path_limits();
+        assert_eq!(limits.velocity_max_rad_s, 4.0);
+        assert_eq!(limits.angle_min_rad, -10f64.to_radians());
+        assert_eq!(limits.angle_max_rad, 45f64.to_radians());
+        let crate_caps = ehs_trajectory::PathLimits::default();
+        assert_eq!(
+            limits.acceleration_max_rad_s2,
+            crate_caps.acceleration_max_rad_s2
+        );
     }
 }

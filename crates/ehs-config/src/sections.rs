@@ -9,9 +9,10 @@ use serde::Deserialize;
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     /// The simulated joint node, in-process on a memory bus (no CAN needed).
-    #[default]
     Sim,
-    /// A SocketCAN interface (`interface`).
+    /// A SocketCAN interface (`interface`): the default, as `config/ehsd.toml` documents
+    /// (a daemon on a real joint must not silently run a simulation instead).
+    #[default]
     Socketcan,
 }
 
@@ -31,7 +32,7 @@ pub struct BusParams {
 impl Default for BusParams {
     fn default() -> Self {
         Self {
-            backend: Backend::Sim,
+            backend: Backend::default(),
             interface: "can0".into(),
             protocol: None,
         }

@@ -6,7 +6,7 @@ use std::path::Path;
 use ehs_model::PlantParams;
 use serde::Deserialize;
 
-use crate::{Backend, Config};
+use crate::{Backend, Config, read_config_file};
 
 /// Latest injection time accepted, s (about 11.6 days).
 const MAX_INJECTION_S: f64 = 1.0e6;
@@ -88,8 +88,7 @@ impl SimParams {
             return Ok(());
         }
         let path = Path::new(&self.plant_file);
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        let text = read_config_file(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let file = Config::parse_unresolved(&text, path).map_err(|e| e.to_string())?;
         let rated = file.plant.rated_current;
         if (rated - daemon.rated_current).abs() > 1e-12 {
@@ -228,7 +227,7 @@ mod tests {
     #[test]
     fn injection_times_are_checked() {
         for v in ["-1.0", "nan", "inf", "2e6"] {
-            let text = format!("[sim]\nstuck_valve_after_s = {v}\n");
+            let text = format!("[bus]\nbackend = \"sim\"\n[sim]\nstuck_valve_after_s = {v}\n");
             let e = Config::parse(&text, Path::new("d.toml")).unwrap_err();
             assert!(
                 e.reason
@@ -236,7 +235,8 @@ mod tests {
                 "{e}"
             );
         }
-        let c = Config::parse("[sim]\nreversed_valve_after_s = 0.5\n", Path::new("d.toml"));
+        let text = "[bus]\nbackend = \"sim\"\n[sim]\nreversed_valve_after_s = 0.5\n";
+        let c = Config::parse(text, Path::new("d.toml"));
         assert_eq!(c.unwrap().sim.reversed_valve_after_s, Some(0.5));
     }
 

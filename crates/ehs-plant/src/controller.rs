@@ -65,7 +65,7 @@ impl LoopController {
         let trajectory = config
             .reference
             .trajectory
-            .build_within(&config.reference, &path_limits(config))?;
+            .build_within(&config.reference, &config.path_limits())?;
         Ok(Self {
             law: build(&config.controller, &config.plant),
             trajectory,
@@ -206,13 +206,7 @@ impl LoopController {
     }
 }
 
-/// What a loaded trajectory may demand of this joint: the `[limits]` soft band and speed
-/// trip, the crate's acceleration and duration caps ([`PathLimits::default`]).
+/// [`Config::path_limits`], for `ehsd`'s supervisor, which still calls it here.
 pub fn path_limits(config: &Config) -> PathLimits {
-    PathLimits {
-        velocity_max_rad_s: config.limits.velocity_max_rad_s,
-        angle_min_rad: config.limits.angle_soft_min_deg.to_radians(),
-        angle_max_rad: config.limits.angle_soft_max_deg.to_radians(),
-        ..PathLimits::default()
-    }
+    config.path_limits()
 }
