@@ -2,7 +2,8 @@
 //!
 //! - [`node::JointNode`]: the node itself, stepped every 100 us without real
 //!   time (testable): valve commands checked by the protocol's receivers,
-//!   the command deadman, e-stops, the nonlinear plant of `ehs-model`
+//!   the command deadman, the controller's heartbeat ([`heartbeat_watch`]),
+//!   e-stops, the nonlinear plant of `ehs-model`
 //!   integrated per step, the configured dead time on what it reports, and
 //!   sensor, heartbeat and emergency frames.
 //! - [`faults`]: fault injection on its transmissions; [`valve_fault`]: a
@@ -18,6 +19,7 @@
 pub mod clock;
 pub mod controller;
 pub mod faults;
+pub mod heartbeat_watch;
 pub mod node;
 pub mod record;
 pub mod report;

@@ -15,7 +15,7 @@ use ehs_can::{MemoryBus, SocketCanBus};
 use ehs_config::Config;
 use ehs_link::{ControllerLink, JointNodeLink, joint_receive_ids};
 use ehs_plant::clock::{Ticker, stop_on_signals};
-use ehs_plant::controller::{LoopController, path_limits};
+use ehs_plant::controller::LoopController;
 use ehs_plant::faults::{BadAngle, BadAngleKind, FaultConfig};
 use ehs_plant::node::{JointNode, NodeOptions};
 use ehs_plant::record::{Logged, RecordingBus, WallClock, Writer, candump_line};
@@ -225,7 +225,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let reference = config
                 .reference
                 .trajectory
-                .build_within(&config.reference, &path_limits(&config))?;
+                .build_within(&config.reference, &config.path_limits())?;
             reference.sample(0.0).pos_rad
         }
     };
@@ -454,7 +454,10 @@ fn memory(
     let finished = finish_outputs(outputs, node_link.bus().lost(), trace.lost(), &mut stats);
     write_stats(args.stats.as_deref(), &stats)?;
     finished?;
-    if controller.state() != ehs_protocol::NodeState::Running || node.deadman_latched() {
+    if controller.state() != ehs_protocol::NodeState::Running
+        || node.deadman_latched()
+        || node.heartbeat_lost()
+    {
         bail!(
             "the closed loop stopped: controller {:?} ({}), node {:?} ({})",
             controller.state(),

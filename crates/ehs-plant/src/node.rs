@@ -11,6 +11,7 @@ use ehs_protocol::{
 };
 
 use crate::faults::{FaultConfig, FaultInjector, FaultStats, InvalidFault, Outgoing};
+use crate::heartbeat_watch::HeartbeatWatch;
 use crate::valve_fault::{ValveFaultInjector, ValveFaultStatus, ValveFaults};
 
 /// The node's default step: it polls the bus, checks its deadman and
@@ -91,6 +92,8 @@ pub struct NodeStats {
     pub commands: u64,
     /// Deadman trips (each latched until a fault reset).
     pub deadman_trips: u64,
+    /// Controller heartbeats lost (each latched until a fault reset).
+    pub heartbeat_losses: u64,
     /// E-stops latched.
     pub estops: u64,
     /// Fault resets that cleared something.
@@ -143,6 +146,8 @@ pub struct JointNode {
     last_command_at: Option<Duration>,
     last_command_late: Duration,
     deadman_latched: bool,
+    heartbeat: HeartbeatWatch,
+    heartbeat_lost: bool,
     estop_latched: bool,
     fault: FaultCode,
     pending: Option<(RawFrame, Duration)>,
@@ -222,6 +227,10 @@ impl JointNode {
             last_command_at: None,
             last_command_late: Duration::ZERO,
             deadman_latched: false,
+            heartbeat: HeartbeatWatch::new(Duration::from_micros(u64::from(
+                cfg.timing.heartbeat_timeout_us,
+            ))),
+            heartbeat_lost: false,
             estop_latched: false,
             fault: FaultCode::NONE,
             pending: None,
@@ -244,6 +253,9 @@ impl JointNode {
         self.epoch = Some(epoch);
         let late = now.saturating_sub(epoch + t);
         let poll = link.poll(now);
+        if poll.controller_heartbeat.is_some() {
+            self.heartbeat.seen(now);
+        }
         if poll.estop.is_some_and(|e| e.engaged) && !self.estop_latched {
             self.estop_latched = true;
             self.stats.estops += 1;
@@ -257,11 +269,12 @@ impl JointNode {
             let ttl = Duration::from_millis(u64::from(command.ttl_ms)).min(self.deadman);
             self.deadline = Some(now + ttl);
             if poll.fault_reset {
-                self.fault_reset(link);
+                self.fault_reset(link, now);
             }
             self.apply(&command);
         }
         self.check_deadman(link, now, late);
+        self.check_heartbeat(link, now);
 
         if let Some((frame, due)) = self.pending
             && t >= due
@@ -337,7 +350,7 @@ impl JointNode {
     pub fn node_state(&self) -> NodeState {
         if self.estop_latched {
             NodeState::EStop
-        } else if self.deadman_latched {
+        } else if self.deadman_latched || self.heartbeat_lost {
             NodeState::Fault
         } else {
             match self.mode {
@@ -358,6 +371,11 @@ impl JointNode {
         self.deadman_latched
     }
 
+    /// Whether the loss of the controller's heartbeat is latched.
+    pub fn heartbeat_lost(&self) -> bool {
+        self.heartbeat_lost
+    }
+
     /// Counts of what the node did.
     pub fn stats(&self) -> NodeStats {
         self.stats
@@ -369,7 +387,20 @@ impl JointNode {
     }
 
     fn latched(&self) -> bool {
-        self.deadman_latched || self.estop_latched
+        self.deadman_latched || self.heartbeat_lost || self.estop_latched
+    }
+
+    /// The code of a latch still in force after a partial reset.
+    fn latched_fault(&self) -> FaultCode {
+        if self.estop_latched {
+            FaultCode::JOINT_ESTOP
+        } else if self.heartbeat_lost {
+            FaultCode::JOINT_HEARTBEAT_LOST
+        } else if self.deadman_latched {
+            FaultCode::JOINT_COMMAND_TIMEOUT
+        } else {
+            FaultCode::NONE
+        }
     }
 
     fn outputs_off(&mut self) {
@@ -377,10 +408,11 @@ impl JointNode {
         self.current_a = 0.0;
     }
 
-    /// Clears the latched deadman, and the e-stop latch if no source still
-    /// requests a stop; outputs stay off. Announces "all faults cleared"
-    /// when nothing is latched any more.
-    fn fault_reset<B: CanBus>(&mut self, link: &mut JointNodeLink<B>) {
+    /// Clears the latched deadman, the heartbeat loss if the controller's
+    /// heartbeat is back, and the e-stop latch if no source still requests a
+    /// stop; outputs stay off. Announces "all faults cleared" when nothing
+    /// is latched any more.
+    fn fault_reset<B: CanBus>(&mut self, link: &mut JointNodeLink<B>, now: Duration) {
         self.outputs_off();
         let engaged = ESTOP_SOURCES
             .iter()
@@ -390,14 +422,18 @@ impl JointNode {
             self.deadman_latched = false;
             cleared = true;
         }
+        if self.heartbeat_lost && !self.heartbeat.expired(now) {
+            self.heartbeat_lost = false;
+            cleared = true;
+        }
         if self.estop_latched && !engaged {
             self.estop_latched = false;
             cleared = true;
         }
         if cleared {
             self.stats.fault_resets += 1;
+            self.fault = self.latched_fault();
             if !self.latched() {
-                self.fault = FaultCode::NONE;
                 self.emergency(link, FaultCode::NONE, [0; 4]);
             }
         }
@@ -454,6 +490,24 @@ impl JointNode {
             tenths(late),
         ];
         self.raise(link, FaultCode::JOINT_COMMAND_TIMEOUT, data);
+    }
+
+    /// Latches the loss of the controller's heartbeat in the first step at
+    /// least `heartbeat_timeout_us` after the newest one: outputs off, state
+    /// `Fault`, one emergency `JOINT_HEARTBEAT_LOST` whose bytes 0-1 are the
+    /// time since that heartbeat was polled, ms (u16, saturating).
+    fn check_heartbeat<B: CanBus>(&mut self, link: &mut JointNodeLink<B>, now: Duration) {
+        if self.heartbeat_lost || !self.heartbeat.expired(now) {
+            return;
+        }
+        self.heartbeat_lost = true;
+        self.stats.heartbeat_losses += 1;
+        self.outputs_off();
+        let silent = self.heartbeat.silent_for(now).unwrap_or_default();
+        let ms = u16::try_from(silent.as_millis())
+            .unwrap_or(u16::MAX)
+            .to_le_bytes();
+        self.raise(link, FaultCode::JOINT_HEARTBEAT_LOST, [ms[0], ms[1], 0, 0]);
     }
 
     fn raise<B: CanBus>(&mut self, link: &mut JointNodeLink<B>, fault: FaultCode, data: [u8; 4]) {

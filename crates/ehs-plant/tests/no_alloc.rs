@@ -73,7 +73,12 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
     .expect("simulated time");
     let allocations = ehs_alloc_count::allocations() - before;
     assert_eq!(allocations, 0, "allocations in 3 s of closed loop");
-    assert_eq!(controller.state(), NodeState::Running, "{:?}", controller.fault());
+    assert_eq!(
+        controller.state(),
+        NodeState::Running,
+        "{:?}",
+        controller.fault()
+    );
     assert!(node.valve_fault_status().stuck_opening_m.is_some());
     assert!(tracking.samples >= 1999);
     assert_eq!(node_link.bus().lost(), 0);
