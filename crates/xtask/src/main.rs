@@ -4,11 +4,13 @@
 //!   its kernel has vcan, otherwise in a QEMU VM booting a stock Debian kernel.
 //! * `daemon-check`: the daemon on the simulated joint against cyclictest and the
 //!   offline simulation in the same minute (a measurement, not part of `ci`).
+//! * `fuzz`: every cargo-fuzz target for some minutes each (not part of `ci`).
 //! * `ci`: installs the Python packages the tests use, checks formatting, runs clippy and
 //!   the workspace tests, verifies the systemd units, then `vcan-test`.
 
 mod artifacts;
 mod daemon_check;
+mod fuzz;
 mod host;
 mod initramfs;
 mod kernel;
@@ -32,6 +34,8 @@ enum Task {
     /// Measure the daemon on the simulated joint against cyclictest and the offline
     /// simulation, in the same minute.
     DaemonCheck(daemon_check::Options),
+    /// Run every fuzz target (installing cargo-fuzz if missing) for some minutes each.
+    Fuzz(fuzz::Options),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
         Task::VcanTest(options) => vcan::run(&workspace, &options),
         Task::Ci(options) => ci(&workspace, &options),
         Task::DaemonCheck(options) => daemon_check::run(&workspace, &options),
+        Task::Fuzz(options) => fuzz::run(&workspace, &options),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
