@@ -484,7 +484,8 @@ fn one_stray_or_late_frame_costs_at_most_one_command_and_the_deadman_holds() {
     // The default deadman (3 ms) allows two missing commands at 1 kHz. A
     // stale frame far out of sequence (counter 12 after 2) is WrongSequence
     // and leaves the reference, so the next genuine frame is Ok; a frame
-    // delivered one late (3 before 2) costs only itself.
+    // delivered one late (26 before 25, well after the stray) costs only
+    // itself.
     let mut rig = Rig::default();
     let cfg = rig.cfg;
     let command = |counter| {
@@ -496,7 +497,9 @@ fn one_stray_or_late_frame_costs_at_most_one_command_and_the_deadman_holds() {
         });
         to_can_frame(&encode(&msg, counter, &cfg).expect("encodes")).expect("ok")
     };
-    let order = [0u8, 1, 2, 12, 3, 4, 6, 5, 7, 8, 9, 10];
+    let mut order: Vec<u8> = (0..40u8).map(|i| i % 16).collect();
+    order.swap(25, 26);
+    order.insert(3, 12);
     for counter in order {
         rig.controller
             .bus_mut()
@@ -512,10 +515,10 @@ fn one_stray_or_late_frame_costs_at_most_one_command_and_the_deadman_holds() {
     let c = rig.link.counters(Stream::ValveCommand).expect("received");
     assert_eq!(
         (c.initial, c.ok, c.ok_some_lost, c.wrong_sequence, c.resync),
-        (1, 8, 1, 2, 0),
+        (1, 37, 1, 2, 0),
         "{c:?}"
     );
-    assert_eq!(rig.node.stats().commands, 10);
+    assert_eq!(rig.node.stats().commands, 39);
     assert_eq!(rig.node.stats().deadman_trips, 0);
 }
 

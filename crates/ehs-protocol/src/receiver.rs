@@ -5,7 +5,7 @@ use embedded_can::{Frame, Id};
 use crate::codec::{self, PayloadError};
 use crate::config::ProtocolConfig;
 use crate::message::Message;
-use crate::sequence::Sequence;
+use crate::sequence::{Rules, Sequence};
 use crate::stream::Stream;
 
 /// How a received frame was classified.
@@ -25,8 +25,10 @@ pub enum Classification {
     /// Same counter as the last accepted frame: stale copy, not usable.
     Repeated,
     /// Counter outside the window (more than `max_delta_counter` ahead, or
-    /// backwards): not usable. The reference stays; only if the next frame
-    /// continues from this one does the stream re-synchronise from there.
+    /// backwards): not usable. An isolated one leaves the reference (the
+    /// stream re-synchronises from it only if the next frame continues it);
+    /// one within `stray_interval_frames` of the last becomes the reference
+    /// and the stream re-synchronises.
     WrongSequence,
     /// In sequence, but still within the `resync_frames` frames that must
     /// follow a confirmed jump: not usable yet.
@@ -103,6 +105,7 @@ pub struct RxCounters {
 pub struct Receiver {
     stream: Stream,
     cfg: ProtocolConfig,
+    rules: Rules,
     sequence: Sequence,
     counters: RxCounters,
 }
@@ -114,7 +117,8 @@ impl Receiver {
         Self {
             stream,
             cfg: *cfg,
-            sequence: Sequence::default(),
+            rules: Rules::new(cfg),
+            sequence: Sequence::new(),
             counters: RxCounters::default(),
         }
     }
@@ -127,7 +131,7 @@ impl Receiver {
     /// Forgets the sequence state (the next valid frame is `Initial`), e.g.
     /// after the peer rebooted. Counters are kept.
     pub fn reset(&mut self) {
-        self.sequence = Sequence::default();
+        self.sequence = Sequence::new();
     }
 
     /// Per-class frame counts.
@@ -181,9 +185,7 @@ impl Receiver {
                 return (class, None, 0);
             }
         };
-        let (class, lost) =
-            self.sequence
-                .step(counter, self.cfg.max_delta_counter, self.cfg.resync_frames);
+        let (class, lost) = self.sequence.step(counter, self.rules);
         (class, Some(message), lost)
     }
 }

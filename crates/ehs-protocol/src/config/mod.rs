@@ -32,6 +32,10 @@ const fn default_resync_frames() -> u8 {
     2
 }
 
+const fn default_stray_interval_frames() -> u8 {
+    16
+}
+
 /// The protocol configuration (the daemon's `[bus]` section).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -50,6 +54,12 @@ pub struct ProtocolConfig {
     /// 0..=15, default 2.
     #[serde(default = "default_resync_frames")]
     pub resync_frames: u8,
+    /// In-sequence frames needed since the last frame outside the window
+    /// before another one is tolerated as a stray (the reference stays);
+    /// sooner, it becomes the reference and the stream re-synchronises, so
+    /// that a second sender on the ID is never followed. 1..=255, default 16.
+    #[serde(default = "default_stray_interval_frames")]
+    pub stray_interval_frames: u8,
     /// CAN IDs.
     #[serde(default)]
     pub ids: MessageIds,
@@ -68,6 +78,7 @@ impl ProtocolConfig {
             rated_current_a,
             max_delta_counter: default_max_delta_counter(),
             resync_frames: default_resync_frames(),
+            stray_interval_frames: default_stray_interval_frames(),
             ids: MessageIds::default(),
             data_ids: DataIds::default(),
             timing: Timing::default(),

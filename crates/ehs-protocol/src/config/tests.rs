@@ -50,6 +50,9 @@ fn rejects_bad_scalars() {
     let mut c = cfg();
     c.resync_frames = 16;
     assert_eq!(rejected(&c), "bus.resync_frames");
+    let mut c = cfg();
+    c.stray_interval_frames = 0;
+    assert_eq!(rejected(&c), "bus.stray_interval_frames");
 }
 
 #[test]

@@ -106,6 +106,12 @@ impl ProtocolConfig {
                 format!("must be 0..=15, got {}", self.resync_frames),
             ));
         }
+        if self.stray_interval_frames == 0 {
+            return Err(Invalid::new(
+                "bus.stray_interval_frames",
+                "must be 1..=255 (0 would tolerate every frame out of sequence), got 0",
+            ));
+        }
         self.validate_ids()?;
         self.validate_data_ids()?;
         self.validate_timing()?;

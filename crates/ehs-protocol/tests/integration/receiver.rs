@@ -211,10 +211,19 @@ fn a_jump_confirmed_by_the_next_frame_re_synchronises_from_there() {
             C::Ok
         ]
     );
-    // Two strays that do not continue each other confirm nothing.
+    // Two strays in a row are no isolated stray: the second becomes the
+    // reference and the stream re-synchronises from it.
     assert_eq!(
-        classes(&[6, 7, 12, 2, 8]),
-        [C::Initial, C::Ok, C::WrongSequence, C::WrongSequence, C::Ok]
+        classes(&[6, 7, 12, 2, 3, 4, 5]),
+        [
+            C::Initial,
+            C::Ok,
+            C::WrongSequence,
+            C::WrongSequence,
+            C::Resync,
+            C::Resync,
+            C::Ok
+        ]
     );
 }
 

@@ -127,21 +127,54 @@ fn one_late_frame_costs_only_itself() {
 }
 
 #[test]
-fn a_stray_during_re_synchronisation_delays_nothing() {
-    // 7 jumps, 8 confirms it (Resync), 3 is a stray: 9 is still the second
-    // Resync of resync_frames = 2, then Ok, as without the stray.
-    let inputs = [0, 7, 8, 3, 9, 10].map(Input::Valid);
-    assert_eq!(
-        run(&common::cfg(), &inputs),
-        [
-            C::Initial,
-            C::WrongSequence,
-            C::Resync,
-            C::WrongSequence,
-            C::Resync,
-            C::Ok
-        ]
-    );
+fn a_stray_is_tolerated_again_only_after_stray_interval_frames_in_sequence() {
+    let cfg = common::cfg();
+    let interval = usize::from(cfg.stray_interval_frames);
+    // A tolerated stray after the first frame, then `gap` frames in
+    // sequence, then another stray: tolerated (nothing else lost) only if
+    // the gap is at least the interval.
+    for gap in [interval - 1, interval] {
+        let run_of = genuine(0, gap + 10);
+        let mut inputs: Vec<Input> = run_of.iter().map(|&c| Input::Valid(c)).collect();
+        inputs.insert(1 + gap, Input::Valid((run_of[gap] + 8) % 16));
+        inputs.insert(1, Input::Valid(8));
+        let classes = run(&cfg, &inputs);
+        let unusable = (1..classes.len()).filter(|&i| !classes[i].is_usable());
+        // Too soon, the second stray becomes the reference, as before the
+        // tolerance: the next genuine frame is out of sequence and the
+        // stream re-synchronises.
+        let resync = usize::from(cfg.resync_frames);
+        let expected = if gap >= interval { 2 } else { 2 + 1 + resync };
+        assert_eq!(unusable.count(), expected, "gap {gap}: {classes:?}");
+    }
+}
+
+#[test]
+fn a_second_sender_on_the_same_id_is_never_followed() {
+    // Two senders at 1 kHz interleaved, their counters `offset` apart (a
+    // second joint node configured with this ID): after a few frames no
+    // frame is usable, so the receive timeout stops the joint. An offset of
+    // 1 is indistinguishable from one sender (the other's frames are
+    // Repeated); with resync_frames = 0 a re-based stream is trusted at once.
+    for resync in 1..=3u8 {
+        let mut cfg = common::cfg();
+        cfg.resync_frames = resync;
+        for offset in 2..16u8 {
+            for start in 0..16u8 {
+                let inputs: Vec<Input> = (0..60u8)
+                    .map(|i| {
+                        let c = start + i / 2 + if i % 2 == 1 { offset } else { 0 };
+                        Input::Valid(c % 16)
+                    })
+                    .collect();
+                let classes = run(&cfg, &inputs);
+                assert!(
+                    classes[4..].iter().all(|c| !c.is_usable()),
+                    "offset {offset}, start {start}, resync {resync}: {classes:?}"
+                );
+            }
+        }
+    }
 }
 
 /// A protocol config with any valid window and re-sync length.
