@@ -1,8 +1,11 @@
 //! Shared fuzz harness: turns fuzz input into a burst of CAN frames for the
 //! given streams and runs each through `decode` and a `Receiver`.
 //!
-//! Input format, repeated until the input ends: one flags byte, one length
-//! byte (taken modulo 10, so 0..=9 data bytes), then that many data bytes.
+//! Input format: one byte choosing the sequence settings (bits 0-1
+//! `max_delta_counter` 1..=3, bits 2-5 `resync_frames`, bits 6-7
+//! `stray_interval_frames` 1, 2, 16 or 255), then, repeated until the input
+//! ends: one flags byte, one length byte (taken modulo 10, so 0..=9 data
+//! bytes), then that many data bytes.
 //! Flags: bit 0 extended, bit 1 remote, bit 2 reseal (recompute the CRC so
 //! the content checks are reached), bit 3 use a neighbouring (wrong) ID,
 //! bits 4..=7 select the stream.
@@ -62,9 +65,14 @@ impl Frame for FuzzFrame {
 
 /// Runs the harness on `input` for frames of `streams` (not empty).
 pub fn run(streams: &[Stream], input: &[u8]) {
-    let cfg = ProtocolConfig::new(1.0);
+    let Some((&settings, mut rest)) = input.split_first() else {
+        return;
+    };
+    let mut cfg = ProtocolConfig::new(1.0);
+    cfg.max_delta_counter = 1 + (settings & 0x03) % 3;
+    cfg.resync_frames = (settings >> 2) & 0x0F;
+    cfg.stray_interval_frames = [1, 2, 16, 255][usize::from(settings >> 6)];
     let mut receivers: Vec<Receiver> = streams.iter().map(|&s| Receiver::new(s, &cfg)).collect();
-    let mut rest = input;
     while let [flags, len, tail @ ..] = rest {
         let len = usize::from(*len % 10).min(tail.len());
         let (data, next) = tail.split_at(len);
@@ -77,7 +85,11 @@ pub fn run(streams: &[Stream], input: &[u8]) {
 fn check_one(cfg: &ProtocolConfig, rx: &mut Receiver, flags: u8, data: &[u8]) {
     let stream = rx.stream();
     let own_id = cfg.id(stream);
-    let id = if flags & 0x08 != 0 { own_id ^ 1 } else { own_id };
+    let id = if flags & 0x08 != 0 {
+        own_id ^ 1
+    } else {
+        own_id
+    };
     // The default IDs, and their neighbours, are standard IDs.
     let standard = StandardId::new(id).expect("standard ID");
     let mut bytes = data.to_vec();
