@@ -32,6 +32,10 @@ const fn default_resync_frames() -> u8 {
     2
 }
 
+const fn default_stray_interval_frames() -> u8 {
+    16
+}
+
 /// The protocol configuration (the daemon's `[bus]` section).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -40,14 +44,22 @@ pub struct ProtocolConfig {
     /// Required (no default): it must match the valve node's own setting.
     pub rated_current_a: f64,
     /// Largest accepted alive-counter step (AUTOSAR MaxDeltaCounter): steps
-    /// 2..=this are `OkSomeLost`, larger ones `WrongSequence`. 1..=14,
-    /// default 3 (up to 2 lost frames in a row).
+    /// 2..=this are `OkSomeLost`, larger ones `WrongSequence`. 1..=14 and at
+    /// most every cyclic stream's timeout in periods; default 3 (up to 2
+    /// lost frames in a row, the 3 ms timeouts at 1 kHz).
     #[serde(default = "default_max_delta_counter")]
     pub max_delta_counter: u8,
-    /// In-sequence frames needed after a `WrongSequence` before a stream is
-    /// trusted again. 0..=15, default 2.
+    /// In-sequence frames needed after a confirmed jump (a `WrongSequence`
+    /// frame continued by the next one) before a stream is trusted again.
+    /// 0..=15, default 2.
     #[serde(default = "default_resync_frames")]
     pub resync_frames: u8,
+    /// In-sequence frames needed since the last frame outside the window
+    /// before another one is tolerated as a stray (the reference stays);
+    /// sooner, it becomes the reference and the stream re-synchronises, so
+    /// that a second sender on the ID is never followed. 1..=255, default 16.
+    #[serde(default = "default_stray_interval_frames")]
+    pub stray_interval_frames: u8,
     /// CAN IDs.
     #[serde(default)]
     pub ids: MessageIds,
@@ -66,6 +78,7 @@ impl ProtocolConfig {
             rated_current_a,
             max_delta_counter: default_max_delta_counter(),
             resync_frames: default_resync_frames(),
+            stray_interval_frames: default_stray_interval_frames(),
             ids: MessageIds::default(),
             data_ids: DataIds::default(),
             timing: Timing::default(),
