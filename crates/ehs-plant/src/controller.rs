@@ -11,7 +11,7 @@ use ehs_config::Config;
 use ehs_control::{Controller, Measurement, build};
 use ehs_link::{ControllerLink, LinkError};
 use ehs_protocol::{FaultCode, NodeState, ProtocolConfig, SensorFrame, ValveMode};
-use ehs_trajectory::{PathLimits, RefSample, Trajectory, TrajectoryError};
+use ehs_trajectory::{RefSample, Trajectory, TrajectoryError};
 
 /// What one cycle did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -204,9 +204,4 @@ impl LoopController {
             self.stats.first_send_error.get_or_insert(error);
         }
     }
-}
-
-/// [`Config::path_limits`], for `ehsd`'s supervisor, which still calls it here.
-pub fn path_limits(config: &Config) -> PathLimits {
-    config.path_limits()
 }

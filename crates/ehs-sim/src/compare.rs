@@ -99,16 +99,6 @@ pub fn parse_drift(s: &str) -> Result<DeadTimeDrift> {
     })
 }
 
-/// What a reference may demand: the speed trip and the soft band of `[limits]`.
-pub fn path_limits(config: &Config) -> ehs_trajectory::PathLimits {
-    ehs_trajectory::PathLimits {
-        velocity_max_rad_s: config.limits.velocity_max_rad_s,
-        angle_min_rad: config.limits.angle_soft_min_deg.to_radians(),
-        angle_max_rad: config.limits.angle_soft_max_deg.to_radians(),
-        ..ehs_trajectory::PathLimits::default()
-    }
-}
-
 /// Parses `--delays`: whole control periods (the predictor's history is whole samples),
 /// each once.
 pub fn parse_delays(s: &str, period_s: f64) -> Result<Vec<f64>> {
@@ -185,7 +175,7 @@ pub fn run(args: &CompareArgs) -> Result<()> {
         None => config.reference.trajectory.clone(),
     };
     let trajectory = spec
-        .build_within(&config.reference, &path_limits(&config))
+        .build_within(&config.reference, &config.path_limits())
         .context("cannot build the trajectory")?;
     let delays = parse_delays(&args.delays, config.controller.period_s)?;
     let controllers = parse_controllers(&args.controllers)?;

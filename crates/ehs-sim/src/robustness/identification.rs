@@ -11,7 +11,6 @@ use ehs_model::PlantParams;
 use ehs_trajectory::TrajectorySpec;
 
 use crate::closed_loop::DeadTimeDrift;
-use crate::compare::path_limits;
 use crate::disturbance::Disturbance;
 use crate::identify::{self, IdentifyArgs};
 use crate::mismatch;
@@ -42,7 +41,7 @@ fn one_run(
     delay_s: f64,
     duration_s: f64,
 ) -> Result<RunRecord> {
-    let trajectory = spec.build_within(&config.reference, &path_limits(config))?;
+    let trajectory = spec.build_within(&config.reference, &config.path_limits())?;
     let no_push = Disturbance::default();
     Plan {
         config,

@@ -8,7 +8,6 @@ use ehs_model::PlantParams;
 use ehs_trajectory::TrajectorySpec;
 
 use crate::closed_loop::DeadTimeDrift;
-use crate::compare::path_limits;
 use crate::disturbance::Disturbance;
 use crate::mismatch;
 use crate::noise::NoiseSpec;
@@ -86,7 +85,7 @@ impl Scenario {
         let disturbance = Disturbance::from_args(&self.disturbance)?;
         let trajectory = self
             .trajectory
-            .build_within(&config.reference, &path_limits(config))
+            .build_within(&config.reference, &config.path_limits())
             .with_context(|| format!("{}: trajectory", self.name))?;
         let plan = |config: &'_ Config, controllers: &'_ [ControllerKind]| {
             Plan {

@@ -18,7 +18,7 @@ use crate::telemetry::StateCode;
 /// The configured trajectory, refused if it demands more than `[limits]` allow (a CSV
 /// file's speed or angle, the excitation's angle band).
 pub(super) fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
-    let limits = ehs_plant::controller::path_limits(config);
+    let limits = config.path_limits();
     let t = config
         .reference
         .trajectory
@@ -110,7 +110,7 @@ impl Daemon {
         self.may_change_trajectory()?;
         let reference = &self.config.reference;
         reference.validate()?;
-        let limits = ehs_plant::controller::path_limits(&self.config);
+        let limits = self.config.path_limits();
         let path = CsvPath::parse(name, csv, &reference.csv_options(&limits))
             .context("cannot build the uploaded trajectory")?;
         let shared: Arc<dyn Trajectory> = Arc::new(path);
