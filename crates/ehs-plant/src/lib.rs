@@ -21,6 +21,7 @@ pub mod controller;
 pub mod faults;
 pub mod heartbeat_watch;
 pub mod node;
+mod node_options;
 pub mod record;
 pub mod report;
 pub mod run;

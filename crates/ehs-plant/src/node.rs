@@ -10,9 +10,11 @@ use ehs_protocol::{
     SensorStatus, ValveCommand, ValveMode,
 };
 
-use crate::faults::{FaultConfig, FaultInjector, FaultStats, InvalidFault, Outgoing};
+use crate::faults::{FaultInjector, FaultStats, Outgoing};
 use crate::heartbeat_watch::HeartbeatWatch;
-use crate::valve_fault::{ValveFaultInjector, ValveFaultStatus, ValveFaults};
+use crate::node_options::whole_steps;
+pub use crate::node_options::{NodeError, NodeOptions};
+use crate::valve_fault::{ValveFaultInjector, ValveFaultStatus};
 
 /// The node's default step: it polls the bus, checks its deadman and
 /// integrates the plant every 100 us (10 kHz).
@@ -31,57 +33,6 @@ const ESTOP_SOURCES: [EStopSource; 3] = [
     EStopSource::Operator,
     EStopSource::Controller,
 ];
-
-/// Settings of the node besides the plant and the bus.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NodeOptions {
-    /// No usable command for this long (or the last command's TTL expired,
-    /// whichever is first) latches the deadman.
-    pub deadman: Duration,
-    /// Joint angle at start, rad; the plant starts at rest there, holding
-    /// gravity.
-    pub initial_angle_rad: f64,
-    /// Faults to inject into the node's transmissions.
-    pub faults: FaultConfig,
-    /// Faults of the valve itself (reversed, stuck), acting on the plant.
-    pub valve_faults: ValveFaults,
-    /// How often the node polls, checks the deadman and advances the plant:
-    /// [`STEP`] (default) up to [`MAX_STEP`], dividing the sensor period.
-    /// Longer steps cost fewer wake-ups but delay commands by up to a step.
-    pub step: Duration,
-}
-
-impl NodeOptions {
-    /// The protocol's deadman (`valve_deadman_us`), 100 us steps, no faults.
-    pub fn new(cfg: &ProtocolConfig, initial_angle_rad: f64) -> Self {
-        Self {
-            deadman: Duration::from_micros(u64::from(cfg.timing.valve_deadman_us)),
-            initial_angle_rad,
-            faults: FaultConfig::default(),
-            valve_faults: ValveFaults::default(),
-            step: STEP,
-        }
-    }
-}
-
-/// Why a node could not be built.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum NodeError {
-    /// A `[plant]` parameter is invalid.
-    #[error("[plant] {key}: {reason}")]
-    Plant {
-        /// The key.
-        key: &'static str,
-        /// Why.
-        reason: String,
-    },
-    /// A fault option is invalid.
-    #[error(transparent)]
-    Fault(#[from] InvalidFault),
-    /// A node setting is invalid.
-    #[error("{0}")]
-    Setting(String),
-}
 
 /// What the node did since it started.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -590,18 +541,4 @@ impl JointNode {
         }
         self.stats.first_tx_error.get_or_insert(error);
     }
-}
-
-/// `period` in whole steps; an error naming `key` unless it is a positive
-/// multiple of `step`.
-fn whole_steps(period: Duration, step: Duration, key: &str) -> Result<u64, NodeError> {
-    let n = period.as_nanos() / step.as_nanos();
-    if n == 0 || period.as_nanos() % step.as_nanos() != 0 {
-        return Err(NodeError::Setting(format!(
-            "{key}: must be a multiple of the node step ({} us), got {} us",
-            step.as_micros(),
-            period.as_micros()
-        )));
-    }
-    Ok(n as u64)
 }
