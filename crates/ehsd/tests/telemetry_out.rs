@@ -83,6 +83,22 @@ fn a_run_is_recorded_as_mcap_with_its_events_its_configuration_and_its_latency()
             .iter()
             .any(|t| t.state_code == Some(3) && t.current_a.is_some())
     );
+    assert_events(&all);
+    let latency: Vec<LatencyStats> = all
+        .iter()
+        .filter(|(t, _, _)| t == "/latency")
+        .map(|(_, _, v)| serde_json::from_value(v.clone()).unwrap())
+        .collect();
+    assert_eq!(latency.len(), 1);
+    assert!(latency[0].cycles >= telemetry.len() as u64 && latency[0].wakeup_p99_us.is_some());
+
+    assert_attached(&bytes, &reloaded);
+
+    assert_the_reference_reader_reads(&file);
+}
+
+/// The state changes and the operator's commands, in order, as events.
+fn assert_events(all: &[(String, u64, Value)]) {
     let events: Vec<Event> = all
         .iter()
         .filter(|(t, _, _)| t == "/events")
@@ -113,26 +129,22 @@ fn a_run_is_recorded_as_mcap_with_its_events_its_configuration_and_its_latency()
             .any(|t| t.starts_with("configuration reloaded")),
         "{texts:?}"
     );
-    let latency: Vec<LatencyStats> = all
-        .iter()
-        .filter(|(t, _, _)| t == "/latency")
-        .map(|(_, _, v)| serde_json::from_value(v.clone()).unwrap())
-        .collect();
-    assert_eq!(latency.len(), 1);
-    assert!(latency[0].cycles >= telemetry.len() as u64 && latency[0].wakeup_p99_us.is_some());
+}
 
-    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+/// The config as attached (as read, and after the reload) and the run's metadata.
+fn assert_attached(bytes: &[u8], reloaded: &str) {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
     let attached: Vec<Vec<u8>> = summary
         .attachment_indexes
         .iter()
-        .map(|i| mcap::read::attachment(&bytes, i).unwrap().data.into_owned())
+        .map(|i| mcap::read::attachment(bytes, i).unwrap().data.into_owned())
         .collect();
     assert_eq!(attached.len(), 2, "as read and after the reload");
     assert_eq!(attached[1], reloaded.as_bytes());
     let run = summary
         .metadata_indexes
         .iter()
-        .map(|i| mcap::read::metadata(&bytes, i).unwrap())
+        .map(|i| mcap::read::metadata(bytes, i).unwrap())
         .find(|m| m.name == "run")
         .unwrap();
     assert_eq!(run.metadata["tool"], "ehsd");
@@ -145,15 +157,17 @@ fn a_run_is_recorded_as_mcap_with_its_events_its_configuration_and_its_latency()
         run.metadata["config_sha256"],
         ehs_mcap::sha256_hex(&attached[0])
     );
+}
 
-    // The reference reader, independently.
+/// The reference Python reader (the mcap package) reads the file independently.
+fn assert_the_reference_reader_reads(file: &std::path::Path) {
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../ehs-mcap/tests/read_mcap.py"
     );
     let py = Command::new("python3")
         .arg(script)
-        .arg(&file)
+        .arg(file)
         .args(["--min-telemetry", "100", "--require-config"])
         .output()
         .expect("python3 with the mcap package (`python3 -m pip install mcap`)");
