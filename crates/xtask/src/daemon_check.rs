@@ -10,13 +10,15 @@
 //! latency (p50/p99/max, trials within one period) with the part beyond the loop's
 //! scheduled check against cyclictest's wake-up latency (p99 at most 1.2x plus the
 //! daemon's exec p99). It fails if one fails. It is a measurement, not a test: timing on
-//! a shared machine varies run to run.
+//! a shared machine varies run to run. With `--sinks` the daemon's run has the MCAP
+//! recording and the live UDP stream on (`daemon_sinks.rs`).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use anyhow::{Context as _, bail};
 
+use crate::daemon_sinks::Sinks;
 use crate::{Workspace, host};
 
 /// Options of `cargo xtask daemon-check`.
@@ -35,6 +37,10 @@ pub struct Options {
     /// E-stop trials per path (the socket and the CAN frame) on the real loop.
     #[arg(long, default_value_t = 1000)]
     estop_trials: u32,
+    /// Run the daemon with both telemetry sinks on: the MCAP recording (OUT/run.mcap)
+    /// and the live UDP stream (to a listener of this check on the loopback).
+    #[arg(long)]
+    sinks: bool,
 }
 
 /// The e-stop latency benchmark of `ehsd` (`crates/ehsd/benches`).
@@ -114,7 +120,12 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     // The timing measurements back to back, in the same minute; the offline
     // simulation (no timing) after them.
     let cyclic = cyclictest(&out, &duration)?;
-    let summary = daemon(workspace, options, &config, &out)?;
+    let sinks = options
+        .sinks
+        .then(|| Sinks::start(&config, &out))
+        .transpose()?;
+    let summary = daemon(workspace, options, sinks.as_ref(), &config, &out)?;
+    let sinks = sinks.map(|s| s.finish(&summary, f64::from(options.duration)));
     let estop = estop_latency(workspace, options.estop_trials, &out)?;
     let offline_rmse = offline(workspace, &config, &summary, &duration, &out)?;
 
@@ -141,6 +152,9 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
         number(&client["max"], "client max")?,
         estop["socket_client_within_period"]
     );
+    if let Some(line) = sinks {
+        println!("{:<6} {:<18} {line}", "", "sinks");
+    }
     println!(
         "final state {}, faults {}; files in {}",
         summary["final_state"],
@@ -193,16 +207,23 @@ fn cyclictest(out: &Path, duration: &str) -> anyhow::Result<Quantiles> {
 fn daemon(
     workspace: &Workspace,
     options: &Options,
+    sinks: Option<&Sinks>,
     config: &Path,
     out: &Path,
 ) -> anyhow::Result<serde_json::Value> {
     let duration = options.duration.to_string();
+    let config = sinks.map_or(config, |s| s.config.as_path());
     println!(
-        "daemon-check: ehsd --config {} --duration {duration}",
-        options.config.display()
+        "daemon-check: ehsd --config {} --duration {duration}{}",
+        config.display(),
+        sinks.map_or(String::new(), |s| format!(" --mcap {}", s.mcap.display()))
     );
     let summary_path = out.join("summary.json");
-    let status = Command::new(bin(workspace, "ehsd"))
+    let mut ehsd = Command::new(bin(workspace, "ehsd"));
+    if let Some(s) = sinks {
+        ehsd.arg("--mcap").arg(&s.mcap);
+    }
+    let status = ehsd
         .current_dir(&workspace.root)
         .arg("--config")
         .arg(config)

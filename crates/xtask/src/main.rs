@@ -10,6 +10,7 @@
 
 mod artifacts;
 mod daemon_check;
+mod daemon_sinks;
 mod fuzz;
 mod host;
 mod initramfs;
