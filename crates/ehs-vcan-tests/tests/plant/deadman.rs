@@ -89,9 +89,14 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
     let mut late_trips = Vec::new();
     for (i, [reset, last]) in sends.iter().enumerate() {
         let end = sends.get(i + 1).map_or(f64::INFINITY, |next| next[0].0);
+        // A row's time is its step's nominal time; the node ran the step `late_ms`
+        // after it. A node stalled by the VM runs the steps it owes back to back, so
+        // the step that polled the reset may be stamped before the send: the window
+        // is what the node ran after the send (nominal time plus lateness).
+        let ran_ms = |r: &TraceRow| r.at_ms() + r.late_ms;
         let window: Vec<&TraceRow> = rows
             .iter()
-            .filter(|r| r.at_ms() > reset.0 && r.at_ms() < end)
+            .filter(|r| ran_ms(r) > reset.0 && ran_ms(r) < end)
             .collect();
         let cleared = window
             .iter()
