@@ -23,8 +23,10 @@ pub struct Options {
     /// Use the VM even if the host kernel has vcan.
     #[arg(long)]
     pub vm: bool,
-    /// Seconds the whole test run (VM boot included) may take.
-    #[arg(long, default_value_t = 240)]
+    /// Seconds the whole test run (VM boot included) may take: a guard against a hung
+    /// guest, not a measurement. Under TCG the daemon tests' bounded retries take
+    /// 180-210 s on an idle 2-vCPU machine and more on a busy one (CI ran out at 240 s).
+    #[arg(long, default_value_t = 600)]
     pub timeout: u64,
 }
 
