@@ -83,29 +83,30 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
     let (sends, rows) = (&trials.sends, &trials.rows);
     // Per trial, from the node's trace on the same CLOCK_MONOTONIC: the
     // reset applied (the state leaves Fault), then the step that latched
-    // the deadman (the first Fault row after it).
+    // the deadman (the first Fault row after it). The trace is in the node's
+    // step order, each trial one clear-then-trip, so the k-th trip is trial
+    // k's. Not by the rows' times: a row carries its step's nominal time, and
+    // a node the VM stalled runs the steps it owes back to back, stamped
+    // before the sends they poll.
     let mut clean = Vec::new();
     let mut spoiled = Vec::new();
     let mut late_trips = Vec::new();
-    for (i, [reset, last]) in sends.iter().enumerate() {
-        let end = sends.get(i + 1).map_or(f64::INFINITY, |next| next[0].0);
-        // A row's time is its step's nominal time; the node ran the step `late_ms`
-        // after it. A node stalled by the VM runs the steps it owes back to back, so
-        // the step that polled the reset may be stamped before the send: the window
-        // is what the node ran after the send (nominal time plus lateness).
-        let ran_ms = |r: &TraceRow| r.at_ms() + r.late_ms;
-        let window: Vec<&TraceRow> = rows
-            .iter()
-            .filter(|r| ran_ms(r) > reset.0 && ran_ms(r) < end)
-            .collect();
-        let cleared = window
-            .iter()
-            .position(|r| !r.fault)
+    let trip_rows: Vec<usize> = (1..rows.len())
+        .filter(|&i| rows[i].fault && !rows[i - 1].fault)
+        .collect();
+    assert_eq!(
+        trip_rows.len(),
+        sends.len(),
+        "one clear-then-trip per trial in the node's trace"
+    );
+    for (i, ([reset, last], &trip_at)) in sends.iter().zip(&trip_rows).enumerate() {
+        let cleared = (0..trip_at)
+            .rev()
+            .take_while(|&j| !rows[j].fault)
+            .last()
             .expect("the fault reset clears the latch");
-        let trip = window[cleared..]
-            .iter()
-            .find(|r| r.fault)
-            .unwrap_or_else(|| panic!("trial {i}: no deadman trip"));
+        let window = &rows[cleared..=trip_at];
+        let trip = &rows[trip_at];
         let late_trip = trip.late_ms;
         late_trips.push(late_trip);
         if trip.at_ms() < last.1 {
@@ -123,12 +124,7 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
         // the node stalled, late: the first trace row after the send carries that
         // lateness, whenever it was written (after a stall the node runs its steps
         // back to back, so the row may fall well after the send).
-        let from = window.partition_point(|r| r.at_ms() < last.0 - step_ms);
-        let after = window.partition_point(|r| r.at_ms() <= last.1 + 2.0 * step_ms);
-        let late_poll = window[from..(after + 1).min(window.len())]
-            .iter()
-            .map(|r| r.late_ms)
-            .fold(0.0, f64::max);
+        let late_poll = window.iter().map(|r| r.late_ms).fold(0.0, f64::max);
         // The current is zero from the start of the trip step on.
         let max_ms = trip.at_ms() - last.0; // the command left at `last.0` at the earliest
         let min_ms = trip.at_ms() - last.1; // and at `last.1` at the latest
