@@ -70,10 +70,12 @@ impl Setup {
         // set here is the shipped default.
         let text = format!(
             r#"# The VM (software emulation on a shared host) stalls processes for 10 to
-# 100 ms and more at times. The three settings marked VM only keep ehsd from
+# 100 ms and more at times. The settings marked VM only keep ehsd from
 # faulting on such a stall of the node (sensor frames late, the protocol's
-# maximum is 15 sensor periods) or of its own loop, and let it arm on 5
-# frames in a row (each period without a fresh frame restarts the count).
+# maximum is 15 sensor periods; heartbeats late) or of its own loop, keep the
+# node from latching a lost controller heartbeat on a stall of ehsd, and let
+# ehsd arm on 5 frames in a row (each period without a fresh frame restarts
+# the count).
 # The valve deadman under test keeps its 3 ms (and ehsd its 3 ms command
 # TTL); a stall of ehsd of more than 2 ms still trips it (see
 # tests/daemon/).
@@ -87,6 +89,7 @@ rated_current_a = 0.010
 
 [bus.protocol.timing]
 sensor_timeout_us = 15000 # VM only
+heartbeat_timeout_us = 300000 # VM only (15 heartbeat periods; 5 by default)
 valve_deadman_us = {DEADMAN_US}
 
 [safety]
