@@ -309,45 +309,57 @@ fn telemetry_streams_are_capped_and_their_slots_come_back() {
 }
 
 #[test]
-fn a_uid_at_its_limit_still_gets_estop_through_and_nothing_else() {
-    let (server, clock) = on_manual_clock(Duration::from_secs(10), 3);
-    let idle: Vec<_> = (0..3).map(|_| connect(&server)).collect();
+fn a_uid_at_its_limit_makes_room_by_closing_its_own_oldest_idle_connection() {
+    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 3);
     let uid = nix::unistd::geteuid();
+    let mut idle: Vec<_> = (0..3).map(|_| connect(&server)).collect();
+    let (status, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
+    assert!(matches!(response(&status), Response::Status(_)), "{status}");
+    assert_eq!(
+        error_of(&read_line(&mut idle[0])),
+        format!("closed: uid {uid} opened a newer control connection over its limit of 3")
+    );
+    assert!(is_closed(&mut idle[0]));
+    assert!(is_quiet(&idle[1]), "only the oldest made room");
+}
+
+#[test]
+fn a_uid_whose_connections_are_all_streaming_still_gets_estop_through_and_nothing_else() {
+    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 2);
+    let uid = nix::unistd::geteuid();
+    let streams: Vec<_> = (0..2).map(|_| open_telemetry(&server, 10)).collect();
+    // Nothing idle to close: over its limit, a connection may only e-stop.
     let (busy, mut stream) = exchange(&server, b"{\"cmd\":\"status\"}\n");
     assert_eq!(
         error_of(&busy),
         format!(
-            "ehsd is busy: uid {uid} has 3 control connections open, its limit; close some and try again"
+            "ehsd is busy: uid {uid} has 2 control connections open, its limit; close some and try again"
         )
     );
     assert!(is_closed(&mut stream));
     let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
     assert_eq!(response(&estop), Response::message("e-stopped"));
-    assert_eq!(server.requests(), [Request::Estop]);
+    assert!(server.requests().contains(&Request::Estop));
 
-    // Over the limit and silent: refused once its e-stop grace is over.
-    let mut late = connect(&server);
-    let (again, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
-    assert!(error_of(&again).starts_with("ehsd is busy"));
-    assert!(is_quiet(&late));
-    clock.advance(Duration::from_millis(100));
-    assert!(error_of(&read_line(&mut late)).starts_with("ehsd is busy"));
-    drop(idle);
+    drop(streams);
     assert!(eventually(|| status_works(&server)));
 }
 
 #[test]
-fn a_flood_over_the_limit_cannot_crowd_out_an_estop() {
+fn a_flood_of_one_uid_cannot_crowd_out_its_estop() {
     let (server, _clock) = on_manual_clock(Duration::from_secs(10), 1);
+    let uid = nix::unistd::geteuid();
     let _held = connect(&server);
-    // Silent connections over the limit, more than are kept: the oldest make room
-    // (the clock stands still, so no grace has run out).
+    // Silent connections at the limit: each closes the one before it (the clock
+    // stands still, so no idle timeout has run out); the e-stop's closes the last.
     let mut flood: Vec<_> = (0..40).map(|_| connect(&server)).collect();
     let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
     assert_eq!(response(&estop), Response::message("e-stopped"));
-    assert!(error_of(&read_line(&mut flood[0])).starts_with("ehsd is busy"));
-    assert!(is_closed(&mut flood[0]));
-    assert!(is_quiet(&flood[39]), "the newest is kept for its grace");
+    for i in [0, 39] {
+        let stream = &mut flood[i];
+        assert!(error_of(&read_line(stream)).starts_with(&format!("closed: uid {uid}")));
+        assert!(is_closed(stream));
+    }
 }
 
 #[test]

@@ -145,6 +145,14 @@ impl Conn {
         self.in_flight.is_some() || !self.jobs.is_empty()
     }
 
+    /// Waiting for its next request: nothing queued, running or unsent, not streaming.
+    pub(crate) fn idle(&self) -> bool {
+        matches!(self.phase, Phase::Requests)
+            && !self.busy()
+            && self.output.is_empty()
+            && !self.gone
+    }
+
     /// True while the queue has room for another request.
     pub(crate) fn takes_requests(&self) -> bool {
         self.jobs.len() < MAX_QUEUED

@@ -219,6 +219,9 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
                 return;
             }
         };
+        if self.admission.at_limit(peer.uid, &self.setup.limits) {
+            self.make_room_for(peer.uid, now);
+        }
         let admitted = self.admission.admit(peer.uid, &self.setup.limits);
         if let Admit::Refused(reason) = &admitted {
             self.refusals.refused(&peer, reason, now);
@@ -235,6 +238,27 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
         self.next_id += 1;
         self.conns.insert(id, conn);
         self.serve_io(id, PollFlags::POLLIN, now);
+    }
+
+    /// A uid at its limit makes room for its new connection by closing its own oldest
+    /// idle one (waiting for a request: none queued or running, not streaming), with a
+    /// last line saying why. A flood of connections of one uid never refuses that uid's
+    /// newest request, and never touches another uid's connections; with none idle the
+    /// new one is refused as before.
+    fn make_room_for(&mut self, uid: u32, now: Instant) {
+        let oldest = self.conns.iter().find_map(|(&id, c)| {
+            (c.peer.uid == uid && c.admitted == Admit::Served && c.idle()).then_some(id)
+        });
+        let Some(mut conn) = oldest.and_then(|id| self.conns.remove(&id)) else {
+            return;
+        };
+        let reason = format!(
+            "closed: uid {uid} opened a newer control connection over its limit of {}",
+            self.setup.limits.connections_per_uid.max(1)
+        );
+        conn.send_line(&Response::error(reason), now);
+        let _ = conn.flush(now);
+        self.admission.release(uid, &conn.admitted);
     }
 
     /// Closes the connection over a limit kept longest (with its reason), to make room

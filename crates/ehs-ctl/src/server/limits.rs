@@ -79,6 +79,11 @@ impl Admission {
         Admit::Refused(reason)
     }
 
+    /// Whether `uid` holds all the connections its limit allows.
+    pub(crate) fn at_limit(&self, uid: u32, limits: &Limits) -> bool {
+        self.per_uid.get(&uid).copied().unwrap_or(0) >= limits.connections_per_uid.max(1)
+    }
+
     /// True while more connections over a limit are kept than [`MAX_REFUSED`].
     pub(crate) fn too_many_refused(&self) -> bool {
         self.refused > MAX_REFUSED
