@@ -146,9 +146,10 @@ impl Server {
     ///
     /// A connection may send several requests, one per line, answered in order. A
     /// request that cannot be parsed gets an error and the connection is closed; so
-    /// does a connection without a complete request within the idle timeout. A
-    /// connection over its uid's limit, or over [`MAX_CONNECTIONS`], may still send an
-    /// `estop` within 100 ms; anything else is told that the daemon is busy. A panic
+    /// does a connection without a complete request within the idle timeout. A uid at
+    /// its limit makes room by closing its own oldest idle connection; with none idle,
+    /// a connection over its uid's limit, or over [`MAX_CONNECTIONS`], may still send
+    /// an `estop` within 100 ms; anything else is told that the daemon is busy. A panic
     /// in the handler is logged and ends only that connection (with an "internal
     /// error" answer). Returns an error only if the server's own sockets fail.
     pub fn serve(&self, handler: impl Handler + Sync, shutdown: &AtomicBool) -> io::Result<()> {
