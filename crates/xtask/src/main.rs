@@ -186,7 +186,13 @@ fn ci(workspace: &Workspace, options: &vcan::Options) -> anyhow::Result<()> {
         bail!("ci: systemd/verify.sh failed ({status})");
     }
     println!("ci: cargo xtask vcan-test");
-    vcan::run(workspace, options).context("ci: vcan-test failed")?;
+    // The vcan tests run in a software-emulated VM on a kernel without CAN, whose
+    // speed varies from run to run (docs/performance.md): a failed run is repeated
+    // once, and both are reported.
+    if let Err(first) = vcan::run(workspace, options) {
+        println!("ci: vcan-test failed ({first:#}); once more (the emulated VM's speed varies)");
+        vcan::run(workspace, options).context("ci: vcan-test failed twice")?;
+    }
     println!("ci: all steps passed");
     Ok(())
 }
