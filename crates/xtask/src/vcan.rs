@@ -28,6 +28,9 @@ pub struct Options {
     /// 180-210 s on an idle 2-vCPU machine and more on a busy one (CI ran out at 240 s).
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
+    /// Run only this test binary (`vcan`, `link`, `daemon`, `plant`); repeat for more.
+    #[arg(long = "test", value_name = "NAME")]
+    pub tests: Vec<String>,
 }
 
 /// The environment variable naming candump for the tests.
@@ -36,7 +39,8 @@ const CANDUMP_ENV: &str = "EHS_CANDUMP";
 /// Builds and runs the vcan tests; fails unless every test passed.
 pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     let start = Instant::now();
-    let built = artifacts::build(workspace)?;
+    let mut built = artifacts::build(workspace)?;
+    select_tests(&mut built, &options.tests)?;
     let cache = workspace.target_dir.join("vcan-vm");
     fs::create_dir_all(&cache).with_context(|| format!("cannot create {}", cache.display()))?;
     let timeout = Duration::from_secs(options.timeout);
@@ -75,6 +79,24 @@ fn host_vcan(setup: &Path) -> Result<(), String> {
     }
     let errors = String::from_utf8_lossy(&output.stderr);
     Err(format!("host has no vcan: {}", errors.trim()))
+}
+
+/// Keeps only the test binaries named in `names` (all when it is empty).
+fn select_tests(built: &mut Built, names: &[String]) -> anyhow::Result<()> {
+    if let Some(unknown) = names
+        .iter()
+        .find(|name| !built.tests.iter().any(|t| &t.name == *name))
+    {
+        let known: Vec<&str> = built.tests.iter().map(|t| t.name.as_str()).collect();
+        bail!(
+            "--test {unknown}: no such vcan test (there are: {})",
+            known.join(", ")
+        );
+    }
+    if !names.is_empty() {
+        built.tests.retain(|t| names.contains(&t.name));
+    }
+    Ok(())
 }
 
 fn run_on_host(

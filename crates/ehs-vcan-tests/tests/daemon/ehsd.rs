@@ -1,11 +1,14 @@
 //! ehsd under test: the daemon process on the socketcan backend, driven
-//! and watched through `ehsctl --json`.
+//! and watched through its control socket (ehs-ctl's client, in this
+//! process: under the VM's emulation an `ehsctl` process start takes
+//! 80-400 ms of CPU, which the node's loop on the same CPU needs).
 
 use std::cell::RefCell;
 use std::path::PathBuf;
-use std::process::{Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
+use ehs_ctl::{Client, Request, Response};
 use ehs_vcan_tests::{Proc, tool};
 use nix::sys::signal::Signal;
 use serde_json::Value;
@@ -15,11 +18,11 @@ use crate::setup::{Setup, utf8};
 /// How long a resumed or restarted ehsd is watched.
 pub(crate) const WATCH: Duration = Duration::from_millis(300);
 
-/// ehsd on the socketcan backend, driven by `ehsctl`.
+/// ehsd on the socketcan backend, driven through its socket.
 pub(crate) struct Ehsd {
     pub(crate) proc: Proc,
     socket: PathBuf,
-    /// How long each `ehsctl` call took, ms.
+    /// How long each request took, ms.
     ctl_ms: RefCell<Vec<f64>>,
 }
 
@@ -28,12 +31,15 @@ impl Ehsd {
     pub(crate) fn spawn(setup: &Setup, tag: &str) -> Self {
         let mut command = Command::new(tool("EHSD_BIN", "ehsd"));
         command.args(["--config", utf8(&setup.config)]);
-        let proc = Proc::spawn(
-            format!("ehsd {tag}"),
-            &mut command,
-            setup.path(&format!("{tag}-ehsd.log")),
-        )
-        .expect("ehsd starts");
+        let proc = setup
+            .on_rt_cpu(|| {
+                Proc::spawn(
+                    format!("ehsd {tag}"),
+                    &mut command,
+                    setup.path(&format!("{tag}-ehsd.log")),
+                )
+            })
+            .expect("ehsd starts");
         let mut ehsd = Self {
             proc,
             socket: setup.socket.clone(),
@@ -47,7 +53,7 @@ impl Ehsd {
                     ehsd.proc.log_tail()
                 );
             }
-            if ehsd.ctl(&["status"]).is_ok() {
+            if ehsd.request(&Request::Status).is_ok() {
                 return ehsd;
             }
             assert!(
@@ -60,42 +66,29 @@ impl Ehsd {
         }
     }
 
-    /// `ehsctl --socket SOCKET --json ARGS`: the daemon's JSON answer, or
-    /// why the command failed.
-    pub(crate) fn ctl(&self, args: &[&str]) -> Result<Value, String> {
-        let ehsctl = tool("EHSCTL_BIN", "ehsctl");
+    /// One request on a new connection: the daemon's JSON answer, or why
+    /// it failed (an error response's line, or the client's error).
+    pub(crate) fn request(&self, request: &Request) -> Result<Value, String> {
         let started = Instant::now();
-        let out = Command::new(&ehsctl)
-            .arg("--socket")
-            .arg(&self.socket)
-            .arg("--json")
-            .args(args)
-            .stdin(Stdio::null())
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run {}: {e}", ehsctl.display()));
+        let answer = Client::connect(&self.socket).and_then(|mut c| c.request(request));
         self.ctl_ms
             .borrow_mut()
             .push(started.elapsed().as_secs_f64() * 1e3);
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let command = format!("ehsctl {}", args.join(" "));
-        if !out.status.success() {
-            return Err(format!(
-                "`{command}` failed ({}): {} {}",
-                out.status,
-                stdout.trim(),
-                String::from_utf8_lossy(&out.stderr).trim()
-            ));
+        let what = serde_json::to_string(request).unwrap_or_default();
+        match answer {
+            Ok((Response::Error(_), line)) => Err(format!("{what} refused: {line}")),
+            Ok((_, line)) => serde_json::from_str(&line)
+                .map_err(|e| format!("{what}: the answer is no JSON ({e}): {line}")),
+            Err(e) => Err(format!("{what} failed: {e}")),
         }
-        serde_json::from_str(stdout.trim())
-            .map_err(|e| format!("`{command}` printed no JSON ({e}): {stdout}"))
     }
 
     pub(crate) fn status(&self) -> Value {
-        self.ctl(&["status"])
+        self.request(&Request::Status)
             .unwrap_or_else(|e| panic!("{e}\n{}", self.proc.log_tail()))
     }
 
-    /// Polls `ehsctl status` until `done`; an error if ehsd latches a fault
+    /// Polls `status` until `done`; an error if ehsd latches a fault
     /// first (in the VM: a stall) or after `timeout`.
     pub(crate) fn wait_for(
         &self,
@@ -118,13 +111,12 @@ impl Ehsd {
                     describe(&status)
                 ));
             }
-            // Not faster: every ehsctl is a process start, which is slow
-            // under the VM's emulation and competes with the loops.
+            // Not faster: the VM's emulation makes every request slow.
             std::thread::sleep(Duration::from_millis(25));
         }
     }
 
-    /// `N, median M ms, max X ms` of the `ehsctl` calls so far.
+    /// `N, median M ms, max X ms` of the requests so far.
     pub(crate) fn ctl_times(&self) -> String {
         let mut ms = self.ctl_ms.borrow().clone();
         ms.sort_by(f64::total_cmp);

@@ -1,9 +1,10 @@
 //! Getting one ehsd to drive the valve: the warm-up run, arming and
-//! starting through `ehsctl`, resetting after a VM stall, and the black box
+//! starting through its socket, resetting after a VM stall, and the black box
 //! of a spoiled try.
 
 use std::time::{Duration, Instant};
 
+use ehs_ctl::Request;
 use serde::Deserialize;
 
 use crate::ehsd::{Ehsd, describe, latched, state};
@@ -29,7 +30,7 @@ const WARM_UP: Duration = Duration::from_millis(200);
 /// How long ehsd runs before it is signalled.
 const RUN_BEFORE_SIGNAL: Duration = Duration::from_millis(20);
 
-/// Starts ehs-plant and ehsd, and drives ehsd through `ehsctl` to running.
+/// Starts ehs-plant and ehsd, and drives ehsd through its socket to running.
 /// When ehsd faults on the way (in the VM: a stall of the node, or of ehsd,
 /// which also trips the node's deadman), it is reset and tried again; the
 /// attempt is spoiled (an error) after [`ENERGISE_TRIES`]. Only what follows
@@ -67,14 +68,14 @@ pub(crate) fn energise(setup: &Setup, tag: &str) -> Result<(Plant, Ehsd), String
     let ctl = ehsd.ctl_times();
     drop(ehsd);
     Err(format!(
-        "{}; ehsctl {ctl}; {}",
+        "{}; requests: {ctl}; {}",
         faults.join("; "),
         plant.diagnose(&setup.cfg)
     ))
 }
 
-/// Brings `ehsd` back to disabled: `ehsctl reset` from a latched fault,
-/// `ehsctl stop` from the other states (the state may change meanwhile,
+/// Brings `ehsd` back to disabled: `reset` from a latched fault, `stop`
+/// from the other states (the state may change meanwhile,
 /// e.g. a fault during the stop's ramp: then the next request follows it).
 fn back_to_disabled(ehsd: &Ehsd) {
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -84,11 +85,11 @@ fn back_to_disabled(ehsd: &Ehsd) {
         let request = match state(&status) {
             "disabled" => return,
             "stopping" => None,
-            _ if latched(&status) => Some("reset"),
-            _ => Some("stop"),
+            _ if latched(&status) => Some(Request::Reset),
+            _ => Some(Request::Stop),
         };
         if let Some(request) = request {
-            refused = ehsd.ctl(&[request]).err();
+            refused = ehsd.request(&request).err();
         }
         assert!(
             Instant::now() < deadline,
@@ -146,16 +147,15 @@ pub(crate) fn black_box(setup: &Setup) -> String {
     )
 }
 
-/// `ehsctl arm`, then `ehsctl start` until ehsd has armed and accepts it
-/// (so that it is armed, and exposed to a stall, for one ehsctl call at
-/// most), then [`RUN_BEFORE_SIGNAL`]; the fault that stopped it on the way.
+/// `arm`, then `start` until ehsd has armed and accepts it (so that it is
+/// armed, and exposed to a stall, for one request at most), then [`RUN_BEFORE_SIGNAL`]; the fault that stopped it on the way.
 fn drive(ehsd: &Ehsd) -> Result<(), String> {
-    if let Err(e) = ehsd.ctl(&["arm"]) {
+    if let Err(e) = ehsd.request(&Request::Arm) {
         panic!("arm from disabled refused: {e}\n{}", ehsd.proc.log_tail());
     }
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
-        let refused = match ehsd.ctl(&["start"]) {
+        let refused = match ehsd.request(&Request::Start { trajectory: None }) {
             Ok(_) => break,
             Err(e) => e,
         };
@@ -175,7 +175,7 @@ fn drive(ehsd: &Ehsd) -> Result<(), String> {
                 describe(&ehsd.status())
             ));
         }
-        // Arming takes a few periods; no storm of process starts meanwhile.
+        // Arming takes a few periods; no storm of requests meanwhile.
         std::thread::sleep(Duration::from_millis(5));
     }
     std::thread::sleep(RUN_BEFORE_SIGNAL);

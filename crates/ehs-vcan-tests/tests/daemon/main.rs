@@ -6,9 +6,10 @@
 //! tests share vcan0).
 //!
 //! Each attempt starts a fresh ehs-plant and ehsd on the socketcan backend,
-//! arms and starts ehsd through `ehsctl` once for a warm-up (200 ms, then
-//! `ehsctl stop`), arms and starts it again (`start` is repeated until ehsd
-//! has armed, so that the armed daemon waits for one ehsctl call at most),
+//! arms and starts ehsd through its control socket once for a warm-up
+//! (200 ms, then `stop`), arms and starts it again (`start` is repeated
+//! until ehsd has armed, so that the armed daemon waits for one request at
+//! most),
 //! and signals it 20 ms after it accepted the start. That ehsd was then
 //! driving the valve, with a non-zero current, is checked on the node's
 //! trace.
@@ -54,12 +55,14 @@
 //! and repeated, an attempt whose node had tripped before the signal is
 //! repeated with fresh processes (up to `ATTEMPTS`), as the closed-loop test
 //! in `tests/plant/` does; a spoiled attempt is reported, never counted.
-//! To keep such stalls rare, the two loops (ehsd's control thread, the
-//! node's) run on one CPU and everything else on the other (see `RT_CPU`),
-//! and each ehsd process runs the controller once before it is measured
+//! To keep such stalls rare, ehsd runs on one CPU and the node and this test
+//! on the other (see `RT_CPU`), the daemon is driven through its socket from this
+//! process (no `ehsctl` process starts, which are slow under the VM's
+//! emulation), and each ehsd process runs the controller once before it is
+//! measured.
 //!
 //! Files: `setup.rs` (directory, configuration, CPUs), `node.rs` (the
-//! ehs-plant process and its outputs), `ehsd.rs` (the daemon and `ehsctl`),
+//! ehs-plant process and its outputs), `ehsd.rs` (the daemon and its socket),
 //! `energise.rs` (driving ehsd to running), `trips.rs` (finding and checking
 //! the deadman trip), `attempts.rs` (repeating spoiled attempts); one test
 //! per file: `sigkill.rs`, `sigstop.rs`, `restart.rs`.

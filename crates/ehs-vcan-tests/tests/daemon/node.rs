@@ -11,13 +11,11 @@ use ehs_plant::clock::monotonic_now;
 use ehs_protocol::{Message, ProtocolConfig, Stream, ValveCommand, decode};
 use ehs_vcan_tests::candump::read_log;
 use ehs_vcan_tests::{Proc, TraceRow, VCAN0, read_trace, standard_id, tool};
-use nix::sched::{CpuSet, sched_setaffinity};
 use nix::sys::signal::Signal;
-use nix::unistd::Pid;
 use serde_json::Value;
 
 use crate::clock::ms;
-use crate::setup::{OTHER_CPU, RT_CPU, Setup, pin_to, utf8};
+use crate::setup::{Setup, utf8};
 use crate::trips::trip_context;
 
 /// The node's step (see the module documentation).
@@ -79,19 +77,14 @@ impl Plant {
             .args(["--trace", utf8(&trace)])
             .args(["--record", utf8(&record)])
             .args(["--stats", utf8(&stats)]);
-        // The node's threads inherit the CPU of this thread at the spawn.
-        if setup.pinned {
-            pin_to(RT_CPU);
-        }
+        // The node's threads inherit this thread's CPU (OTHER_CPU when
+        // pinned; ehsd runs on RT_CPU).
         let proc = Proc::spawn(
             format!("ehs-plant {tag}"),
             &mut command,
             setup.path(&format!("{tag}-plant.log")),
         )
         .expect("ehs-plant starts");
-        if setup.pinned {
-            pin_to(OTHER_CPU);
-        }
         let plant = Self {
             proc,
             trace,
@@ -99,34 +92,7 @@ impl Plant {
             stats,
         };
         plant.wait_for_sensor_frames(&setup.cfg);
-        if setup.pinned {
-            plant.move_helpers_to(OTHER_CPU);
-        }
         plant
-    }
-
-    /// Moves the node's helper threads (its record and trace writers, its
-    /// signal thread: all but the loop, which keeps the process's name) to
-    /// `cpu`, off the real-time CPU.
-    fn move_helpers_to(&self, cpu: usize) {
-        let pid = self.proc.pid();
-        let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
-            .unwrap_or_else(|e| panic!("threads of ehs-plant: {e}"));
-        let mut set = CpuSet::new();
-        set.set(cpu).expect("valid CPU");
-        for task in tasks {
-            let path = task.expect("task").path();
-            let name = std::fs::read_to_string(path.join("comm")).unwrap_or_default();
-            let tid: i32 = path
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(|n| n.parse().ok())
-                .expect("thread id");
-            if name.trim() != "ehs-plant" {
-                sched_setaffinity(Pid::from_raw(tid), &set)
-                    .unwrap_or_else(|e| panic!("cannot move ehs-plant thread {name:?}: {e}"));
-            }
-        }
     }
 
     /// Polls (as a second controller-side receiver) until the node's first

@@ -12,15 +12,18 @@ use nix::unistd::Pid;
 /// The deadman under test, us (the protocol default; ehsd sends it as TTL).
 pub(crate) const DEADMAN_US: u32 = 3_000;
 
-/// The CPU of ehsd's control thread and of the node's loop, and the CPU of
-/// everything else (this test, `ehsctl`, ehsd's supervisor, the node's
-/// writers), on a machine that has both. Under the VM's emulation starting
-/// a process is slow (an `ehsctl` call takes 80-400 ms there) and its
-/// kernel work delays a loop on the same CPU by milliseconds, which trips
-/// the node's deadman. With both loops on one CPU a stall of that CPU also
-/// delays both alike.
-pub(crate) const RT_CPU: usize = 1;
-pub(crate) const OTHER_CPU: usize = 0;
+/// The CPU of ehsd (its control thread and its supervisor), and the CPU of
+/// everything else (this test, the node), on a machine that has both.
+/// Under the VM's emulation ehsd's control thread takes about 40 % of a
+/// CPU, its supervisor as much again, and the node's loop about 50 %. With
+/// the node next to ehsd's control thread the node (not SCHED_FIFO: as one
+/// it takes all it can get when it runs behind) fell 15 ms behind while
+/// ehsd was arming, which faulted E101 in every try of a CI run; with
+/// ehsd's supervisor next to the node, the node ran 10-20 ms behind. A
+/// stall of the node alone delays its sensor frames but never trips its
+/// deadman (it polls the queued commands before it checks it).
+const RT_CPU: usize = 1;
+const OTHER_CPU: usize = 0;
 
 /// Whether this thread may run on both [`RT_CPU`] and [`OTHER_CPU`].
 fn can_pin() -> bool {
@@ -30,7 +33,7 @@ fn can_pin() -> bool {
 }
 
 /// Moves this thread (and so the processes it starts from now on) to `cpu`.
-pub(crate) fn pin_to(cpu: usize) {
+fn pin_to(cpu: usize) {
     let mut set = CpuSet::new();
     set.set(cpu).expect("valid CPU");
     sched_setaffinity(Pid::from_raw(0), &set)
@@ -43,8 +46,8 @@ pub(crate) struct Setup {
     pub(crate) config: PathBuf,
     pub(crate) socket: PathBuf,
     pub(crate) cfg: ProtocolConfig,
-    /// Whether the real-time loops run on their own CPU ([`RT_CPU`]).
-    pub(crate) pinned: bool,
+    /// Whether ehsd runs on [`RT_CPU`] and the rest on [`OTHER_CPU`].
+    pinned: bool,
 }
 
 impl Setup {
@@ -61,7 +64,7 @@ impl Setup {
             pin_to(OTHER_CPU);
         }
         let cpu = if pinned {
-            format!("cpu = {RT_CPU} # away from process starts (RT_CPU in tests/daemon/setup.rs)")
+            format!("cpu = {RT_CPU} # ehsd's CPU (RT_CPU in tests/daemon/setup.rs)")
         } else {
             String::new()
         };
@@ -124,6 +127,19 @@ socket_path = "{socket}"
             cfg,
             pinned,
         }
+    }
+
+    /// Runs `spawn` (which starts ehsd) with this thread on [`RT_CPU`], so
+    /// that all of ehsd's threads start there.
+    pub(crate) fn on_rt_cpu<T>(&self, spawn: impl FnOnce() -> T) -> T {
+        if self.pinned {
+            pin_to(RT_CPU);
+        }
+        let spawned = spawn();
+        if self.pinned {
+            pin_to(OTHER_CPU);
+        }
+        spawned
     }
 
     pub(crate) fn path(&self, name: &str) -> PathBuf {

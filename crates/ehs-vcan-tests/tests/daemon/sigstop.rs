@@ -69,7 +69,7 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
             })
             .copied();
         report(&format!(
-            "SIGSTOP of ehsd for {:.3} ms (attempt {n}; ehsctl calls took {ctl}; {}): {}; after \
+            "SIGSTOP of ehsd for {:.3} ms (attempt {n}; requests took {ctl}; {}): {}; after \
              SIGCONT ehsd {}, {:.0} ms later {}; the node received {} commands from the resumed \
              ehsd, the first {:.3} ms after SIGCONT{}",
             diff_ms(continued_ns, stopped_ns),

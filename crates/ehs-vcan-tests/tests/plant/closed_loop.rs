@@ -182,9 +182,13 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
 /// with over a hundred late cycles and a 21 ms plant stall, reached 0.80 deg.
 /// Tolerance: 1 deg RMS; without delay compensation the same case is at 10.6 deg
 /// (docs/results.md) and a diverging loop trips. A stall longer than the
-/// 15 ms timeouts stops the loop as it must (deadman or sensor timeout):
-/// such an attempt is repeated, and fails the test if all are spoiled. A
-/// stop without such a stall fails at once.
+/// 15 ms timeouts stops the loop as it must (deadman or sensor timeout), or,
+/// when the whole VM stalled, leaves this loop behind its schedule: it then
+/// runs its missed cycles back to back (up to 208 ms of them in one CI run,
+/// 55 deg RMS), which no controller does (ehsd skips missed periods and
+/// faults on overruns). Such an attempt is repeated, and fails the test if
+/// all are spoiled. A stop or a tracking error without such a stall fails
+/// at once; an attempt that passes despite a stall counts.
 #[test]
 fn closed_loop_over_vcan_tracks_the_sine_like_the_offline_simulation() {
     const TOLERANCE_DEG: f64 = 1.0;
@@ -196,8 +200,11 @@ fn closed_loop_over_vcan_tracks_the_sine_like_the_offline_simulation() {
     for attempt in 1..=LOOP_ATTEMPTS {
         let run = closed_loop(&config_path, attempt);
         summaries.push(run.summary.clone());
-        let stopped = run.controller != NodeState::Running || run.tripped;
-        if stopped && run.stall + PERIOD * 2 >= timeout {
+        let failed = run.controller != NodeState::Running
+            || run.tripped
+            || run.rms_deg.is_nan()
+            || run.rms_deg > TOLERANCE_DEG;
+        if failed && run.stall + PERIOD * 2 >= timeout {
             continue; // spoiled by the VM: try again
         }
         println!(
@@ -221,7 +228,7 @@ fn closed_loop_over_vcan_tracks_the_sine_like_the_offline_simulation() {
         return;
     }
     panic!(
-        "every attempt was stopped by a VM stall longer than the {timeout:?} timeouts:\n{}",
+        "every attempt was spoiled by a VM stall longer than the {timeout:?} timeouts:\n{}",
         summaries.join("\n")
     );
 }
