@@ -132,6 +132,7 @@ fn init_script(env: &[(&str, PathBuf)], tests: &[&str]) -> anyhow::Result<String
          mount -t proc proc /proc\n\
          mount -t sysfs sys /sys\n\
          mount -t tmpfs tmp /tmp\n\
+         echo \"guest clocksource: $(cat /sys/devices/system/clocksource/clocksource0/current_clocksource)\"\n\
          export PATH=/bin:/usr/bin:/usr/local/bin HOME=/tmp RUST_BACKTRACE=1\n",
     );
     for (var, path) in env {

@@ -186,7 +186,14 @@ fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(
     .arg(&kernel.vmlinuz)
     .arg("-initrd")
     .arg(&initrd)
-    .args(["-append", "console=ttyS0 quiet panic=-1"]);
+    // The TSC as the guest's clock: the kernel picks the HPET under TCG, and
+    // then every clock read of the loops is a system call and an emulated
+    // device access under QEMU's global lock. With the TSC the vDSO reads
+    // it in user space; the vcan tests ran 3x faster (38 against 14 s).
+    .args([
+        "-append",
+        "console=ttyS0 quiet panic=-1 clocksource=tsc tsc=reliable",
+    ]);
 
     let log_path = cache.join("guest.log");
     let mut log = fs::File::create(&log_path)?;

@@ -5,9 +5,9 @@ use std::path::Path;
 use std::time::Duration;
 
 use ehs_config::Config;
-use ehs_plant::clock::Ticker;
 use ehs_plant::controller::LoopController;
 use ehs_protocol::{FaultCode, NodeState};
+use ehs_rt::PeriodicTimer;
 use ehs_vcan_tests::read_trace;
 
 use crate::node::{PERIOD, Plant, controller_link, stats, tmp, wait_for_plant, write_config};
@@ -26,7 +26,7 @@ const LOOP_S: f64 = 5.0;
 const SETTLE_S: f64 = 1.0;
 /// Closed-loop attempts: one spoiled by a VM stall longer than the loop's
 /// timeouts is repeated (see `closed_loop_over_vcan_tracks_the_sine...`).
-const LOOP_ATTEMPTS: usize = 3;
+const LOOP_ATTEMPTS: usize = 5;
 
 /// The closed-loop case: the paper's 50 ms dead time (the plant reports
 /// delayed values, the Smith predictor compensates), the sensor quantised as
@@ -112,12 +112,22 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
     wait_for_plant(&mut link);
 
     let mut controller = LoopController::new(&config, &cfg).expect("valid");
-    let cycles = (LOOP_S * 1000.0) as u64;
+    // ehsd's schedule: a cycle that ends late skips the deadlines it missed
+    // (no burst of cycles to catch up, which no controller would run).
+    let period_ns = u64::try_from(PERIOD.as_nanos()).expect("fits");
+    let mut timer = PeriodicTimer::start(period_ns).expect("clock");
     let mut started_at = None;
-    let mut ticker = Ticker::realtime(PERIOD).expect("clock");
+    let mut previous: Option<Duration> = None;
+    let (mut late_cycles, mut stall) = (0u64, Duration::ZERO);
     let mut end = Duration::ZERO;
-    for _ in 0..cycles {
-        let now = ticker.tick().expect("clock");
+    for _ in 0..(LOOP_S * 1000.0) as u64 {
+        let wake = timer.wait().expect("clock");
+        let now = Duration::from_nanos(wake.woke_ns);
+        // The gap since the previous cycle, beyond one period.
+        let gap = previous.map_or(Duration::ZERO, |p| now.saturating_sub(p + PERIOD));
+        previous = Some(now);
+        late_cycles += u64::from(gap > PERIOD);
+        stall = stall.max(gap);
         let cycle = controller.cycle(&mut link, now);
         if let Some(t_s) = cycle.t_s {
             started_at.get_or_insert(now - Duration::from_secs_f64(t_s));
@@ -149,19 +159,19 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
     let (rms_deg, peak_deg) = rms_peak_deg(&errors);
     let summary = format!(
         "attempt {attempt}: rms {rms_deg:.4} deg, peak {peak_deg:.4} deg over {} samples; \
-         controller {:?} ({}), {} cycles late by > 1 ms, max wake-up delay {:?}; plant \
+         controller {:?} ({}), {} cycles more than 1 ms late, longest stall {:?}; plant \
          {} {}, {} late steps, max wake-up delay {plant_late:?}",
         errors.len(),
         controller.state(),
         controller.fault().name().unwrap_or("?"),
-        ticker.late_ticks(),
-        ticker.max_late(),
+        late_cycles,
+        stall,
         s["node"]["state"],
         s["node"]["fault"],
         s["timing"]["late_steps"],
     );
     LoopRun {
-        stall: ticker.max_late().max(plant_late),
+        stall: stall.max(plant_late),
         controller: controller.state(),
         fault: controller.fault(),
         tripped,
@@ -183,12 +193,13 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
 /// Tolerance: 1 deg RMS; without delay compensation the same case is at 10.6 deg
 /// (docs/results.md) and a diverging loop trips. A stall longer than the
 /// 15 ms timeouts stops the loop as it must (deadman or sensor timeout), or,
-/// when the whole VM stalled, leaves this loop behind its schedule: it then
-/// runs its missed cycles back to back (up to 208 ms of them in one CI run,
-/// 55 deg RMS), which no controller does (ehsd skips missed periods and
-/// faults on overruns). Such an attempt is repeated, and fails the test if
+/// when the whole VM stalled (the node too, so no trip), is outside what the
+/// loop is specified for. Such an attempt is repeated, and fails the test if
 /// all are spoiled. A stop or a tracking error without such a stall fails
-/// at once; an attempt that passes despite a stall counts.
+/// at once; an attempt that passes despite a stall counts. The loop keeps
+/// ehsd's schedule (missed deadlines are skipped): with a catch-up ticker,
+/// which ran its missed cycles back to back, one CI run fell 208 ms behind
+/// over many late cycles and reached 55 deg RMS.
 #[test]
 fn closed_loop_over_vcan_tracks_the_sine_like_the_offline_simulation() {
     const TOLERANCE_DEG: f64 = 1.0;

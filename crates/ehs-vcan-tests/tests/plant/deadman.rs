@@ -217,16 +217,21 @@ fn the_plant_deadman_zeroes_the_current_within_3_ms_of_the_last_command() {
     // deadline, so it zeroes the current between deadman - 2 steps and
     // deadman after the command (1-3 ms with the VM's 1 ms steps, 2.8-3.0 ms
     // with the default 100 us); later only by its own lateness at the
-    // polling and the tripping step, as its trace reports it. No other VM
-    // margin; 0.05 ms for the clock reads.
+    // polling and the tripping step, as its trace reports it. Earlier only
+    // by the polling step's lateness: the node times the command from its
+    // step's clock read, before the poll, so a node stalled between the two
+    // (3.1 ms late in one CI run) polls a command sent after that read and
+    // trips early by the real clock (0.95 ms after the send), never late.
+    // By the node's own clock the trip is checked without that margin
+    // (`check_bus`). No other VM margin; 0.05 ms for the clock reads.
     for &(min_ms, max_ms, late_poll, late_trip) in clean {
         assert!(
             min_ms <= deadman_ms + late_poll + late_trip + 0.05,
             "zeroed {min_ms:.3} ms after the last command"
         );
         assert!(
-            max_ms >= deadman_ms - 2.0 * step_ms - 0.05,
-            "tripped early: {max_ms:.3} ms"
+            max_ms + late_poll >= deadman_ms - 2.0 * step_ms - 0.05,
+            "tripped early: {max_ms:.3} ms (polling step {late_poll:.3} ms late)"
         );
     }
     let within = clean.iter().filter(|c| c.0 <= deadman_ms).count();
