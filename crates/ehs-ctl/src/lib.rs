@@ -54,9 +54,9 @@ pub use protocol::{
     RequestError, Response, SCHEMA_VERSION, SchemaError, check_response_schema, is_csv_path,
 };
 pub use server::{
-    Access, AccessError, BindError, CLIENT_TIMEOUT, Clock, DEFAULT_CONNECTIONS_PER_UID, Handler,
-    Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup,
-    Peer, Server, SystemClock,
+    Access, AccessError, BindError, CLIENT_TIMEOUT, Clock, DEFAULT_CONNECTIONS_PER_UID,
+    ESTOP_GRACE, Handler, Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS,
+    MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup, Peer, Server, SystemClock,
 };
 pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 

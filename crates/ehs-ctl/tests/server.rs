@@ -19,7 +19,8 @@ use common::{
     status_works,
 };
 use ehs_ctl::{
-    BindError, Limits, MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, Server, TelemetryLine,
+    BindError, ESTOP_GRACE, Limits, MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, Server,
+    TelemetryLine,
 };
 
 fn response(line: &str) -> Response {
@@ -343,6 +344,30 @@ fn a_uid_whose_connections_are_all_streaming_still_gets_estop_through_and_nothin
 
     drop(streams);
     assert!(eventually(|| status_works(&server)));
+}
+
+#[test]
+fn a_refused_connection_that_sends_nothing_is_closed_when_its_estop_grace_runs_out() {
+    let (server, clock) = on_manual_clock(Duration::from_secs(10), 2);
+    let uid = nix::unistd::geteuid();
+    let _streams: Vec<_> = (0..2).map(|_| open_telemetry(&server, 10)).collect();
+    let busy = format!(
+        "ehsd is busy: uid {uid} has 2 control connections open, its limit; close some and try again"
+    );
+    let mut silent = connect(&server);
+    // A later connection's refusal is answered at once; the server accepts in
+    // order, so the silent one was accepted (its grace started) before it.
+    let turn = || {
+        let (line, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
+        assert_eq!(error_of(&line), busy);
+    };
+    turn();
+    clock.advance(ESTOP_GRACE - Duration::from_millis(1));
+    turn();
+    assert!(is_quiet(&silent), "refused before its grace ran out");
+    clock.advance(Duration::from_millis(1));
+    assert_eq!(error_of(&read_line(&mut silent)), busy);
+    assert!(is_closed(&mut silent));
 }
 
 #[test]

@@ -18,7 +18,7 @@ pub const MAX_TELEMETRY_STREAMS: usize = 16;
 /// `estop` they send; a new one beyond this makes room by closing the oldest.
 pub(crate) const MAX_REFUSED: usize = 32;
 /// How long a connection over a limit may take to send an `estop`.
-pub(crate) const ESTOP_GRACE: Duration = Duration::from_millis(100);
+pub const ESTOP_GRACE: Duration = Duration::from_millis(100);
 
 /// The server's per-client limits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

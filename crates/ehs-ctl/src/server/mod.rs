@@ -28,8 +28,8 @@ pub use access::{Access, AccessError, OperatorGroup, Peer};
 pub use bind::BindError;
 pub use clock::{Clock, SystemClock};
 pub use limits::{
-    CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS,
-    MAX_TELEMETRY_STREAMS_PER_UID,
+    CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, ESTOP_GRACE, Limits, MAX_CONNECTIONS,
+    MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID,
 };
 
 use crate::{Request, Response, TelemetryLine};
