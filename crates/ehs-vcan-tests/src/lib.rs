@@ -1,6 +1,7 @@
 //! The harness the integration tests that need a real vcan interface share:
-//! the interfaces ([`iface`]), child processes ([`process`]), candump logs
-//! ([`candump`]) and ehs-plant's trace CSV ([`trace`]). What only one test
+//! the interfaces ([`iface`]), child processes ([`process`]), the CPUs of
+//! their loops ([`cpus`]), candump logs ([`candump`]) and ehs-plant's trace
+//! CSV ([`trace`]). What only one test
 //! binary uses lives with it under `tests/`.
 //!
 //! Everything here is behind the `vcan` feature, as are the tests under
@@ -12,6 +13,7 @@
 #![cfg(feature = "vcan")]
 
 pub mod candump;
+pub mod cpus;
 pub mod iface;
 pub mod process;
 pub mod trace;

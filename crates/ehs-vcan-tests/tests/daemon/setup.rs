@@ -6,39 +6,22 @@ use std::path::{Path, PathBuf};
 use ehs_config::Config;
 use ehs_protocol::ProtocolConfig;
 use ehs_vcan_tests::VCAN0;
-use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
-use nix::unistd::Pid;
+use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, can_pin, on_cpu, pin_to};
 
 /// The deadman under test, us (the protocol default; ehsd sends it as TTL).
 pub(crate) const DEADMAN_US: u32 = 3_000;
 
-/// The CPU of ehsd (its control thread and its supervisor), and the CPU of
-/// everything else (this test, the node), on a machine that has both.
-/// Under the VM's emulation ehsd's control thread takes about 40 % of a
-/// CPU, its supervisor as much again, and the node's loop about 50 %. With
-/// the node next to ehsd's control thread the node (not SCHED_FIFO: as one
-/// it takes all it can get when it runs behind) fell 15 ms behind while
-/// ehsd was arming, which faulted E101 in every try of a CI run; with
-/// ehsd's supervisor next to the node, the node ran 10-20 ms behind. A
-/// stall of the node alone delays its sensor frames but never trips its
-/// deadman (it polls the queued commands before it checks it).
-const RT_CPU: usize = 1;
-const OTHER_CPU: usize = 0;
-
-/// Whether this thread may run on both [`RT_CPU`] and [`OTHER_CPU`].
-fn can_pin() -> bool {
-    sched_getaffinity(Pid::from_raw(0)).is_ok_and(|set| {
-        set.is_set(RT_CPU).unwrap_or(false) && set.is_set(OTHER_CPU).unwrap_or(false)
-    })
-}
-
-/// Moves this thread (and so the processes it starts from now on) to `cpu`.
-fn pin_to(cpu: usize) {
-    let mut set = CpuSet::new();
-    set.set(cpu).expect("valid CPU");
-    sched_setaffinity(Pid::from_raw(0), &set)
-        .unwrap_or_else(|e| panic!("cannot move to CPU {cpu}: {e}"));
-}
+/// ehsd (its control thread and its supervisor) runs on [`LOOP_CPU`], the
+/// node and this test on [`NODE_CPU`], on a machine that has both. Under
+/// the VM's emulation ehsd's control thread takes about 40 % of a CPU, its
+/// supervisor as much again, and the node's loop about 50 %. With the node
+/// next to ehsd's control thread the node (not SCHED_FIFO: as one it takes
+/// all it can get when it runs behind) fell 15 ms behind while ehsd was
+/// arming, which faulted E101 in every try of a CI run; with ehsd's
+/// supervisor next to the node, the node ran 10-20 ms behind. A stall of the
+/// node alone delays its sensor frames but never trips its deadman (it polls
+/// the queued commands before it checks it).
+const RT_CPU: usize = LOOP_CPU;
 
 /// A test's directory and the configuration both processes read.
 pub(crate) struct Setup {
@@ -46,8 +29,6 @@ pub(crate) struct Setup {
     pub(crate) config: PathBuf,
     pub(crate) socket: PathBuf,
     pub(crate) cfg: ProtocolConfig,
-    /// Whether ehsd runs on [`RT_CPU`] and the rest on [`OTHER_CPU`].
-    pinned: bool,
 }
 
 impl Setup {
@@ -61,7 +42,7 @@ impl Setup {
         let config = dir.join("ehsd.toml");
         let pinned = can_pin();
         if pinned {
-            pin_to(OTHER_CPU);
+            pin_to(NODE_CPU);
         }
         let cpu = if pinned {
             format!("cpu = {RT_CPU} # ehsd's CPU (RT_CPU in tests/daemon/setup.rs)")
@@ -125,21 +106,13 @@ socket_path = "{socket}"
             config,
             socket,
             cfg,
-            pinned,
         }
     }
 
     /// Runs `spawn` (which starts ehsd) with this thread on [`RT_CPU`], so
     /// that all of ehsd's threads start there.
     pub(crate) fn on_rt_cpu<T>(&self, spawn: impl FnOnce() -> T) -> T {
-        if self.pinned {
-            pin_to(RT_CPU);
-        }
-        let spawned = spawn();
-        if self.pinned {
-            pin_to(OTHER_CPU);
-        }
-        spawned
+        on_cpu(RT_CPU, spawn)
     }
 
     pub(crate) fn path(&self, name: &str) -> PathBuf {

@@ -8,6 +8,7 @@ use ehs_config::Config;
 use ehs_plant::controller::LoopController;
 use ehs_protocol::{FaultCode, NodeState};
 use ehs_rt::PeriodicTimer;
+use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, on_cpu};
 use ehs_vcan_tests::read_trace;
 
 use crate::node::{PERIOD, Plant, controller_link, stats, tmp, wait_for_plant, write_config};
@@ -97,17 +98,21 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
     let cfg = config.protocol();
     let trace = tmp(&format!("loop-{attempt}-trace.csv"));
     let stats_path = tmp(&format!("loop-{attempt}-stats.json"));
-    let plant = Plant::spawn(
-        &format!("loop-{attempt}"),
-        &[
-            "--config",
-            config_path.to_str().expect("utf-8"),
-            "--trace",
-            trace.to_str().expect("utf-8"),
-            "--stats",
-            stats_path.to_str().expect("utf-8"),
-        ],
-    );
+    // The node and this loop on CPUs of their own (see `cpus`): on one,
+    // under the VM's emulation, both fell tens of milliseconds behind.
+    let plant = on_cpu(NODE_CPU, || {
+        Plant::spawn(
+            &format!("loop-{attempt}"),
+            &[
+                "--config",
+                config_path.to_str().expect("utf-8"),
+                "--trace",
+                trace.to_str().expect("utf-8"),
+                "--stats",
+                stats_path.to_str().expect("utf-8"),
+            ],
+        )
+    });
     let mut link = controller_link(&cfg);
     wait_for_plant(&mut link);
 
@@ -120,20 +125,22 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
     let mut previous: Option<Duration> = None;
     let (mut late_cycles, mut stall) = (0u64, Duration::ZERO);
     let mut end = Duration::ZERO;
-    for _ in 0..(LOOP_S * 1000.0) as u64 {
-        let wake = timer.wait().expect("clock");
-        let now = Duration::from_nanos(wake.woke_ns);
-        // The gap since the previous cycle, beyond one period.
-        let gap = previous.map_or(Duration::ZERO, |p| now.saturating_sub(p + PERIOD));
-        previous = Some(now);
-        late_cycles += u64::from(gap > PERIOD);
-        stall = stall.max(gap);
-        let cycle = controller.cycle(&mut link, now);
-        if let Some(t_s) = cycle.t_s {
-            started_at.get_or_insert(now - Duration::from_secs_f64(t_s));
+    on_cpu(LOOP_CPU, || {
+        for _ in 0..(LOOP_S * 1000.0) as u64 {
+            let wake = timer.wait().expect("clock");
+            let now = Duration::from_nanos(wake.woke_ns);
+            // The gap since the previous cycle, beyond one period.
+            let gap = previous.map_or(Duration::ZERO, |p| now.saturating_sub(p + PERIOD));
+            previous = Some(now);
+            late_cycles += u64::from(gap > PERIOD);
+            stall = stall.max(gap);
+            let cycle = controller.cycle(&mut link, now);
+            if let Some(t_s) = cycle.t_s {
+                started_at.get_or_insert(now - Duration::from_secs_f64(t_s));
+            }
+            end = now;
         }
-        end = now;
-    }
+    });
     plant.stop();
     let s = stats(&stats_path);
     let plant_late = Duration::from_micros(s["timing"]["max_late_us"].as_u64().expect("us"));
