@@ -24,7 +24,9 @@
 //! its steps then back to back; the deadman is timed on the clock, so that
 //! lateness only widens the tolerance below. The node is not SCHED_FIFO:
 //! as a real-time thread next to ehsd's it starved the CPU's softirq
-//! thread, which then delivered the CAN frames of both in bursts.
+//! thread, which then delivered the CAN frames of both in bursts; on a CPU
+//! of its own it took all of that CPU whenever it ran behind, and ehsd (its
+//! supervisor there) did not start within 20 s.
 //!
 //! The evidence is the node's own, on CLOCK_MONOTONIC:
 //! - its record: every frame it received or sent, stamped with the time of
