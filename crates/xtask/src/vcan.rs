@@ -24,8 +24,9 @@ pub struct Options {
     #[arg(long)]
     pub vm: bool,
     /// Seconds the whole test run (VM boot included) may take: a guard against a hung
-    /// guest, not a measurement. Under TCG the daemon tests' bounded retries take
-    /// 180-210 s on an idle 2-vCPU machine and more on a busy one (CI ran out at 240 s).
+    /// guest, not a measurement. Under TCG the 19 tests took 36-72 s of VM time on an
+    /// idle 2-vCPU machine (docs/performance.md), more on a busy one, and up to 580 s
+    /// before the guest used the TSC.
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
     /// Run only this test binary (`vcan`, `link`, `daemon`, `plant`); repeat for more.

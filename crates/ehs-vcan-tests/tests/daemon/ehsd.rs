@@ -9,6 +9,7 @@ use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{Client, Request, Response};
+use ehs_vcan_tests::cpus::{LOOP_CPU, on_cpu};
 use ehs_vcan_tests::{Proc, tool};
 use nix::sys::signal::Signal;
 use serde_json::Value;
@@ -23,7 +24,7 @@ pub(crate) struct Ehsd {
     pub(crate) proc: Proc,
     socket: PathBuf,
     /// How long each request took, ms.
-    ctl_ms: RefCell<Vec<f64>>,
+    request_ms: RefCell<Vec<f64>>,
 }
 
 impl Ehsd {
@@ -31,19 +32,19 @@ impl Ehsd {
     pub(crate) fn spawn(setup: &Setup, tag: &str) -> Self {
         let mut command = Command::new(tool("EHSD_BIN", "ehsd"));
         command.args(["--config", utf8(&setup.config)]);
-        let proc = setup
-            .on_rt_cpu(|| {
-                Proc::spawn(
-                    format!("ehsd {tag}"),
-                    &mut command,
-                    setup.path(&format!("{tag}-ehsd.log")),
-                )
-            })
-            .expect("ehsd starts");
+        // All of ehsd's threads start on its CPU (see `setup.rs`).
+        let proc = on_cpu(LOOP_CPU, || {
+            Proc::spawn(
+                format!("ehsd {tag}"),
+                &mut command,
+                setup.path(&format!("{tag}-ehsd.log")),
+            )
+        })
+        .expect("ehsd starts");
         let mut ehsd = Self {
             proc,
             socket: setup.socket.clone(),
-            ctl_ms: RefCell::new(Vec::new()),
+            request_ms: RefCell::new(Vec::new()),
         };
         let deadline = Instant::now() + Duration::from_secs(20);
         loop {
@@ -71,7 +72,7 @@ impl Ehsd {
     pub(crate) fn request(&self, request: &Request) -> Result<Value, String> {
         let started = Instant::now();
         let answer = Client::connect(&self.socket).and_then(|mut c| c.request(request));
-        self.ctl_ms
+        self.request_ms
             .borrow_mut()
             .push(started.elapsed().as_secs_f64() * 1e3);
         let what = serde_json::to_string(request).unwrap_or_default();
@@ -117,8 +118,8 @@ impl Ehsd {
     }
 
     /// `N, median M ms, max X ms` of the requests so far.
-    pub(crate) fn ctl_times(&self) -> String {
-        let mut ms = self.ctl_ms.borrow().clone();
+    pub(crate) fn request_times(&self) -> String {
+        let mut ms = self.request_ms.borrow().clone();
         ms.sort_by(f64::total_cmp);
         match ms.last() {
             Some(max) => format!(

@@ -65,7 +65,7 @@ pub(crate) fn energise(setup: &Setup, tag: &str) -> Result<(Plant, Ehsd), String
         }
         back_to_disabled(&ehsd);
     }
-    let ctl = ehsd.ctl_times();
+    let ctl = ehsd.request_times();
     drop(ehsd);
     Err(format!(
         "{}; requests: {ctl}; {}",

@@ -58,7 +58,7 @@
 //! repeated with fresh processes (up to `ATTEMPTS`), as the closed-loop test
 //! in `tests/plant/` does; a spoiled attempt is reported, never counted.
 //! To keep such stalls rare, ehsd runs on one CPU and the node and this test
-//! on the other (see `RT_CPU`), the daemon is driven through its socket from this
+//! on the other (see `setup.rs`), the daemon is driven through its socket from this
 //! process (no `ehsctl` process starts, which are slow under the VM's
 //! emulation), and each ehsd process runs the controller once before it is
 //! measured.

@@ -77,8 +77,8 @@ impl Plant {
             .args(["--trace", utf8(&trace)])
             .args(["--record", utf8(&record)])
             .args(["--stats", utf8(&stats)]);
-        // The node's threads inherit this thread's CPU (OTHER_CPU when
-        // pinned; ehsd runs on RT_CPU).
+        // The node's threads inherit this thread's CPU (NODE_CPU when
+        // pinned; ehsd runs on LOOP_CPU, see `setup.rs`).
         let proc = Proc::spawn(
             format!("ehs-plant {tag}"),
             &mut command,

@@ -6,22 +6,22 @@ use std::path::{Path, PathBuf};
 use ehs_config::Config;
 use ehs_protocol::ProtocolConfig;
 use ehs_vcan_tests::VCAN0;
-use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, can_pin, on_cpu, pin_to};
+use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, can_pin, pin_to};
 
 /// The deadman under test, us (the protocol default; ehsd sends it as TTL).
 pub(crate) const DEADMAN_US: u32 = 3_000;
 
-/// ehsd (its control thread and its supervisor) runs on [`LOOP_CPU`], the
-/// node and this test on [`NODE_CPU`], on a machine that has both. Under
-/// the VM's emulation ehsd's control thread takes about 40 % of a CPU, its
-/// supervisor as much again, and the node's loop about 50 %. With the node
-/// next to ehsd's control thread the node (not SCHED_FIFO: as one it takes
-/// all it can get when it runs behind) fell 15 ms behind while ehsd was
-/// arming, which faulted E101 in every try of a CI run; with ehsd's
-/// supervisor next to the node, the node ran 10-20 ms behind. A stall of the
-/// node alone delays its sensor frames but never trips its deadman (it polls
-/// the queued commands before it checks it).
-const RT_CPU: usize = LOOP_CPU;
+// ehsd (its control thread and its supervisor) runs on `LOOP_CPU`, the
+// node and this test on `NODE_CPU`, on a machine that has both. Under
+// the VM's emulation ehsd's control thread takes about 40 % of a CPU, its
+// supervisor as much again, and the node's loop about 50 %. With the node
+// next to ehsd's control thread the node (not SCHED_FIFO: as one it takes
+// all it can get when it runs behind) fell 15 ms behind while ehsd was
+// arming, which faulted E101 in every try of a CI run; with ehsd's
+// supervisor next to the node, the node ran 10-20 ms behind. A stall of the
+// node alone delays its sensor frames but never trips its deadman (it polls
+// the queued commands before it checks it). `Ehsd::spawn` starts ehsd on
+// `LOOP_CPU`.
 
 /// A test's directory and the configuration both processes read.
 pub(crate) struct Setup {
@@ -45,7 +45,7 @@ impl Setup {
             pin_to(NODE_CPU);
         }
         let cpu = if pinned {
-            format!("cpu = {RT_CPU} # ehsd's CPU (RT_CPU in tests/daemon/setup.rs)")
+            format!("cpu = {LOOP_CPU} # ehsd's CPU (tests/daemon/setup.rs)")
         } else {
             String::new()
         };
@@ -107,12 +107,6 @@ socket_path = "{socket}"
             socket,
             cfg,
         }
-    }
-
-    /// Runs `spawn` (which starts ehsd) with this thread on [`RT_CPU`], so
-    /// that all of ehsd's threads start there.
-    pub(crate) fn on_rt_cpu<T>(&self, spawn: impl FnOnce() -> T) -> T {
-        on_cpu(RT_CPU, spawn)
     }
 
     pub(crate) fn path(&self, name: &str) -> PathBuf {

@@ -31,7 +31,7 @@ fn sigkill_of_a_running_ehsd_makes_the_node_deadman_zero_the_current_within_3_ms
             .map_err(|e| format!("{e} [{}]", black_box(&setup)))?;
         report(&format!(
             "SIGKILL of ehsd (attempt {n}; requests took {}; ehsd {:.0} % of a CPU; {}): {}",
-            ehsd.ctl_times(),
+            ehsd.request_times(),
             ehsd_cpu * 100.0,
             node_load(&node),
             trip.summary()

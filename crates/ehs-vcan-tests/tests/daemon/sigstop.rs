@@ -39,7 +39,7 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
         let watched = ehsd.status();
         let ctl = format!(
             "{}; ehsd {:.0} % of a CPU",
-            ehsd.ctl_times(),
+            ehsd.request_times(),
             ehsd.proc.cpu_share() * 100.0
         );
         let (exit, log) = ehsd.terminate();
