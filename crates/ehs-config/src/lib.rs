@@ -14,9 +14,10 @@ use ehs_protocol::ProtocolConfig;
 use ehs_rt::RtConfig;
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{PathLimits, ReferenceParams};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 mod file;
+pub mod reload;
 mod sections;
 mod sim;
 
@@ -25,7 +26,7 @@ pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
 pub use sim::SimParams;
 
 /// The whole configuration.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Nominal plant parameters (the predictor's model; the simulated plant's too).
@@ -74,12 +75,18 @@ impl Config {
     /// Reads and validates the file at `path`, which must be a regular file (a FIFO,
     /// device or directory is refused without blocking).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        Self::load_with_text(path).map(|(config, _)| config)
+    }
+
+    /// [`Config::load`], with the file's text as read (for its checksum: the text that
+    /// was validated, not a later version of the file).
+    pub fn load_with_text(path: &Path) -> Result<(Self, String), ConfigError> {
         let text = read_config_file(path).map_err(|reason| ConfigError {
             path: path.to_owned(),
             location: None,
             reason,
         })?;
-        Self::parse(&text, path)
+        Ok((Self::parse(&text, path)?, text))
     }
 
     /// Parses and validates `text`, and reads the `[sim] plant_file` it names (relative

@@ -2,10 +2,10 @@
 
 use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Which bus the daemon talks to.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     /// The simulated joint node, in-process on a memory bus (no CAN needed).
@@ -17,7 +17,7 @@ pub enum Backend {
 }
 
 /// `[bus]`: backend and protocol.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusParams {
     /// `sim` or `socketcan`.
@@ -75,7 +75,7 @@ impl BusParams {
 }
 
 /// `[telemetry]`: where the drained telemetry goes.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TelemetryParams {
     /// CSV file of every period (empty: none).
@@ -172,7 +172,7 @@ fn has_port(target: &str) -> bool {
 }
 
 /// `[daemon]`: the control socket.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DaemonParams {
     /// Path of the `ehsctl` Unix socket (mode 0660).

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use ehs_model::PlantParams;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{Backend, Config, read_config_file};
 
@@ -12,7 +12,7 @@ use crate::{Backend, Config, read_config_file};
 const MAX_INJECTION_S: f64 = 1.0e6;
 
 /// `[sim]`: only with `[bus] backend = "sim"`.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimParams {
     /// A configuration file whose `[plant]` the simulated joint takes (its dead time

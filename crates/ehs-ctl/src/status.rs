@@ -76,6 +76,14 @@ pub struct Status {
     /// Warnings in force (no trip), e.g. the dead-time estimate outside its band.
     #[serde(default)]
     pub warnings: Vec<WarningInfo>,
+    /// The `[limits]` in force, in the configuration file's units (None from a daemon
+    /// that does not report them).
+    #[serde(default)]
+    pub limits: Option<ehs_safety::LimitsParams>,
+    /// SHA-256 of the configuration file's text in force (as read at start or at the
+    /// last reload that was applied), hex; empty from a daemon that does not report it.
+    #[serde(default)]
+    pub config_sha256: String,
 }
 
 /// The controller's online estimates of the plant as `status` reports them: the ones it

@@ -2,12 +2,12 @@
 //! current limiter (saturation, never a trip).
 
 use ehs_model::{Invalid, check_positive, check_range};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::fault::{Fault, FaultKind};
 
 /// Joint limits. Angles in degrees at the boundary (converted once to rad inside).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsParams {
     /// Lower soft limit, deg: below it the joint is held there under control.

@@ -1,10 +1,10 @@
 //! The `[safety]` section: arming, stop ramp, monitoring bounds, black box.
 
 use ehs_model::{Invalid, check_positive, check_range};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Safety monitoring settings.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyParams {
     /// Consecutive valid sensor frames needed before `armed`.

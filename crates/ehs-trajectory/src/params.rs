@@ -1,6 +1,6 @@
 //! The `[reference]` section of the configuration and its validation.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{
     Invalid, angle_deg, angle_within_limit, at_least, in_open_closed, in_range, positive,
@@ -13,7 +13,7 @@ use crate::{
 /// The `[reference]` section of the configuration; angles in degrees, times in seconds.
 /// Missing keys take the defaults shown in [`ReferenceParams::default`]; unknown keys are
 /// rejected.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReferenceParams {
     /// `sine`, `step`, `gait`, `excitation` or a path ending in `.csv`.

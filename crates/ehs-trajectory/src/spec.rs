@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Invalid;
 use crate::{
@@ -13,8 +13,8 @@ use crate::{
 
 /// Which reference to run, parsed from `sine`, `step`, `gait`, `excitation` or a path
 /// ending in `.csv`.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(try_from = "String")]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum TrajectorySpec {
     /// [`Sine`] from the `sine_*` parameters.
     #[default]
@@ -61,6 +61,12 @@ impl std::fmt::Display for TrajectorySpec {
             Self::Excitation => f.write_str("excitation"),
             Self::Csv(path) => write!(f, "{}", path.display()),
         }
+    }
+}
+
+impl From<TrajectorySpec> for String {
+    fn from(spec: TrajectorySpec) -> Self {
+        spec.to_string()
     }
 }
 

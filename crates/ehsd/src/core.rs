@@ -28,7 +28,7 @@ mod output;
 mod record;
 
 pub use codes::wire_fault_code;
-pub use commands::CoreRefusal;
+pub use commands::{CoreRefusal, UpdateRefusal};
 use inbox::Inbox;
 
 /// A trajectory shared between the supervisor (which builds and finally frees it) and

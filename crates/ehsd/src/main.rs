@@ -10,10 +10,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use ehs_config::Config;
-use ehsd::supervisor::{Daemon, RunOptions, exit, signals};
+use ehsd::supervisor::{Daemon, LoadedConfig, RunOptions, exit, signals};
 use tracing::{error, info};
 
 #[derive(Parser)]
@@ -26,8 +25,8 @@ struct Cli {
     /// Configuration file.
     #[arg(long, default_value = "/etc/ehsd/ehsd.toml", global = true)]
     config: PathBuf,
-    /// Run the configured trajectory this long (s), stop and exit.
-    #[arg(long)]
+    /// Run the configured trajectory this long (s, at most 86400), stop and exit.
+    #[arg(long, value_parser = parse_duration, allow_hyphen_values = true)]
     duration: Option<f64>,
     /// Write the run's summary (JSON) here.
     #[arg(long)]
@@ -49,8 +48,8 @@ enum Sub {
     /// Run the real-time loop without I/O at the configured priority and period and
     /// report the wake-up latency and the start-up report (like cyclictest).
     Selftest {
-        /// Seconds to run.
-        #[arg(long, default_value_t = 10.0)]
+        /// Seconds to run (at most 86400).
+        #[arg(long, default_value_t = 10.0, value_parser = parse_duration, allow_hyphen_values = true)]
         duration: f64,
         /// Print JSON instead of text.
         #[arg(long)]
@@ -75,18 +74,26 @@ fn init_logging() {
         .init();
 }
 
-fn check_duration(d: f64) -> Result<f64> {
+/// A `--duration`: a number of seconds in (0, 86400]; anything else is a usage error
+/// (exit 2, like every other bad argument).
+fn parse_duration(text: &str) -> Result<f64, String> {
+    let d: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{text}' is not a number of seconds"))?;
     if !(d.is_finite() && d > 0.0 && d <= 86_400.0) {
-        bail!("--duration must be in (0, 86400] s, got {d}");
+        return Err(format!(
+            "must be more than 0 and at most 86400 s, got {text}"
+        ));
     }
     Ok(d)
 }
 
 /// Runs the command; the exit status of a run that ended (errors are returned).
 fn run(cli: Cli) -> Result<u8> {
-    let config = Config::load(&cli.config).map_err(|e| exit::refused(e.into()))?;
+    let loaded = LoadedConfig::load(&cli.config).map_err(|e| exit::refused(e.into()))?;
+    let config = &loaded.config;
     if let Some(Sub::Selftest { duration, json }) = cli.command {
-        let duration = check_duration(duration)?;
         let result = ehs_rt::selftest(&config.realtime, Duration::from_secs_f64(duration))?;
         if json {
             println!("{}", serde_json::to_string_pretty(&result)?);
@@ -95,35 +102,18 @@ fn run(cli: Cli) -> Result<u8> {
         }
         return Ok(if result.passed() { 0 } else { 2 });
     }
-    let duration_s = cli
-        .duration
-        .map(check_duration)
-        .transpose()
-        .map_err(exit::refused)?;
-    // Where the results go must exist before the run, not be found missing after it.
-    if let Some(dir) = cli
-        .summary
-        .as_deref()
-        .and_then(std::path::Path::parent)
-        .filter(|d| !d.as_os_str().is_empty())
-    {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("--summary: cannot create {}", dir.display()))?;
-    }
-    if let Some(dir) = &cli.plots {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("--plots: cannot create {}", dir.display()))?;
-    }
+    let duration_s = cli.duration;
     let signals = signals::listen()?;
     info!(config = %cli.config.display(), "starting");
     let mut daemon = Daemon::start(
-        config,
+        loaded,
         RunOptions {
             config_path: cli.config.clone(),
             duration_s,
             live: std::io::stderr().is_terminal(),
             plots: cli.plots.clone(),
             mcap: cli.mcap.clone(),
+            summary: cli.summary.clone(),
         },
     )?;
     let summary = daemon.run(&signals)?;

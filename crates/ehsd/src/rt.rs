@@ -22,7 +22,7 @@ use rtrb::{Consumer, Producer, RingBuffer};
 use nix::errno::Errno;
 
 use crate::bus::ControlBus;
-use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing};
+use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing, UpdateRefusal};
 use crate::telemetry::CycleRecord;
 
 /// Fault injection for the supervisor's tests (compiled only into the library's own
@@ -31,27 +31,31 @@ use crate::telemetry::CycleRecord;
 #[cfg(test)]
 pub(crate) static STALL: AtomicBool = AtomicBool::new(false);
 
-/// Data handed to the control thread; it comes back through the retired ring so that it
-/// is freed off the control thread.
-pub enum Update {
-    /// New gains and predictor filter, applied at the next period.
-    Retune(Box<ControllerParams>),
-    /// A new trajectory for the next start (the old one comes back in its place).
-    Trajectory(SharedTrajectory),
-    /// New `[limits]` and `[safety]`, applied only while the joint is not active (the
-    /// old ones come back in their place, or the new ones unapplied).
-    Safety(Box<SafetyUpdate>),
+/// New settings for the control thread, applied whole at the start of a period or not at
+/// all (a reload is all or nothing). It comes back through the retired ring holding what
+/// it replaced, so that the old settings are freed off the control thread.
+#[derive(Default)]
+pub struct Update {
+    /// The sender's number for it, echoed with the outcome.
+    pub seq: u64,
+    /// New `[limits]` and `[safety]`: only while the joint is not active.
+    pub safety: Option<SafetySettings>,
+    /// New gains and predictor filter.
+    pub controller: Option<ControllerParams>,
+    /// A new trajectory for the next start with its blend time from the measured angle
+    /// (`[reference] blend_s`), s: only while the joint does not move under control.
+    pub trajectory: Option<(SharedTrajectory, f64)>,
+    /// Set by the control thread: applied, or refused (nothing of it applied).
+    pub outcome: Option<Result<(), UpdateRefusal>>,
 }
 
-/// Trip limits and monitoring bounds for [`Update::Safety`].
+/// Trip limits and monitoring bounds for [`Update::safety`].
 #[derive(Debug)]
-pub struct SafetyUpdate {
+pub struct SafetySettings {
     /// Trip limits, soft band, current limiter.
     pub limits: Limits,
     /// Monitoring bounds.
     pub safety: SafetyParams,
-    /// Set by the control thread: whether they were applied.
-    pub applied: bool,
 }
 
 /// The answer to one operator command.
@@ -89,9 +93,9 @@ pub struct Channels {
     /// Replies.
     pub replies: Producer<Reply>,
     /// Updates in.
-    pub updates: Consumer<Update>,
-    /// Updates (or what they replaced) out, to be freed by the supervisor.
-    pub retired: Producer<Update>,
+    pub updates: Consumer<Box<Update>>,
+    /// Updates (holding what they replaced) out, to be freed by the supervisor.
+    pub retired: Producer<Box<Update>>,
     /// One record per period.
     pub telemetry: Producer<CycleRecord>,
     /// One latency sample per period (histograms off the thread).
@@ -105,9 +109,9 @@ pub struct Ends {
     /// Replies.
     pub replies: Consumer<Reply>,
     /// Updates for the control thread.
-    pub updates: Producer<Update>,
+    pub updates: Producer<Box<Update>>,
     /// What the control thread hands back, to be freed here.
-    pub retired: Consumer<Update>,
+    pub retired: Consumer<Box<Update>>,
     /// One record per period.
     pub telemetry: Consumer<CycleRecord>,
     /// The latency samples, into histograms.
@@ -177,8 +181,8 @@ pub struct Exit<B: ControlBus> {
     pub core: Core<B>,
     /// The loop's ends of the rings.
     pub channels: Channels,
-    /// An update (or what it replaced) the retired ring had no room for.
-    pub unretired: Option<Update>,
+    /// An update (holding what it replaced) the retired ring had no room for.
+    pub unretired: Option<Box<Update>>,
 }
 
 /// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
@@ -197,7 +201,7 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
     let t0_ns = control.now_ns()?;
     let mut timer = PeriodicTimer::with_clock(wall, period_ns)?;
     let mut stats = CycleStats::new(rt.max_consecutive_overruns);
-    let mut retire_later: Option<Update> = None;
+    let mut retire_later: Option<Box<Update>> = None;
     let mut exec_ns = 0u64;
     let mut scheduled_ns = t0_ns;
     let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
@@ -268,35 +272,23 @@ fn take_commands<B: ControlBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f6
 }
 
 /// Retires what waits to be retired; then, if nothing waits any more (the retired ring
-/// may be full), takes at most one update and retires what it replaced. Returns what
-/// still waits.
+/// may be full), applies at most one update (whole or not at all) and retires it with
+/// what it replaced and its outcome. Returns what still waits.
 fn take_update<B: ControlBus>(
     core: &mut Core<B>,
     ch: &mut Channels,
-    waiting: Option<Update>,
-) -> Option<Update> {
-    let retire = |ch: &mut Channels, old: Update| {
+    waiting: Option<Box<Update>>,
+) -> Option<Box<Update>> {
+    let retire = |ch: &mut Channels, old: Box<Update>| {
         ch.retired.push(old).err().map(|rtrb::PushError::Full(u)| u)
     };
     let waiting = waiting.and_then(|old| retire(ch, old));
     if waiting.is_some() {
         return waiting;
     }
-    let update = ch.updates.pop().ok()?;
-    let old = match update {
-        Update::Retune(params) => {
-            core.retune(&params);
-            Update::Retune(params)
-        }
-        Update::Trajectory(t) => match core.set_trajectory(t) {
-            Ok(previous) | Err(previous) => Update::Trajectory(previous),
-        },
-        Update::Safety(mut u) => {
-            u.applied = core.set_safety(&mut u.limits, &mut u.safety);
-            Update::Safety(u)
-        }
-    };
-    retire(ch, old)
+    let mut update = ch.updates.pop().ok()?;
+    update.outcome = Some(core.apply(&mut update));
+    retire(ch, update)
 }
 
 /// Publishes a period's record: state and fault code through atomics, the record

@@ -84,33 +84,38 @@ fn a_period_allocates_nothing_in_any_state() {
 /// reset; the mid-period checks and every telemetry push on the way. Returns what came
 /// back from the loop, to be freed by the caller (off the control thread).
 fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
-    use ehsd::rt::SafetyUpdate;
+    use ehsd::rt::SafetySettings;
 
     let mut back = Vec::new();
     lp.drive();
     let mut gains = ehs_control::ControllerParams::default();
     gains.smc.lambda1 *= 1.1;
-    let old = lp.exchange(Update::Retune(Box::new(gains)));
-    assert!(matches!(old, Update::Retune(_)));
-    back.push(old);
+    let old = lp.exchange(Update {
+        controller: Some(gains),
+        ..Update::default()
+    });
+    assert_eq!(old.outcome, Some(Ok(())));
+    back.push(*old);
     std::thread::sleep(std::time::Duration::from_millis(200));
     lp.command(Command::Stop);
     lp.wait_for(StateCode::Disabled);
     let sine: std::sync::Arc<dyn ehs_trajectory::Trajectory> =
         std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
-    let old = lp.exchange(Update::Trajectory(ehsd::core::SharedTrajectory(sine)));
-    assert!(matches!(old, Update::Trajectory(_)));
-    back.push(old);
-    let old = lp.exchange(Update::Safety(Box::new(SafetyUpdate {
-        limits: ehs_safety::LimitsParams::default().si(),
-        safety: ehs_safety::SafetyParams {
-            arm_valid_frames: 7,
-            ..ehs_safety::SafetyParams::default()
-        },
-        applied: false,
-    })));
-    assert!(matches!(old, Update::Safety(ref u) if u.applied));
-    back.push(old);
+    // A whole reload at once: trajectory, limits and safety bounds, gains.
+    let old = lp.exchange(Update {
+        trajectory: Some((ehsd::core::SharedTrajectory(sine), 0.5)),
+        safety: Some(SafetySettings {
+            limits: ehs_safety::LimitsParams::default().si(),
+            safety: ehs_safety::SafetyParams {
+                arm_valid_frames: 7,
+                ..ehs_safety::SafetyParams::default()
+            },
+        }),
+        controller: Some(ehs_control::ControllerParams::default()),
+        ..Update::default()
+    });
+    assert_eq!(old.outcome, Some(Ok(())));
+    back.push(*old);
     lp.drive();
     lp.shared.estop.store(true, Ordering::Release);
     lp.wait_for(StateCode::EStopped);

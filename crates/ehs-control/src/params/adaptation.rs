@@ -1,13 +1,13 @@
 //! The `[controller.adaptation]` section: online estimation of the plant.
 
 use ehs_model::{Invalid, check_positive, check_range};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Online estimation of the plant from the delayed measurements (the robust SMC-SP):
 /// the dead time, flow gain and supply, leakage and compliance, inertia, damping,
 /// gravity and pushes, feeding the predictor's model and the law
 /// (`docs/robust-control.md`).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AdaptationParams {
     /// Estimate online (false: the paper's fixed model).

@@ -3,12 +3,12 @@
 mod adaptation;
 
 use ehs_model::{Invalid, check_positive, check_range};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 pub use adaptation::AdaptationParams;
 
 /// Which control law runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// Sliding mode control on the (delayed) measured state.
@@ -38,7 +38,7 @@ impl ControllerKind {
 }
 
 /// Controller configuration: which law, its gains, the predictor and the estimator.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerParams {
     /// The control law.
@@ -75,7 +75,7 @@ impl Default for ControllerParams {
 }
 
 /// Sliding surface S = e_dd + lambda2 e_d + lambda1 e and switching law -K sat(S/phi).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 #[allow(non_snake_case)]
 pub struct SmcGains {
@@ -101,7 +101,7 @@ impl Default for SmcGains {
 }
 
 /// PID gains on the predicted angle error, acting directly on the valve current.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PidGains {
     /// Proportional gain, A/rad.
@@ -129,7 +129,7 @@ impl Default for PidGains {
 }
 
 /// Smith predictor options.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PredictorParams {
     /// Bandwidth of the correction, Hz (0: the measured correction as it is, the
@@ -157,7 +157,7 @@ impl Default for PredictorParams {
 }
 
 /// Which estimator derives speed (and, without a pressure sensor, P_L) from the angle.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EstimatorKind {
     /// Steady-state Kalman filter on a constant-acceleration (white jerk) model.
@@ -165,7 +165,7 @@ pub enum EstimatorKind {
 }
 
 /// Estimator options.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorParams {
     /// Estimator kind.

@@ -45,6 +45,8 @@ fn status(fault: Option<FaultInfo>) -> Status {
             kind: "DeadTimeOutsideBand".into(),
             message: "dead-time estimate 0.112 s".into(),
         }],
+        limits: Some(ehs_safety::LimitsParams::default()),
+        config_sha256: "0123abcd".into(),
     }
 }
 

@@ -124,6 +124,8 @@ pub fn status() -> Status {
             implausible: None,
         },
         warnings: Vec::new(),
+        limits: None,
+        config_sha256: String::new(),
     }
 }
 

@@ -4,10 +4,33 @@
 use crate::bus::ControlBus;
 use ehs_control::{ControllerParams, Measurement};
 use ehs_protocol::EStopCause;
-use ehs_safety::{Fault, FaultKind, Limits, MachineParams, Refusal, Request, SafetyParams, State};
+use ehs_safety::{Fault, FaultKind, MachineParams, Refusal, Request, State};
 use ehs_trajectory::Blend;
 
-use super::{Command, Core, SharedTrajectory};
+use super::{Command, Core};
+use crate::rt::Update;
+
+/// Why the control thread refused an [`Update`] (it applied none of it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UpdateRefusal {
+    /// New limits or safety bounds while the joint is armed or moving.
+    SafetyWhileActive,
+    /// A new trajectory while the joint runs, holds or stops under control.
+    TrajectoryWhileMoving,
+}
+
+impl std::fmt::Display for UpdateRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::SafetyWhileActive => {
+                "[limits] and [safety] change only while the joint is disabled, faulted or e-stopped"
+            }
+            Self::TrajectoryWhileMoving => {
+                "the trajectory changes only while the joint is not running, holding or stopping"
+            }
+        })
+    }
+}
 
 /// What a [`Core`] can be asked that it refuses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,40 +116,47 @@ impl<B: ControlBus> Core<B> {
         Ok(())
     }
 
-    /// Replaces the trajectory used by the next `Start`; returns the previous one so
-    /// that the caller frees it off the control thread. Refused while driving the valve.
-    pub fn set_trajectory(
-        &mut self,
-        trajectory: SharedTrajectory,
-    ) -> Result<SharedTrajectory, SharedTrajectory> {
-        if matches!(
-            self.machine.state(),
-            State::Running | State::Holding | State::Stopping { .. }
-        ) {
-            return Err(trajectory);
+    /// Applies `update` whole, or refuses it whole (nothing changed): limits and safety
+    /// bounds change only while the joint is not active (a ramp or an arming count never
+    /// changes under way), the trajectory only while it does not move under control.
+    /// `update` gets back what it replaced, to be freed off the control thread.
+    pub fn apply(&mut self, update: &mut Update) -> Result<(), UpdateRefusal> {
+        let state = self.machine.state();
+        if update.safety.is_some() && state.is_active() {
+            return Err(UpdateRefusal::SafetyWhileActive);
         }
-        self.active = None;
-        Ok(std::mem::replace(&mut self.trajectory, trajectory))
+        if update.trajectory.is_some()
+            && matches!(
+                state,
+                State::Running | State::Holding | State::Stopping { .. }
+            )
+        {
+            return Err(UpdateRefusal::TrajectoryWhileMoving);
+        }
+        if let Some(s) = &mut update.safety {
+            let accepted = self.machine.set_params(MachineParams {
+                arm_valid_frames: s.safety.arm_valid_frames,
+                ramp_s: s.safety.ramp_s,
+                period_s: self.cfg.period_s,
+            });
+            debug_assert!(accepted, "checked inactive above");
+            std::mem::swap(&mut self.cfg.limits, &mut s.limits);
+            std::mem::swap(&mut self.cfg.safety, &mut s.safety);
+        }
+        if let Some(params) = &mut update.controller {
+            self.controller.retune(params);
+            std::mem::swap(&mut self.cfg.controller, params);
+        }
+        if let Some((trajectory, blend_s)) = &mut update.trajectory {
+            self.active = None;
+            std::mem::swap(&mut self.trajectory, trajectory);
+            std::mem::swap(&mut self.cfg.blend_s, blend_s);
+        }
+        Ok(())
     }
 
-    /// Swaps in new trip limits and monitoring bounds (`update` gets the old ones back,
-    /// for freeing off the control thread). Refused (false, nothing changed) while the
-    /// machine is active: limits change only while the valve cannot be driven.
-    pub fn set_safety(&mut self, limits: &mut Limits, safety: &mut SafetyParams) -> bool {
-        let params = MachineParams {
-            arm_valid_frames: safety.arm_valid_frames,
-            ramp_s: safety.ramp_s,
-            period_s: self.cfg.period_s,
-        };
-        if !self.machine.set_params(params) {
-            return false;
-        }
-        std::mem::swap(&mut self.cfg.limits, limits);
-        std::mem::swap(&mut self.cfg.safety, safety);
-        true
-    }
-
-    /// Applies new gains and filter settings at the next period.
+    /// Applies new gains and filter settings at the next period (a test's shortcut for
+    /// an [`Update`] with only `controller`; it allocates: not for the control thread).
     pub fn retune(&mut self, params: &ControllerParams) {
         self.controller.retune(params);
         self.cfg.controller = params.clone();

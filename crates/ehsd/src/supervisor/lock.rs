@@ -1,8 +1,13 @@
 //! One daemon per control socket: an exclusive lock on `SOCKET.lock`, taken before the
 //! daemon touches any other file, so that a second instance is refused before it could
 //! truncate the first one's telemetry or take its socket.
+//!
+//! The lock file is the daemon's own: created 0600 (no other user can open it, so none
+//! can hold the lock and block every start), never through a symbolic link, and refused
+//! if another user owns it.
 
 use std::fs::{File, OpenOptions};
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -25,13 +30,7 @@ impl InstanceLock {
     /// Takes the lock of `socket`, or says which daemon holds it.
     pub fn take(socket: &Path) -> Result<Self> {
         let path = lock_path(socket);
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .with_context(|| format!("cannot open the lock file {}", path.display()))?;
+        let file = open_own(&path)?;
         match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
             Ok(lock) => Ok(Self { _lock: lock }),
             Err((_, Errno::EWOULDBLOCK)) => bail!(
@@ -43,6 +42,49 @@ impl InstanceLock {
             Err((_, e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
         }
     }
+}
+
+/// Opens (or creates, 0600) the lock file at `path`: not through a symbolic link, only
+/// if this process's user owns it, and made 0600 if an older daemon left it readable.
+fn open_own(path: &Path) -> Result<File> {
+    let file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .mode(0o600)
+        .custom_flags(libc_flags())
+        .open(path)
+        .map_err(|e| match e.raw_os_error() {
+            Some(code) if code == Errno::ELOOP as i32 => anyhow::anyhow!(
+                "the lock file {} is a symbolic link: refused (remove it)",
+                path.display()
+            ),
+            _ => anyhow::Error::new(e)
+                .context(format!("cannot open the lock file {}", path.display())),
+        })?;
+    let meta = file
+        .metadata()
+        .with_context(|| format!("cannot read the lock file {}", path.display()))?;
+    let me = nix::unistd::geteuid().as_raw();
+    if meta.uid() != me {
+        bail!(
+            "the lock file {} belongs to uid {}, not to this daemon's uid {me}: refused \
+             (another user could hold it and block every start; remove it)",
+            path.display(),
+            meta.uid()
+        );
+    }
+    if meta.permissions().mode() & 0o077 != 0 {
+        file.set_permissions(std::fs::Permissions::from_mode(0o600))
+            .with_context(|| format!("cannot make the lock file {} 0600", path.display()))?;
+    }
+    Ok(file)
+}
+
+/// `O_NOFOLLOW | O_CLOEXEC`: the lock file is never reached through a link, nor inherited.
+fn libc_flags() -> i32 {
+    (nix::fcntl::OFlag::O_NOFOLLOW | nix::fcntl::OFlag::O_CLOEXEC).bits()
 }
 
 #[cfg(test)]
@@ -58,5 +100,36 @@ mod tests {
         assert!(format!("{e:#}").contains("another ehsd runs"), "{e:#}");
         drop(first);
         assert!(InstanceLock::take(&socket).is_ok());
+    }
+
+    #[test]
+    fn the_lock_file_is_0600_and_an_older_readable_one_is_made_so() {
+        let dir = tempfile::tempdir().unwrap();
+        let socket = dir.path().join("ehsd.sock");
+        let mode = || {
+            std::fs::metadata(lock_path(&socket))
+                .unwrap()
+                .permissions()
+                .mode()
+                & 0o777
+        };
+        drop(InstanceLock::take(&socket).unwrap());
+        assert_eq!(mode(), 0o600);
+        std::fs::set_permissions(lock_path(&socket), std::fs::Permissions::from_mode(0o644))
+            .unwrap();
+        drop(InstanceLock::take(&socket).unwrap());
+        assert_eq!(mode(), 0o600);
+    }
+
+    #[test]
+    fn a_symbolic_link_at_the_lock_path_is_refused_and_its_target_untouched() {
+        let dir = tempfile::tempdir().unwrap();
+        let socket = dir.path().join("ehsd.sock");
+        let target = dir.path().join("precious");
+        std::fs::write(&target, "keep").unwrap();
+        std::os::unix::fs::symlink(&target, lock_path(&socket)).unwrap();
+        let e = InstanceLock::take(&socket).err().expect("refused");
+        assert!(format!("{e:#}").contains("symbolic link"), "{e:#}");
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep");
     }
 }

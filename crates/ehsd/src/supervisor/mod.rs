@@ -16,8 +16,8 @@ use crossbeam_channel::{after, never, select, tick};
 use ehs_config::Config;
 use tracing::{error, info};
 
-use crate::core::{Command, SharedTrajectory};
-use crate::rt::{self, Ends, Shared, Update};
+use crate::core::{Command, SharedTrajectory, UpdateRefusal};
+use crate::rt::{self, Ends, Shared};
 use crate::telemetry::StateCode;
 use lock::InstanceLock;
 use run_record::RunRecord;
@@ -27,6 +27,7 @@ use summary::Summary;
 use threads::{ControlThread, SocketThread};
 
 pub mod backend;
+pub mod dirs;
 pub mod exit;
 mod lock;
 mod reload;
@@ -59,6 +60,9 @@ pub struct RunOptions {
     pub plots: Option<PathBuf>,
     /// Record the run as MCAP here (instead of `[telemetry] mcap_path`).
     pub mcap: Option<PathBuf>,
+    /// The summary is written here when the run ends (by the caller); its directory is
+    /// created at start.
+    pub summary: Option<PathBuf>,
 }
 
 /// The control thread's heartbeat as the supervisor last saw it move.
@@ -84,18 +88,51 @@ pub struct Daemon {
     heartbeat: Heartbeat,
     started: Instant,
     last_reload: Option<String>,
-    /// The uploaded trajectory in use, as its client named it (status shows it).
-    uploaded: Option<String>,
-    /// Set when the control thread hands back a safety update: whether it applied it.
-    safety_applied: Option<bool>,
+    /// SHA-256 of the configuration file's text in force (status shows it).
+    config_sha256: String,
+    /// The uploaded trajectory in use (status shows its name).
+    uploaded: Option<requests::Upload>,
+    /// The outcome of the newest update the control thread handed back, by its number.
+    update_outcome: Option<(u64, Result<(), UpdateRefusal>)>,
+}
+
+/// A configuration as loaded: its values and the SHA-256 of the text they came from.
+pub struct LoadedConfig {
+    /// The values.
+    pub config: Config,
+    /// The file's text as read and validated.
+    pub text: String,
+    /// SHA-256 of `text`, hex.
+    pub sha256: String,
+}
+
+impl LoadedConfig {
+    /// Reads and validates the file at `path` ([`Config::load`]).
+    pub fn load(path: &Path) -> Result<Self, ehs_config::ConfigError> {
+        let (config, text) = Config::load_with_text(path)?;
+        let sha256 = ehs_mcap::sha256_hex(text.as_bytes());
+        Ok(Self {
+            config,
+            text,
+            sha256,
+        })
+    }
 }
 
 impl Daemon {
-    /// Takes the instance lock, checks the gains (on the controller's model, from rest at
+    /// Creates the directories of the files it writes ([`dirs`]), takes the instance
+    /// lock, checks the gains (on the controller's model, from rest at
     /// 0 rad), builds the trajectory and opens the sinks (failures there are refused
     /// starts, [`exit::RefusedStart`]), opens the backend, starts the
     /// control thread and waits for its start-up report, then opens the control socket.
-    pub fn start(config: Config, options: RunOptions) -> Result<Self> {
+    pub fn start(loaded: LoadedConfig, options: RunOptions) -> Result<Self> {
+        let LoadedConfig { config, sha256, .. } = loaded;
+        let files = dirs::CommandLineFiles {
+            summary: options.summary.as_deref(),
+            plots: options.plots.as_deref(),
+            mcap: options.mcap.as_deref(),
+        };
+        dirs::create(&dirs::needed(&config, files)).map_err(exit::refused)?;
         let lock =
             InstanceLock::take(Path::new(&config.daemon.socket_path)).map_err(exit::refused)?;
         reload::check_controller(&config, 0.0).map_err(exit::refused)?;
@@ -131,8 +168,9 @@ impl Daemon {
             },
             started: Instant::now(),
             last_reload: None,
+            config_sha256: sha256,
             uploaded: None,
-            safety_applied: None,
+            update_outcome: None,
         })
     }
 
@@ -202,14 +240,10 @@ impl Daemon {
             *snapshot = Some(self.telemetry_line());
         }
         while let Ok(old) = self.rings.retired.pop() {
-            if let Update::Safety(u) = &old {
-                self.safety_applied = Some(u.applied);
+            if let Some(outcome) = old.outcome {
+                self.update_outcome = Some((old.seq, outcome));
             }
-            if let Update::Trajectory(t) = &old
-                && !Arc::ptr_eq(&t.0, &self.trajectory.0)
-            {
-                info!("trajectory replaced (takes effect at the next start)");
-            }
+            // What it replaced is freed here, off the control thread.
             drop(old);
         }
         self.rings.samples.drain();

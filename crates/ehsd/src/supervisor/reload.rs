@@ -1,97 +1,111 @@
-//! Reload policy: what a new configuration file may change while the daemon runs, how
-//! the changes reach the control thread, and the closed-loop check new gains must pass
-//! first (at start-up too).
+//! Reload policy: a reload is all or nothing. The new file is read, every changed key is
+//! classified ([`ehs_config::reload`]: applied by a reload, or a restart), and a change of
+//! a restart key refuses the whole reload, naming the keys. Everything the changes need is
+//! built and checked first (the trajectory against the new `[limits]`, new gains in
+//! closed loop); then the control thread applies it in one step at a period boundary
+//! ([`Update`]), or refuses it whole. Only then does the supervisor's configuration (and
+//! the status's limits and checksum) become the new one.
 
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
+use ehs_config::reload::{Change, OnReload, changes};
 use tracing::info;
 
 use super::sinks::Note;
-use super::{Daemon, STATE_WAIT_S, requests};
-use crate::rt::{SafetyUpdate, Update};
-use crate::telemetry::StateCode;
+use super::{Daemon, LoadedConfig, requests};
+use crate::rt::{SafetySettings, Update};
 
 impl Daemon {
     /// [`Daemon::reload`], told to the sinks: the file as read when applied, why when
     /// refused.
     pub(super) fn reload_noted(&mut self) -> Result<()> {
-        let result = self.reload();
-        match &result {
-            Ok(()) => match std::fs::read(&self.options.config_path) {
-                Ok(content) => self.sinks.note(&Note::Reload(Ok(&content))),
-                Err(e) => self.sinks.note(&Note::Reload(Err(&format!(
-                    "applied, but cannot read {} again: {e}",
-                    self.options.config_path.display()
-                )))),
-            },
-            Err(e) => self.sinks.note(&Note::Reload(Err(&format!("{e:#}")))),
-        }
-        result
-    }
-
-    /// Reloads the configuration file: invalid files and changes that are unsafe while
-    /// the joint is armed are rejected and the running configuration stays.
-    pub(super) fn reload(&mut self) -> Result<()> {
-        let new = Config::load(&self.options.config_path)?;
-        let armed = !matches!(
-            self.state(),
-            StateCode::Disabled | StateCode::Faulted | StateCode::EStopped
-        );
-        if needs_restart(&self.config, &new) {
-            bail!(
-                "reload refused: [plant], [bus], [sim] (and its plant file), [realtime], the control law and the period need a restart of ehsd"
-            );
-        }
-        if new.controller != self.config.controller {
-            // Before anything is handed over: a refusal leaves everything as it was.
-            let theta = self.record.last.theta_meas_rad;
-            check_controller(&new, if theta.is_finite() { theta } else { 0.0 })
-                .context("reload refused")?;
-        }
-        let safety_changed = new.limits != self.config.limits || new.safety != self.config.safety;
-        if armed && safety_changed {
-            bail!(
-                "reload refused while {}: [limits] and [safety] change only when disabled",
-                self.state().name()
-            );
-        }
-        if safety_changed {
-            // First, so that a refusal (armed meanwhile) leaves everything as it was.
-            self.push_update(Update::Safety(Box::new(SafetyUpdate {
-                limits: new.limits.si(),
-                safety: new.safety.clone(),
-                applied: false,
-            })))?;
-            if !self.wait_for_safety_update()? {
-                bail!(
-                    "reload refused: the joint was armed before the new [limits] and [safety] \
-                     could be applied"
-                );
+        match self.reload() {
+            Ok(text) => {
+                self.sinks.note(&Note::Reload(Ok(text.as_bytes())));
+                Ok(())
+            }
+            Err(e) => {
+                self.sinks.note(&Note::Reload(Err(&format!("{e:#}"))));
+                Err(e)
             }
         }
-        if new.controller != self.config.controller {
-            self.push_update(Update::Retune(Box::new(new.controller.clone())))?;
+    }
+
+    /// Reloads the configuration file, all or nothing; the text applied.
+    pub(super) fn reload(&mut self) -> Result<String> {
+        let loaded = LoadedConfig::load(&self.options.config_path).context("reload refused")?;
+        let new = &loaded.config;
+        let changed = changes(&self.config, new);
+        let restart: Vec<String> = changed
+            .iter()
+            .filter(|c| c.on_reload == OnReload::NeedsRestart)
+            .map(Change::display_key)
+            .collect();
+        if !restart.is_empty() {
+            bail!(
+                "reload refused, nothing applied: {} need{} a restart of ehsd",
+                restart.join(", "),
+                if restart.len() == 1 { "s" } else { "" }
+            );
         }
-        if new.reference != self.config.reference {
-            let t = requests::build_trajectory(&new)?;
-            self.uploaded = None;
-            self.trajectory = t.clone();
-            self.push_update(Update::Trajectory(t))?;
+        let update = self
+            .build_update(new)
+            .context("reload refused, nothing applied")?;
+        let trajectory = update.trajectory.as_ref().map(|(t, _)| t.clone());
+        if update.safety.is_some() || update.controller.is_some() || trajectory.is_some() {
+            self.apply_update(update)
+                .context("reload refused, nothing applied")?;
         }
-        info!(path = %self.options.config_path.display(), "configuration reloaded");
-        self.config = new;
+        if let Some(t) = trajectory {
+            self.trajectory = t;
+            if new.reference != self.config.reference {
+                self.uploaded = None;
+            }
+        }
+        let keys: Vec<String> = changed.iter().map(Change::display_key).collect();
+        info!(
+            path = %self.options.config_path.display(),
+            sha256 = %loaded.sha256,
+            "configuration reloaded: {}",
+            if keys.is_empty() { "no key changed".to_owned() } else { keys.join(", ") }
+        );
+        self.config = loaded.config;
+        self.config_sha256 = loaded.sha256;
         self.last_reload = Some(format!(
             "{:.3} s after start",
             self.started.elapsed().as_secs_f64()
         ));
-        Ok(())
+        Ok(loaded.text)
     }
 
-    /// Pumps until the control thread hands a [`Update::Safety`] back: whether it was
-    /// applied.
-    fn wait_for_safety_update(&mut self) -> Result<bool> {
-        self.pump_until(STATE_WAIT_S, |d| d.safety_applied.take())?
-            .context("the control thread did not take the new [limits] and [safety]")
+    /// Everything `new` changes for the control thread, built and checked: new gains
+    /// pass the closed-loop check, the trajectory is built within the new `[limits]`.
+    fn build_update(&self, new: &Config) -> Result<Update> {
+        let old = &self.config;
+        let mut update = Update::default();
+        if new.controller != old.controller {
+            let theta = self.record.last.theta_meas_rad;
+            check_controller(new, if theta.is_finite() { theta } else { 0.0 })?;
+            update.controller = Some(new.controller.clone());
+        }
+        if new.limits != old.limits || new.safety != old.safety {
+            update.safety = Some(SafetySettings {
+                limits: new.limits.si(),
+                safety: new.safety.clone(),
+            });
+        }
+        // New limits re-check the trajectory in force, even when `[reference]` is the
+        // same: a trajectory is never left running outside the band it must keep.
+        if new.reference != old.reference || update.safety.is_some() {
+            let t = match &self.uploaded {
+                Some(upload) if new.reference == old.reference => upload
+                    .build(new)
+                    .with_context(|| format!("the uploaded trajectory '{}'", upload.name))?,
+                _ => requests::build_trajectory(new)?,
+            };
+            update.trajectory = Some((t, new.reference.blend_s));
+        }
+        Ok(update)
     }
 }
 
@@ -103,15 +117,4 @@ pub(super) fn check_controller(config: &Config, theta_rad: f64) -> Result<()> {
     ehs_control::check_gains(&config.controller, &config.plant, theta_rad)
         .map(|_| ())
         .map_err(|refusal| anyhow::anyhow!("[controller] gains refused: {refusal}"))
-}
-
-/// Whether `new` changes what only a restart may change: the plant, the bus, the
-/// simulated joint, the real-time settings, the control law or the period.
-fn needs_restart(old: &Config, new: &Config) -> bool {
-    new.realtime != old.realtime
-        || new.bus != old.bus
-        || new.plant != old.plant
-        || new.sim != old.sim
-        || new.controller.kind != old.controller.kind
-        || new.controller.period_s != old.controller.period_s
 }

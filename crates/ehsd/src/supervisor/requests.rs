@@ -9,8 +9,8 @@ use ehs_config::Config;
 use ehs_ctl::{Request, Response};
 use ehs_trajectory::{CsvPath, Trajectory, TrajectorySpec};
 
-use super::Daemon;
 use super::sinks::Note;
+use super::{Daemon, STATE_WAIT_S};
 use crate::core::{Command, SharedTrajectory};
 use crate::rt::Update;
 use crate::telemetry::StateCode;
@@ -97,8 +97,7 @@ impl Daemon {
             bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
         }
         let t = build_trajectory(&config)?;
-        self.trajectory = t.clone();
-        self.push_update(Update::Trajectory(t))?;
+        self.use_trajectory(t)?;
         self.config = config;
         self.uploaded = None;
         Ok(())
@@ -108,16 +107,24 @@ impl Daemon {
     /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys).
     fn upload_trajectory(&mut self, name: &str, csv: &str) -> Result<()> {
         self.may_change_trajectory()?;
-        let reference = &self.config.reference;
-        reference.validate()?;
-        let limits = self.config.path_limits();
-        let path = CsvPath::parse(name, csv, &reference.csv_options(&limits))
-            .context("cannot build the uploaded trajectory")?;
-        let shared: Arc<dyn Trajectory> = Arc::new(path);
-        let t = SharedTrajectory(shared);
-        self.trajectory = t.clone();
-        self.push_update(Update::Trajectory(t))?;
-        self.uploaded = Some(name.to_owned());
+        let upload = Upload {
+            name: name.to_owned(),
+            csv: csv.to_owned(),
+        };
+        let t = upload.build(&self.config)?;
+        self.use_trajectory(t)?;
+        self.uploaded = Some(upload);
+        Ok(())
+    }
+
+    /// Hands `t` to the control thread for the next start (with the configured blend).
+    fn use_trajectory(&mut self, t: SharedTrajectory) -> Result<()> {
+        let blend_s = self.config.reference.blend_s;
+        self.apply_update(Update {
+            trajectory: Some((t.clone(), blend_s)),
+            ..Update::default()
+        })?;
+        self.trajectory = t;
         Ok(())
     }
 
@@ -154,11 +161,45 @@ impl Daemon {
         }
     }
 
-    /// Hands an update to the control thread.
-    pub(super) fn push_update(&mut self, update: Update) -> Result<()> {
-        self.rings
-            .updates
-            .push(update)
-            .map_err(|_| anyhow::anyhow!("the control thread is not taking updates"))
+    /// Hands `update` to the control thread and waits until it comes back: applied
+    /// whole, or refused whole (why).
+    pub(super) fn apply_update(&mut self, mut update: Update) -> Result<()> {
+        self.seq += 1;
+        let seq = self.seq;
+        update.seq = seq;
+        if self.rings.updates.push(Box::new(update)).is_err() {
+            bail!("the control thread is not taking updates");
+        }
+        let outcome = self.pump_until(STATE_WAIT_S, |d| {
+            d.update_outcome.take_if(|(s, _)| *s == seq).map(|(_, o)| o)
+        })?;
+        match outcome {
+            Some(result) => result.map_err(|r| anyhow::anyhow!("{r}")),
+            None => bail!("the control thread did not take the update within {STATE_WAIT_S} s"),
+        }
+    }
+}
+
+/// A trajectory an operator uploaded: its name and CSV text, kept so that new `[limits]`
+/// check it again.
+#[derive(Clone, Debug)]
+pub(super) struct Upload {
+    /// The name its client gave it (status shows it).
+    pub(super) name: String,
+    /// The CSV text.
+    pub(super) csv: String,
+}
+
+impl Upload {
+    /// The trajectory, with the checks of a configured CSV file under `config`'s
+    /// `[limits]` and `csv_*` keys.
+    pub(super) fn build(&self, config: &Config) -> Result<SharedTrajectory> {
+        let reference = &config.reference;
+        reference.validate()?;
+        let limits = config.path_limits();
+        let path = CsvPath::parse(&self.name, &self.csv, &reference.csv_options(&limits))
+            .context("cannot build the uploaded trajectory")?;
+        let shared: Arc<dyn Trajectory> = Arc::new(path);
+        Ok(SharedTrajectory(shared))
     }
 }

@@ -33,10 +33,10 @@ impl Daemon {
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
             overruns: r.overruns,
-            trajectory: self
-                .uploaded
-                .clone()
-                .unwrap_or_else(|| self.config.reference.trajectory.to_string()),
+            trajectory: self.uploaded.as_ref().map_or_else(
+                || self.config.reference.trajectory.to_string(),
+                |u| u.name.clone(),
+            ),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),
             wakeup_latency_us: self.rings.samples.latency(),
@@ -47,6 +47,8 @@ impl Daemon {
             divergence_deg: r.divergence_rad.to_degrees(),
             estimates: r.estimates.online(),
             warnings: self.record.warnings(),
+            limits: Some(self.config.limits),
+            config_sha256: self.config_sha256.clone(),
         }
     }
 

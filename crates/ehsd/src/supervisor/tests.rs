@@ -19,13 +19,14 @@ fn daemon(dir: &Path) -> Daemon {
         ),
     )
     .unwrap();
-    let config = Config::load(&path).unwrap();
+    let config = LoadedConfig::load(&path).unwrap();
     let options = RunOptions {
         config_path: path,
         duration_s: None,
         live: false,
         plots: None,
         mcap: None,
+        summary: None,
     };
     Daemon::start(config, options).unwrap()
 }

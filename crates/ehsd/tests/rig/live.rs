@@ -245,8 +245,11 @@ impl Loop {
     }
 
     /// Sends `update` and waits until the loop hands back what it replaced.
-    pub fn exchange(&mut self, update: Update) -> Update {
-        self.ends.updates.push(update).expect("update ring");
+    pub fn exchange(&mut self, update: Update) -> Box<Update> {
+        self.ends
+            .updates
+            .push(Box::new(update))
+            .expect("update ring");
         let deadline = Instant::now() + STATE_WAIT;
         loop {
             if let Ok(old) = self.ends.retired.pop() {

@@ -167,6 +167,14 @@ impl ControlBus for TestBus {
     }
 }
 
+/// The ends of the rings a stepped loop's test keeps open but does not use.
+type OtherEnds = (
+    Consumer<Reply>,
+    Producer<Box<Update>>,
+    Consumer<Box<Update>>,
+    SampleRecorder,
+);
+
 /// A loop to run on simulated time, and the actions to run it with.
 pub struct Stepped {
     script: Script,
@@ -174,12 +182,7 @@ pub struct Stepped {
     core: ehsd::core::Core<TestBus>,
     channels: ehsd::rt::Channels,
     /// The test's other ends, kept open.
-    _ends: (
-        Consumer<Reply>,
-        Producer<Update>,
-        Consumer<Update>,
-        SampleRecorder,
-    ),
+    _ends: OtherEnds,
     protocol: ProtocolConfig,
 }
 

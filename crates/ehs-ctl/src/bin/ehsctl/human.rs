@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 
 use ehs_ctl::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
+use ehs_safety::LimitsParams;
 
 use crate::printable::printable;
 
@@ -51,6 +52,15 @@ pub fn status(s: &Status) -> String {
         ("trajectory", s.trajectory.clone()),
         ("config", s.config_path.clone()),
         (
+            "config sha256",
+            if s.config_sha256.is_empty() {
+                "n/a".into()
+            } else {
+                s.config_sha256.clone()
+            },
+        ),
+        ("limits", limits(s.limits.as_ref())),
+        (
             "last reload",
             s.last_reload.clone().unwrap_or_else(|| "never".into()),
         ),
@@ -94,6 +104,28 @@ fn estimate_rows(e: &OnlineEstimates) -> [(&'static str, String); 8] {
             e.implausible.clone().unwrap_or_else(|| "none".into()),
         ),
     ]
+}
+
+/// The limits in force on one line, in the configuration's units, or `n/a`.
+fn limits(l: Option<&LimitsParams>) -> String {
+    l.map_or_else(
+        || "n/a".into(),
+        |l| {
+            format!(
+                "soft {} to {} deg, hard {} to {} deg, speed {} rad/s, pressure {} MPa, \
+                 torque {} N m, current {} mA, slew {} A/s",
+                l.angle_soft_min_deg,
+                l.angle_soft_max_deg,
+                l.angle_hard_min_deg,
+                l.angle_hard_max_deg,
+                l.velocity_max_rad_s,
+                l.pressure_max_pa * 1e-6,
+                l.torque_max_nm,
+                l.current_max_a * 1e3,
+                l.current_slew_a_per_s
+            )
+        },
+    )
 }
 
 /// `W201 DeadTimeOutsideBand: ...`, `; `-separated, or `none`.
@@ -197,6 +229,8 @@ mod tests {
                 kind: "DeadTimeAtSearchLimit".into(),
                 message: "dead-time estimate 0.112 s at the end of its search band".into(),
             }],
+            limits: Some(ehs_safety::LimitsParams::default()),
+            config_sha256: "ab12".into(),
         }
     }
 
@@ -212,6 +246,8 @@ cycles:         3600040
 overruns:       2
 trajectory:     gait
 config:         /etc/ehsd/ehsd.toml
+config sha256:  ab12
+limits:         soft -20 to 45 deg, hard -30 to 60 deg, speed 5 rad/s, pressure 11 MPa, torque 100 N m, current 10 mA, slew 5 A/s
 last reload:    never
 wakeup latency: p50 8.3  p99 21.0  p99.9 35.5  max 60.0 us
 exec time:      p50 8.3  p99 21.0  p99.9 35.5  max 60.0 us

@@ -1,0 +1,201 @@
+//! What a reload may change: every key of the configuration is either applied by a
+//! reload of the running daemon or needs a restart ([`on_reload`]), and [`changes`] lists
+//! the keys whose values differ between two configurations, each with its class. A
+//! reload that changes a key of the second kind is refused whole.
+
+use std::collections::BTreeMap;
+
+use crate::Config;
+
+/// What a reload does with a changed key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnReload {
+    /// The running daemon applies the new value (at a period boundary, all or nothing).
+    Applied,
+    /// Only a restart of the daemon applies it: a reload that changes it is refused.
+    NeedsRestart,
+}
+
+/// The class of the dotted key `key` (`section.key`, `controller.smc.K`):
+///
+/// - applied: `[reference]` (the trajectory is rebuilt and checked), `[limits]` and
+///   `[safety]` (while the joint is not active; but `black_box_dir`, checked and capped
+///   at start-up), `[controller]` gains `smc.*`, `pid.*` and the predictor filter
+///   `predictor.*` (checked in closed loop first), `[telemetry] log_interval_s`;
+/// - a restart: everything else: `[plant]`, `[bus]`, `[realtime]`, `[sim]`, `[daemon]`
+///   (the socket, its groups and limits), `[telemetry]` (the sinks), and the control law,
+///   period, pressure use, estimator and adaptation of `[controller]`.
+pub fn on_reload(key: &str) -> OnReload {
+    let (section, rest) = key.split_once('.').unwrap_or((key, ""));
+    let first = rest.split('.').next().unwrap_or("");
+    let applied = match section {
+        "reference" | "limits" => true,
+        "safety" => first != "black_box_dir",
+        "controller" => {
+            matches!(first, "smc" | "pid")
+                || (first == "predictor" && rest != "predictor.model_substeps")
+        }
+        "telemetry" => first == "log_interval_s",
+        _ => false,
+    };
+    if applied {
+        OnReload::Applied
+    } else {
+        OnReload::NeedsRestart
+    }
+}
+
+/// One key whose value differs between two configurations.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Change {
+    /// The dotted key, e.g. `daemon.operator_group`.
+    pub key: String,
+    /// Whether a reload applies it.
+    pub on_reload: OnReload,
+}
+
+impl Change {
+    /// The key as the file writes it: `[daemon] operator_group`, `[controller.smc] K`.
+    pub fn display_key(&self) -> String {
+        match self.key.rsplit_once('.') {
+            Some((table, key)) => format!("[{table}] {key}"),
+            None => self.key.clone(),
+        }
+    }
+}
+
+/// The keys whose values differ from `old` to `new`, in key order (a key set in one
+/// and defaulted in the other counts only if the values differ). The simulated joint's
+/// plant read from `[sim] plant_file` counts as that key.
+pub fn changes(old: &Config, new: &Config) -> Vec<Change> {
+    let (a, b) = (flatten(old), flatten(new));
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let mut changed: Vec<Change> = keys
+        .into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| Change {
+            key: k.clone(),
+            on_reload: on_reload(k),
+        })
+        .collect();
+    if old.sim.plant != new.sim.plant && !changed.iter().any(|c| c.key == "sim.plant_file") {
+        changed.push(Change {
+            key: "sim.plant_file".into(),
+            on_reload: on_reload("sim.plant_file"),
+        });
+    }
+    changed
+}
+
+/// Every leaf value of `config` by its dotted key (arrays are one value).
+fn flatten(config: &Config) -> BTreeMap<String, toml::Value> {
+    let mut out = BTreeMap::new();
+    // A `Config` always serialises: its fields are numbers, strings, booleans, arrays
+    // and tables (an error would leave the map empty and every key "changed").
+    if let Ok(toml::Value::Table(table)) = toml::Value::try_from(config) {
+        walk("", &table, &mut out);
+    }
+    out
+}
+
+fn walk(prefix: &str, table: &toml::Table, out: &mut BTreeMap<String, toml::Value>) {
+    for (k, v) in table {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match v {
+            toml::Value::Table(t) => walk(&key, t, out),
+            v => {
+                out.insert(key, v.clone());
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn parse(text: &str) -> Config {
+        Config::parse(text, Path::new("<test>")).unwrap()
+    }
+
+    #[test]
+    fn the_same_values_spelled_out_or_defaulted_are_no_change() {
+        let defaulted = parse("");
+        let spelled = parse(
+            "[limits]\nangle_soft_min_deg = -20.0\n[daemon]\nsocket_path = \"/run/ehsd/ehsd.sock\"\n",
+        );
+        assert!(changes(&defaulted, &spelled).is_empty());
+    }
+
+    #[test]
+    fn socket_roles_the_socket_and_sinks_need_a_restart_limits_and_gains_do_not() {
+        let old = parse("");
+        let new = parse(
+            "[daemon]\noperator_group = \"wheel\"\nsocket_path = \"/tmp/x.sock\"\n\
+             [telemetry]\ncsv_path = \"x.csv\"\nlog_interval_s = 2.0\n\
+             [limits]\nvelocity_max_rad_s = 1.0\n[controller.smc]\nK = 1.0\n",
+        );
+        let got: Vec<(String, OnReload)> = changes(&old, &new)
+            .into_iter()
+            .map(|c| (c.display_key(), c.on_reload))
+            .collect();
+        use OnReload::{Applied, NeedsRestart};
+        assert_eq!(
+            got,
+            [
+                ("[controller.smc] K".to_owned(), Applied),
+                ("[daemon] operator_group".to_owned(), NeedsRestart),
+                ("[daemon] socket_path".to_owned(), NeedsRestart),
+                ("[limits] velocity_max_rad_s".to_owned(), Applied),
+                ("[telemetry] csv_path".to_owned(), NeedsRestart),
+                ("[telemetry] log_interval_s".to_owned(), Applied),
+            ]
+        );
+    }
+
+    #[test]
+    fn every_key_of_the_configuration_has_a_class_and_the_restart_sections_are_whole() {
+        let all = flatten(&Config::default());
+        assert!(all.len() > 80, "{} keys", all.len());
+        for key in all.keys() {
+            let section = key.split('.').next().unwrap();
+            if matches!(section, "plant" | "bus" | "realtime" | "sim" | "daemon") {
+                assert_eq!(on_reload(key), OnReload::NeedsRestart, "{key}");
+            }
+        }
+        for key in [
+            "controller.kind",
+            "controller.period_s",
+            "controller.use_pressure",
+            "controller.predictor.model_substeps",
+            "controller.estimator.jerk_psd",
+            "controller.adaptation.enabled",
+            "safety.black_box_dir",
+            "telemetry.disk_cap_mb",
+        ] {
+            assert!(all.contains_key(key), "{key} is not a key");
+            assert_eq!(on_reload(key), OnReload::NeedsRestart, "{key}");
+        }
+        for key in [
+            "controller.smc.K",
+            "controller.pid.kp_a_per_rad",
+            "controller.predictor.correction_hz",
+            "controller.predictor.anchor_hz",
+            "reference.trajectory",
+            "reference.blend_s",
+            "limits.current_max_a",
+            "safety.ramp_s",
+            "telemetry.log_interval_s",
+        ] {
+            assert!(all.contains_key(key), "{key} is not a key");
+            assert_eq!(on_reload(key), OnReload::Applied, "{key}");
+        }
+    }
+}
