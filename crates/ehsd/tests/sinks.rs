@@ -2,7 +2,8 @@
 //! with its CSV on a full disk (`/dev/full`) or on a pipe whose reader goes away runs to
 //! the end of `--duration`, ramps the valve to zero, reports the sink in the summary's
 //! `telemetry_error` and exits with the lost-sink status. A second instance on the same
-//! socket is refused before it touches the first one's files.
+//! socket, or on another one but with the same CSV, is refused before it touches the
+//! first one's files.
 
 mod rig;
 
@@ -80,5 +81,16 @@ fn a_second_instance_is_refused_before_it_touches_the_first_ones_files() {
     assert!(text.starts_with("cycle,t_s,state,"), "the header is gone");
     assert!(text.len() as u64 >= before);
     assert_eq!(first.status().state, "disabled");
+    // On another socket, but writing the same CSV: refused as well.
+    let other = dir.path().join("other.toml");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&other, text.replace("ehsd.sock", "other.sock")).unwrap();
+    let out = ehsd(&other, &[]).output().unwrap();
+    assert_eq!(out.status.code(), Some(REFUSED), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another ehsd writes") && err.contains("csv_path"),
+        "{err}"
+    );
     assert!(first.terminate().success());
 }

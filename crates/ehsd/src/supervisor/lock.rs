@@ -1,6 +1,9 @@
-//! One daemon per control socket: an exclusive lock on `SOCKET.lock`, taken before the
-//! daemon touches any other file, so that a second instance is refused before it could
-//! truncate the first one's telemetry or take its socket.
+//! One daemon per control socket and per output file: an exclusive lock on
+//! `SOCKET.lock`, then one on `FILE.lock` beside each file the run writes under a fixed
+//! name (the telemetry CSV, the MCAP recording or its `{start}` pattern), all taken
+//! before the daemon touches any other file, so that a second instance is refused before
+//! it could truncate the first one's telemetry, record over its recording or take its
+//! socket. (Black boxes need none: each is created new, `O_EXCL`, under a unique name.)
 //!
 //! The lock file is the daemon's own: created 0600 (no other user can open it, so none
 //! can hold the lock and block every start), never through a symbolic link, and refused
@@ -14,9 +17,18 @@ use anyhow::{Context, Result, bail};
 use nix::errno::Errno;
 use nix::fcntl::{Flock, FlockArg};
 
-/// The lock, held until dropped (and by the kernel until the process ends).
+/// The locks, held until dropped (and by the kernel until the process ends).
 pub struct InstanceLock {
-    _lock: Flock<File>,
+    _locks: Vec<Flock<File>>,
+}
+
+/// A file the run writes, and the setting that names it, for [`InstanceLock::take`].
+#[derive(Clone, Copy, Debug)]
+pub struct Output<'a> {
+    /// The file (or its `{start}` pattern).
+    pub path: &'a Path,
+    /// The setting, e.g. `[telemetry] csv_path`.
+    pub setting: &'static str,
 }
 
 /// The lock file of the daemon with the control socket `socket`.
@@ -27,20 +39,52 @@ pub fn lock_path(socket: &Path) -> PathBuf {
 }
 
 impl InstanceLock {
-    /// Takes the lock of `socket`, or says which daemon holds it.
-    pub fn take(socket: &Path) -> Result<Self> {
-        let path = lock_path(socket);
-        let file = open_own(&path)?;
-        match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
-            Ok(lock) => Ok(Self { _lock: lock }),
-            Err((_, Errno::EWOULDBLOCK)) => bail!(
-                "another ehsd runs with the control socket {} (it holds {}): refused before \
-                 touching any of its files",
-                socket.display(),
-                path.display()
-            ),
-            Err((_, e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
+    /// Takes the lock of `socket`, then those of `outputs`, or says which daemon holds
+    /// one.
+    pub fn take(socket: &Path, outputs: &[Output<'_>]) -> Result<Self> {
+        let mut locks = vec![lock(&lock_path(socket), || {
+            format!(
+                "another ehsd runs with the control socket {}",
+                socket.display()
+            )
+        })?];
+        for output in outputs {
+            match std::fs::symlink_metadata(output.path) {
+                Ok(m) if m.file_type().is_symlink() => bail!(
+                    "{} {} is a symbolic link: refused (ehsd writes its files only where \
+                     they are, never through a link)",
+                    output.setting,
+                    output.path.display()
+                ),
+                // A device or a pipe: nothing of anyone's to truncate, and no place for
+                // a lock file beside it.
+                Ok(m) if !m.is_file() => continue,
+                _ => {}
+            }
+            locks.push(lock(&lock_path(output.path), || {
+                format!(
+                    "another ehsd writes {} ({})",
+                    output.path.display(),
+                    output.setting
+                )
+            })?);
         }
+        Ok(Self { _locks: locks })
+    }
+}
+
+/// Locks the file at `path` (created 0600 if need be); `holder` says who holds it when
+/// it is taken.
+fn lock(path: &Path, holder: impl FnOnce() -> String) -> Result<Flock<File>> {
+    let file = open_own(path)?;
+    match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+        Ok(lock) => Ok(lock),
+        Err((_, Errno::EWOULDBLOCK)) => bail!(
+            "{} (it holds {}): refused before touching any of its files",
+            holder(),
+            path.display()
+        ),
+        Err((_, e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
     }
 }
 
@@ -95,11 +139,63 @@ mod tests {
     fn a_second_lock_on_the_same_socket_is_refused_until_the_first_is_dropped() {
         let dir = tempfile::tempdir().unwrap();
         let socket = dir.path().join("ehsd.sock");
-        let first = InstanceLock::take(&socket).unwrap();
-        let e = InstanceLock::take(&socket).err().expect("refused");
+        let first = InstanceLock::take(&socket, &[]).unwrap();
+        let e = InstanceLock::take(&socket, &[]).err().expect("refused");
         assert!(format!("{e:#}").contains("another ehsd runs"), "{e:#}");
         drop(first);
-        assert!(InstanceLock::take(&socket).is_ok());
+        assert!(InstanceLock::take(&socket, &[]).is_ok());
+    }
+
+    #[test]
+    fn a_second_daemon_writing_the_same_csv_is_refused_whatever_its_socket() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("t.csv");
+        let outputs = [Output {
+            path: &csv,
+            setting: "[telemetry] csv_path",
+        }];
+        let _first = InstanceLock::take(&dir.path().join("a.sock"), &outputs).unwrap();
+        let e = InstanceLock::take(&dir.path().join("b.sock"), &outputs)
+            .err()
+            .expect("refused");
+        let text = format!("{e:#}");
+        assert!(
+            text.contains("another ehsd writes") && text.contains("[telemetry] csv_path"),
+            "{text}"
+        );
+        // Its own socket's lock went with the refusal.
+        assert!(InstanceLock::take(&dir.path().join("b.sock"), &[]).is_ok());
+    }
+
+    #[test]
+    fn an_output_through_a_symbolic_link_is_refused_a_device_needs_no_lock() {
+        let dir = tempfile::tempdir().unwrap();
+        let link = dir.path().join("t.csv");
+        std::os::unix::fs::symlink("/etc/passwd", &link).unwrap();
+        let setting = "[telemetry] csv_path";
+        let socket = dir.path().join("a.sock");
+        let e = InstanceLock::take(
+            &socket,
+            &[Output {
+                path: &link,
+                setting,
+            }],
+        )
+        .err()
+        .expect("refused");
+        assert!(format!("{e:#}").contains("symbolic link"), "{e:#}");
+        let null = Path::new("/dev/null");
+        assert!(
+            InstanceLock::take(
+                &socket,
+                &[Output {
+                    path: null,
+                    setting
+                }]
+            )
+            .is_ok()
+        );
+        assert!(!Path::new("/dev/null.lock").exists());
     }
 
     #[test]
@@ -113,11 +209,11 @@ mod tests {
                 .mode()
                 & 0o777
         };
-        drop(InstanceLock::take(&socket).unwrap());
+        drop(InstanceLock::take(&socket, &[]).unwrap());
         assert_eq!(mode(), 0o600);
         std::fs::set_permissions(lock_path(&socket), std::fs::Permissions::from_mode(0o644))
             .unwrap();
-        drop(InstanceLock::take(&socket).unwrap());
+        drop(InstanceLock::take(&socket, &[]).unwrap());
         assert_eq!(mode(), 0o600);
     }
 
@@ -128,7 +224,7 @@ mod tests {
         let target = dir.path().join("precious");
         std::fs::write(&target, "keep").unwrap();
         std::os::unix::fs::symlink(&target, lock_path(&socket)).unwrap();
-        let e = InstanceLock::take(&socket).err().expect("refused");
+        let e = InstanceLock::take(&socket, &[]).err().expect("refused");
         assert!(format!("{e:#}").contains("symbolic link"), "{e:#}");
         assert_eq!(std::fs::read_to_string(&target).unwrap(), "keep");
     }

@@ -96,6 +96,31 @@ pub struct Daemon {
     update_outcome: Option<(u64, Result<(), UpdateRefusal>)>,
 }
 
+/// The instance lock of `config`'s socket and of the files the run writes under a fixed
+/// name: the telemetry CSV, the MCAP recording (`--mcap` or `[telemetry] mcap_path`).
+fn take_lock(config: &Config, options: &RunOptions) -> Result<InstanceLock> {
+    let t = &config.telemetry;
+    let mut outputs = Vec::new();
+    if !t.csv_path.is_empty() {
+        outputs.push(lock::Output {
+            path: Path::new(&t.csv_path),
+            setting: "[telemetry] csv_path",
+        });
+    }
+    match (&options.mcap, t.mcap_path.as_str()) {
+        (Some(path), _) => outputs.push(lock::Output {
+            path,
+            setting: "--mcap",
+        }),
+        (None, "") => {}
+        (None, path) => outputs.push(lock::Output {
+            path: Path::new(path),
+            setting: "[telemetry] mcap_path",
+        }),
+    }
+    InstanceLock::take(Path::new(&config.daemon.socket_path), &outputs)
+}
+
 /// A configuration as loaded: its values and the SHA-256 of the text they came from.
 pub struct LoadedConfig {
     /// The values.
@@ -133,8 +158,7 @@ impl Daemon {
             mcap: options.mcap.as_deref(),
         };
         dirs::create(&dirs::needed(&config, files)).map_err(exit::refused)?;
-        let lock =
-            InstanceLock::take(Path::new(&config.daemon.socket_path)).map_err(exit::refused)?;
+        let lock = take_lock(&config, &options).map_err(exit::refused)?;
         reload::check_controller(&config, 0.0).map_err(exit::refused)?;
         let trajectory = requests::build_trajectory(&config).map_err(exit::refused)?;
         let outputs = sinks::Outputs {
