@@ -23,6 +23,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::marker::PhantomData;
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -91,10 +92,18 @@ pub struct Recorder<W: Write + Seek> {
 impl Recorder<BufWriter<File>> {
     /// Creates (or truncates) the file at `path` and starts the recording.
     pub fn create(path: &Path, options: Options) -> Result<Self, Error> {
-        let file = File::create(path).map_err(|source| Error::Create {
-            path: path.display().to_string(),
-            source,
-        })?;
+        // Never through a symbolic link: in a directory others can write, a planted link
+        // would have the recorder truncate whatever it points at.
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(path)
+            .map_err(|source| Error::Create {
+                path: path.display().to_string(),
+                source,
+            })?;
         Self::new(BufWriter::new(file), options)
     }
 }
