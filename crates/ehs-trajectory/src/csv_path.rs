@@ -4,11 +4,12 @@ use std::io::Read;
 use std::path::Path;
 
 use crate::csv_read::{MAX_FILE_BYTES, Rows, read_capped, read_rows, too_large};
+use crate::demand::Demand;
 use crate::error::{Invalid, at_least};
 use crate::limits::Peaks;
 use crate::pchip::Pchip;
 use crate::poly::{self, to_sample};
-use crate::smooth::{Piece, peaks, smooth};
+use crate::smooth::{Piece, higher_peaks, peaks, smooth};
 use crate::{MIN_TRANSITION_S, PathLimits, RefSample, Trajectory, TrajectoryError, domain_time};
 
 /// Widest smoothing half-width, s.
@@ -140,6 +141,22 @@ impl CsvPath {
     /// peak speed and acceleration (after any time scaling).
     pub fn peaks(&self) -> Peaks {
         self.peaks
+    }
+
+    /// Its [`Self::peaks`], exact, and its derivatives' peaks, exact too (after any time
+    /// scaling).
+    pub(crate) fn demand(&self) -> Demand {
+        let (jerk, snap) = higher_peaks(&self.pieces);
+        let s = self.inv_scale;
+        Demand {
+            peaks: self.peaks,
+            derivatives: [
+                self.peaks.velocity_rad_s,
+                self.peaks.acceleration_rad_s2,
+                jerk * s * s * s,
+                snap * s * s * s * s,
+            ],
+        }
     }
 
     /// How many times slower than the file the path runs (1 unless time-scaled).

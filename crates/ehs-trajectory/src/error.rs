@@ -2,7 +2,7 @@
 
 use thiserror::Error;
 
-use crate::{MAX_ANGLE_DEG, MAX_ANGLE_RAD};
+use crate::{BeyondLimits, MAX_ANGLE_DEG, MAX_ANGLE_RAD};
 
 /// A parameter outside its valid range. `key` names the parameter: the config key for
 /// [`crate::ReferenceParams::validate`], the argument name for constructors.
@@ -21,6 +21,10 @@ pub enum TrajectoryError {
     /// A constructor argument or config value is out of range.
     #[error(transparent)]
     Invalid(#[from] Invalid),
+    /// A built-in trajectory, or the blend into a trajectory, demands more than the
+    /// caller's [`crate::PathLimits`] allow.
+    #[error(transparent)]
+    BeyondLimits(#[from] BeyondLimits),
     /// Step number `step` (1-based) starts before the previous transition has finished.
     #[error(
         "step {step} at {start_s} s starts before the previous transition ends at {previous_end_s} s"

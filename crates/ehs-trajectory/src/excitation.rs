@@ -2,6 +2,7 @@
 
 use std::f64::consts::TAU;
 
+use crate::demand::{Demand, product_bounds, septic_weight_bounds, widen};
 use crate::error::{Invalid, angle_rad, angle_within_limit, at_least, positive};
 use crate::limits::Peaks;
 use crate::poly::to_sample;
@@ -157,6 +158,27 @@ impl Excitation {
     /// Extremes over the whole path (from a scan every 0.5 ms at construction).
     pub fn peaks(&self) -> Peaks {
         self.peaks
+    }
+
+    /// Upper bounds: [`Self::peaks`] widened by what can hide between the samples of its
+    /// scan (`crate::demand`), given the derivatives of `theta = center + w m` bounded by
+    /// Leibniz's rule from `|m^(j)| <= sum a_i w_i^j` and the septic fade's
+    /// `|w^(j)| <= s^(j)max / fade^j`.
+    pub(crate) fn demand(&self) -> Demand {
+        let lines = &self.lines[..self.count];
+        let m: [f64; 5] = std::array::from_fn(|j| {
+            lines
+                .iter()
+                .map(|l| l.amplitude_rad * l.omega_rad_s.powi(j as i32))
+                .sum()
+        });
+        let [_, d1, d2, d3, d4] = product_bounds(septic_weight_bounds(self.fade_s), m);
+        let mut peaks = self.peaks;
+        widen(&mut peaks, SCAN_STEP_S, [d2, d3, d4]);
+        Demand {
+            peaks,
+            derivatives: [d1, d2, d3, d4],
+        }
     }
 
     /// The frequencies in the multi-sine, Hz, lowest first.

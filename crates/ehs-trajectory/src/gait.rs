@@ -2,8 +2,9 @@
 
 use std::f64::consts::TAU;
 
+use crate::demand::{Demand, scan};
 use crate::error::{at_least, in_open_closed};
-use crate::{MAX_FREQUENCY_HZ, RefSample, Trajectory, TrajectoryError, domain_time};
+use crate::{MAX_FREQUENCY_HZ, PathLimits, RefSample, Trajectory, TrajectoryError, domain_time};
 
 /// Number of harmonics of the truncated Fourier series.
 const HARMONICS: usize = 5;
@@ -72,6 +73,31 @@ impl Gait {
             cos_rad,
             sin_rad,
         })
+    }
+}
+
+impl Gait {
+    /// Upper bounds for `limits`: harmonic `h` of amplitude `c_h = |a_h + i b_h|` gives
+    /// the k-th derivative at most `sum_h c_h (h w)^k`, and the peaks come from a scan of
+    /// one period (it repeats) fine enough for these bounds (`crate::demand`): the
+    /// highest harmonic is the fifth, so a few hundred samples per period suffice.
+    pub(crate) fn demand(&self, limits: &PathLimits) -> Demand {
+        let mut derivatives = [0.0; 4];
+        for (k, (a, b)) in self.cos_rad.iter().zip(&self.sin_rad).enumerate() {
+            let w = (k + 1) as f64 * self.omega_rad_s;
+            let c = a.hypot(*b);
+            for (j, d) in derivatives.iter_mut().enumerate() {
+                *d += c * w.powi(j as i32 + 1);
+            }
+        }
+        let [_, d2, d3, d4] = derivatives;
+        let peaks = scan(
+            |t| self.sample(t),
+            (0.0, self.period_s),
+            [d2, d3, d4],
+            limits,
+        );
+        Demand { peaks, derivatives }
     }
 }
 

@@ -24,6 +24,7 @@
 mod blend;
 mod csv_path;
 mod csv_read;
+mod demand;
 mod error;
 mod excitation;
 mod extrema;
@@ -46,7 +47,7 @@ pub use excitation::{
     Excitation, ExcitationSettings,
 };
 pub use gait::Gait;
-pub use limits::{PathLimits, Peaks};
+pub use limits::{BeyondLimits, PathLimit, PathLimits, Peaks};
 pub use params::ReferenceParams;
 pub use shape::Shape;
 pub use sine::Sine;

@@ -128,3 +128,106 @@ impl Peaks {
         }
     }
 }
+
+/// One of the limits of [`PathLimits`] a trajectory can exceed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PathLimit {
+    /// [`PathLimits::angle_min_rad`].
+    AngleMin,
+    /// [`PathLimits::angle_max_rad`].
+    AngleMax,
+    /// [`PathLimits::velocity_max_rad_s`].
+    Velocity,
+    /// [`PathLimits::acceleration_max_rad_s2`].
+    Acceleration,
+}
+
+impl PathLimit {
+    /// Its name in messages without a configuration at hand: `angle_min`, `angle_max`,
+    /// `velocity_max`, `acceleration_max`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::AngleMin => "angle_min",
+            Self::AngleMax => "angle_max",
+            Self::Velocity => "velocity_max",
+            Self::Acceleration => "acceleration_max",
+        }
+    }
+
+    /// Its value in `limits`, SI units.
+    pub fn of(self, limits: &PathLimits) -> f64 {
+        match self {
+            Self::AngleMin => limits.angle_min_rad,
+            Self::AngleMax => limits.angle_max_rad,
+            Self::Velocity => limits.velocity_max_rad_s,
+            Self::Acceleration => limits.acceleration_max_rad_s2,
+        }
+    }
+
+    /// The unit messages give it in, and the factor from SI to that unit.
+    fn unit(self) -> (&'static str, f64) {
+        match self {
+            Self::AngleMin | Self::AngleMax => ("deg", 180.0 / std::f64::consts::PI),
+            Self::Velocity => ("rad/s", 1.0),
+            Self::Acceleration => ("rad/s^2", 1.0),
+        }
+    }
+}
+
+/// A trajectory that demands more than its [`PathLimits`] allow: what, by how much, and
+/// the `[reference]` key to change. Displayed as `key: reason`, the limit named by
+/// [`PathLimit::name`]; [`BeyondLimits::reason`] names it as the caller's configuration
+/// does.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BeyondLimits {
+    /// The `[reference]` key whose value makes the trajectory exceed the limit.
+    pub key: &'static str,
+    /// What exceeds it, e.g. `the sine` or `step target 2`.
+    pub what: String,
+    /// Which limit.
+    pub limit: PathLimit,
+    /// What the trajectory demands, SI units (an upper bound, exact where a closed form
+    /// exists; see `docs/trajectories.md`).
+    pub demand: f64,
+    /// The limit's value, SI units.
+    pub bound: f64,
+    /// When, s from the trajectory's start (`None` for an angle it holds).
+    pub at_s: Option<f64>,
+}
+
+impl BeyondLimits {
+    /// Why the trajectory is refused, the limit named `limit_name` (e.g. a configuration
+    /// key): `the sine reaches -70.00 deg at t = 0.750 s, below limit_name = -20 deg`.
+    pub fn reason(&self, limit_name: &str) -> String {
+        let (unit, factor) = self.limit.unit();
+        let side = match self.limit {
+            PathLimit::AngleMin => "below",
+            _ => "above",
+        };
+        let at = self
+            .at_s
+            .map_or_else(String::new, |t| format!(" at t = {t:.3} s"));
+        format!(
+            "{} reaches {:.2} {unit}{at}, {side} {limit_name} = {} {unit}",
+            self.what,
+            self.demand * factor,
+            short(self.bound * factor)
+        )
+    }
+}
+
+impl std::fmt::Display for BeyondLimits {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.key, self.reason(self.limit.name()))
+    }
+}
+
+impl std::error::Error for BeyondLimits {}
+
+/// `x` with at most 4 decimals and no trailing zeros (a limit as it was written: `-20`
+/// rather than `-20.000000000000004`).
+fn short(x: f64) -> String {
+    let s = format!("{x:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".to_owned() } else { s.to_owned() }
+}

@@ -2,7 +2,9 @@
 
 use std::f64::consts::TAU;
 
+use crate::demand::Demand;
 use crate::error::{Invalid, angle_rad, angle_within_limit, finite, in_open_closed};
+use crate::limits::Peaks;
 use crate::{MAX_FREQUENCY_HZ, RefSample, Trajectory, TrajectoryError, domain_time};
 
 /// `theta(t) = offset + amplitude * sin(2 pi f t)` with analytic derivatives; `theta(0)` is
@@ -49,6 +51,25 @@ impl Sine {
             period_s: 1.0 / frequency_hz,
             omega_rad_s: TAU * frequency_hz,
         })
+    }
+}
+
+impl Sine {
+    /// Exactly: `offset ± amplitude`, peak speed `A w` (at 0), peak acceleration `A w^2`
+    /// (a quarter period in), and the k-th derivative `A w^k`.
+    pub(crate) fn demand(&self) -> Demand {
+        let (a, w) = (self.amplitude_rad, self.omega_rad_s);
+        Demand {
+            peaks: Peaks {
+                angle_min_rad: self.offset_rad - a,
+                angle_max_rad: self.offset_rad + a,
+                velocity_rad_s: a * w,
+                velocity_at_s: 0.0,
+                acceleration_rad_s2: a * w * w,
+                acceleration_at_s: self.period_s / 4.0,
+            },
+            derivatives: [1, 2, 3, 4].map(|k| a * w.powi(k)),
+        }
     }
 }
 

@@ -103,3 +103,18 @@ pub(crate) fn peaks(pieces: &[Piece]) -> Peaks {
     }
     peaks
 }
+
+/// Peak |g'''| and |g''''| over the pieces, in their own time: the largest of each
+/// piece's jerk (a quadratic, from its critical point) and snap (a line, at its ends).
+pub(crate) fn higher_peaks(pieces: &[Piece]) -> (f64, f64) {
+    let (mut jerk, mut snap) = (0.0_f64, 0.0_f64);
+    for p in pieces {
+        let (c, r) = (&p.c, p.inv_span_s);
+        let (r3, r4) = (r * r * r, r * r * r * r);
+        let j = [6.0 * c[3], 24.0 * c[4], 60.0 * c[5]].map(|v| v * r3);
+        let s = [24.0 * c[4], 120.0 * c[5]].map(|v| v * r4);
+        jerk = jerk.max(max_abs_on_unit(&j).0);
+        snap = snap.max(max_abs_on_unit(&s).0);
+    }
+    (jerk, snap)
+}

@@ -5,7 +5,8 @@ use std::str::FromStr;
 
 use serde::Deserialize;
 
-use crate::error::Invalid;
+use crate::demand::{Demand, angle_excess, blend_excess, path_excess};
+use crate::limits::{BeyondLimits, PathLimit};
 use crate::{
     Blend, CsvPath, Excitation, Gait, PathLimits, ReferenceParams, Shape, Sine, Steps, Trajectory,
     TrajectoryError,
@@ -73,40 +74,55 @@ impl TryFrom<String> for TrajectorySpec {
 }
 
 impl TrajectorySpec {
-    /// [`Self::build_within`] the crate's own envelope, [`PathLimits::default`].
+    /// Validates `params` and builds the selected trajectory, a CSV file held to
+    /// [`PathLimits::default`]; the built-in trajectories are held to no limits beyond
+    /// their parameters' ranges (for simulations and tests). A trajectory for a joint is
+    /// built with [`Self::build_within`] or [`Self::build_for_blend`].
     pub fn build(&self, params: &ReferenceParams) -> Result<Box<dyn Trajectory>, TrajectoryError> {
-        self.build_within(params, &PathLimits::default())
+        Ok(self.construct(params, &PathLimits::default())?.0)
     }
 
     /// Validates `params` and builds the selected trajectory under `limits` (usually the
-    /// configured `[limits]`): a CSV file is read and checked against all of them (see
-    /// [`CsvPath`]; `csv_time_scale` slows it down to the speed and acceleration limits
-    /// instead), and the excitation must stay within their angle band. Sine, steps and
-    /// gait are built from their parameters alone.
+    /// configured `[limits]`): refused if it leaves their angle band or exceeds their
+    /// speed or acceleration anywhere. A CSV file is checked while it is read and once it
+    /// is built (see [`CsvPath`]; `csv_time_scale` slows it down to the speed and
+    /// acceleration limits instead). A built-in trajectory is refused with
+    /// [`TrajectoryError::BeyondLimits`], naming the `[reference]` key to change and the
+    /// figure: sine and steps from their closed forms, gait and excitation from a scan
+    /// with what can hide between its samples added (`docs/trajectories.md`).
     pub fn build_within(
         &self,
         params: &ReferenceParams,
         limits: &PathLimits,
     ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
-        params.validate()?;
-        limits.validate()?;
-        Ok(match self {
-            Self::Sine => Box::new(Sine::new(
-                params.sine_offset_deg.to_radians(),
-                params.sine_amplitude_deg.to_radians(),
-                params.sine_frequency_hz,
-            )?),
-            Self::Step => Box::new(Steps::evenly_spaced(
-                params.step_initial_deg.to_radians(),
-                params.step_targets_deg.iter().map(|d| d.to_radians()),
-                params.step_interval_s,
-                params.step_transition_s,
-                Shape::Septic,
-            )?),
-            Self::Gait => Box::new(Gait::new(params.gait_period_s, params.gait_scale)?),
-            Self::Excitation => Box::new(excitation_within(params, limits)?),
-            Self::Csv(path) => Box::new(CsvPath::load(path, &params.csv_options(limits))?),
-        })
+        let (trajectory, demand) = self.construct(params, limits)?;
+        self.check(params, &demand, limits)?;
+        Ok(trajectory)
+    }
+
+    /// [`Self::build_within`], refused too (key `blend_s`) if the [`Blend`] into it over
+    /// `params.blend_s` from some angle in the band of `limits` would exceed their speed
+    /// or acceleration: what ehsd runs, starting every run with that blend from the
+    /// measured angle, which must be inside the band. The blend's angle stays between
+    /// that angle and the trajectory's, so inside the band too.
+    pub fn build_for_blend(
+        &self,
+        params: &ReferenceParams,
+        limits: &PathLimits,
+    ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
+        let (trajectory, demand) = self.construct(params, limits)?;
+        self.check(params, &demand, limits)?;
+        if let Some((from_rad, excess)) =
+            blend_excess(trajectory.as_ref(), &demand, params.blend_s, limits)
+        {
+            let what = format!(
+                "the blend from {:.2} deg into {}",
+                from_rad.to_degrees(),
+                self.described()
+            );
+            return Err(excess.named("blend_s", what).into());
+        }
+        Ok(trajectory)
     }
 
     /// [`Self::build`], started smoothly from the joint's current angle `from_rad` over
@@ -119,27 +135,103 @@ impl TrajectorySpec {
         let inner = self.build(params)?;
         Ok(Box::new(Blend::new(from_rad, params.blend_s, inner)?))
     }
-}
 
-/// The configured excitation, refused if it leaves the angle band of `limits`.
-fn excitation_within(
-    params: &ReferenceParams,
-    limits: &PathLimits,
-) -> Result<Excitation, TrajectoryError> {
-    let excitation = Excitation::new(&params.excitation_settings())?;
-    let p = excitation.peaks();
-    if p.angle_min_rad < limits.angle_min_rad || p.angle_max_rad > limits.angle_max_rad {
-        return Err(Invalid::new(
-            "excitation_amplitude_deg",
-            format!(
-                "the excitation spans {:.2}..{:.2} deg, beyond the limits {:.2}..{:.2} deg",
-                p.angle_min_rad.to_degrees(),
-                p.angle_max_rad.to_degrees(),
-                limits.angle_min_rad.to_degrees(),
-                limits.angle_max_rad.to_degrees()
-            ),
-        )
-        .into());
+    /// The trajectory and what it demands; a CSV file is checked against `limits`.
+    fn construct(
+        &self,
+        params: &ReferenceParams,
+        limits: &PathLimits,
+    ) -> Result<(Box<dyn Trajectory>, Demand), TrajectoryError> {
+        params.validate()?;
+        limits.validate()?;
+        fn boxed<T: Trajectory + 'static>(t: T, demand: Demand) -> (Box<dyn Trajectory>, Demand) {
+            (Box::new(t), demand)
+        }
+        Ok(match self {
+            Self::Sine => {
+                let sine = Sine::new(
+                    params.sine_offset_deg.to_radians(),
+                    params.sine_amplitude_deg.to_radians(),
+                    params.sine_frequency_hz,
+                )?;
+                let demand = sine.demand();
+                boxed(sine, demand)
+            }
+            Self::Step => {
+                let steps = Steps::evenly_spaced(
+                    params.step_initial_deg.to_radians(),
+                    params.step_targets_deg.iter().map(|d| d.to_radians()),
+                    params.step_interval_s,
+                    params.step_transition_s,
+                    Shape::Septic,
+                )?;
+                let demand = steps.demand();
+                boxed(steps, demand)
+            }
+            Self::Gait => {
+                let gait = Gait::new(params.gait_period_s, params.gait_scale)?;
+                let demand = gait.demand(limits);
+                boxed(gait, demand)
+            }
+            Self::Excitation => {
+                let excitation = Excitation::new(&params.excitation_settings())?;
+                let demand = excitation.demand();
+                boxed(excitation, demand)
+            }
+            Self::Csv(path) => {
+                let csv = CsvPath::load(path, &params.csv_options(limits))?;
+                let demand = csv.demand();
+                boxed(csv, demand)
+            }
+        })
     }
-    Ok(excitation)
+
+    /// Refuses a built-in trajectory whose `demand` exceeds `limits`, naming the key: the
+    /// angle's (the offset or centre when that alone is outside the band, a step's own
+    /// target) or the one that sets the pace. A CSV file was checked as it was built.
+    fn check(
+        &self,
+        params: &ReferenceParams,
+        demand: &Demand,
+        limits: &PathLimits,
+    ) -> Result<(), BeyondLimits> {
+        let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits);
+        if *self == Self::Step {
+            if let Some(e) = outside(params.step_initial_deg) {
+                return Err(e.named("step_initial_deg", "the initial angle"));
+            }
+            for (i, &target) in params.step_targets_deg.iter().enumerate() {
+                if let Some(e) = outside(target) {
+                    return Err(e.named("step_targets_deg", format!("step target {}", i + 1)));
+                }
+            }
+        }
+        let Some(excess) = path_excess(&demand.peaks, limits) else {
+            return Ok(());
+        };
+        let angle = matches!(excess.limit(), PathLimit::AngleMin | PathLimit::AngleMax);
+        let key = match self {
+            Self::Sine if angle && outside(params.sine_offset_deg).is_some() => "sine_offset_deg",
+            Self::Sine if angle => "sine_amplitude_deg",
+            Self::Sine => "sine_frequency_hz",
+            Self::Step => "step_transition_s",
+            Self::Gait if angle => "gait_scale",
+            Self::Gait => "gait_period_s",
+            Self::Excitation if angle && outside(params.excitation_center_deg).is_some() => {
+                "excitation_center_deg"
+            }
+            Self::Excitation => "excitation_amplitude_deg",
+            Self::Csv(_) => return Ok(()),
+        };
+        Err(excess.named(key, self.described()))
+    }
+
+    /// `the sine`, `the steps`, `the gait`, `the excitation`, `the path of FILE`.
+    fn described(&self) -> String {
+        match self {
+            Self::Csv(path) => format!("the path of {}", path.display()),
+            Self::Step => "the steps".to_owned(),
+            _ => format!("the {self}"),
+        }
+    }
 }

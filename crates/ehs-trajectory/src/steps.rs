@@ -1,6 +1,8 @@
 //! Multi-step positioning with shaped transitions.
 
+use crate::demand::Demand;
 use crate::error::{Invalid, angle_rad, at_least, positive};
+use crate::limits::Peaks;
 use crate::poly::to_sample;
 use crate::{MIN_TRANSITION_S, RefSample, Shape, Trajectory, TrajectoryError, domain_time};
 
@@ -120,6 +122,32 @@ impl Steps {
             shape,
             interval_s - transition_s,
         )
+    }
+}
+
+impl Steps {
+    /// Exactly: the shapes are monotone, so the angles are the initial one and the
+    /// targets; each transition of `delta` over `T` peaks at `s'max |delta| / T` in speed
+    /// and `s''max |delta| / T^2` in acceleration ([`Shape`]), the k-th derivative at
+    /// `s^(k)max |delta| / T^k`.
+    pub(crate) fn demand(&self) -> Demand {
+        let s = self.shape.derivative_peaks();
+        let (xv, xa) = self.shape.peak_positions();
+        let r = self.inv_transition_s;
+        let mut peaks = Peaks::empty();
+        peaks.include_angle(self.initial_rad);
+        let mut largest_rad = 0.0_f64;
+        for tr in &self.transitions {
+            let delta = (tr.to_rad - tr.from_rad).abs();
+            peaks.include_angle(tr.to_rad);
+            peaks.include_velocity(delta * s[1] * r, tr.start_s + xv / r);
+            peaks.include_acceleration(delta * s[2] * r * r, tr.start_s + xa / r);
+            largest_rad = largest_rad.max(delta);
+        }
+        Demand {
+            peaks,
+            derivatives: [1, 2, 3, 4].map(|k| largest_rad * s[k] * r.powi(k as i32)),
+        }
     }
 }
 
