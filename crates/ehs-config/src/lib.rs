@@ -13,7 +13,7 @@ use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::RtConfig;
 use ehs_safety::{LimitsParams, SafetyParams};
-use ehs_trajectory::{PathLimits, ReferenceParams};
+use ehs_trajectory::{PathLimit, PathLimits, ReferenceParams};
 use serde::Deserialize;
 
 mod file;
@@ -196,6 +196,17 @@ impl Config {
             angle_min_rad: self.limits.angle_soft_min_deg.to_radians(),
             angle_max_rad: self.limits.angle_soft_max_deg.to_radians(),
             ..PathLimits::default()
+        }
+    }
+
+    /// Where a limit of [`Self::path_limits`] comes from, for messages: its `[limits]`
+    /// key, or the trajectory crate's acceleration cap (not configurable).
+    pub fn path_limit_name(limit: PathLimit) -> &'static str {
+        match limit {
+            PathLimit::AngleMin => "[limits] angle_soft_min_deg",
+            PathLimit::AngleMax => "[limits] angle_soft_max_deg",
+            PathLimit::Velocity => "[limits] velocity_max_rad_s",
+            PathLimit::Acceleration => "the path acceleration cap",
         }
     }
 }
@@ -436,5 +447,40 @@ mod tests {
             limits.acceleration_max_rad_s2,
             crate_caps.acceleration_max_rad_s2
         );
+    }
+
+    #[test]
+    fn a_path_limit_is_named_by_its_key() {
+        let c = parse("[limits]\nangle_soft_min_deg = -10.0\n").unwrap();
+        let limits = c.path_limits();
+        for (limit, name, value) in [
+            (
+                PathLimit::AngleMin,
+                "[limits] angle_soft_min_deg",
+                c.limits.angle_soft_min_deg,
+            ),
+            (
+                PathLimit::AngleMax,
+                "[limits] angle_soft_max_deg",
+                c.limits.angle_soft_max_deg,
+            ),
+            (
+                PathLimit::Velocity,
+                "[limits] velocity_max_rad_s",
+                c.limits.velocity_max_rad_s,
+            ),
+        ] {
+            assert_eq!(Config::path_limit_name(limit), name);
+            let si = limit.of(&limits);
+            let configured = if name.ends_with("_deg") {
+                si.to_degrees()
+            } else {
+                si
+            };
+            assert!(
+                (configured - value).abs() < 1e-12,
+                "{name}: {configured} vs {value}"
+            );
+        }
     }
 }

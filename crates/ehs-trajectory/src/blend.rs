@@ -34,7 +34,12 @@ impl<T: Trajectory> Blend<T> {
 impl<T: Trajectory> Trajectory for Blend<T> {
     fn sample(&self, t_s: f64) -> RefSample {
         let t_s = domain_time(t_s);
-        blended(self.from_rad, self.inv_duration_s, self.inner.sample(t_s), t_s)
+        blended(
+            self.from_rad,
+            self.inv_duration_s,
+            self.inner.sample(t_s),
+            t_s,
+        )
     }
 
     /// The blend followed by the inner trajectory's own nominal duration.

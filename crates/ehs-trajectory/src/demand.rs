@@ -75,12 +75,7 @@ fn exceeds(limit: PathLimit, demand: f64, limits: &PathLimits) -> bool {
 }
 
 /// The excess of `demand` over `limit`, if any.
-fn excess(
-    limit: PathLimit,
-    demand: f64,
-    at_s: Option<f64>,
-    limits: &PathLimits,
-) -> Option<Excess> {
+fn excess(limit: PathLimit, demand: f64, at_s: Option<f64>, limits: &PathLimits) -> Option<Excess> {
     exceeds(limit, demand, limits).then(|| Excess {
         limit,
         demand,
@@ -253,7 +248,10 @@ mod tests {
             (p.acceleration_rad_s2, w * w, limits.acceleration_max_rad_s2),
         ] {
             assert!(bound >= exact, "{bound} < {exact}");
-            assert!(bound - exact <= SCAN_TOLERANCE * limit, "{bound} vs {exact}");
+            assert!(
+                bound - exact <= SCAN_TOLERANCE * limit,
+                "{bound} vs {exact}"
+            );
         }
     }
 

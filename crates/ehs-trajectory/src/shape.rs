@@ -98,7 +98,10 @@ mod tests {
             let (xv, xa) = shape.peak_positions();
             let (dv, da) = (shape.eval(xv)[1], shape.eval(xa)[2]);
             assert!((dv - peaks[1]).abs() < 1e-12, "{shape:?}: s'({xv}) = {dv}");
-            assert!((da.abs() - peaks[2]).abs() < 1e-12, "{shape:?}: s''({xa}) = {da}");
+            assert!(
+                (da.abs() - peaks[2]).abs() < 1e-12,
+                "{shape:?}: s''({xa}) = {da}"
+            );
             for k in 0..5 {
                 assert!(
                     found[k] <= peaks[k] * (1.0 + 1e-9) && found[k] >= peaks[k] * (1.0 - 1e-3),

@@ -5,7 +5,7 @@ use std::str::FromStr;
 
 use serde::Deserialize;
 
-use crate::demand::{Demand, angle_excess, blend_excess, path_excess};
+use crate::demand::{Demand, Excess, angle_excess, blend_excess, path_excess};
 use crate::limits::{BeyondLimits, PathLimit};
 use crate::{
     Blend, CsvPath, Excitation, Gait, PathLimits, ReferenceParams, Shape, Sine, Steps, Trajectory,
@@ -74,38 +74,42 @@ impl TryFrom<String> for TrajectorySpec {
 }
 
 impl TrajectorySpec {
-    /// Validates `params` and builds the selected trajectory, a CSV file held to
-    /// [`PathLimits::default`]; the built-in trajectories are held to no limits beyond
-    /// their parameters' ranges (for simulations and tests). A trajectory for a joint is
-    /// built with [`Self::build_within`] or [`Self::build_for_blend`].
+    /// [`Self::build_within`] the crate's own envelope, [`PathLimits::default`].
     pub fn build(&self, params: &ReferenceParams) -> Result<Box<dyn Trajectory>, TrajectoryError> {
-        Ok(self.construct(params, &PathLimits::default())?.0)
+        self.build_within(params, &PathLimits::default())
     }
 
     /// Validates `params` and builds the selected trajectory under `limits` (usually the
-    /// configured `[limits]`): refused if it leaves their angle band or exceeds their
-    /// speed or acceleration anywhere. A CSV file is checked while it is read and once it
-    /// is built (see [`CsvPath`]; `csv_time_scale` slows it down to the speed and
-    /// acceleration limits instead). A built-in trajectory is refused with
-    /// [`TrajectoryError::BeyondLimits`], naming the `[reference]` key to change and the
-    /// figure: sine and steps from their closed forms, gait and excitation from a scan
-    /// with what can hide between its samples added (`docs/trajectories.md`).
+    /// configured `[limits]`): a CSV file is read and checked against all of them (see
+    /// [`CsvPath`]; `csv_time_scale` slows it down to the speed and acceleration limits
+    /// instead), and the excitation must stay within their angle band. Sine, steps and
+    /// gait are built from their parameters alone (for simulations of them:
+    /// [`Self::build_checked`] holds them to the limits too).
     pub fn build_within(
         &self,
         params: &ReferenceParams,
         limits: &PathLimits,
     ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
         let (trajectory, demand) = self.construct(params, limits)?;
-        self.check(params, &demand, limits)?;
+        if *self == Self::Excitation {
+            let p = &demand.peaks;
+            if let Some(e) = angle_excess(p.angle_min_rad, p.angle_max_rad, limits) {
+                return Err(self.refusal(params, e, limits).into());
+            }
+        }
         Ok(trajectory)
     }
 
-    /// [`Self::build_within`], refused too (key `blend_s`) if the [`Blend`] into it over
-    /// `params.blend_s` from some angle in the band of `limits` would exceed their speed
-    /// or acceleration: what ehsd runs, starting every run with that blend from the
-    /// measured angle, which must be inside the band. The blend's angle stays between
-    /// that angle and the trajectory's, so inside the band too.
-    pub fn build_for_blend(
+    /// What a joint may run: [`Self::build_within`], and refused if any trajectory leaves
+    /// the angle band of `limits` or exceeds their speed or acceleration anywhere, or if
+    /// the [`Blend`] into it over `params.blend_s` from some angle in the band would
+    /// (ehsd starts every run with that blend from the measured angle, which must be
+    /// inside the band; the blend's angle stays between that angle and the trajectory's).
+    /// A built-in trajectory is refused with [`TrajectoryError::BeyondLimits`], naming the
+    /// `[reference]` key to change (`blend_s` for the blend) and the figure: sine and steps
+    /// from their closed forms, the rest from a scan with what can hide between its
+    /// samples added (`docs/trajectories.md`).
+    pub fn build_checked(
         &self,
         params: &ReferenceParams,
         limits: &PathLimits,
@@ -186,17 +190,16 @@ impl TrajectorySpec {
         })
     }
 
-    /// Refuses a built-in trajectory whose `demand` exceeds `limits`, naming the key: the
-    /// angle's (the offset or centre when that alone is outside the band, a step's own
-    /// target) or the one that sets the pace. A CSV file was checked as it was built.
+    /// Refuses a built-in trajectory whose `demand` exceeds `limits` ([`Self::refusal`]);
+    /// a CSV file was checked as it was built.
     fn check(
         &self,
         params: &ReferenceParams,
         demand: &Demand,
         limits: &PathLimits,
     ) -> Result<(), BeyondLimits> {
-        let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits);
         if *self == Self::Step {
+            let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits);
             if let Some(e) = outside(params.step_initial_deg) {
                 return Err(e.named("step_initial_deg", "the initial angle"));
             }
@@ -206,24 +209,38 @@ impl TrajectorySpec {
                 }
             }
         }
-        let Some(excess) = path_excess(&demand.peaks, limits) else {
-            return Ok(());
-        };
+        match (self, path_excess(&demand.peaks, limits)) {
+            (Self::Csv(_), _) | (_, None) => Ok(()),
+            (_, Some(excess)) => Err(self.refusal(params, excess, limits)),
+        }
+    }
+
+    /// The refusal of `excess`, naming the key to change: for an angle the amplitude's
+    /// (the offset's or centre's when that alone is outside the band, the gait's scale),
+    /// for a speed or acceleration the key that sets the pace.
+    fn refusal(
+        &self,
+        params: &ReferenceParams,
+        excess: Excess,
+        limits: &PathLimits,
+    ) -> BeyondLimits {
+        let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits).is_some();
         let angle = matches!(excess.limit(), PathLimit::AngleMin | PathLimit::AngleMax);
         let key = match self {
-            Self::Sine if angle && outside(params.sine_offset_deg).is_some() => "sine_offset_deg",
+            Self::Sine if angle && outside(params.sine_offset_deg) => "sine_offset_deg",
             Self::Sine if angle => "sine_amplitude_deg",
             Self::Sine => "sine_frequency_hz",
+            Self::Step if angle => "step_targets_deg",
             Self::Step => "step_transition_s",
             Self::Gait if angle => "gait_scale",
             Self::Gait => "gait_period_s",
-            Self::Excitation if angle && outside(params.excitation_center_deg).is_some() => {
+            Self::Excitation if angle && outside(params.excitation_center_deg) => {
                 "excitation_center_deg"
             }
             Self::Excitation => "excitation_amplitude_deg",
-            Self::Csv(_) => return Ok(()),
+            Self::Csv(_) => "trajectory",
         };
-        Err(excess.named(key, self.described()))
+        excess.named(key, self.described())
     }
 
     /// `the sine`, `the steps`, `the gait`, `the excitation`, `the path of FILE`.

@@ -1,6 +1,7 @@
 //! Behaviour of every trajectory through the public API.
 
 mod blend;
+mod checked;
 mod common;
 mod csv_path;
 mod csv_range;

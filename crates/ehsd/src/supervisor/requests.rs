@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
 use ehs_ctl::{Request, Response};
-use ehs_trajectory::{CsvPath, Trajectory, TrajectorySpec};
+use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 
 use super::Daemon;
 use super::sinks::Note;
@@ -15,15 +15,26 @@ use crate::core::{Command, SharedTrajectory};
 use crate::rt::Update;
 use crate::telemetry::StateCode;
 
-/// The configured trajectory, refused if it demands more than `[limits]` allow (a CSV
-/// file's speed or angle, the excitation's angle band).
+/// The configured trajectory, refused if it or the blend that starts it from any angle
+/// in the soft band demands more than `[limits]` allow (`TrajectorySpec::build_checked`:
+/// a CSV file's angles, speed and acceleration; a built-in trajectory's, named by its
+/// `[reference]` key and the `[limits]` key it exceeds). At start-up, on a reload and on
+/// `ehsctl start NAME` alike.
 pub(super) fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
     let limits = config.path_limits();
-    let t = config
+    let t = match config
         .reference
         .trajectory
-        .build_within(&config.reference, &limits)
-        .context("cannot build the [reference] trajectory")?;
+        .build_checked(&config.reference, &limits)
+    {
+        Ok(t) => t,
+        Err(TrajectoryError::BeyondLimits(b)) => bail!(
+            "[reference] {}: {}",
+            b.key,
+            b.reason(Config::path_limit_name(b.limit))
+        ),
+        Err(e) => return Err(e).context("cannot build the [reference] trajectory"),
+    };
     let shared: Arc<dyn Trajectory> = Arc::from(t);
     Ok(SharedTrajectory(shared))
 }
