@@ -173,3 +173,82 @@ impl Daemon {
             .map_err(|_| anyhow::anyhow!("the control thread is not taking updates"))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    /// The repository's `config/NAME`, its `config/` paths made absolute.
+    fn shipped(name: &str) -> Config {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+        let text = std::fs::read_to_string(format!("{root}/config/{name}"))
+            .expect("shipped config")
+            .replace("\"config/", &format!("\"{root}/config/"));
+        Config::parse(&text, Path::new(name)).expect("valid")
+    }
+
+    #[test]
+    fn every_shipped_configuration_builds_its_trajectory() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config");
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .expect("config/")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".toml"))
+            .collect();
+        names.sort();
+        assert!(names.len() >= 3, "{names:?}");
+        for name in names {
+            let config = shipped(&name);
+            if let Err(e) = build_trajectory(&config) {
+                panic!("{name}: {e:#}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_builtin_trajectory_beyond_the_limits_is_refused_naming_both_keys() {
+        let refusal = |edit: &dyn Fn(&mut Config)| {
+            let mut config = shipped("sim.toml");
+            edit(&mut config);
+            format!("{:#}", build_trajectory(&config).err().expect("refused"))
+        };
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Sine;
+                c.reference.sine_amplitude_deg = 80.0;
+            }),
+            "[reference] sine_amplitude_deg: the sine reaches -70.00 deg, below [limits] \
+             angle_soft_min_deg = -20 deg"
+        );
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Step;
+                c.reference.step_targets_deg = vec![59.0, -29.0];
+            }),
+            "[reference] step_targets_deg: step target 1 reaches 59.00 deg, above [limits] \
+             angle_soft_max_deg = 45 deg"
+        );
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Sine;
+                c.reference.sine_frequency_hz = 5.0;
+            }),
+            "[reference] sine_frequency_hz: the sine reaches 10.97 rad/s at t = 0.000 s, \
+             above [limits] velocity_max_rad_s = 5 rad/s"
+        );
+        let blend = refusal(&|c| c.reference.blend_s = 0.2);
+        assert!(
+            blend.starts_with("[reference] blend_s: the blend from ")
+                && blend.contains("into the gait reaches"),
+            "{blend}"
+        );
+        // Other failures keep their context.
+        let csv = refusal(&|c| c.reference.trajectory = "/nonexistent/ehs.csv".parse().unwrap());
+        assert!(
+            csv.starts_with("cannot build the [reference] trajectory: "),
+            "{csv}"
+        );
+    }
+}
