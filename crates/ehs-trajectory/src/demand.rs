@@ -64,14 +64,15 @@ impl Excess {
     }
 }
 
-/// Whether `demand` exceeds `limit`'s value in `limits` (beyond rounding).
+/// Whether `demand` exceeds `limit`'s value in `limits` (beyond rounding); NaN does.
 fn exceeds(limit: PathLimit, demand: f64, limits: &PathLimits) -> bool {
     let bound = limit.of(limits);
     let slack = ROUNDING * bound.abs().max(1.0);
-    match limit {
-        PathLimit::AngleMin => demand < bound - slack,
-        _ => demand > bound + slack,
-    }
+    demand.is_nan()
+        || match limit {
+            PathLimit::AngleMin => demand < bound - slack,
+            _ => demand > bound + slack,
+        }
 }
 
 /// The excess of `demand` over `limit`, if any.

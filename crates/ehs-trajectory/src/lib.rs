@@ -18,7 +18,9 @@
 //!
 //! What a path may demand of the joint is the caller's [`PathLimits`]: a CSV file is
 //! checked against them while it is read and once it is built ([`CsvPath`]), the
-//! excitation against their angle band ([`TrajectorySpec::build_within`]). See
+//! excitation against their angle band ([`TrajectorySpec::build_within`]), and for a
+//! joint every trajectory and the blend into it from any angle in the band against all
+//! of them ([`TrajectorySpec::build_checked`], refusing with [`BeyondLimits`]). See
 //! `docs/trajectories.md`.
 
 mod blend;

@@ -243,11 +243,11 @@ impl TrajectorySpec {
         excess.named(key, self.described())
     }
 
-    /// `the sine`, `the steps`, `the gait`, `the excitation`, `the path of FILE`.
+    /// `the sine`, `the step sequence`, `the gait`, `the excitation`, `the path of FILE`.
     fn described(&self) -> String {
         match self {
             Self::Csv(path) => format!("the path of {}", path.display()),
-            Self::Step => "the steps".to_owned(),
+            Self::Step => "the step sequence".to_owned(),
             _ => format!("the {self}"),
         }
     }
