@@ -5,7 +5,8 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::Invalid;
+use crate::demand::{Demand, Excess, angle_excess, blend_excess, path_excess};
+use crate::limits::{BeyondLimits, PathLimit};
 use crate::{
     Blend, CsvPath, Excitation, Gait, PathLimits, ReferenceParams, Shape, Sine, Steps, Trajectory,
     TrajectoryError,
@@ -88,31 +89,50 @@ impl TrajectorySpec {
     /// configured `[limits]`): a CSV file is read and checked against all of them (see
     /// [`CsvPath`]; `csv_time_scale` slows it down to the speed and acceleration limits
     /// instead), and the excitation must stay within their angle band. Sine, steps and
-    /// gait are built from their parameters alone.
+    /// gait are built from their parameters alone (for simulations of them:
+    /// [`Self::build_checked`] holds them to the limits too).
     pub fn build_within(
         &self,
         params: &ReferenceParams,
         limits: &PathLimits,
     ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
-        params.validate()?;
-        limits.validate()?;
-        Ok(match self {
-            Self::Sine => Box::new(Sine::new(
-                params.sine_offset_deg.to_radians(),
-                params.sine_amplitude_deg.to_radians(),
-                params.sine_frequency_hz,
-            )?),
-            Self::Step => Box::new(Steps::evenly_spaced(
-                params.step_initial_deg.to_radians(),
-                params.step_targets_deg.iter().map(|d| d.to_radians()),
-                params.step_interval_s,
-                params.step_transition_s,
-                Shape::Septic,
-            )?),
-            Self::Gait => Box::new(Gait::new(params.gait_period_s, params.gait_scale)?),
-            Self::Excitation => Box::new(excitation_within(params, limits)?),
-            Self::Csv(path) => Box::new(CsvPath::load(path, &params.csv_options(limits))?),
-        })
+        let (trajectory, demand) = self.construct(params, limits)?;
+        if *self == Self::Excitation {
+            let p = &demand.peaks;
+            if let Some(e) = angle_excess(p.angle_min_rad, p.angle_max_rad, limits) {
+                return Err(self.refusal(params, e, limits).into());
+            }
+        }
+        Ok(trajectory)
+    }
+
+    /// What a joint may run: [`Self::build_within`], and refused if any trajectory leaves
+    /// the angle band of `limits` or exceeds their speed or acceleration anywhere, or if
+    /// the [`Blend`] into it over `params.blend_s` from some angle in the band would
+    /// (ehsd starts every run with that blend from the measured angle, which must be
+    /// inside the band; the blend's angle stays between that angle and the trajectory's).
+    /// A built-in trajectory is refused with [`TrajectoryError::BeyondLimits`], naming the
+    /// `[reference]` key to change (`blend_s` for the blend) and the figure: sine and steps
+    /// from their closed forms, the rest from a scan with what can hide between its
+    /// samples added (`docs/trajectories.md`).
+    pub fn build_checked(
+        &self,
+        params: &ReferenceParams,
+        limits: &PathLimits,
+    ) -> Result<Box<dyn Trajectory>, TrajectoryError> {
+        let (trajectory, demand) = self.construct(params, limits)?;
+        self.check(params, &demand, limits)?;
+        if let Some((from_rad, excess)) =
+            blend_excess(trajectory.as_ref(), &demand, params.blend_s, limits)
+        {
+            let what = format!(
+                "the blend from {:.2} deg into {}",
+                from_rad.to_degrees(),
+                self.described()
+            );
+            return Err(excess.named("blend_s", what).into());
+        }
+        Ok(trajectory)
     }
 
     /// [`Self::build`], started smoothly from the joint's current angle `from_rad` over
@@ -125,27 +145,116 @@ impl TrajectorySpec {
         let inner = self.build(params)?;
         Ok(Box::new(Blend::new(from_rad, params.blend_s, inner)?))
     }
-}
 
-/// The configured excitation, refused if it leaves the angle band of `limits`.
-fn excitation_within(
-    params: &ReferenceParams,
-    limits: &PathLimits,
-) -> Result<Excitation, TrajectoryError> {
-    let excitation = Excitation::new(&params.excitation_settings())?;
-    let p = excitation.peaks();
-    if p.angle_min_rad < limits.angle_min_rad || p.angle_max_rad > limits.angle_max_rad {
-        return Err(Invalid::new(
-            "excitation_amplitude_deg",
-            format!(
-                "the excitation spans {:.2}..{:.2} deg, beyond the limits {:.2}..{:.2} deg",
-                p.angle_min_rad.to_degrees(),
-                p.angle_max_rad.to_degrees(),
-                limits.angle_min_rad.to_degrees(),
-                limits.angle_max_rad.to_degrees()
-            ),
-        )
-        .into());
+    /// The trajectory and what it demands; a CSV file is checked against `limits`.
+    fn construct(
+        &self,
+        params: &ReferenceParams,
+        limits: &PathLimits,
+    ) -> Result<(Box<dyn Trajectory>, Demand), TrajectoryError> {
+        params.validate()?;
+        limits.validate()?;
+        fn boxed<T: Trajectory + 'static>(t: T, demand: Demand) -> (Box<dyn Trajectory>, Demand) {
+            (Box::new(t), demand)
+        }
+        Ok(match self {
+            Self::Sine => {
+                let sine = Sine::new(
+                    params.sine_offset_deg.to_radians(),
+                    params.sine_amplitude_deg.to_radians(),
+                    params.sine_frequency_hz,
+                )?;
+                let demand = sine.demand();
+                boxed(sine, demand)
+            }
+            Self::Step => {
+                let steps = Steps::evenly_spaced(
+                    params.step_initial_deg.to_radians(),
+                    params.step_targets_deg.iter().map(|d| d.to_radians()),
+                    params.step_interval_s,
+                    params.step_transition_s,
+                    Shape::Septic,
+                )?;
+                let demand = steps.demand();
+                boxed(steps, demand)
+            }
+            Self::Gait => {
+                let gait = Gait::new(params.gait_period_s, params.gait_scale)?;
+                let demand = gait.demand(limits);
+                boxed(gait, demand)
+            }
+            Self::Excitation => {
+                let excitation = Excitation::new(&params.excitation_settings())?;
+                let demand = excitation.demand();
+                boxed(excitation, demand)
+            }
+            Self::Csv(path) => {
+                let csv = CsvPath::load(path, &params.csv_options(limits))?;
+                let demand = csv.demand();
+                boxed(csv, demand)
+            }
+        })
     }
-    Ok(excitation)
+
+    /// Refuses a built-in trajectory whose `demand` exceeds `limits` ([`Self::refusal`]);
+    /// a CSV file was checked as it was built.
+    fn check(
+        &self,
+        params: &ReferenceParams,
+        demand: &Demand,
+        limits: &PathLimits,
+    ) -> Result<(), BeyondLimits> {
+        if *self == Self::Step {
+            let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits);
+            if let Some(e) = outside(params.step_initial_deg) {
+                return Err(e.named("step_initial_deg", "the initial angle"));
+            }
+            for (i, &target) in params.step_targets_deg.iter().enumerate() {
+                if let Some(e) = outside(target) {
+                    return Err(e.named("step_targets_deg", format!("step target {}", i + 1)));
+                }
+            }
+        }
+        match (self, path_excess(&demand.peaks, limits)) {
+            (Self::Csv(_), _) | (_, None) => Ok(()),
+            (_, Some(excess)) => Err(self.refusal(params, excess, limits)),
+        }
+    }
+
+    /// The refusal of `excess`, naming the key to change: for an angle the amplitude's
+    /// (the offset's or centre's when that alone is outside the band, the gait's scale),
+    /// for a speed or acceleration the key that sets the pace.
+    fn refusal(
+        &self,
+        params: &ReferenceParams,
+        excess: Excess,
+        limits: &PathLimits,
+    ) -> BeyondLimits {
+        let outside = |deg: f64| angle_excess(deg.to_radians(), deg.to_radians(), limits).is_some();
+        let angle = matches!(excess.limit(), PathLimit::AngleMin | PathLimit::AngleMax);
+        let key = match self {
+            Self::Sine if angle && outside(params.sine_offset_deg) => "sine_offset_deg",
+            Self::Sine if angle => "sine_amplitude_deg",
+            Self::Sine => "sine_frequency_hz",
+            Self::Step if angle => "step_targets_deg",
+            Self::Step => "step_transition_s",
+            Self::Gait if angle => "gait_scale",
+            Self::Gait => "gait_period_s",
+            Self::Excitation if angle && outside(params.excitation_center_deg) => {
+                "excitation_center_deg"
+            }
+            Self::Excitation => "excitation_amplitude_deg",
+            Self::Csv(_) => "trajectory",
+        };
+        excess.named(key, self.described())
+    }
+
+    /// `the sine`, `the step sequence`, `the gait`, `the excitation`, `the path of FILE`.
+    fn described(&self) -> String {
+        match self {
+            Self::Csv(path) => format!("the path of {}", path.display()),
+            Self::Step => "the step sequence".to_owned(),
+            _ => format!("the {self}"),
+        }
+    }
 }

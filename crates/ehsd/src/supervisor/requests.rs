@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
 use ehs_ctl::{Request, Response};
-use ehs_trajectory::{CsvPath, Trajectory, TrajectorySpec};
+use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 
 use super::sinks::Note;
 use super::{Daemon, STATE_WAIT_S};
@@ -15,15 +15,26 @@ use crate::core::{Command, SharedTrajectory};
 use crate::rt::Update;
 use crate::telemetry::StateCode;
 
-/// The configured trajectory, refused if it demands more than `[limits]` allow (a CSV
-/// file's speed or angle, the excitation's angle band).
+/// The configured trajectory, refused if it or the blend that starts it from any angle
+/// in the soft band demands more than `[limits]` allow (`TrajectorySpec::build_checked`:
+/// a CSV file's angles, speed and acceleration; a built-in trajectory's, named by its
+/// `[reference]` key and the `[limits]` key it exceeds). At start-up, on a reload and on
+/// `ehsctl start NAME` alike.
 pub(super) fn build_trajectory(config: &Config) -> Result<SharedTrajectory> {
     let limits = config.path_limits();
-    let t = config
+    let t = match config
         .reference
         .trajectory
-        .build_within(&config.reference, &limits)
-        .context("cannot build the [reference] trajectory")?;
+        .build_checked(&config.reference, &limits)
+    {
+        Ok(t) => t,
+        Err(TrajectoryError::BeyondLimits(b)) => bail!(
+            "[reference] {}: {}",
+            b.key,
+            b.reason(Config::path_limit_name(b.limit))
+        ),
+        Err(e) => return Err(e).context("cannot build the [reference] trajectory"),
+    };
     let shared: Arc<dyn Trajectory> = Arc::from(t);
     Ok(SharedTrajectory(shared))
 }
@@ -201,5 +212,84 @@ impl Upload {
             .context("cannot build the uploaded trajectory")?;
         let shared: Arc<dyn Trajectory> = Arc::new(path);
         Ok(SharedTrajectory(shared))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    /// The repository's `config/NAME`, its `config/` paths made absolute.
+    fn shipped(name: &str) -> Config {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+        let text = std::fs::read_to_string(format!("{root}/config/{name}"))
+            .expect("shipped config")
+            .replace("\"config/", &format!("\"{root}/config/"));
+        Config::parse(&text, Path::new(name)).expect("valid")
+    }
+
+    #[test]
+    fn every_shipped_configuration_builds_its_trajectory() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config");
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .expect("config/")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".toml"))
+            .collect();
+        names.sort();
+        assert!(names.len() >= 3, "{names:?}");
+        for name in names {
+            let config = shipped(&name);
+            if let Err(e) = build_trajectory(&config) {
+                panic!("{name}: {e:#}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_builtin_trajectory_beyond_the_limits_is_refused_naming_both_keys() {
+        let refusal = |edit: &dyn Fn(&mut Config)| {
+            let mut config = shipped("sim.toml");
+            edit(&mut config);
+            format!("{:#}", build_trajectory(&config).err().expect("refused"))
+        };
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Sine;
+                c.reference.sine_amplitude_deg = 80.0;
+            }),
+            "[reference] sine_amplitude_deg: the sine reaches -70.00 deg, below [limits] \
+             angle_soft_min_deg = -20 deg"
+        );
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Step;
+                c.reference.step_targets_deg = vec![59.0, -29.0];
+            }),
+            "[reference] step_targets_deg: step target 1 reaches 59.00 deg, above [limits] \
+             angle_soft_max_deg = 45 deg"
+        );
+        assert_eq!(
+            refusal(&|c| {
+                c.reference.trajectory = TrajectorySpec::Sine;
+                c.reference.sine_frequency_hz = 5.0;
+            }),
+            "[reference] sine_frequency_hz: the sine reaches 10.97 rad/s at t = 0.000 s, \
+             above [limits] velocity_max_rad_s = 5 rad/s"
+        );
+        let blend = refusal(&|c| c.reference.blend_s = 0.2);
+        assert!(
+            blend.starts_with("[reference] blend_s: the blend from ")
+                && blend.contains("into the gait reaches"),
+            "{blend}"
+        );
+        // Other failures keep their context.
+        let csv = refusal(&|c| c.reference.trajectory = "/nonexistent/ehs.csv".parse().unwrap());
+        assert!(
+            csv.starts_with("cannot build the [reference] trajectory: "),
+            "{csv}"
+        );
     }
 }
