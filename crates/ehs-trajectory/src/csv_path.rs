@@ -143,6 +143,25 @@ impl CsvPath {
         self.peaks
     }
 
+    /// Refuses the path if the [`crate::Blend`] into it over `blend_s` from some angle in
+    /// the band of `limits` would exceed their speed or acceleration (the check
+    /// [`crate::TrajectorySpec::build_checked`] makes of a configured file, for a path
+    /// that was uploaded rather than configured); the error names `blend_s`.
+    pub fn check_blend(&self, blend_s: f64, limits: &PathLimits) -> Result<(), TrajectoryError> {
+        match crate::demand::blend_excess(self, &self.demand(), blend_s, limits) {
+            None => Ok(()),
+            Some((from_rad, excess)) => Err(excess
+                .named(
+                    "blend_s",
+                    format!(
+                        "the blend from {:.2} deg into the uploaded path",
+                        from_rad.to_degrees()
+                    ),
+                )
+                .into()),
+        }
+    }
+
     /// Its [`Self::peaks`], exact, and its derivatives' peaks, exact too (after any time
     /// scaling).
     pub(crate) fn demand(&self) -> Demand {

@@ -72,7 +72,7 @@ impl Default for ReferenceParams {
             step_initial_deg: 0.0,
             step_targets_deg: vec![20.0, -10.0, 10.0],
             step_interval_s: 2.0,
-            step_transition_s: 0.25,
+            step_transition_s: 0.3,
             gait_period_s: 1.0,
             gait_scale: 1.0,
             excitation_center_deg: 12.5,

@@ -25,6 +25,9 @@ pub fn paper_config() -> Config {
     c.controller.adaptation.enabled = false;
     c.controller.predictor.correction_hz = 0.0;
     c.controller.predictor.anchor_hz = 0.0;
+    // The paper's step: 30 deg in 0.25 s (62.9 rad/s^2, more than ehsd lets a path
+    // demand by default; its default transition is 0.3 s).
+    c.reference.step_transition_s = 0.25;
     c
 }
 

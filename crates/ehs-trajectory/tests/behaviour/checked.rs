@@ -140,18 +140,20 @@ fn each_kind_names_the_key_that_sets_what_it_exceeds() {
 }
 
 #[test]
-fn the_defaults_are_accepted_but_the_default_step_is_too_sharp_for_the_acceleration_cap() {
+fn the_defaults_are_accepted_but_the_papers_step_is_too_sharp_for_the_acceleration_cap() {
     let limits = default_limits();
     for spec in [
         TrajectorySpec::Sine,
+        TrajectorySpec::Step,
         TrajectorySpec::Gait,
         TrajectorySpec::Excitation,
     ] {
         let p = with(spec.clone(), |_| {});
         assert!(p.trajectory.build_checked(&p, &limits).is_ok(), "{spec:?}");
     }
-    // 30 deg in 0.25 s: 84 sqrt(5) / 25 * 0.5236 rad / 0.0625 s^2 = 62.94 rad/s^2.
-    let b = refusal(&with(TrajectorySpec::Step, |_| {}), &limits);
+    // The paper's 30 deg in 0.25 s: 84 sqrt(5) / 25 * 0.5236 rad / 0.0625 s^2 = 62.94 rad/s^2.
+    let papers = with(TrajectorySpec::Step, |p| p.step_transition_s = 0.25);
+    let b = refusal(&papers, &limits);
     assert_eq!(
         (b.key, b.limit),
         ("step_transition_s", PathLimit::Acceleration)
@@ -160,8 +162,7 @@ fn the_defaults_are_accepted_but_the_default_step_is_too_sharp_for_the_accelerat
     let gentler = with(TrajectorySpec::Step, |p| p.step_transition_s = 0.26);
     assert!(gentler.trajectory.build_checked(&gentler, &limits).is_ok());
     // Only the checked build holds the built-ins to the limits: simulations keep them.
-    let p = with(TrajectorySpec::Step, |_| {});
-    assert!(p.trajectory.build_within(&p, &limits).is_ok());
+    assert!(papers.trajectory.build_within(&papers, &limits).is_ok());
 }
 
 #[test]

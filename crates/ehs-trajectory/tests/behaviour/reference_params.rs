@@ -26,7 +26,7 @@ sine_frequency_hz = 1.0
 step_initial_deg = 0.0
 step_targets_deg = [20.0, -10.0, 10.0]   # one target per step
 step_interval_s = 2.0
-step_transition_s = 0.25
+step_transition_s = 0.3
 gait_period_s = 1.0
 gait_scale = 1.0
 excitation_center_deg = 12.5
@@ -271,14 +271,14 @@ fn builds_the_selected_trajectory_in_radians() {
         0.0,
         [20f64, -10.0, 10.0].map(f64::to_radians),
         2.0,
-        0.25,
+        0.3,
         Shape::Septic,
     )
     .unwrap();
     for t in grid(0.0, 7.0, 700) {
         assert_eq!(built.sample(t), direct.sample(t));
     }
-    assert_eq!(built.sample(0.75), RefSample::at_rest(20f64.to_radians()));
+    assert_eq!(built.sample(0.85), RefSample::at_rest(20f64.to_radians()));
     assert!((built.nominal_duration_s() - 6.5).abs() < 1e-12);
 
     let built = TrajectorySpec::Gait.build(&p).unwrap();

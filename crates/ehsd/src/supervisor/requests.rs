@@ -203,13 +203,21 @@ pub(super) struct Upload {
 
 impl Upload {
     /// The trajectory, with the checks of a configured CSV file under `config`'s
-    /// `[limits]` and `csv_*` keys.
+    /// `[limits]` and `csv_*` keys, the blend into it from the soft band included.
     pub(super) fn build(&self, config: &Config) -> Result<SharedTrajectory> {
         let reference = &config.reference;
         reference.validate()?;
         let limits = config.path_limits();
         let path = CsvPath::parse(&self.name, &self.csv, &reference.csv_options(&limits))
             .context("cannot build the uploaded trajectory")?;
+        if let Err(TrajectoryError::BeyondLimits(b)) = path.check_blend(reference.blend_s, &limits)
+        {
+            bail!(
+                "[reference] {}: {}",
+                b.key,
+                b.reason(Config::path_limit_name(b.limit))
+            );
+        }
         let shared: Arc<dyn Trajectory> = Arc::new(path);
         Ok(SharedTrajectory(shared))
     }
