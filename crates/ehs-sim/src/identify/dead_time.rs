@@ -12,6 +12,7 @@ use super::estimate::{
 use super::log::Log;
 use super::lsq::{self, Fit};
 use super::pressure::{self, Point, Setup};
+use super::progress::Progress;
 
 /// Window of the load-pressure equation, s.
 pub const WINDOW_S: f64 = 0.01;
@@ -33,6 +34,13 @@ pub struct ScanRange {
     pub n_min: usize,
     /// Largest candidate.
     pub n_max: usize,
+}
+
+impl ScanRange {
+    /// Number of candidates.
+    pub fn candidates(&self) -> usize {
+        self.n_max.saturating_sub(self.n_min) + 1
+    }
 }
 
 /// What the load-pressure equation gives.
@@ -65,24 +73,41 @@ pub fn setup(log: &Log, plant: &PlantParams, range: ScanRange) -> Setup {
     }
 }
 
-/// Residuals of every whole-sample candidate at the config's supply pressure;
-/// `progress(done, total)` after each.
+/// Residuals of every whole-sample candidate at the supply pressure `ps_pa`, with the
+/// progress after each.
 pub fn scan(
     log: &Log,
     setup: &Setup,
     range: ScanRange,
     ps_pa: f64,
-    progress: &dyn Fn(usize, usize),
+    progress: &Progress,
 ) -> Vec<(usize, f64)> {
-    let total = range.n_max - range.n_min + 1;
+    let total = range.candidates();
     (range.n_min..=range.n_max)
         .enumerate()
         .filter_map(|(i, n)| {
             let r = pressure::rss(log, setup, n, ps_pa).map(|(rss, _)| (n, rss));
-            progress(i + 1, total);
+            progress.step("candidates", i + 1, total);
             r
         })
         .collect()
+}
+
+/// Announces scan `which` (1 or 2) at the supply `ps_pa`, `what` it is.
+fn announce(progress: &Progress, which: usize, range: ScanRange, period_s: f64, ps_pa: f64) {
+    let what = if which == 1 {
+        "the config's"
+    } else {
+        "the refined"
+    };
+    progress.phase(&format!(
+        "dead time: scan {which} of 2: the load-pressure residual at each of {} whole-period \
+         dead times {:.0} .. {:.0} ms, at {what} supply {:.4} MPa",
+        range.candidates(),
+        range.n_min as f64 * period_s * 1e3,
+        range.n_max as f64 * period_s * 1e3,
+        ps_pa * 1e-6
+    ));
 }
 
 /// Gauss-Newton on the supply pressure at the whole-sample dead time of `point`.
@@ -244,23 +269,41 @@ fn dead_time(fit: &Fit, point: &Point, period_s: f64, nominal_s: f64, edge: bool
     }
 }
 
+/// Announces a refinement from candidate `n` at the supply `ps_pa`.
+fn announce_refine(progress: &Progress, n: usize, period_s: f64) {
+    progress.phase(&format!(
+        "dead time: refining from {:.0} ms: Gauss-Newton on the supply (at most {} steps) and \
+         the fraction between samples (at most {} rounds)",
+        n as f64 * period_s * 1e3,
+        GAUSS_NEWTON_STEPS,
+        FRACTION_ROUNDS
+    ));
+}
+
 /// Scans, refines and fits; a group the log does not determine is held at the config's
-/// value and the rest refitted, the least determined first. None if no window fits
-/// (the log is shorter than the largest candidate dead time plus a window).
+/// value and the rest refitted, the least determined first (at most four fits: each
+/// holds one more of three groups). None if no window fits (the log is shorter than
+/// the largest candidate dead time plus a window) or the least squares fail.
 pub fn identify(
     log: &Log,
     plant: &PlantParams,
     range: ScanRange,
-    progress: &dyn Fn(usize, usize),
+    progress: &Progress,
 ) -> Option<PressureResult> {
     let setup = setup(log, plant, range);
+    let period_s = log.period_s;
     // Scan at the config's supply, refine, scan again at the refined supply.
+    announce(progress, 1, range, period_s, plant.Ps);
     let first = scan(log, &setup, range, plant.Ps, progress);
     let &(n0, _) = first.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    announce_refine(progress, n0, period_s);
     let rough = refine(log, &setup, range, plant.Ps, n0, plant.Ps)?;
+    announce(progress, 2, range, period_s, rough.ps_pa);
     let scan = scan(log, &setup, range, rough.ps_pa, progress);
     let &(n1, _) = scan.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
+    announce_refine(progress, n1, period_s);
     let refined = refine(log, &setup, range, plant.Ps, n1, rough.ps_pa)?;
+    progress.phase("load pressure: fitting the groups at the refined dead time and supply");
     let d = plant.derived();
     let nominal = [1.0 / d.kh, d.ctp];
     let mut held = [false; 3];
@@ -349,7 +392,7 @@ mod tests {
                 n_min: 90,
                 n_max: 115,
             },
-            &|_, _| {},
+            &Progress::Silent,
         )
         .unwrap();
         assert!(r.dead_time.determined, "{}", r.dead_time);

@@ -42,8 +42,11 @@ impl<'a> Report<'a> {
         update: &'a Update,
         range: ScanRange,
     ) -> Self {
-        let first = |_: &super::log::Segment| range.n_max + 2;
         let nominal = &config.plant;
+        // Both replays on the same windows: after the largest dead time of either.
+        let nominal_n = (nominal.dead_time_s / log.period_s).floor() as usize;
+        let start = range.n_max.max(nominal_n) + 2;
+        let first = |_: &super::log::Segment| start;
         Self {
             log,
             mech,
@@ -68,7 +71,16 @@ impl<'a> Report<'a> {
             .chain(self.press.groups.iter())
     }
 
-    /// The warnings: unexcited groups, an unmodelled torque, a replay that got worse.
+    /// The identified and the nominal model's angle RMS in the replay, rad, if the
+    /// identified one replays the log worse (a NaN is worse than any number).
+    pub fn worse_than_nominal(&self) -> Option<(f64, f64)> {
+        let (n, i) = (self.nominal_replay?, self.identified_replay?);
+        let (i, n) = (i.angle_rms_rad, n.angle_rms_rad);
+        let worse = if i.is_nan() { !n.is_nan() } else { i > n };
+        worse.then_some((i, n))
+    }
+
+    /// The warnings: unexcited groups, an unmodelled torque.
     pub fn warnings(&self) -> Vec<String> {
         let mut w: Vec<String> = self
             .estimates()
@@ -94,11 +106,6 @@ impl<'a> Report<'a> {
             w.push(format!(
                 "an unmodelled constant torque of {torque:.2} N m (T_ext; friction or a pressure-sensor offset?)"
             ));
-        }
-        if let (Some(n), Some(i)) = (self.nominal_replay, self.identified_replay)
-            && i.angle_rms_rad > n.angle_rms_rad
-        {
-            w.push("the identified model replays the log worse than the nominal one".into());
         }
         w.extend(self.update.warnings.iter().cloned());
         w

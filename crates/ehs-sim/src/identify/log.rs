@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
+use super::bounds::{self, Bounds};
+
 /// Largest log read, bytes (about half an hour of ehsd telemetry at 1 kHz).
 pub const MAX_LOG_BYTES: u64 = 256 << 20;
 /// Largest number of data rows read (16.7 min at 1 kHz; an identification run needs
@@ -152,84 +154,71 @@ fn columns(path: &Path, header: &csv::StringRecord) -> Result<Columns> {
     })
 }
 
-/// Parses one field: a number, NaN allowed only where `nan_ok`.
-fn number(path: &Path, line: u64, name: &str, text: &str, nan_ok: bool) -> Result<f64> {
+/// Where a field is: the file, its line and the bounds of its column.
+struct At<'a> {
+    path: &'a Path,
+    line: u64,
+    bounds: &'a Bounds,
+}
+
+/// Parses one field: a number within its column's bounds, NaN allowed only where
+/// `nan_ok`.
+fn number(at: &At, name: &str, text: &str, nan_ok: bool) -> Result<f64> {
+    let (path, line) = (at.path.display(), at.line);
     let v: f64 = text
         .trim()
         .parse()
-        .with_context(|| format!("{}:{line}: {name} '{text}' is not a number", path.display()))?;
+        .with_context(|| format!("{path}:{line}: {name} '{text}' is not a number"))?;
     if v.is_infinite() || (v.is_nan() && !nan_ok) {
-        bail!(
-            "{}:{line}: {name} must be finite, got {text}",
-            path.display()
-        );
+        bail!("{path}:{line}: {name} must be finite, got {text}");
+    }
+    if let Some(why) = at.bounds.refuse(name, v) {
+        bail!("{path}:{line}: {why}");
     }
     Ok(v)
 }
 
 /// The time of `record`, and its row unless the telemetry says the joint was not driven
 /// or had no measurement.
-fn row(
-    path: &Path,
-    cols: &Columns,
-    record: &csv::StringRecord,
-    line: u64,
-) -> Result<(f64, Option<Row>)> {
+fn row(at: &At, cols: &Columns, record: &csv::StringRecord) -> Result<(f64, Option<Row>)> {
     let field = |i: usize, name: &str| {
         record.get(i).with_context(|| {
             format!(
-                "{}:{line}: {} fields, no column '{name}'",
-                path.display(),
+                "{}:{}: {} fields, no column '{name}'",
+                at.path.display(),
+                at.line,
                 record.len()
             )
         })
     };
     let telemetry = cols.format == LogFormat::Telemetry;
-    let t_s = number(path, line, "t_s", field(cols.t_s, "t_s")?, false)?;
+    let value = |i: usize, name: &str| number(at, name, field(i, name)?, telemetry);
+    let t_s = number(at, "t_s", field(cols.t_s, "t_s")?, false)?;
     let driven = match cols.state {
         Some(i) if telemetry => DRIVEN_STATES.contains(&field(i, "state")?.trim()),
         _ => true,
     };
     let r = Row {
-        line,
+        line: at.line,
         t_s,
-        current_a: number(
-            path,
-            line,
-            "current_a",
-            field(cols.current_a, "current_a")?,
-            telemetry,
-        )?,
-        theta_rad: number(
-            path,
-            line,
-            "theta_meas_rad",
-            field(cols.theta_rad, "theta_meas_rad")?,
-            telemetry,
-        )?,
-        pl_pa: number(path, line, "pl_pa", field(cols.pl_pa, "pl_pa")?, telemetry)?,
+        current_a: value(cols.current_a, "current_a")?,
+        theta_rad: value(cols.theta_rad, "theta_meas_rad")?,
+        pl_pa: value(cols.pl_pa, "pl_pa")?,
     };
     let measured = r.current_a.is_finite() && r.theta_rad.is_finite() && r.pl_pa.is_finite();
     Ok((t_s, (driven && measured).then_some(r)))
 }
 
-/// Reads `path`: every row checked (numbers, finite, time increasing), ehsd rows kept only
-/// where the joint was driven (`running`, `holding`) and measured (no NaN); the kept rows
-/// split into segments at gaps. Errors name the file, the line and the reason.
-pub fn read(path: &Path) -> Result<Log> {
-    let size = std::fs::metadata(path)
-        .with_context(|| format!("cannot read {}", path.display()))?
-        .len();
-    if size > MAX_LOG_BYTES {
-        bail!(
-            "{}: {size} bytes is more than the {MAX_LOG_BYTES} bytes read (split the log)",
-            path.display()
-        );
-    }
+/// Reads `path`: every row checked (numbers, finite, within `bounds`, time increasing),
+/// ehsd rows kept only where the joint was driven (`running`, `holding`) and measured (no
+/// NaN); the kept rows split into segments at gaps. Errors name the file, the line and
+/// the reason.
+pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
+    let bytes = read_bytes(path)?;
+    let mut lines = Lines::new(&bytes);
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+        .from_reader(bytes.as_slice());
     let header = reader
         .headers()
         .with_context(|| format!("{}:1: cannot read the header", path.display()))?
@@ -238,22 +227,32 @@ pub fn read(path: &Path) -> Result<Log> {
     let mut kept: Vec<Option<Row>> = Vec::new();
     let mut last_t: Option<f64> = None;
     let mut record = csv::StringRecord::new();
+    let mut last_line = 1;
     loop {
-        let line = reader.position().line() + 1;
-        let more = reader
-            .read_record(&mut record)
-            .with_context(|| format!("{}:{line}: malformed row", path.display()))?;
+        let more = reader.read_record(&mut record).map_err(|e| {
+            let byte = e
+                .position()
+                .map_or(reader.position().byte(), csv::Position::byte);
+            let line = lines.at(byte);
+            anyhow::anyhow!(
+                "{}:{line}: malformed row: {}",
+                path.display(),
+                malformed(&e)
+            )
+        })?;
         if !more {
             break;
         }
-        let line = record.position().map_or(line, csv::Position::line);
+        let line = lines.at(record.position().map_or(0, csv::Position::byte));
+        last_line = line;
         if kept.len() >= MAX_LOG_ROWS {
             bail!(
                 "{}:{line}: more than {MAX_LOG_ROWS} rows (split the log)",
                 path.display()
             );
         }
-        let (t, r) = row(path, &cols, &record, line)?;
+        let at = At { path, line, bounds };
+        let (t, r) = row(&at, &cols, &record)?;
         if let Some(prev) = last_t
             && t <= prev
         {
@@ -265,21 +264,98 @@ pub fn read(path: &Path) -> Result<Log> {
         last_t = Some(t);
         kept.push(r);
     }
-    segment(path, cols.format, &kept)
+    segment(path, cols.format, bounds, &kept, last_line)
 }
 
-/// Splits the kept rows (None: skipped) into segments at skipped rows and time gaps.
-fn segment(path: &Path, format: LogFormat, rows: &[Option<Row>]) -> Result<Log> {
-    let mut steps: Vec<f64> = rows
-        .windows(2)
-        .filter_map(|w| match (w[0], w[1]) {
-            (Some(a), Some(b)) => Some(b.t_s - a.t_s),
+/// What is wrong with a row the csv crate refuses (without its own line count).
+fn malformed(e: &csv::Error) -> String {
+    match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => format!("{len} fields, the rows before have {expected_len}"),
+        csv::ErrorKind::Utf8 { err, .. } => format!("not UTF-8 ({err})"),
+        _ => e.to_string(),
+    }
+}
+
+/// The file's bytes: a regular file (a FIFO or a device is refused without blocking) of
+/// at most [`MAX_LOG_BYTES`].
+fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read as _;
+    let cannot = || format!("cannot read {}", path.display());
+    let meta = std::fs::metadata(path).with_context(cannot)?;
+    if !meta.is_file() {
+        bail!("{}: not a regular file", path.display());
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .with_context(cannot)?
+        .take(MAX_LOG_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .with_context(cannot)?;
+    if bytes.len() as u64 > MAX_LOG_BYTES {
+        bail!(
+            "{}: more than the {MAX_LOG_BYTES} bytes read (split the log)",
+            path.display()
+        );
+    }
+    Ok(bytes)
+}
+
+/// Line numbers as an editor counts them (1-based, a line ends at `\n`) of byte
+/// positions, asked for in increasing order (the csv crate's own count is one short per
+/// line on a file with `\r\n` endings, as Python's csv module writes them).
+struct Lines<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    line: u64,
+}
+
+impl<'a> Lines<'a> {
+    fn new(bytes: &'a [u8]) -> Self {
+        Self {
+            bytes,
+            pos: 0,
+            line: 1,
+        }
+    }
+
+    /// The line of the record the csv crate places at `byte` (not before the last one
+    /// asked for): it places a record where the one before ended, before its line end
+    /// and the empty lines it skips, so the record starts at the first byte on that is
+    /// no line end.
+    fn at(&mut self, byte: u64) -> u64 {
+        let mut end = usize::try_from(byte)
+            .unwrap_or(usize::MAX)
+            .clamp(self.pos, self.bytes.len());
+        while matches!(self.bytes.get(end), Some(b'\r' | b'\n')) {
+            end += 1;
+        }
+        let newlines = self.bytes[self.pos..end]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        self.line += newlines as u64;
+        self.pos = end;
+        self.line
+    }
+}
+
+/// The period: the median step between consecutive kept rows, to the nanosecond
+/// (decimal times are not exact in binary), within [`bounds::MIN_PERIOD_S`] ..=
+/// [`bounds::MAX_PERIOD_S`]. A refusal names the first row whose step is on the wrong
+/// side, or the file's last line if no two consecutive rows are usable.
+fn period(path: &Path, format: LogFormat, rows: &[Option<Row>], last_line: u64) -> Result<f64> {
+    let pairs = || {
+        rows.windows(2).filter_map(|w| match (w[0], w[1]) {
+            (Some(a), Some(b)) => Some((b.line, b.t_s - a.t_s)),
             _ => None,
         })
-        .collect();
+    };
+    let mut steps: Vec<f64> = pairs().map(|(_, dt)| dt).collect();
     if steps.is_empty() {
         bail!(
-            "{}: no two consecutive usable rows ({} rows{})",
+            "{}:{last_line}: no two consecutive usable rows up to the end ({} rows{})",
             path.display(),
             rows.len(),
             if format == LogFormat::Telemetry {
@@ -290,8 +366,33 @@ fn segment(path: &Path, format: LogFormat, rows: &[Option<Row>]) -> Result<Log> 
         );
     }
     steps.sort_by(f64::total_cmp);
-    // To the nanosecond: decimal times are not exact in binary.
     let period_s = (steps[steps.len() / 2] * 1e9).round() * 1e-9;
+    let (min, max) = (bounds::MIN_PERIOD_S, bounds::MAX_PERIOD_S);
+    if !(min..=max).contains(&period_s) {
+        let short = period_s < min;
+        let (line, dt) = pairs()
+            .find(|&(_, dt)| if short { dt < min } else { dt > max })
+            .unwrap_or((last_line, period_s));
+        bail!(
+            "{}:{line}: time step {dt:e} s: the log's period (its median time step) is \
+             {period_s:e} s, outside the {min:e} .. {max:e} s read",
+            path.display()
+        );
+    }
+    Ok(period_s)
+}
+
+/// Splits the kept rows (None: skipped) into segments at skipped rows and time gaps;
+/// within a segment a step shorter than half the period or faster than `bounds` allow is
+/// refused.
+fn segment(
+    path: &Path,
+    format: LogFormat,
+    bounds: &Bounds,
+    rows: &[Option<Row>],
+    last_line: u64,
+) -> Result<Log> {
+    let period_s = period(path, format, rows, last_line)?;
     let mut segments = vec![Segment::default()];
     let mut prev: Option<Row> = None;
     for r in rows {
@@ -311,6 +412,8 @@ fn segment(path: &Path, format: LogFormat, rows: &[Option<Row>]) -> Result<Log> 
             }
             if dt > GAP_PERIODS * period_s {
                 segments.push(Segment::default());
+            } else if let Some(why) = bounds.refuse_speed(p.theta_rad, r.theta_rad, dt) {
+                bail!("{}:{}: {why}", path.display(), r.line);
             }
         }
         if let Some(s) = segments.last_mut() {
@@ -337,7 +440,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("log.csv");
         std::fs::write(&path, text).unwrap();
-        read(&path)
+        read(&path, &Bounds::of(&ehs_config::Config::default()))
     }
 
     #[test]
@@ -392,5 +495,24 @@ mod tests {
             e.to_string().contains("no two consecutive usable rows"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn lines_are_counted_as_an_editor_does_with_either_line_end() {
+        for end in ["\n", "\r\n"] {
+            let head = "t_s,current_a,theta_meas_rad,pl_pa";
+            let text = [head, "0,0,0,0", "", "0.001,0,0,0", "0.002,0,0,1e150", ""].join(end);
+            let e = log_of(&text).unwrap_err().to_string();
+            assert!(
+                e.contains(":5: pl_pa 1e150 Pa is beyond 1e8 Pa"),
+                "{end:?}: {e}"
+            );
+            let text = [head, "0,0,0,0", "", "0.001,0,0", ""].join(end);
+            let e = log_of(&text).unwrap_err().to_string();
+            assert!(
+                e.contains(":4: malformed row: 3 fields, the rows before have 4"),
+                "{end:?}: {e}"
+            );
+        }
     }
 }

@@ -16,6 +16,12 @@ const HAC_LAGS_PER_CORRELATION_LAG: usize = 3;
 const MAX_CORRELATION_LAG: usize = 2000;
 /// Singular values below this fraction of the largest count as zero.
 const RANK_TOLERANCE: f64 = 1e-13;
+/// Most implicit-shift QR sweeps of one SVD (LAPACK's bound, 6 n^2, for the five columns
+/// of the largest regression): nalgebra's own `svd` sweeps until it converges, which on
+/// numbers near overflow is never. Past it the solve fails (None).
+pub const MAX_SVD_ITERATIONS: usize = 6 * 5 * 5;
+/// Convergence tolerance of the SVD (nalgebra's default).
+pub const SVD_EPS: f64 = 5.0 * f64::EPSILON;
 /// Variance given to a direction the data do not excite, in column-scaled units (where a
 /// parameter's value is of the order of its column's norm).
 const UNEXCITED_VARIANCE: f64 = 1e30;
@@ -95,7 +101,9 @@ pub fn solve_affine(
         .collect();
     let unscale = DMatrix::from_diagonal(&DVector::from_iterator(q, scale.iter().map(|s| 1.0 / s)));
     let scaled = &a * &unscale;
-    let svd = scaled.clone().svd(true, true);
+    let svd = scaled
+        .clone()
+        .try_svd(true, true, SVD_EPS, MAX_SVD_ITERATIONS)?;
     let (u, v_t) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
     let s_max = svd.singular_values.max();
     let s_min = svd.singular_values.min();

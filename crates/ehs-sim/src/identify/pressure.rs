@@ -25,6 +25,7 @@ use ehs_model::regularised_sqrt;
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 
 use super::log::{Log, Segment};
+use super::lsq;
 
 /// Number of columns with the supply pressure's.
 pub const COLUMNS: usize = 5;
@@ -154,7 +155,7 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
         aty += a * y;
         rows += 1;
     });
-    if rows <= 4 {
+    if rows <= 4 || !ata.iter().chain(aty.iter()).all(|v| v.is_finite()) {
         return None;
     }
     let d = Matrix4::from_diagonal(
@@ -163,7 +164,7 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
     );
     let x = d
         * (d * ata * d)
-            .svd(true, true)
+            .try_svd(true, true, lsq::SVD_EPS, lsq::MAX_SVD_ITERATIONS)?
             .solve(&(d * aty), 1e-14)
             .ok()?;
     let mut sum = 0.0;
@@ -178,7 +179,6 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
 pub(crate) mod tests {
     use super::*;
     use crate::identify::log::LogFormat;
-    use crate::identify::lsq;
     use ehs_model::{FractionalDeadTime, Plant, PlantParams, PlantState};
 
     /// An open-loop log of `plant` driven by a multi-tone current with a weak angle

@@ -83,6 +83,7 @@ pub fn run(config: &Config, dir: &Path) -> Result<Identification> {
         out: out.clone(),
         dead_time_min_s: None,
         dead_time_max_s: None,
+        accept_worse: false,
     })?;
     let identified = Config::load(&out)?;
     let dead_time_s = identified.plant.dead_time_s;
