@@ -120,17 +120,16 @@ fn gauss_newton(log: &Log, setup: &Setup, ps_nominal: f64, mut point: Point) -> 
             ..point
         },
     );
-    let fit = lsq::solve(&phi, &y)?;
-    point.gain = Some((fit.x[2], fit.x[3]));
+    let x = lsq::parameters(&phi, &y)?;
+    point.gain = Some((x[2], x[3]));
     for _ in 0..GAUSS_NEWTON_STEPS {
         let (phi, y) = pressure::regression(log, setup, &point);
-        let fit = lsq::solve(&phi, &y)?;
-        let ps =
-            (point.ps_pa + fit.x[4]).clamp(ps_nominal / SUPPLY_RANGE, ps_nominal * SUPPLY_RANGE);
+        let x = lsq::parameters(&phi, &y)?;
+        let ps = (point.ps_pa + x[4]).clamp(ps_nominal / SUPPLY_RANGE, ps_nominal * SUPPLY_RANGE);
         let step = (ps - point.ps_pa).abs();
         point = Point {
             ps_pa: ps,
-            gain: Some((fit.x[2], fit.x[3])),
+            gain: Some((x[2], x[3])),
             ..point
         };
         if step < GAUSS_NEWTON_TOLERANCE * ps_nominal {

@@ -73,61 +73,106 @@ pub fn solve(phi: &DMatrix<f64>, y: &DVector<f64>) -> Option<Fit> {
     solve_affine(phi, y, &DMatrix::identity(p, p), &DVector::zeros(p))
 }
 
+/// The parameters of `y = Phi x + e` alone, without the covariance (a Gauss-Newton
+/// step needs no interval); None as [`solve`].
+pub fn parameters(phi: &DMatrix<f64>, y: &DVector<f64>) -> Option<DVector<f64>> {
+    let p = phi.ncols();
+    let m = DMatrix::identity(p, p);
+    Solution::new(phi, y, &m, &DVector::zeros(p)).map(|s| s.z)
+}
+
+/// The least-squares solution in `z` of `rhs = A z + e`, `A = Phi M`, by the SVD of
+/// the column-scaled `A`.
+struct Solution {
+    /// `A` with unit columns.
+    scaled: DMatrix<f64>,
+    /// The inverse column scales, diagonal.
+    unscale: DMatrix<f64>,
+    /// The SVD of `scaled`.
+    svd: nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    /// Singular values at or below it count as zero.
+    floor: f64,
+    /// The solution.
+    z: DVector<f64>,
+    /// The residual.
+    e: DVector<f64>,
+}
+
+impl Solution {
+    fn new(
+        phi: &DMatrix<f64>,
+        y: &DVector<f64>,
+        m: &DMatrix<f64>,
+        x0: &DVector<f64>,
+    ) -> Option<Self> {
+        let n = phi.nrows();
+        let q = m.ncols();
+        if phi.ncols() != m.nrows() || m.nrows() != x0.len() || y.len() != n {
+            return None;
+        }
+        let rhs = y - phi * x0;
+        if n <= q || !rhs.iter().all(|v| v.is_finite()) || !phi.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let a = phi * m;
+        let scale = a.column_iter().map(|c| {
+            let s = c.norm();
+            if s > 0.0 { 1.0 / s } else { 1.0 }
+        });
+        let unscale = DMatrix::from_diagonal(&DVector::from_iterator(q, scale));
+        let scaled = &a * &unscale;
+        let svd = scaled
+            .clone()
+            .try_svd(true, true, SVD_EPS, MAX_SVD_ITERATIONS)?;
+        let (u, v_t) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+        let floor = (svd.singular_values.max() * RANK_TOLERANCE).max(f64::MIN_POSITIVE);
+        let inv = svd
+            .singular_values
+            .map(|s| if s > floor { 1.0 / s } else { 0.0 });
+        let zs = v_t.transpose() * DMatrix::from_diagonal(&inv) * (u.transpose() * &rhs);
+        let z = &unscale * zs;
+        let e = &rhs - &a * &z;
+        Some(Self {
+            scaled,
+            unscale,
+            svd,
+            floor,
+            z,
+            e,
+        })
+    }
+}
+
 /// Solves `y = Phi (M z + x0) + e` for `z` and returns the fit of `x = M z + x0` (a
 /// parameter with a zero row in `M` is held at its `x0`); None if the dimensions do not
-/// match, there are no more equations than unknowns, or a number is not finite.
+/// match, there are no more equations than unknowns, a number is not finite or the SVD
+/// does not converge in [`MAX_SVD_ITERATIONS`] sweeps.
 pub fn solve_affine(
     phi: &DMatrix<f64>,
     y: &DVector<f64>,
     m: &DMatrix<f64>,
     x0: &DVector<f64>,
 ) -> Option<Fit> {
-    let n = phi.nrows();
-    let q = m.ncols();
-    if phi.ncols() != m.nrows() || m.nrows() != x0.len() || y.len() != n {
-        return None;
-    }
-    let rhs = y - phi * x0;
-    if n <= q || !rhs.iter().all(|v| v.is_finite()) || !phi.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    let a = phi * m;
-    let scale: Vec<f64> = a
-        .column_iter()
-        .map(|c| {
-            let s = c.norm();
-            if s > 0.0 { s } else { 1.0 }
-        })
-        .collect();
-    let unscale = DMatrix::from_diagonal(&DVector::from_iterator(q, scale.iter().map(|s| 1.0 / s)));
-    let scaled = &a * &unscale;
-    let svd = scaled
-        .clone()
-        .try_svd(true, true, SVD_EPS, MAX_SVD_ITERATIONS)?;
-    let (u, v_t) = (svd.u.as_ref()?, svd.v_t.as_ref()?);
+    let sol = Solution::new(phi, y, m, x0)?;
+    let (svd, floor, unscale) = (&sol.svd, sol.floor, &sol.unscale);
+    let v_t = svd.v_t.as_ref()?;
     let s_max = svd.singular_values.max();
     let s_min = svd.singular_values.min();
-    let floor = (s_max * RANK_TOLERANCE).max(f64::MIN_POSITIVE);
-    let inv = svd
-        .singular_values
-        .map(|s| if s > floor { 1.0 / s } else { 0.0 });
-    let zs = v_t.transpose() * DMatrix::from_diagonal(&inv) * (u.transpose() * &rhs);
-    let z = &unscale * zs;
-    let e = &rhs - &a * &z;
-    let rss = e.norm_squared();
-    let lag = correlation_lag(&e);
+    let rss = sol.e.norm_squared();
+    let lag = correlation_lag(&sol.e);
     // (A'A)^-1 in scaled coordinates, with unexcited directions given a huge variance.
     let inv2 = svd.singular_values.map(|s| 1.0 / s.max(floor).powi(2));
     let p_inv = v_t.transpose() * DMatrix::from_diagonal(&inv2) * v_t;
-    let meat = long_run_covariance(&scaled, &e, lag * HAC_LAGS_PER_CORRELATION_LAG);
+    let meat = long_run_covariance(&sol.scaled, &sol.e, lag * HAC_LAGS_PER_CORRELATION_LAG);
     // Directions the data do not excite at all: a variance no estimate could meet.
     let null = svd
         .singular_values
         .map(|s| if s > floor { 0.0 } else { UNEXCITED_VARIANCE });
     let unknown = v_t.transpose() * DMatrix::from_diagonal(&null) * v_t;
-    let cov_z = &unscale * (&p_inv * meat * &p_inv + unknown) * &unscale;
+    let cov_z = unscale * (&p_inv * meat * &p_inv + unknown) * unscale;
+    let n = phi.nrows();
     Some(Fit {
-        x: m * &z + x0,
+        x: m * &sol.z + x0,
         cov: m * cov_z * m.transpose(),
         rss,
         residual_rms: (rss / n as f64).sqrt(),
@@ -156,20 +201,28 @@ pub fn correlation_lag(e: &DVector<f64>) -> usize {
 }
 
 /// Newey-West estimate of `sum_k sum_j e_k e_j a_k a_j'` (rows `a_k` of `a`) with
-/// Bartlett weights up to `lags`.
+/// Bartlett weights `1 - |k - j|/(lags + 1)`, as `sum_t s_t s_t' / (lags + 1)` over the
+/// sums `s_t` of `e_j a_j` over `t - lags <= j <= t` (zero outside the data): every pair
+/// at distance d < lags + 1 shares lags + 1 - d of the windows. O(rows) at any lag.
 fn long_run_covariance(a: &DMatrix<f64>, e: &DVector<f64>, lags: usize) -> DMatrix<f64> {
-    let n = a.nrows();
-    let mut g = a.clone();
-    for (mut row, &ek) in g.row_iter_mut().zip(e.iter()) {
-        row *= ek;
+    let (n, q) = a.shape();
+    let lags = lags.min(n.saturating_sub(1));
+    let mut window = DVector::zeros(q);
+    let mut s = DMatrix::zeros(q, q);
+    for t in 0..n + lags {
+        if t < n {
+            for j in 0..q {
+                window[j] += e[t] * a[(t, j)];
+            }
+        }
+        if let Some(old) = t.checked_sub(lags + 1) {
+            for j in 0..q {
+                window[j] -= e[old] * a[(old, j)];
+            }
+        }
+        s.ger(1.0, &window, &window, 1.0);
     }
-    let mut s = g.transpose() * &g;
-    for l in 1..=lags.min(n.saturating_sub(1)) {
-        let w = 1.0 - l as f64 / (lags as f64 + 1.0);
-        let gamma = g.rows(l, n - l).transpose() * g.rows(0, n - l);
-        s += (&gamma + gamma.transpose()) * w;
-    }
-    s
+    s / (lags + 1) as f64
 }
 
 #[cfg(test)]
@@ -258,5 +311,29 @@ mod tests {
         assert!(fit.condition.is_infinite());
         assert!(fit.std(0) > 1e6 * fit.x[0].abs().max(1.0), "{fit:?}");
         assert!(solve(&DMatrix::zeros(2, 2), &DVector::zeros(2)).is_none());
+    }
+
+    #[test]
+    fn the_windowed_long_run_covariance_is_the_bartlett_sum() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let a = DMatrix::from_fn(200, 3, |_, _| StandardNormal.sample(&mut rng));
+        let e = DVector::from_fn(200, |_, _| StandardNormal.sample(&mut rng));
+        for lags in [0, 1, 7, 199, 500] {
+            let mut g = a.clone();
+            for (mut row, &ek) in g.row_iter_mut().zip(e.iter()) {
+                row *= ek;
+            }
+            let mut want = g.transpose() * &g;
+            for l in 1..=lags.min(199) {
+                let w = 1.0 - l as f64 / (lags.min(199) as f64 + 1.0);
+                let gamma = g.rows(l, 200 - l).transpose() * g.rows(0, 200 - l);
+                want += (&gamma + gamma.transpose()) * w;
+            }
+            let got = long_run_covariance(&a, &e, lags);
+            assert!(
+                (&got - &want).norm() < 1e-10 * want.norm(),
+                "{lags}: {got} vs {want}"
+            );
+        }
     }
 }

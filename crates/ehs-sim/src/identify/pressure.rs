@@ -77,14 +77,42 @@ fn flow_sums(seg: &Segment, setup: &Setup, n: usize, ps: f64) -> (Vec<f64>, Vec<
     (q, dq)
 }
 
-/// Calls `f(row, y)` for every window of every segment long enough for the history; the
-/// row is the regression's [`COLUMNS`] and then `dF_n/dPs` (for the scan).
-fn visit(log: &Log, setup: &Setup, point: &Point, mut f: impl FnMut(&[f64; COLUMNS + 1], f64)) {
+/// The flow sums of one segment at dead time n, and at n + 1 for the fractional model.
+struct Flow {
+    n: (Vec<f64>, Vec<f64>),
+    next: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// The flow sums of every segment long enough for the history (None for the others);
+/// at n + 1 too if `fractional`.
+fn flows(log: &Log, setup: &Setup, point: &Point, fractional: bool) -> Vec<Option<Flow>> {
+    log.segments
+        .iter()
+        .map(|seg| {
+            (seg.len() > setup.history + setup.window).then(|| Flow {
+                n: flow_sums(seg, setup, point.n, point.ps_pa),
+                next: fractional.then(|| flow_sums(seg, setup, point.n + 1, point.ps_pa)),
+            })
+        })
+        .collect()
+}
+
+/// Calls `f(row, y)` for every window of every segment with `flows`; the row is the
+/// regression's [`COLUMNS`] and then `dF_n/dPs` (for the scan). Without the flow at
+/// n + 1, `D_n` and the supply's column are 0.
+fn visit(
+    log: &Log,
+    setup: &Setup,
+    point: &Point,
+    flows: &[Option<Flow>],
+    mut f: impl FnMut(&[f64; COLUMNS + 1], f64),
+) {
     let (w, t, a1r) = (setup.window, setup.period_s, setup.a1r_m3_rad);
     let scale = t / a1r;
-    for seg in log.segments.iter().filter(|s| s.len() > setup.history + w) {
-        let (q0, dq0) = flow_sums(seg, setup, point.n, point.ps_pa);
-        let (q1, dq1) = flow_sums(seg, setup, point.n + 1, point.ps_pa);
+    for (seg, flow) in log.segments.iter().zip(flows) {
+        let Some(Flow { n: (q0, dq0), next }) = flow else {
+            continue;
+        };
         let (th, pl) = (&seg.theta_rad, &seg.pl_pa);
         let mut pl_sum: f64 = (setup.history..setup.history + w)
             .map(|j| 0.5 * (pl[j] + pl[j + 1]))
@@ -94,13 +122,15 @@ fn visit(log: &Log, setup: &Setup, point: &Point, mut f: impl FnMut(&[f64; COLUM
                 pl_sum += 0.5 * (pl[k - 1] + pl[k] - pl[k - w - 1] - pl[k - w]);
             }
             let sum = |p: &[f64]| p[k] - p[k - w];
-            let f_n = scale * sum(&q0);
-            let d_n = scale * (sum(&q1) - sum(&q0));
-            let d_ps = point.gain.map_or(0.0, |(g, gf)| {
-                scale * ((g - gf) * sum(&dq0) + gf * sum(&dq1)) - setup.cts * w as f64 * scale
+            let f_n = scale * sum(q0);
+            let (d_n, d_ps) = next.as_ref().map_or((0.0, 0.0), |(q1, dq1)| {
+                let d_ps = point.gain.map_or(0.0, |(g, gf)| {
+                    scale * ((g - gf) * sum(dq0) + gf * sum(dq1)) - setup.cts * w as f64 * scale
+                });
+                (scale * (sum(q1) - sum(q0)), d_ps)
             });
             let y = th[k] - th[k - w] + setup.cts * point.ps_pa * w as f64 * scale;
-            let df_n = scale * sum(&dq0);
+            let df_n = scale * sum(dq0);
             let row = [
                 -(pl[k] - pl[k - w]) / a1r,
                 -scale * pl_sum,
@@ -122,7 +152,8 @@ pub fn regression(log: &Log, setup: &Setup, point: &Point) -> (DMatrix<f64>, DVe
         COLUMNS - 1
     };
     let (mut phi, mut y) = (Vec::new(), Vec::new());
-    visit(log, setup, point, |row, yk| {
+    let flows = flows(log, setup, point, true);
+    visit(log, setup, point, &flows, |row, yk| {
         phi.extend_from_slice(&row[..cols]);
         y.push(yk);
     });
@@ -149,7 +180,8 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
         gain: None,
     };
     let (mut ata, mut aty, mut rows) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros(), 0);
-    visit(log, setup, &point, |row, y| {
+    let flows = flows(log, setup, &point, false);
+    visit(log, setup, &point, &flows, |row, y| {
         let a = Vector4::new(row[0], row[1], row[2], row[5]);
         ata += a * a.transpose();
         aty += a * y;
@@ -168,7 +200,7 @@ pub fn rss(log: &Log, setup: &Setup, n: usize, ps_pa: f64) -> Option<(f64, usize
             .solve(&(d * aty), 1e-14)
             .ok()?;
     let mut sum = 0.0;
-    visit(log, setup, &point, |row, y| {
+    visit(log, setup, &point, &flows, |row, y| {
         let e = y - (row[0] * x[0] + row[1] * x[1] + row[2] * x[2] + row[5] * x[3]);
         sum += e * e;
     });
