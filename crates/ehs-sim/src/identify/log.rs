@@ -161,8 +161,7 @@ struct At<'a> {
     bounds: &'a Bounds,
 }
 
-/// Parses one field: a number within its column's bounds, NaN allowed only where
-/// `nan_ok`.
+/// Parses one field: a number, NaN allowed only where `nan_ok`.
 fn number(at: &At, name: &str, text: &str, nan_ok: bool) -> Result<f64> {
     let (path, line) = (at.path.display(), at.line);
     let v: f64 = text
@@ -172,14 +171,20 @@ fn number(at: &At, name: &str, text: &str, nan_ok: bool) -> Result<f64> {
     if v.is_infinite() || (v.is_nan() && !nan_ok) {
         bail!("{path}:{line}: {name} must be finite, got {text}");
     }
-    if let Some(why) = at.bounds.refuse(name, v) {
-        bail!("{path}:{line}: {why}");
-    }
     Ok(v)
 }
 
-/// The time of `record`, and its row unless the telemetry says the joint was not driven
-/// or had no measurement.
+/// Refuses a value of column `name` beyond its bound.
+fn bounded(at: &At, name: &str, v: f64) -> Result<f64> {
+    match at.bounds.refuse(name, v) {
+        Some(why) => bail!("{}:{}: {why}", at.path.display(), at.line),
+        None => Ok(v),
+    }
+}
+
+/// The time of `record` (within its bound), and its row unless the telemetry says the
+/// joint was not driven or had no measurement; a row used has every value within its
+/// bound (a skipped row's are not used).
 fn row(at: &At, cols: &Columns, record: &csv::StringRecord) -> Result<(f64, Option<Row>)> {
     let field = |i: usize, name: &str| {
         record.get(i).with_context(|| {
@@ -193,7 +198,11 @@ fn row(at: &At, cols: &Columns, record: &csv::StringRecord) -> Result<(f64, Opti
     };
     let telemetry = cols.format == LogFormat::Telemetry;
     let value = |i: usize, name: &str| number(at, name, field(i, name)?, telemetry);
-    let t_s = number(at, "t_s", field(cols.t_s, "t_s")?, false)?;
+    let t_s = bounded(
+        at,
+        "t_s",
+        number(at, "t_s", field(cols.t_s, "t_s")?, false)?,
+    )?;
     let driven = match cols.state {
         Some(i) if telemetry => DRIVEN_STATES.contains(&field(i, "state")?.trim()),
         _ => true,
@@ -206,13 +215,19 @@ fn row(at: &At, cols: &Columns, record: &csv::StringRecord) -> Result<(f64, Opti
         pl_pa: value(cols.pl_pa, "pl_pa")?,
     };
     let measured = r.current_a.is_finite() && r.theta_rad.is_finite() && r.pl_pa.is_finite();
-    Ok((t_s, (driven && measured).then_some(r)))
+    if !(driven && measured) {
+        return Ok((t_s, None));
+    }
+    bounded(at, "current_a", r.current_a)?;
+    bounded(at, "theta_meas_rad", r.theta_rad)?;
+    bounded(at, "pl_pa", r.pl_pa)?;
+    Ok((t_s, Some(r)))
 }
 
-/// Reads `path`: every row checked (numbers, finite, within `bounds`, time increasing),
-/// ehsd rows kept only where the joint was driven (`running`, `holding`) and measured (no
-/// NaN); the kept rows split into segments at gaps. Errors name the file, the line and
-/// the reason.
+/// Reads `path`: every row checked (numbers, finite, time within `bounds` and
+/// increasing), ehsd rows kept only where the joint was driven (`running`, `holding`) and
+/// measured (no NaN); every value kept within `bounds`; the kept rows split into segments
+/// at gaps. Errors name the file, the line and the reason.
 pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
     let bytes = read_bytes(path)?;
     let mut lines = Lines::new(&bytes);
