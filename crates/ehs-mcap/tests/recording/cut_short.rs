@@ -8,7 +8,7 @@ use ehs_telemetry::Telemetry;
 use crate::run::{self, SharedFile};
 
 /// The telemetry messages a reader recovers from `bytes`: in order, from the first.
-fn recovered(bytes: &[u8]) -> u64 {
+pub(crate) fn recovered(bytes: &[u8]) -> u64 {
     let Ok(stream) =
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
     else {
