@@ -93,6 +93,21 @@ fn a_mismatched_rig_is_identified_within_its_intervals_and_written_into_the_name
         String::from_utf8_lossy(&run.stderr)
     );
     let report = String::from_utf8_lossy(&run.stdout);
+    // Piped stderr: a line per phase, the scans' progress by quarters, no ANSI codes.
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!err.contains('\x1b'), "{err}");
+    for phase in [
+        "identify: reading",
+        "identify: mechanics: fitting",
+        "identify: dead time: scan 1 of 2: the load-pressure residual at each of 131",
+        "identify: dead time: refining from",
+        "identify: dead time: scan 2 of 2",
+        "identify: load pressure: fitting",
+        "identify: replay:",
+        "identify:   candidates: 131/131 (100 %)",
+    ] {
+        assert!(err.contains(phase), "no '{phase}' in {err}");
+    }
     let nominal = ehs_model::PlantParams::default();
     let a1r = nominal.derived().a1r;
     let truth = ehs_model::PlantParams {
