@@ -303,11 +303,13 @@ mod tests {
         let t = Config::default().telemetry;
         assert!(t.mcap_path.is_empty() && t.stream_udp.is_empty());
         assert_eq!((t.stream_hz, t.disk_cap_mb), (200.0, 0.0));
+        assert_eq!(t.keep_fault_s, 604_800.0);
         let ok = parse(
-            "[telemetry]\nmcap_path = \"/var/log/ehsd/ehsd-{start}.mcap\"\nstream_udp = \"[::1]:9870\"\nstream_hz = 50\ndisk_cap_mb = 500\n",
+            "[telemetry]\nmcap_path = \"/var/log/ehsd/ehsd-{start}.mcap\"\nstream_udp = \"[::1]:9870\"\nstream_hz = 50\ndisk_cap_mb = 500\nkeep_fault_s = 0\n",
         )
         .unwrap();
         assert_eq!(ok.telemetry.stream_udp, "[::1]:9870");
+        assert_eq!(ok.telemetry.keep_fault_s, 0.0);
         for (text, key) in [
             ("stream_hz = 0", "stream_hz"),
             ("stream_hz = 20000", "stream_hz"),
@@ -315,6 +317,9 @@ mod tests {
             ("stream_udp = \":9870\"", "stream_udp"),
             ("stream_udp = \"host:0\"", "stream_udp"),
             ("disk_cap_mb = -1", "disk_cap_mb"),
+            ("keep_fault_s = -1", "keep_fault_s"),
+            ("keep_fault_s = nan", "keep_fault_s"),
+            ("keep_fault_s = 1e300", "keep_fault_s"),
             ("mcap_path = \"/var/{start}/run.mcap\"", "mcap_path"),
             ("mcap_path = \"{start}-{start}.mcap\"", "mcap_path"),
         ] {

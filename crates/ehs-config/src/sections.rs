@@ -89,8 +89,11 @@ pub struct TelemetryParams {
     /// Rate of the live stream (decimated on the run's clock), Hz.
     pub stream_hz: f64,
     /// Cap on the total size of the telemetry CSV, the MCAP recordings and the black
-    /// boxes kept, MB (0: no cap); the oldest go first, never a running file.
+    /// boxes this daemon wrote, MB (0: no cap); the oldest finished ones go first.
     pub disk_cap_mb: f64,
+    /// How long the disk cap keeps a black box after its fault, s (besides while the fault
+    /// is latched).
+    pub keep_fault_s: f64,
     /// Interval of the status line in the log, s.
     pub log_interval_s: f64,
     /// Capacity of the control thread's telemetry ring, records.
@@ -105,6 +108,7 @@ impl Default for TelemetryParams {
             stream_udp: String::new(),
             stream_hz: 200.0,
             disk_cap_mb: 0.0,
+            keep_fault_s: 604_800.0,
             log_interval_s: 1.0,
             ring_capacity: 16_384,
         }
@@ -147,6 +151,15 @@ impl TelemetryParams {
                 format!(
                     "must be in [0, 1e9] MB (0: no cap), got {}",
                     self.disk_cap_mb
+                ),
+            ));
+        }
+        if !(self.keep_fault_s.is_finite() && (0.0..=1e10).contains(&self.keep_fault_s)) {
+            return Err((
+                "keep_fault_s",
+                format!(
+                    "must be in [0, 1e10] s (604800: 7 days), got {}",
+                    self.keep_fault_s
                 ),
             ));
         }

@@ -1,10 +1,14 @@
-//! Sweeps over run files in a temporary directory, their ages set explicitly.
+//! Sweeps over run files in a temporary directory: their ages and the clock are set
+//! explicitly, the files listed through the crate's own list as the daemon does.
 
 use std::fs::File;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
-use ehs_retention::{Error, Kind, sweep};
+use ehs_retention::{Claim, Error, Fault, Manifest, Owner, Policy, RunPath, sweep};
+
+const DAY: Duration = Duration::from_secs(86_400);
 
 /// A file of `bytes` at `dir/name`, last modified `age_s` ago.
 fn file(dir: &Path, name: &str, bytes: usize, age_s: u64) -> PathBuf {
@@ -19,110 +23,287 @@ fn file(dir: &Path, name: &str, bytes: usize, age_s: u64) -> PathBuf {
     path
 }
 
-fn names(paths: impl IntoIterator<Item = PathBuf>) -> Vec<String> {
+/// `file`, listed by `list` as a finished file of `run`.
+fn finished(list: &Manifest, run: &str, path: PathBuf) -> PathBuf {
+    list.claim(&path, run, Claim::Writing).unwrap();
+    list.finish(&path).unwrap();
+    path
+}
+
+/// The list of the daemon with the socket `dir/NAME.sock`, kept in `dir/blackbox`.
+fn daemon(dir: &Path, name: &str) -> Manifest {
+    let owner = Owner::new(&dir.join(format!("{name}.sock")));
+    Manifest::new(&dir.join("blackbox"), owner)
+}
+
+fn names<'a>(paths: impl IntoIterator<Item = &'a PathBuf>) -> Vec<String> {
     paths
         .into_iter()
         .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
         .collect()
 }
 
+fn listed(list: &Manifest) -> Vec<String> {
+    let (entries, _) = list.entries().unwrap();
+    names(entries.iter().map(|e| &e.path))
+}
+
+/// A policy of run `run` with the cap `cap_bytes`, nothing latched, black boxes kept
+/// `keep` after their fault, the clock at `now`.
+fn policy(cap_bytes: u64, run: &str, now: SystemTime, keep: Duration) -> Policy<'_> {
+    Policy {
+        cap_bytes,
+        run,
+        now,
+        keep_fault: keep,
+        latched_since_t_s: None,
+    }
+}
+
 #[test]
-fn the_oldest_files_go_first_until_the_total_is_under_the_cap() {
+fn the_daemons_own_finished_files_go_oldest_first_and_its_running_files_never() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    file(d, "ehsd-1.mcap", 400, 500);
-    file(d, "ehsd-2.mcap", 400, 400);
-    file(d, "ehsd-3.mcap", 400, 300);
+    let list = daemon(d, "ehsd");
+    for (name, age) in [
+        ("ehsd-1.mcap", 500),
+        ("ehsd-2.mcap", 400),
+        ("ehsd-3.mcap", 300),
+    ] {
+        finished(&list, "run1", file(d, name, 400, age));
+    }
+    let csv = file(d, "telemetry.csv", 300, 0);
+    list.claim(&csv, "run2", Claim::Writing).unwrap();
+    // 1500 bytes in all; a cap of 1000 removes the two oldest.
+    let now = SystemTime::now();
+    let s = sweep(&list, &policy(1_000, "run2", now, DAY)).unwrap();
+    let removed: Vec<_> = s.removed.iter().map(|r| r.path.clone()).collect();
+    assert_eq!(names(&removed), ["ehsd-1.mcap", "ehsd-2.mcap"]);
+    assert_eq!(s.removed.iter().map(|r| r.bytes).sum::<u64>(), 800);
+    assert_eq!((s.kept_bytes, s.over_cap), (700, false));
+    assert_eq!(names(s.running.iter().map(|r| &r.path)), ["telemetry.csv"]);
+    assert_eq!(listed(&list), ["ehsd-3.mcap", "telemetry.csv"]);
+    // Under the cap now: nothing more. A cap of 0 leaves only the running file.
+    assert!(
+        sweep(&list, &policy(1_000, "run2", now, DAY))
+            .unwrap()
+            .removed
+            .is_empty()
+    );
+    let s = sweep(&list, &policy(0, "run2", now, DAY)).unwrap();
+    assert_eq!(names(s.removed.iter().map(|r| &r.path)), ["ehsd-3.mcap"]);
+    assert!(csv.exists() && s.over_cap && s.kept_bytes == 300);
+    // The next run (a restart) may remove it: left unfinished by a crash, it is still
+    // the file listed.
+    let s = sweep(&list, &policy(0, "run3", now, DAY)).unwrap();
+    assert_eq!(names(s.removed.iter().map(|r| &r.path)), ["telemetry.csv"]);
+    assert!(!s.over_cap && listed(&list).is_empty());
+}
+
+#[test]
+fn a_file_that_is_not_on_the_list_survives_whatever_its_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let list = daemon(d, "ehsd");
+    let mine = finished(
+        &list,
+        "run1",
+        file(d, "ehsd-20260101T000000Z.mcap", 100, 50),
+    );
+    let notes = file(d, "ehsd-notes-by-alice.mcap", 10_000, 2 * 86_400);
+    let compare = file(d, "compare.mcap", 10_000, 86_400);
+    let results = file(d, "results.csv", 10_000, 86_400);
+    let s = sweep(&list, &policy(0, "run2", SystemTime::now(), DAY)).unwrap();
+    assert_eq!(
+        names(s.removed.iter().map(|r| &r.path)),
+        [mine.file_name().unwrap().to_str().unwrap()]
+    );
+    assert!(notes.exists() && compare.exists() && results.exists());
+    // Not counted either.
+    assert_eq!((s.kept_bytes, s.over_cap), (0, false));
+}
+
+#[test]
+fn another_daemons_black_box_in_the_shared_directory_survives() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
     let boxes = d.join("blackbox");
     std::fs::create_dir(&boxes).unwrap();
-    file(&boxes, "blackbox-1.000-E304.csv", 100, 450);
-    file(&boxes, "blackbox-9.000-E202.csv", 100, 100);
-    let csv = file(d, "telemetry.csv", 300, 0);
-    let kinds = [
-        Kind::new(d, "ehsd-*.mcap").unwrap(),
-        Kind::new(&boxes, "blackbox-*.csv").unwrap(),
-        Kind::file(&csv).unwrap(),
-    ];
-    // 1700 bytes in all; a cap of 1000 removes the three oldest.
-    let s = sweep(1_000, &kinds, &[&csv]).unwrap();
+    let (left, right) = (daemon(d, "left-hip"), daemon(d, "right-hip"));
+    assert_ne!(left.path(), right.path());
+    let old = SystemTime::now() - 30 * DAY;
+    let fault = Claim::Fault(Fault { at: old, t_s: 1.0 });
+    let theirs = file(&boxes, "blackbox-1-1.000-E304.csv", 500, 30 * 86_400);
+    left.claim(&theirs, "l1", fault).unwrap();
+    let ours = file(&boxes, "blackbox-2-1.000-E304.csv", 500, 29 * 86_400);
+    right.claim(&ours, "r1", fault).unwrap();
+    let s = sweep(&right, &policy(0, "r2", SystemTime::now(), DAY)).unwrap();
     assert_eq!(
-        names(s.removed.iter().map(|r| r.path.clone())),
-        ["ehsd-1.mcap", "blackbox-1.000-E304.csv", "ehsd-2.mcap"]
+        names(s.removed.iter().map(|r| &r.path)),
+        ["blackbox-2-1.000-E304.csv"]
     );
-    assert_eq!(s.removed.iter().map(|r| r.bytes).sum::<u64>(), 900);
-    assert_eq!(s.kept_bytes, 800);
-    assert!(!s.over_cap);
-    // Under the cap now: nothing more.
-    let again = sweep(1_000, &kinds, &[&csv]).unwrap();
-    assert!(again.removed.is_empty());
-    assert_eq!(again.kept_bytes, 800);
+    assert!(theirs.exists() && !ours.exists());
+    assert_eq!(listed(&left), ["blackbox-1-1.000-E304.csv"]);
+    // A list under this daemon's name that names another owner is not used.
+    std::fs::copy(left.path(), right.path()).unwrap();
+    let e = sweep(&right, &policy(0, "r2", SystemTime::now(), DAY)).unwrap_err();
+    assert!(matches!(e, Error::Foreign { .. }), "{e}");
+    assert!(theirs.exists());
 }
 
 #[test]
-fn a_running_file_is_never_removed_even_when_it_is_the_oldest_or_over_the_cap() {
+fn an_own_black_box_is_kept_within_keep_fault_and_while_its_fault_is_latched() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let running = file(d, "ehsd-old.mcap", 5_000, 900);
-    file(d, "ehsd-new.mcap", 10, 1);
-    let kinds = [Kind::new(d, "ehsd-*.mcap").unwrap()];
-    // Named through another path to the same file.
-    let other = d.join(".").join("ehsd-old.mcap");
-    let s = sweep(1_000, &kinds, &[&other]).unwrap();
+    let list = daemon(d, "ehsd");
+    std::fs::create_dir(d.join("blackbox")).unwrap();
+    let at = SystemTime::UNIX_EPOCH + Duration::from_secs(1_800_000_000);
+    let keep = Duration::from_secs(604_800);
+    let bb = file(&d.join("blackbox"), "blackbox-1-2.500-E304.csv", 800, 100);
+    list.claim(&bb, "run1", Claim::Fault(Fault { at, t_s: 2.5 }))
+        .unwrap();
+    let older = finished(&list, "run0", file(d, "ehsd-0.mcap", 300, 200));
+    let newer = finished(&list, "run1", file(d, "ehsd-1.mcap", 300, 10));
+    // A second before the keep time runs out: kept, and the younger files go instead.
+    let just_before = at + keep - Duration::from_secs(1);
+    let s = sweep(&list, &policy(500, "run1", just_before, keep)).unwrap();
+    assert!(bb.exists() && !older.exists() && !newer.exists());
     assert_eq!(
-        names(s.removed.iter().map(|r| r.path.clone())),
-        ["ehsd-new.mcap"]
+        names(s.fault_kept.iter().map(|f| &f.path)),
+        ["blackbox-1-2.500-E304.csv"]
     );
-    assert!(running.exists());
-    assert_eq!(s.kept_bytes, 5_000);
-    assert!(s.over_cap);
+    assert_eq!((s.kept_bytes, s.over_cap), (800, true));
+    // Latched since before it was written, in the run that wrote it: kept whatever the
+    // keep time.
+    let long_after = at + 100 * keep;
+    let latched = |since: f64, run| Policy {
+        latched_since_t_s: Some(since),
+        ..policy(500, run, long_after, Duration::ZERO)
+    };
+    let s = sweep(&list, &latched(2.5, "run1")).unwrap();
+    assert!(bb.exists() && s.removed.is_empty() && s.fault_kept.len() == 1);
+    // A fault latched later, or one of another run: not this black box's.
+    assert!(sweep(&list, &latched(3.0, "run1")).unwrap().removed.len() == 1);
+    assert!(!bb.exists());
+    let again = file(&d.join("blackbox"), "blackbox-1-2.500-E304.csv", 800, 100);
+    list.claim(&again, "run1", Claim::Fault(Fault { at, t_s: 2.5 }))
+        .unwrap();
+    assert!(sweep(&list, &latched(2.0, "run2")).unwrap().removed.len() == 1);
+    // A fault time ahead of the clock (stepped back) is kept.
+    let third = file(&d.join("blackbox"), "blackbox-1-2.500-E304.csv", 800, 100);
+    list.claim(&third, "run1", Claim::Fault(Fault { at, t_s: 2.5 }))
+        .unwrap();
+    let before = at - Duration::from_secs(60);
+    let s = sweep(&list, &policy(0, "run2", before, Duration::ZERO)).unwrap();
+    assert!(third.exists() && s.fault_kept.len() == 1);
 }
 
 #[test]
-fn other_files_links_and_directories_are_left_alone_and_not_counted() {
+fn a_listed_file_replaced_by_someone_else_is_left_alone_and_taken_off_the_list() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let mine = file(d, "blackbox-1.csv", 100, 100);
-    let other = file(d, "results.csv", 10_000, 1_000);
-    let outside = tempfile::tempdir().unwrap();
-    let target = file(outside.path(), "blackbox-big.csv", 10_000, 1_000);
-    std::os::unix::fs::symlink(&target, d.join("blackbox-link.csv")).unwrap();
-    std::fs::create_dir(d.join("blackbox-dir.csv")).unwrap();
-    let kinds = [Kind::new(d, "blackbox-*.csv").unwrap()];
-    let s = sweep(100, &kinds, &[]).unwrap();
-    assert!(s.removed.is_empty());
-    assert_eq!(s.kept_bytes, 100);
-    assert!(mine.exists() && other.exists() && target.exists());
-    // Two kinds naming the same file count it once.
-    let twice = [kinds[0].clone(), Kind::file(&mine).unwrap()];
-    assert_eq!(sweep(100, &twice, &[]).unwrap().kept_bytes, 100);
+    let list = daemon(d, "ehsd");
+    // Written again under the same name (renamed over it): another inode, the same
+    // size and time.
+    let renewed = finished(&list, "run1", file(d, "ehsd-1.mcap", 100, 300));
+    let modified = renewed.metadata().unwrap().modified().unwrap();
+    let other = file(d, "new.tmp", 100, 0);
+    File::options()
+        .write(true)
+        .open(&other)
+        .unwrap()
+        .set_modified(modified)
+        .unwrap();
+    std::fs::rename(&other, &renewed).unwrap();
+    // Written to in place after it was finished: another size.
+    let appended = finished(&list, "run1", file(d, "ehsd-2.mcap", 100, 200));
+    File::options()
+        .append(true)
+        .open(&appended)
+        .unwrap()
+        .write_all(b"more")
+        .unwrap();
+    // Replaced by a link to a file of the same size.
+    let linked = finished(&list, "run1", file(d, "ehsd-3.mcap", 100, 100));
+    let target = file(d, "elsewhere.mcap", 100, 100);
+    std::fs::remove_file(&linked).unwrap();
+    std::os::unix::fs::symlink(&target, &linked).unwrap();
+    let s = sweep(&list, &policy(0, "run2", SystemTime::now(), DAY)).unwrap();
+    assert!(s.removed.is_empty(), "{:?}", s.removed);
+    assert_eq!(
+        names(&s.replaced),
+        ["ehsd-1.mcap", "ehsd-2.mcap", "ehsd-3.mcap"]
+    );
+    assert!(renewed.exists() && appended.exists() && target.exists());
+    assert!(linked.symlink_metadata().unwrap().file_type().is_symlink());
+    assert!(listed(&list).is_empty());
 }
 
 #[test]
-fn a_missing_directory_has_no_files_and_bad_patterns_are_refused() {
+fn the_owner_is_the_same_across_restarts_and_another_for_another_socket() {
     let dir = tempfile::tempdir().unwrap();
-    let kinds = [Kind::new(dir.path().join("not-there"), "*.mcap").unwrap()];
-    assert_eq!(sweep(0, &kinds, &[]).unwrap(), Default::default());
-    for bad in ["", "a*b*c", "sub/x.csv"] {
-        assert!(
-            matches!(Kind::new(dir.path(), bad), Err(Error::Pattern(_))),
-            "{bad}"
-        );
-    }
-    assert!(Kind::file(Path::new("/")).is_err());
+    let d = dir.path();
+    let a = Owner::new(&d.join("ehsd.sock"));
+    std::fs::create_dir(d.join("sub")).unwrap();
+    assert_eq!(a, Owner::new(&d.join("sub/../ehsd.sock")));
+    let b = Owner::new(&d.join("left-hip.sock"));
+    assert_ne!(a.id(), b.id());
+    assert_eq!(a.id().len(), 16);
+    assert!(a.label().ends_with("ehsd.sock"), "{}", a.label());
 }
 
 #[test]
-fn a_directory_that_cannot_be_listed_is_an_error() {
+fn unreadable_lines_and_files_that_cannot_be_listed_are_never_removed() {
     let dir = tempfile::tempdir().unwrap();
-    let not_a_dir = file(dir.path(), "plain", 1, 0);
-    let kinds = [Kind::new(&not_a_dir, "*.csv").unwrap()];
-    let e = sweep(0, &kinds, &[]).unwrap_err();
+    let d = dir.path();
+    let list = daemon(d, "ehsd");
+    let mine = finished(&list, "run1", file(d, "ehsd-1.mcap", 100, 100));
+    let text = std::fs::read_to_string(list.path()).unwrap();
+    let odd = file(d, "odd.mcap", 100, 1_000);
+    let garbled = format!("{text}run1 x y z 100 - - {}\nnot a line\n", odd.display());
+    std::fs::write(list.path(), garbled).unwrap();
+    let s = sweep(&list, &policy(0, "run2", SystemTime::now(), DAY)).unwrap();
+    assert_eq!(s.unreadable_lines, 2);
+    assert!(odd.exists() && !mine.exists());
+    assert!(listed(&list).is_empty());
+    assert_eq!(list.entries().unwrap().1, 0, "taken off the list");
+    // Not regular files, and runs of more than one word, are refused.
+    std::fs::create_dir(d.join("a-dir.mcap")).unwrap();
+    let e = list
+        .claim(&d.join("a-dir.mcap"), "run2", Claim::Writing)
+        .unwrap_err();
+    assert!(matches!(e, Error::Claim { .. }), "{e}");
+    let e = list.claim(&odd, "run 2", Claim::Writing).unwrap_err();
+    assert!(matches!(e, Error::Claim { .. }), "{e}");
+    assert!(matches!(
+        list.claim(&d.join("gone.mcap"), "run2", Claim::Writing),
+        Err(Error::Stat { .. })
+    ));
+}
+
+#[test]
+fn a_listed_file_that_vanished_is_taken_off_and_a_list_not_readable_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let list = daemon(d, "ehsd");
+    assert_eq!(
+        sweep(&list, &policy(0, "r", SystemTime::now(), DAY)).unwrap(),
+        Default::default()
+    );
+    let gone = finished(&list, "run1", file(d, "ehsd-1.mcap", 100, 100));
+    std::fs::remove_file(&gone).unwrap();
+    let s = sweep(&list, &policy(0, "run2", SystemTime::now(), DAY)).unwrap();
+    assert!(s.removed.is_empty() && s.replaced.is_empty());
+    assert!(listed(&list).is_empty());
+    // The list's directory is a file: it cannot be read.
+    let plain = file(d, "plain", 1, 0);
+    let bad = Manifest::new(&plain, Owner::new(&d.join("ehsd.sock")));
+    let e = sweep(&bad, &policy(0, "r", SystemTime::now(), DAY)).unwrap_err();
     assert!(matches!(e, Error::List { .. }), "{e}");
 }
 
 #[test]
-fn a_run_path_names_each_run_by_its_start_in_utc_and_its_kind_finds_them_all() {
-    use ehs_retention::RunPath;
+fn a_run_path_names_each_run_by_its_start_in_utc() {
     let at = |secs: u64| SystemTime::UNIX_EPOCH + Duration::from_secs(secs);
     let p = RunPath::new("/var/log/ehsd/ehsd-{start}.mcap").unwrap();
     assert_eq!(
@@ -145,17 +326,6 @@ fn a_run_path_names_each_run_by_its_start_in_utc_and_its_kind_finds_them_all() {
     let fixed = RunPath::new("out/run.mcap").unwrap();
     assert_eq!(fixed.at(at(5)), Path::new("out/run.mcap"));
     for bad in ["/var/{start}/x.mcap", "a-{start}-{start}.mcap"] {
-        assert!(RunPath::new(bad).is_err(), "{bad}");
+        assert!(matches!(RunPath::new(bad), Err(Error::Pattern(_))), "{bad}");
     }
-
-    let dir = tempfile::tempdir().unwrap();
-    let template = RunPath::new(dir.path().join("ehsd-{start}.mcap")).unwrap();
-    let old = file(dir.path(), "ehsd-20260101T000000Z.mcap", 600, 100);
-    let running = template.at(SystemTime::now());
-    std::fs::write(&running, vec![0u8; 600]).unwrap();
-    file(dir.path(), "other.mcap", 600, 200);
-    let s = sweep(1_000, &[template.kind().unwrap()], &[&running]).unwrap();
-    assert_eq!(s.removed.len(), 1);
-    assert_eq!(s.removed[0].path, old);
-    assert!(running.exists());
 }
