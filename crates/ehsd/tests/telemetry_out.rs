@@ -1,7 +1,7 @@
 //! The telemetry that leaves the daemon besides the CSV: the MCAP recording (read back
 //! with the `mcap` crate and with the reference Python reader), the live UDP stream
 //! (received on the loopback: fields and decimation on the daemon's clock; nobody
-//! listening is counted, never an error) and the disk cap (the oldest recordings go,
+//! listening is counted, never an error) and the disk cap (the oldest of its own recordings go,
 //! never this run's). The `ehsd` binary on `config/sim.toml`.
 
 mod rig;
@@ -236,7 +236,8 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
         .local_addr()
         .unwrap()
         .port();
-    // Three older recordings of 600 kB; the cap is 1 MB.
+    // Three older recordings of 600 kB of this daemon's (on its list, as its earlier runs
+    // left them); the cap is 1 MB. Older still, a user's files: one named like a recording.
     let recordings = dir.path().join("rec");
     std::fs::create_dir_all(&recordings).unwrap();
     let aged = |path: &Path, age_s: u64| {
@@ -248,6 +249,8 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
             .set_modified(SystemTime::now() - Duration::from_secs(age_s))
             .unwrap();
     };
+    let owner = ehs_retention::Owner::new(&dir.path().join("ehsd.sock"));
+    let list = ehs_retention::Manifest::new(&dir.path().join("blackbox"), owner);
     let old: Vec<_> = [
         "ehsd-20260101T000000Z.mcap",
         "ehsd-20260102T000000Z.mcap",
@@ -258,11 +261,16 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
     .map(|(i, name)| {
         let p = recordings.join(name);
         aged(&p, 3_000 - 1_000 * i as u64);
+        list.claim(&p, "earlier", ehs_retention::Claim::Writing)
+            .unwrap();
+        list.finish(&p).unwrap();
         p
     })
     .collect();
     let unrelated = recordings.join("notes.mcap");
     aged(&unrelated, 10_000);
+    let lookalike = recordings.join("ehsd-20251231T000000Z.mcap");
+    aged(&lookalike, 10_000);
     let template = recordings.join("ehsd-{start}.mcap");
     let cfg = config(
         dir.path(),
@@ -284,16 +292,36 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
         !old[0].exists() && !old[1].exists() && old[2].exists(),
         "{log}"
     );
-    assert!(unrelated.exists());
+    assert!(unrelated.exists() && lookalike.exists());
     assert_eq!(s["sinks"]["disk cap"]["removed_files"], 2, "{s}");
     let this_run: Vec<_> = std::fs::read_dir(&recordings)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with("ehsd-") && !n.starts_with("ehsd-202601"))
+        .filter(|n| {
+            n.starts_with("ehsd-") && !n.starts_with("ehsd-2026010") && !n.starts_with("ehsd-2025")
+        })
         .collect();
     assert_eq!(this_run.len(), 1, "{this_run:?}");
     assert_eq!(
         s["sinks"]["MCAP recording"]["path"],
         recordings.join(&this_run[0]).display().to_string()
     );
+}
+
+#[test]
+fn a_running_csv_over_the_disk_cap_is_a_lost_sink_and_control_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    // 1000 bytes: less than the CSV's first rows.
+    let cfg = config(dir.path(), "disk_cap_mb = 0.001");
+    let (code, s, log) = timed(&cfg, 1.0);
+    assert_eq!(code, Some(4), "{s}\n{log}");
+    let e = s["telemetry_error"].as_str().unwrap_or_default();
+    assert!(
+        e.starts_with("telemetry CSV at ") && e.contains("[telemetry] disk_cap_mb = 0.001"),
+        "{s}"
+    );
+    assert_eq!(s["final_state"], "disabled", "{s}");
+    assert!(s["cycles"].as_u64().unwrap() > 500, "{s}");
+    let csv = std::fs::metadata(dir.path().join("telemetry.csv")).unwrap();
+    assert!(csv.len() <= 1_000, "{} bytes", csv.len());
 }

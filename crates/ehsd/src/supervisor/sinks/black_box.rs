@@ -1,5 +1,7 @@
 //! The black box: the last `[safety] black_box_cycles` periods, written to a new file in
-//! `[safety] black_box_dir` whenever a fault or an e-stop latches.
+//! `[safety] black_box_dir` whenever a fault or an e-stop latches, and listed as this
+//! daemon's for the disk cap (which keeps it while the fault is latched and for
+//! `[telemetry] keep_fault_s`).
 
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
@@ -12,6 +14,7 @@ use ehs_config::Config;
 use tracing::info;
 
 use super::Sink;
+use super::disk_cap::Ledger;
 use super::row::{Row, writer};
 use crate::telemetry::{CycleRecord, StateCode};
 
@@ -21,11 +24,13 @@ pub struct BlackBox {
     state: StateCode,
     /// Seconds since the epoch when the run started: the names of this run's files.
     run_s: u64,
+    ledger: Ledger,
 }
 
 impl BlackBox {
-    /// Checks that `[safety] black_box_dir` can be written (creating it if need be).
-    pub fn open(config: &Config) -> Result<Self> {
+    /// Checks that `[safety] black_box_dir` can be written (creating it if need be); its
+    /// files are listed in `ledger`.
+    pub fn open(config: &Config, ledger: Ledger) -> Result<Self> {
         let dir = Path::new(&config.safety.black_box_dir);
         check_writable(dir).with_context(|| {
             format!(
@@ -40,6 +45,7 @@ impl BlackBox {
             last: VecDeque::with_capacity(config.safety.black_box_cycles as usize),
             state: StateCode::Disabled,
             run_s,
+            ledger,
         })
     }
 
@@ -78,6 +84,7 @@ impl Sink for BlackBox {
         if latched && record.state != self.state {
             let path = self.write(record, Path::new(&config.safety.black_box_dir))?;
             info!(path = %path.display(), "black box written");
+            self.ledger.fault(&path, record.t_s);
         }
         self.state = record.state;
         Ok(())
@@ -142,7 +149,9 @@ mod tests {
         std::fs::write(&file, "").unwrap();
         let mut config = Config::default();
         config.safety.black_box_dir = file.join("blackbox").display().to_string();
-        let e = BlackBox::open(&config).err().expect("refused");
+        let e = BlackBox::open(&config, Ledger::new(&config))
+            .err()
+            .expect("refused");
         assert!(format!("{e:#}").contains("black_box_dir"), "{e:#}");
     }
 }

@@ -108,12 +108,13 @@ impl Sinks {
             (None, path) => Some(RunPath::new(path).context("[telemetry] mcap_path")?),
         };
         let mcap_file = mcap.as_ref().map(|m| m.at(SystemTime::now()));
+        let ledger = disk_cap::Ledger::new(config);
         let mut live: Vec<Box<dyn Sink>> = Vec::new();
-        if let Some(cap) = disk_cap::DiskCap::open(config, mcap.as_ref(), mcap_file.as_deref())? {
+        if let Some(cap) = disk_cap::DiskCap::open(config, &ledger)? {
             live.push(Box::new(cap));
         }
-        live.push(Box::new(black_box::BlackBox::open(config)?));
-        if let Some(csv) = csv::TelemetryCsv::open(config)? {
+        live.push(Box::new(black_box::BlackBox::open(config, ledger.clone())?));
+        if let Some(csv) = csv::TelemetryCsv::open(config, ledger.clone())? {
             live.push(Box::new(csv));
         }
         if let Some(path) = &mcap_file {
@@ -121,6 +122,7 @@ impl Sinks {
                 path,
                 outputs.config_path,
                 config,
+                ledger,
             )?));
         }
         if !t.stream_udp.is_empty() {

@@ -13,6 +13,7 @@ use ehs_mcap::{Channel, Options, Recorder, RunChannels, config_record, log_time_
 use ehs_telemetry::{Event, EventKind};
 use serde::Serialize;
 
+use super::disk_cap::Ledger;
 use super::{Note, Sink, message};
 use crate::supervisor::run_record::fault_line;
 use crate::telemetry::{CycleRecord, StateCode};
@@ -25,18 +26,20 @@ pub struct Recording {
     channels: RunChannels,
     last: Option<CycleRecord>,
     messages: u64,
+    ledger: Ledger,
 }
 
 impl Recording {
-    /// Creates the file at `path` (and its directory): the run's metadata, the
-    /// configuration file at `config_path` as read, the channels.
-    pub fn open(path: &Path, config_path: &Path, config: &Config) -> Result<Self> {
+    /// Creates the file at `path` (and its directory), listed in `ledger`: the run's
+    /// metadata, the configuration file at `config_path` as read, the channels.
+    pub fn open(path: &Path, config_path: &Path, config: &Config, ledger: Ledger) -> Result<Self> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
         }
         let context = || format!("MCAP recording {}", path.display());
         let mut r = Recorder::create(path, Options::default()).with_context(context)?;
+        ledger.writing(path);
         let content = std::fs::read(config_path)
             .with_context(|| format!("cannot read {}", config_path.display()))?;
         let config_name = config_path.display().to_string();
@@ -62,6 +65,7 @@ impl Recording {
             channels,
             last: None,
             messages: 0,
+            ledger,
         })
     }
 
@@ -157,12 +161,12 @@ impl Sink for Recording {
     }
 
     fn finish(&mut self) -> Result<()> {
-        match self.recorder.take() {
-            Some(r) => r
-                .finish()
-                .with_context(|| format!("MCAP recording {}", self.path.display())),
-            None => Ok(()),
+        if let Some(r) = self.recorder.take() {
+            r.finish()
+                .with_context(|| format!("MCAP recording {}", self.path.display()))?;
+            self.ledger.finished(&self.path);
         }
+        Ok(())
     }
 
     fn report(&self) -> Option<serde_json::Value> {
