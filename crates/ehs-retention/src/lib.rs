@@ -6,11 +6,11 @@
 //! headed by the daemon's identity ([`Owner`], e.g. from its control socket's path: the
 //! same across restarts, another for another daemon sharing the directory). The writer
 //! of a run file lists it as it creates it ([`Manifest::claim`]), with the file's device,
-//! inode and owner, and its size and modification time once it is finished
-//! ([`Manifest::finish`]). Names and patterns play no part: a file that is not on the
-//! list is never counted nor removed, whatever its name, and neither is a listed file
-//! that has since been replaced (another inode, device or owner, or another size or
-//! modification time than when it was finished).
+//! inode, owner and creation time, and its size and modification time once it is
+//! finished ([`Manifest::finish`]). Names and patterns play no part: a file that is not
+//! on the list is never counted nor removed, whatever its name, and neither is a listed
+//! file that has since been replaced (another inode, device, owner or creation time, or
+//! another size or modification time than when it was finished).
 //!
 //! **The sweep.** [`sweep`] adds up the sizes of the listed files and, while the total is
 //! over the cap, removes the oldest (by modification time, then path) that are neither

@@ -2,8 +2,8 @@
 //! path, the run that wrote it, its device, inode and owner, its size once finished and
 //! the fault it holds (a black box).
 //!
-//! One line per file, the path last: `RUN DEV INO UID BYTES|- MTIME_NS|- FAULT_UNIX_MS|-
-//! FAULT_T_S|- PATH`, under a first line `ehsd run files v1 ID LABEL`. It is rewritten whole (a
+//! One line per file, the path last: `RUN DEV INO UID BORN_NS|- BYTES|- MTIME_NS|-
+//! FAULT_UNIX_MS|- FAULT_T_S|- PATH`, under a first line `ehsd run files v1 ID LABEL`. It is rewritten whole (a
 //! temporary file renamed over it), so that a crash leaves the old list or the new one.
 
 use std::fs;
@@ -93,6 +93,16 @@ impl Finished {
     }
 }
 
+/// The creation time of the file of `meta`, ns since the Unix epoch (`None` where the
+/// file system keeps none).
+fn born_ns(meta: &fs::Metadata) -> Option<i128> {
+    let born = meta.created().ok()?;
+    Some(match born.duration_since(UNIX_EPOCH) {
+        Ok(d) => i128::try_from(d.as_nanos()).ok()?,
+        Err(e) => -i128::try_from(e.duration().as_nanos()).ok()?,
+    })
+}
+
 /// One file on the list.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Entry {
@@ -106,6 +116,9 @@ pub struct Entry {
     pub ino: u64,
     /// See `dev`.
     pub uid: u32,
+    /// Its creation time, ns since the Unix epoch, where the file system keeps one: an
+    /// inode number used again for another file does not pass for it.
+    pub born_ns: Option<i128>,
     /// Its size and modification time when finished (`None` while it is being written).
     pub finished: Option<Finished>,
     /// The fault it holds (a black box).
@@ -114,11 +127,12 @@ pub struct Entry {
 
 impl Entry {
     /// Whether `meta` (not followed) is still the file that was listed: a regular file
-    /// with the same device, inode and owner and, once finished, the same size and
-    /// modification time.
+    /// with the same device, inode, owner and creation time (where kept) and, once
+    /// finished, the same size and modification time.
     pub fn is(&self, meta: &fs::Metadata) -> bool {
         meta.is_file()
             && (meta.dev(), meta.ino(), meta.uid()) == (self.dev, self.ino, self.uid)
+            && self.born_ns.is_none_or(|b| born_ns(meta) == Some(b))
             && self.finished.is_none_or(|f| f == Finished::of(meta))
     }
 
@@ -129,11 +143,12 @@ impl Entry {
             ms.to_string()
         });
         format!(
-            "{} {} {} {} {} {} {} {} {}",
+            "{} {} {} {} {} {} {} {} {} {}",
             self.run,
             self.dev,
             self.ino,
             self.uid,
+            opt(self.born_ns.map(|b| b.to_string())),
             opt(self.finished.map(|f| f.bytes.to_string())),
             opt(self.finished.map(|f| f.modified_ns.to_string())),
             opt(at_ms),
@@ -143,8 +158,20 @@ impl Entry {
     }
 
     fn parse(line: &str) -> Option<Self> {
-        let f: Vec<&str> = line.splitn(9, ' ').collect();
-        let [run, dev, ino, uid, bytes, modified_ns, at_ms, t_s, path] = f[..] else {
+        let f: Vec<&str> = line.splitn(10, ' ').collect();
+        let [
+            run,
+            dev,
+            ino,
+            uid,
+            born,
+            bytes,
+            modified_ns,
+            at_ms,
+            t_s,
+            path,
+        ] = f[..]
+        else {
             return None;
         };
         let fault = match (at_ms, t_s) {
@@ -162,6 +189,10 @@ impl Entry {
             dev: dev.parse().ok()?,
             ino: ino.parse().ok()?,
             uid: uid.parse().ok()?,
+            born_ns: match born {
+                "-" => None,
+                b => Some(b.parse().ok()?),
+            },
             finished: match (bytes, modified_ns) {
                 ("-", "-") => None,
                 (b, m) => Some(Finished {
@@ -281,6 +312,7 @@ impl Manifest {
             dev: meta.dev(),
             ino: meta.ino(),
             uid: meta.uid(),
+            born_ns: born_ns(&meta),
             finished: matches!(claim, Claim::Fault(_)).then(|| Finished::of(&meta)),
             fault: match claim {
                 Claim::Writing => None,

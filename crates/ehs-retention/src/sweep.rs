@@ -59,9 +59,9 @@ pub struct Sweep {
     /// The black boxes of a fault still held that the cap would have removed otherwise,
     /// oldest first: the cap is over because of them.
     pub fault_kept: Vec<RunFile>,
-    /// Listed files that are no longer the files listed (another inode, device or owner,
-    /// or another size or modification time than when finished): left alone and taken
-    /// off the list.
+    /// Listed files that are no longer the files listed (another inode, device, owner or
+    /// creation time, or another size or modification time than when finished): left
+    /// alone and taken off the list.
     pub replaced: Vec<PathBuf>,
     /// Lines of the list that could not be read (left out of it: never removed).
     pub unreadable_lines: usize,

@@ -260,7 +260,10 @@ fn unreadable_lines_and_files_that_cannot_be_listed_are_never_removed() {
     let mine = finished(&list, "run1", file(d, "ehsd-1.mcap", 100, 100));
     let text = std::fs::read_to_string(list.path()).unwrap();
     let odd = file(d, "odd.mcap", 100, 1_000);
-    let garbled = format!("{text}run1 x y z 100 - - {}\nnot a line\n", odd.display());
+    let garbled = format!(
+        "{text}run1 x y z - 100 1 - - {}\nnot a line\n",
+        odd.display()
+    );
     std::fs::write(list.path(), garbled).unwrap();
     let s = sweep(&list, &policy(0, "run2", SystemTime::now(), DAY)).unwrap();
     assert_eq!(s.unreadable_lines, 2);
