@@ -1,5 +1,5 @@
 //! One daemon per control socket and per output file: an exclusive lock on
-//! `SOCKET.lock`, then one on `FILE.lock` beside each file the run writes under a fixed
+//! `SOCKET.lock`, then one on `.FILE.lock` beside each file the run writes under a fixed
 //! name (the telemetry CSV, the MCAP recording or its `{start}` pattern), all taken
 //! before the daemon touches any other file, so that a second instance is refused before
 //! it could truncate the first one's telemetry, record over its recording or take its
@@ -38,6 +38,15 @@ pub fn lock_path(socket: &Path) -> PathBuf {
     PathBuf::from(name)
 }
 
+/// The lock file of the output file `path`: `.NAME.lock` beside it (hidden, so that it
+/// stands out of the way of the run files, and of any pattern of them).
+pub fn output_lock_path(path: &Path) -> PathBuf {
+    let mut name = std::ffi::OsString::from(".");
+    name.push(path.file_name().unwrap_or(path.as_os_str()));
+    name.push(".lock");
+    path.with_file_name(name)
+}
+
 impl InstanceLock {
     /// Takes the lock of `socket`, then those of `outputs`, or says which daemon holds
     /// one.
@@ -61,7 +70,7 @@ impl InstanceLock {
                 Ok(m) if !m.is_file() => continue,
                 _ => {}
             }
-            locks.push(lock(&lock_path(output.path), || {
+            locks.push(lock(&output_lock_path(output.path), || {
                 format!(
                     "another ehsd writes {} ({})",
                     output.path.display(),

@@ -4,6 +4,7 @@
 
 use std::fs::File;
 use std::io::{self, Write};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -44,19 +45,20 @@ impl Write for Capped {
 }
 
 impl TelemetryCsv {
-    /// Creates the configured file (and its directory), listed in `ledger`; `None` when
-    /// none is configured.
+    /// Creates the configured file (its directory exists: `supervisor::dirs`), never
+    /// through a symbolic link, listed in `ledger`; `None` when none is configured.
     pub fn open(config: &Config, ledger: Ledger) -> Result<Option<Self>> {
         let path = match config.telemetry.csv_path.as_str() {
             "" => return Ok(None),
             path => Path::new(path),
         };
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .custom_flags(nix::fcntl::OFlag::O_NOFOLLOW.bits())
+            .open(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
         ledger.writing(path);
         let capped = Capped {
             file,

@@ -30,13 +30,10 @@ pub struct Recording {
 }
 
 impl Recording {
-    /// Creates the file at `path` (and its directory), listed in `ledger`: the run's
-    /// metadata, the configuration file at `config_path` as read, the channels.
+    /// Creates the file at `path` (its directory exists: `supervisor::dirs`), listed in
+    /// `ledger`: the run's metadata, the configuration file at `config_path` as read, the
+    /// channels.
     pub fn open(path: &Path, config_path: &Path, config: &Config, ledger: Ledger) -> Result<Self> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-        }
         let context = || format!("MCAP recording {}", path.display());
         let mut r = Recorder::create(path, Options::default()).with_context(context)?;
         ledger.writing(path);
