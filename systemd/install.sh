@@ -2,7 +2,7 @@
 # Installs ehsd on this machine (or under DESTDIR, for packaging) as docs/realtime.md
 # describes, from a release build of this checkout:
 #
-#   cargo build --release -p ehsd -p ehs-ctl -p ehs-plant
+#   cargo build --release -p ehsd -p ehs-ctl -p ehs-node
 #   sudo systemd/install.sh [--bench]          # DESTDIR=/some/root to stage instead
 #
 # Binaries go to /usr/local/bin, the RT-budget helper to /usr/local/lib/ehsd, the units
@@ -35,10 +35,10 @@ done
 
 release=${CARGO_TARGET_DIR:-$repo/target}/release
 bins=(ehsd ehsctl)
-[ "$bench" = yes ] && bins+=(ehs-plant)
+[ "$bench" = yes ] && bins+=(ehs-node)
 for b in "${bins[@]}"; do
     if [ ! -x "$release/$b" ]; then
-        echo "install.sh: $release/$b not found: run cargo build --release -p ehsd -p ehs-ctl -p ehs-plant first" >&2
+        echo "install.sh: $release/$b not found: run cargo build --release -p ehsd -p ehs-ctl -p ehs-node first" >&2
         exit 1
     fi
 done
@@ -54,7 +54,7 @@ install -m 0644 "$here/ehsd.sysusers" "$dest/usr/lib/sysusers.d/ehsd.conf"
 install -m 0644 "$here/99-ehsd-cpu-latency.rules" "$dest/etc/udev/rules.d/99-ehsd-cpu-latency.rules"
 if [ "$bench" = yes ]; then
     install -d "$dest/etc/systemd/network"
-    install -m 0644 "$here/ehs-plant.service" "$dest/etc/systemd/system/ehs-plant.service"
+    install -m 0644 "$here/ehs-node.service" "$dest/etc/systemd/system/ehs-node.service"
     install -m 0644 "$here/vcan0.netdev" "$here/vcan0.network" "$dest/etc/systemd/network/"
 fi
 

@@ -1,5 +1,5 @@
 //! Former conversions between the codec's frames and the bus's frames,
-//! kept for callers in `ehsd` and `ehs-plant`. The protocol's decoder now
+//! kept for callers in `ehsd` and `ehs-node`. The protocol's decoder now
 //! reads a bus [`Frame`] as it is, and a [`RawFrame`] goes onto the bus with
 //! [`Frame::from_array`]; remove these once no caller is left.
 

@@ -1,4 +1,4 @@
-//! The `candump -L` log format, which ehs-plant's `--record` writes too:
+//! The `candump -L` log format, which ehs-node's `--record` writes too:
 //! `(1700000000.123456) vcan0 101#0102030405060708`, and a candump process
 //! recording one interface.
 

@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
 use nix::unistd::Pid;
 
-/// The CPU of the `ehs-plant` node.
+/// The CPU of the `ehs-node` node.
 pub const NODE_CPU: usize = 0;
 /// The CPU of the loop that drives the node.
 pub const LOOP_CPU: usize = 1;

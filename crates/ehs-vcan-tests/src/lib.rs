@@ -1,6 +1,6 @@
 //! The harness the integration tests that need a real vcan interface share:
 //! the interfaces ([`iface`]), child processes ([`process`]), the CPUs of
-//! their loops ([`cpus`]), candump logs ([`candump`]) and ehs-plant's trace
+//! their loops ([`cpus`]), candump logs ([`candump`]) and ehs-node's trace
 //! CSV ([`trace`]). What only one test
 //! binary uses lives with it under `tests/`.
 //!
@@ -31,7 +31,7 @@ pub const VCAN0: &str = "vcan0";
 pub const VCAN1: &str = "vcan1";
 
 /// The path of a tool or workspace binary the runner passes in `env_var`
-/// (e.g. `EHS_CANDUMP`, `EHS_PLANT_BIN`), else `fallback` looked up in `PATH`.
+/// (e.g. `EHS_CANDUMP`, `EHS_NODE_BIN`), else `fallback` looked up in `PATH`.
 pub fn tool(env_var: &str, fallback: &str) -> PathBuf {
     std::env::var_os(env_var).map_or_else(|| PathBuf::from(fallback), PathBuf::from)
 }

@@ -1,4 +1,4 @@
-//! ehs-plant's `--trace` CSV: one row per sensor tick, read with the `csv`
+//! ehs-node's `--trace` CSV: one row per sensor tick, read with the `csv`
 //! crate by column name.
 
 use std::path::Path;

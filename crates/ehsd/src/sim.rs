@@ -1,4 +1,4 @@
-//! The `sim` backend's bus: the simulated joint node of `ehs-plant` behind a bus, on the
+//! The `sim` backend's bus: the simulated joint node of `ehs-node` behind a bus, on the
 //! control loop's simulated time.
 //!
 //! Before every access to the bus the node runs the steps (100 us each) due before the
@@ -20,8 +20,8 @@ use std::time::Duration;
 use ehs_can::{BusError, BusState, CanBus, Frame, MemoryBus, MemoryBusEnd};
 use ehs_link::JointNodeLink;
 use ehs_model::PlantParams;
-use ehs_plant::node::{JointNode, NodeError, NodeOptions};
-use ehs_plant::valve_fault::ValveFaults;
+use ehs_node::node::{JointNode, NodeError, NodeOptions};
+use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use ehs_config::Config;
-use ehs_plant::valve_fault::ValveFaults;
+use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ValveMode;
 use ehs_trajectory::{RefSample, Trajectory};
 use ehsd::core::SharedTrajectory;

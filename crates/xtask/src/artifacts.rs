@@ -16,7 +16,7 @@ const TEST_FEATURE: &str = "vcan";
 /// A workspace binary the vcan runner or tests need. It is built, copied into
 /// the VM, and its path is passed to the tests in the environment variable `env`.
 pub struct ExtraBin {
-    /// Environment variable holding the binary's path, e.g. `EHS_PLANT_BIN`.
+    /// Environment variable holding the binary's path, e.g. `EHS_NODE_BIN`.
     pub env: &'static str,
     pub package: &'static str,
     pub bin: &'static str,
@@ -26,7 +26,7 @@ pub struct ExtraBin {
 }
 
 /// Extra binaries: add one line per binary a test needs, e.g.
-/// `ExtraBin { env: "EHS_PLANT_BIN", package: "ehs-plant", bin: "ehs-plant", features: "", release: true }`.
+/// `ExtraBin { env: "EHS_NODE_BIN", package: "ehs-node", bin: "ehs-node", features: "", release: true }`.
 pub const EXTRA_BINS: &[ExtraBin] = &[
     ExtraBin {
         env: SETUP_ENV,
@@ -36,14 +36,14 @@ pub const EXTRA_BINS: &[ExtraBin] = &[
         release: false,
     },
     ExtraBin {
-        env: "EHS_PLANT_BIN",
-        package: "ehs-plant",
-        bin: "ehs-plant",
+        env: "EHS_NODE_BIN",
+        package: "ehs-node",
+        bin: "ehs-node",
         features: "",
         release: true,
     },
     // The daemon and its operator tool, for tests/daemon.rs (kill, stop and
-    // restart of a running ehsd against ehs-plant).
+    // restart of a running ehsd against ehs-node).
     ExtraBin {
         env: "EHSD_BIN",
         package: "ehsd",

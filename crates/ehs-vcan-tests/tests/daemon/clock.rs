@@ -1,6 +1,6 @@
 //! Times on CLOCK_MONOTONIC, the clock the node stamps its trace with.
 
-use ehs_plant::clock::monotonic_now;
+use ehs_node::clock::monotonic_now;
 
 /// CLOCK_MONOTONIC now, ns.
 pub(crate) fn mono_ns() -> u64 {

@@ -30,7 +30,7 @@ const WARM_UP: Duration = Duration::from_millis(200);
 /// How long ehsd runs before it is signalled.
 const RUN_BEFORE_SIGNAL: Duration = Duration::from_millis(20);
 
-/// Starts ehs-plant and ehsd, and drives ehsd through its socket to running.
+/// Starts ehs-node and ehsd, and drives ehsd through its socket to running.
 /// When ehsd faults on the way (in the VM: a stall of the node, or of ehsd,
 /// which also trips the node's deadman), it is reset and tried again; the
 /// attempt is spoiled (an error) after [`ENERGISE_TRIES`]. Only what follows

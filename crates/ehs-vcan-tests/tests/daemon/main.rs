@@ -1,11 +1,11 @@
-//! The `ehsd` binary against the `ehs-plant` joint node on vcan0: a running
+//! The `ehsd` binary against the `ehs-node` joint node on vcan0: a running
 //! daemon killed with SIGKILL, stopped with SIGSTOP for 100 ms, and
 //! restarted. The node's 3 ms valve deadman must zero the current, latch, and
 //! stay latched: neither a resumed nor a restarted daemon re-energises the
 //! valve by itself. Run with `cargo xtask vcan-test` (one test thread: all
 //! tests share vcan0).
 //!
-//! Each attempt starts a fresh ehs-plant and ehsd on the socketcan backend,
+//! Each attempt starts a fresh ehs-node and ehsd on the socketcan backend,
 //! arms and starts ehsd through its control socket once for a warm-up
 //! (200 ms, then `stop`), arms and starts it again (`start` is repeated
 //! until ehsd has armed, so that the armed daemon waits for one request at
@@ -64,7 +64,7 @@
 //! measured.
 //!
 //! Files: `setup.rs` (directory, configuration, CPUs), `node.rs` (the
-//! ehs-plant process and its outputs), `ehsd.rs` (the daemon and its socket),
+//! ehs-node process and its outputs), `ehsd.rs` (the daemon and its socket),
 //! `energise.rs` (driving ehsd to running), `trips.rs` (finding and checking
 //! the deadman trip), `attempts.rs` (repeating spoiled attempts); one test
 //! per file: `sigkill.rs`, `sigstop.rs`, `restart.rs`.

@@ -1,4 +1,4 @@
-//! The joint node under test: the `ehs-plant` process on vcan0, and what it
+//! The joint node under test: the `ehs-node` process on vcan0, and what it
 //! recorded (its trace and its record of frames, both on CLOCK_MONOTONIC).
 
 use std::path::{Path, PathBuf};
@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use ehs_can::SocketCanBus;
 use ehs_link::{ControllerLink, controller_receive_ids};
-use ehs_plant::clock::monotonic_now;
+use ehs_node::clock::monotonic_now;
 use ehs_protocol::{Message, ProtocolConfig, Stream, ValveCommand, decode};
 use ehs_vcan_tests::candump::read_log;
 use ehs_vcan_tests::{Proc, TraceRow, VCAN0, read_trace, standard_id, tool};
@@ -56,7 +56,7 @@ impl NodeView {
     }
 }
 
-/// The ehs-plant process on vcan0 with its trace, record and stats.
+/// The ehs-node process on vcan0 with its trace, record and stats.
 pub(crate) struct Plant {
     proc: Proc,
     trace: PathBuf,
@@ -70,7 +70,7 @@ impl Plant {
         let record = setup.path(&format!("{tag}-record.log"));
         let stats = setup.path(&format!("{tag}-stats.json"));
         let step_us = NODE_STEP.as_micros().to_string();
-        let mut command = Command::new(tool("EHS_PLANT_BIN", "ehs-plant"));
+        let mut command = Command::new(tool("EHS_NODE_BIN", "ehs-node"));
         command
             .args(["--iface", VCAN0, "--step-us", &step_us])
             .args(["--config", utf8(&setup.config)])
@@ -80,11 +80,11 @@ impl Plant {
         // The node's threads inherit this thread's CPU (NODE_CPU when
         // pinned; ehsd runs on LOOP_CPU, see `setup.rs`).
         let proc = Proc::spawn(
-            format!("ehs-plant {tag}"),
+            format!("ehs-node {tag}"),
             &mut command,
             setup.path(&format!("{tag}-plant.log")),
         )
-        .expect("ehs-plant starts");
+        .expect("ehs-node starts");
         let plant = Self {
             proc,
             trace,
@@ -105,7 +105,7 @@ impl Plant {
         while link.latest_sensor().is_none() {
             assert!(
                 Instant::now() < deadline,
-                "no sensor frame from ehs-plant within 10 s:\n{}",
+                "no sensor frame from ehs-node within 10 s:\n{}",
                 self.proc.log_tail()
             );
             std::thread::sleep(Duration::from_millis(1));
@@ -115,10 +115,10 @@ impl Plant {
 
     /// SIGTERM (the node then completes its outputs), then its exit status.
     fn terminate(&mut self) -> ExitStatus {
-        self.proc.signal(Signal::SIGTERM).expect("signal ehs-plant");
+        self.proc.signal(Signal::SIGTERM).expect("signal ehs-node");
         self.proc
             .wait(Duration::from_secs(20))
-            .expect("ehs-plant exits")
+            .expect("ehs-node exits")
     }
 
     /// The node's outputs, read after it exited.
@@ -140,7 +140,7 @@ impl Plant {
         let cpu = self.proc.cpu_share();
         let status = self.terminate();
         if !status.success() {
-            return format!("ehs-plant failed ({status}):\n{}", self.proc.log_tail());
+            return format!("ehs-node failed ({status}):\n{}", self.proc.log_tail());
         }
         let node = self.outputs(cfg, f64::NAN);
         let s = &node.stats;
@@ -171,7 +171,7 @@ impl Plant {
         let status = self.terminate();
         assert!(
             status.success(),
-            "ehs-plant failed ({status}):\n{}",
+            "ehs-node failed ({status}):\n{}",
             self.proc.log_tail()
         );
         self.outputs(cfg, cpu)

@@ -49,7 +49,7 @@ impl Setup {
         } else {
             String::new()
         };
-        // ehsd reads all of it, ehs-plant its [plant] and [bus.protocol] (so
+        // ehsd reads all of it, ehs-node its [plant] and [bus.protocol] (so
         // both use the same IDs, periods and 3 ms deadman). Everything not
         // set here is the shipped default.
         let text = format!(

@@ -1,11 +1,11 @@
 //! The closed loop over vcan0: the stand-in SMC-SP controller in this
-//! process against ehs-plant tracks the sine as the offline simulation does.
+//! process against ehs-node tracks the sine as the offline simulation does.
 
 use std::path::Path;
 use std::time::Duration;
 
 use ehs_config::Config;
-use ehs_plant::controller::LoopController;
+use ehs_node::controller::LoopController;
 use ehs_protocol::{FaultCode, NodeState};
 use ehs_rt::PeriodicTimer;
 use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, on_cpu};
@@ -92,7 +92,7 @@ struct LoopRun {
     summary: String,
 }
 
-/// Runs the stand-in controller against ehs-plant for `LOOP_S`.
+/// Runs the stand-in controller against ehs-node for `LOOP_S`.
 fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
     let config = Config::load(config_path).unwrap_or_else(|e| panic!("{e}"));
     let cfg = config.protocol();
@@ -195,7 +195,7 @@ fn closed_loop(config_path: &Path, attempt: usize) -> LoopRun {
 /// x 15 ms = 1.9 deg at the sine's peak speed. Measured in the VM: 0.07 to
 /// 0.23 deg RMS, against 0.0026 deg offline (same case, same quantisation)
 /// and 0.034 deg on the in-memory bus with the same 1 ms node step
-/// (`ehs-plant --bus memory --fast --step-us 1000`); one run in about ten,
+/// (`ehs-node --bus memory --fast --step-us 1000`); one run in about ten,
 /// with over a hundred late cycles and a 21 ms plant stall, reached 0.80 deg.
 /// Tolerance: 1 deg RMS; without delay compensation the same case is at 10.6 deg
 /// (docs/results.md) and a diverging loop trips. A stall longer than the

@@ -2,7 +2,7 @@
 //! by frame.
 
 use ehs_can::{CanBus, Frame, SocketCanBus};
-use ehs_plant::clock::monotonic_now;
+use ehs_node::clock::monotonic_now;
 use ehs_protocol::{Message, NodeState, ProtocolConfig, RawFrame, ValveCommand, ValveMode, encode};
 
 /// A sealed valve command: `Running` supervisor for `Active`, else `Disarmed`.

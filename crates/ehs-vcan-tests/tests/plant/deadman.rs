@@ -38,7 +38,7 @@ struct Trips {
     late_trips: Vec<f64>,
 }
 
-/// Runs `trials` trials against a fresh ehs-plant.
+/// Runs `trials` trials against a fresh ehs-node.
 fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
     let cfg = *cfg;
     let candump = Candump::start(VCAN0, &[], tmp("deadman.log")).expect("candump starts");

@@ -1,4 +1,4 @@
-//! ehs-plant's error for a missing or down interface.
+//! ehs-node's error for a missing or down interface.
 
 use std::process::Command;
 
@@ -18,7 +18,7 @@ fn the_plant_names_a_missing_or_down_interface_and_exits_non_zero() {
     assert_eq!(missing.status.code(), Some(1));
     assert_eq!(
         String::from_utf8_lossy(&missing.stderr).trim(),
-        "ehs-plant: error: no such CAN interface 'vcan9'"
+        "ehs-node: error: no such CAN interface 'vcan9'"
     );
     set_link_up(VCAN1, false).expect("set vcan1 down");
     let down = run(VCAN1);
@@ -26,6 +26,6 @@ fn the_plant_names_a_missing_or_down_interface_and_exits_non_zero() {
     assert_eq!(down.status.code(), Some(1));
     assert_eq!(
         String::from_utf8_lossy(&down.stderr).trim(),
-        "ehs-plant: error: interface vcan1 is down"
+        "ehs-node: error: interface vcan1 is down"
     );
 }

@@ -1,4 +1,4 @@
-//! The `ehs-plant` binary as the joint node on vcan0, against the SMC-SP
+//! The `ehs-node` binary as the joint node on vcan0, against the SMC-SP
 //! stand-in controller (and raw frames) in this test process.
 //! Run with `cargo xtask vcan-test`.
 //!
@@ -16,7 +16,7 @@
 //!
 //! Each test prints what it measured (libtest shows it when a test fails).
 //!
-//! Files: `node.rs` (the ehs-plant process and the controller-side link),
+//! Files: `node.rs` (the ehs-node process and the controller-side link),
 //! `commands.rs` (raw valve commands); one test per file: `closed_loop.rs`,
 //! `deadman.rs`, `rejection.rs`, `rates.rs`, `interface.rs`.
 

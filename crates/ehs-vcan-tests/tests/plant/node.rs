@@ -1,4 +1,4 @@
-//! The node under test: the `ehs-plant` process on vcan0, and this test
+//! The node under test: the `ehs-node` process on vcan0, and this test
 //! process's controller-side link to it.
 
 use std::path::{Path, PathBuf};
@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use ehs_can::SocketCanBus;
 use ehs_link::{ControllerLink, controller_receive_ids};
-use ehs_plant::clock::monotonic_now;
+use ehs_node::clock::monotonic_now;
 use ehs_protocol::ProtocolConfig;
 use ehs_vcan_tests::{Proc, VCAN0, tool};
 use nix::sys::signal::Signal;
@@ -22,18 +22,18 @@ pub(crate) fn tmp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("ehs-vcan-plant-{name}"))
 }
 
-/// The ehs-plant binary.
+/// The ehs-node binary.
 pub(crate) fn plant_bin() -> PathBuf {
-    tool("EHS_PLANT_BIN", "ehs-plant")
+    tool("EHS_NODE_BIN", "ehs-node")
 }
 
-/// The ehs-plant process on vcan0; killed on drop if still running.
+/// The ehs-node process on vcan0; killed on drop if still running.
 pub(crate) struct Plant {
     proc: Proc,
 }
 
 impl Plant {
-    /// Starts ehs-plant with `args`, its output in `tmp("{tag}-plant.log")`.
+    /// Starts ehs-node with `args`, its output in `tmp("{tag}-plant.log")`.
     pub(crate) fn spawn(tag: &str, args: &[&str]) -> Self {
         let step_us = NODE_STEP.as_micros().to_string();
         let mut command = Command::new(plant_bin());
@@ -41,21 +41,21 @@ impl Plant {
             .args(["--iface", VCAN0, "--step-us", &step_us])
             .args(args);
         let log = tmp(&format!("{tag}-plant.log"));
-        let proc = Proc::spawn("ehs-plant", &mut command, log).expect("ehs-plant starts");
+        let proc = Proc::spawn("ehs-node", &mut command, log).expect("ehs-node starts");
         Self { proc }
     }
 
     /// Stops the plant with SIGTERM (it then writes its outputs); panics
     /// unless it exits successfully.
     pub(crate) fn stop(mut self) {
-        self.proc.signal(Signal::SIGTERM).expect("signal ehs-plant");
+        self.proc.signal(Signal::SIGTERM).expect("signal ehs-node");
         let status = self
             .proc
             .wait(Duration::from_secs(20))
-            .expect("ehs-plant exits");
+            .expect("ehs-node exits");
         assert!(
             status.success(),
-            "ehs-plant failed ({status}):\n{}",
+            "ehs-node failed ({status}):\n{}",
             self.proc.log_tail()
         );
     }
@@ -74,7 +74,7 @@ pub(crate) fn wait_for_plant(link: &mut ControllerLink<SocketCanBus>) {
     while link.latest_sensor().is_none() {
         assert!(
             Instant::now() < deadline,
-            "no sensor frame from ehs-plant within 10 s"
+            "no sensor frame from ehs-node within 10 s"
         );
         std::thread::sleep(Duration::from_millis(1));
         link.poll(monotonic_now().expect("clock"));

@@ -1,9 +1,9 @@
 //! candump sees the protocol's IDs at their nominal rates while the
-//! stand-in controller and ehs-plant run over vcan0.
+//! stand-in controller and ehs-node run over vcan0.
 
 use ehs_config::Config;
-use ehs_plant::clock::Ticker;
-use ehs_plant::controller::LoopController;
+use ehs_node::clock::Ticker;
+use ehs_node::controller::LoopController;
 use ehs_protocol::decode;
 use ehs_vcan_tests::{Candump, VCAN0, standard_id};
 

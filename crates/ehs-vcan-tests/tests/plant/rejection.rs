@@ -5,7 +5,7 @@
 use ehs_can::embedded_can::Frame as _;
 use ehs_can::{CanBus, ExtendedId, Frame, SocketCanBus, StandardId};
 use ehs_config::Config;
-use ehs_plant::clock::Ticker;
+use ehs_node::clock::Ticker;
 use ehs_protocol::{
     Message, ProtocolConfig, RawFrame, SensorFrame, SensorStatus, Stream, ValveMode, encode,
 };

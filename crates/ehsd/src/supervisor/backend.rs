@@ -9,7 +9,7 @@ use anyhow::{Result, anyhow};
 use ehs_can::{BusError, BusState, CanBus, Frame, SocketCanBus};
 use ehs_config::{Backend, Config};
 use ehs_link::controller_receive_ids;
-use ehs_plant::valve_fault::ValveFaults;
+use ehs_node::valve_fault::ValveFaults;
 use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
 use nix::errno::Errno;
 

@@ -1,4 +1,4 @@
-//! `ehs-plant`, the simulated valve/joint node of the ehsd hip actuator.
+//! `ehs-node`, the simulated valve/joint node of the ehsd hip actuator.
 //!
 //! - [`node::JointNode`]: the node itself, stepped every 100 us without real
 //!   time (testable): valve commands checked by the protocol's receivers,
@@ -14,7 +14,7 @@
 //! - [`record`]: candump-format recording and traces without blocking the
 //!   loop.
 //!
-//! Usage of the binary: `docs/ehs-plant.md`.
+//! Usage of the binary: `docs/ehs-node.md`.
 
 pub mod clock;
 pub mod controller;

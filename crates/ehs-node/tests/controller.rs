@@ -7,12 +7,12 @@ use std::time::Duration;
 use ehs_can::{MemoryBus, MemoryBusEnd};
 use ehs_config::Config;
 use ehs_link::{ControllerLink, JointNodeLink};
-use ehs_plant::clock::Ticker;
-use ehs_plant::controller::LoopController;
-use ehs_plant::faults::{BadAngle, BadAngleKind, FaultConfig};
-use ehs_plant::node::{JointNode, NodeOptions, STEP};
-use ehs_plant::record::RecordingBus;
-use ehs_plant::run::{TraceSink, Tracking, Until, run_closed_loop, steps_in};
+use ehs_node::clock::Ticker;
+use ehs_node::controller::LoopController;
+use ehs_node::faults::{BadAngle, BadAngleKind, FaultConfig};
+use ehs_node::node::{JointNode, NodeOptions, STEP};
+use ehs_node::record::RecordingBus;
+use ehs_node::run::{TraceSink, Tracking, Until, run_closed_loop, steps_in};
 use ehs_protocol::{FaultCode, NodeState, ProtocolConfig};
 
 struct Loop {
@@ -149,12 +149,12 @@ fn a_csv_reference_is_held_to_the_configured_limits() {
         config
     };
     // 50 deg: inside ±120 deg, beyond the default soft limit of 45 deg.
-    let high = write("ehs-plant-high.csv", "time_s,angle_rad\n0,0\n2,0.8727\n");
+    let high = write("ehs-node-high.csv", "time_s,angle_rad\n0,0\n2,0.8727\n");
     let err = LoopController::new(&with(&high), &cfg)
         .err()
         .expect("refused");
     assert!(err.to_string().contains("angle_max_rad"), "{err}");
-    let mut narrow = with(&write("ehs-plant-ok.csv", "time_s,angle_rad\n0,0\n2,0.5\n"));
+    let mut narrow = with(&write("ehs-node-ok.csv", "time_s,angle_rad\n0,0\n2,0.5\n"));
     assert!(LoopController::new(&narrow, &cfg).is_ok());
     narrow.limits.angle_soft_max_deg = 20.0;
     assert!(LoopController::new(&narrow, &cfg).is_err());

@@ -7,7 +7,7 @@ use std::time::Duration;
 use ehs_can::{CanBus, MemoryBus, MemoryBusEnd};
 use ehs_link::{ControllerLink, JointNodeLink, frame_view};
 use ehs_model::PlantParams;
-use ehs_plant::node::{JointNode, NodeOptions};
+use ehs_node::node::{JointNode, NodeOptions};
 use ehs_protocol::{FaultCode, Message, NodeState, ProtocolConfig, ValveMode, decode};
 
 const MS: Duration = Duration::from_millis(1);

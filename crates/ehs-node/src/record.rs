@@ -260,7 +260,7 @@ mod tests {
     #[test]
     fn the_recording_bus_logs_both_directions_in_order() {
         let (a, mut b) = MemoryBus::pair(8);
-        let dir = std::env::temp_dir().join(format!("ehs-plant-record-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("ehs-node-record-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let path = dir.join("out.log");
         let clock = WallClock::anchored(Duration::ZERO);

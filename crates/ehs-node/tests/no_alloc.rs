@@ -7,13 +7,13 @@ use std::time::Duration;
 use ehs_can::MemoryBus;
 use ehs_config::Config;
 use ehs_link::{ControllerLink, JointNodeLink};
-use ehs_plant::clock::Ticker;
-use ehs_plant::controller::LoopController;
-use ehs_plant::faults::FaultConfig;
-use ehs_plant::node::{JointNode, NodeOptions, STEP};
-use ehs_plant::record::{Logged, RecordingBus};
-use ehs_plant::run::{TraceRow, TraceSink, Until, run_closed_loop};
-use ehs_plant::valve_fault::ValveFaults;
+use ehs_node::clock::Ticker;
+use ehs_node::controller::LoopController;
+use ehs_node::faults::FaultConfig;
+use ehs_node::node::{JointNode, NodeOptions, STEP};
+use ehs_node::record::{Logged, RecordingBus};
+use ehs_node::run::{TraceRow, TraceSink, Until, run_closed_loop};
+use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::{NodeState, ProtocolConfig};
 
 #[global_allocator]

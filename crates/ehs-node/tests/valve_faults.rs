@@ -6,8 +6,8 @@ use std::time::Duration;
 use ehs_can::{MemoryBus, MemoryBusEnd};
 use ehs_link::{ControllerLink, JointNodeLink};
 use ehs_model::PlantParams;
-use ehs_plant::node::{JointNode, NodeOptions};
-use ehs_plant::valve_fault::{ValveFaultStatus, ValveFaults};
+use ehs_node::node::{JointNode, NodeOptions};
+use ehs_node::valve_fault::{ValveFaultStatus, ValveFaults};
 use ehs_protocol::{NodeState, ProtocolConfig, ValveMode};
 
 /// Node steps per 1 kHz command period.

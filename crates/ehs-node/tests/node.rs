@@ -7,9 +7,9 @@ use ehs_can::embedded_can::Frame as _;
 use ehs_can::{CanBus, MemoryBus, MemoryBusEnd, StandardId};
 use ehs_link::{ControllerLink, JointNodeLink, frame_view, to_can_frame};
 use ehs_model::PlantParams;
-use ehs_plant::faults::FaultConfig;
-use ehs_plant::node::{JointNode, NodeOptions, STEP};
-use ehs_plant::record::RecordingBus;
+use ehs_node::faults::FaultConfig;
+use ehs_node::node::{JointNode, NodeOptions, STEP};
+use ehs_node::record::RecordingBus;
 use ehs_protocol::{
     EStopCause, EStopSource, FaultCode, Message, NodeState, ProtocolConfig, Stream, ValveCommand,
     ValveMode, decode, encode,

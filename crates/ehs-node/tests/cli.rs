@@ -1,17 +1,17 @@
-//! The `ehs-plant` binary: the memory-bus closed loop and its candump record
+//! The `ehs-node` binary: the memory-bus closed loop and its candump record
 //! checked by cantools, and clear errors for bad input. The cantools checks
 //! fail (they do not skip) when python3 or cantools is missing.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_ehs-plant");
+const BIN: &str = env!("CARGO_BIN_EXE_ehs-node");
 const DBC: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/ehs.dbc");
 const CHECK: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/check_record.py");
 const INSTALL: &str = "install Python 3 and cantools (`pip install cantools`)";
 
 fn tmp(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("ehs-plant-cli-{name}"))
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("ehs-node-cli-{name}"))
 }
 
 fn plant(args: &[&str]) -> Output {
@@ -224,7 +224,7 @@ fn assert_clear_error(out: &Output, needles: &[&str]) {
     let stderr = text(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert_eq!(stderr.lines().count(), 1, "one line: {stderr}");
-    assert!(stderr.starts_with("ehs-plant: error: "), "{stderr}");
+    assert!(stderr.starts_with("ehs-node: error: "), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     for needle in needles {
         assert!(stderr.contains(needle), "{needle:?} missing from {stderr}");

@@ -1,6 +1,6 @@
-//! `ehs-plant`: the simulated valve/joint node, on a SocketCAN interface or,
+//! `ehs-node`: the simulated valve/joint node, on a SocketCAN interface or,
 //! with `--bus memory`, closed around an SMC-SP controller in this process.
-//! See `docs/ehs-plant.md`.
+//! See `docs/ehs-node.md`.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -14,16 +14,16 @@ use clap::{Parser, ValueEnum};
 use ehs_can::{MemoryBus, SocketCanBus};
 use ehs_config::Config;
 use ehs_link::{ControllerLink, JointNodeLink, joint_receive_ids};
-use ehs_plant::clock::{Ticker, stop_on_signals};
-use ehs_plant::controller::LoopController;
-use ehs_plant::faults::{BadAngle, BadAngleKind, FaultConfig};
-use ehs_plant::node::{JointNode, NodeOptions};
-use ehs_plant::record::{Logged, RecordingBus, WallClock, Writer, candump_line};
-use ehs_plant::report;
-use ehs_plant::run::{
+use ehs_node::clock::{Ticker, stop_on_signals};
+use ehs_node::controller::LoopController;
+use ehs_node::faults::{BadAngle, BadAngleKind, FaultConfig};
+use ehs_node::node::{JointNode, NodeOptions};
+use ehs_node::record::{Logged, RecordingBus, WallClock, Writer, candump_line};
+use ehs_node::report;
+use ehs_node::run::{
     TraceRow, TraceSink, Until, run_closed_loop, run_node, steps_in, steps_per_period,
 };
-use ehs_plant::valve_fault::ValveFaults;
+use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::{RtConfig, Step, apply_current_thread};
 use serde_json::{Value, json};
@@ -38,9 +38,9 @@ const TRACE_HEADER: &str =
 
 #[derive(Debug, Parser)]
 #[command(
-    name = "ehs-plant",
+    name = "ehs-node",
     version,
-    about = "Simulated valve/joint node of the ehsd hip actuator (see docs/ehs-plant.md)"
+    about = "Simulated valve/joint node of the ehsd hip actuator (see docs/ehs-node.md)"
 )]
 struct Args {
     /// SocketCAN interface to serve as the joint node, e.g. vcan0.
@@ -192,7 +192,7 @@ fn main() -> ExitCode {
     match run(&args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("ehs-plant: error: {error:#}");
+            eprintln!("ehs-node: error: {error:#}");
             ExitCode::FAILURE
         }
     }
@@ -349,7 +349,7 @@ fn finish_outputs(
 
 fn write_stats(path: Option<&Path>, stats: &Value) -> anyhow::Result<()> {
     for line in report::summary_lines(stats) {
-        println!("ehs-plant: {line}");
+        println!("ehs-node: {line}");
     }
     if let Some(path) = path {
         let text = serde_json::to_string_pretty(stats)?;
@@ -373,7 +373,7 @@ fn socketcan(
         start_outputs(args, iface, WallClock::anchored(ticker.start()))?;
     let mut link = JointNodeLink::new(RecordingBus::new(bus, frames), proto)?;
     println!(
-        "ehs-plant: joint node on {iface} (deadman {} ms, reported dead time {} s)",
+        "ehs-node: joint node on {iface} (deadman {} ms, reported dead time {} s)",
         proto.timing.valve_deadman_us / 1000,
         config.plant.dead_time_s
     );

@@ -1,4 +1,4 @@
-"""Check a candump log written by `ehs-plant --record` with cantools.
+"""Check a candump log written by `ehs-node --record` with cantools.
 
 Usage: python3 check_record.py LOG DBC ANGLE_MIN_RAD ANGLE_MAX_RAD PS_PA
 
