@@ -4,7 +4,7 @@
 //! cargo bench -p ehsd --bench estop_latency [-- --trials N] [--json FILE]
 //! ```
 //!
-//! The loop runs as the daemon runs its sim backend: `ehsd::rt::run` on its own thread at
+//! The loop runs as the daemon runs its sim backend: `ehs_loop::rt::run` on its own thread at
 //! SCHED_FIFO (where permitted), paced by the monotonic clock, the simulated joint behind
 //! the bus in lock-step. Two paths, N trials each (1000 by default) at random points of
 //! the cycle: `ehsctl estop` through a real Unix socket to the daemon's socket handler
@@ -26,10 +26,10 @@ use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
 use ehs_ctl::{Client, Handler, Request, Response, Server, TelemetryLine};
+use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
 use ehs_rt::{Clock, MonotonicClock, Percentiles};
 use ehsd::control_socket::SocketHandler;
-use ehsd::telemetry::StateCode;
 use nix::errno::Errno;
 use rig::live::{Event, Loop, Recorder, now_ns};
 use rig::rng::Rng;

@@ -7,7 +7,7 @@
 
 use ehs_ctl::WarningInfo;
 
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 /// An excursion ends once its condition has been false for this long, s: an estimate
 /// hopping across the band's edge is one excursion, not many.
@@ -171,7 +171,7 @@ impl DeadTimeWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimates::EstimateRecord;
+    use ehs_loop::estimates::EstimateRecord;
 
     fn record(t_s: f64, dead_time_s: f64, at_limit: bool) -> CycleRecord {
         CycleRecord {

@@ -1,12 +1,9 @@
-//! The ehsd daemon's building blocks: the allocation-free control core run by the
-//! real-time thread each period.
+//! The ehsd daemon's building blocks: the simulated joint's bus, the supervisor (with
+//! the control socket's handler), the dead-time watch. The control loop itself is
+//! `ehs-loop`.
 
-pub mod bus;
 pub mod control_socket;
-pub mod core;
 pub mod estimate_watch;
 pub mod estimates;
-pub mod rt;
 pub mod sim;
 pub mod supervisor;
-pub mod telemetry;

@@ -25,7 +25,7 @@ use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 
-use crate::bus::ControlBus;
+use ehs_loop::bus::ControlBus;
 
 /// Frames in flight each way; far more than one period's traffic.
 const RING_FRAMES: usize = 512;

@@ -3,9 +3,9 @@
 
 mod rig;
 
+use ehs_loop::core::Command;
+use ehs_loop::telemetry::StateCode;
 use ehs_safety::{LimitsParams, SafetyParams, State};
-use ehsd::core::Command;
-use ehsd::telemetry::StateCode;
 use rig::{Rig, run_until_state};
 
 #[test]

@@ -4,8 +4,8 @@
 
 mod rig;
 
+use ehs_loop::telemetry::StateCode;
 use ehs_safety::{FaultKind, LimitsParams, SafetyParams, State};
-use ehsd::telemetry::StateCode;
 use rig::{Rig, run_until_state};
 
 #[test]

@@ -1,4 +1,4 @@
-//! E-stop reaction of the real control loop (`ehsd::rt::run`), on simulated time: the
+//! E-stop reaction of the real control loop (`ehs_loop::rt::run`), on simulated time: the
 //! loop runs on the test's thread with wall and control clock simulated
 //! (`rig::stepped`), so what it does cannot depend on the machine.
 //!
@@ -24,11 +24,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use ehs_ctl::{Client, Request, Server};
 use ehs_link::to_can_frame;
+use ehs_loop::core::Command;
+use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
 use ehs_safety::FaultKind;
 use ehsd::control_socket::SocketHandler;
-use ehsd::core::Command;
-use ehsd::telemetry::StateCode;
 use rig::rng::Rng;
 use rig::setup::PERIOD_NS;
 use rig::stepped::{Action, Outcome, Stepped};

@@ -1,6 +1,6 @@
 //! A counting global allocator proves that the control core's period allocates nothing
 //! after start-up (running, stopping, faulting, e-stop checks), and that the control
-//! thread's whole loop (`ehsd::rt::run`: timer, clocks, rings, updates, the bus with the
+//! thread's whole loop (`ehs_loop::rt::run`: timer, clocks, rings, updates, the bus with the
 //! simulated joint behind it) neither allocates nor frees, on the daemon's sim backend
 //! and on a generic bus: old data goes back to another thread.
 
@@ -9,9 +9,9 @@ mod rig;
 use std::sync::atomic::Ordering;
 
 use ehs_alloc_count::allocations;
-use ehsd::core::{Command, Timing};
-use ehsd::rt::Update;
-use ehsd::telemetry::StateCode;
+use ehs_loop::core::{Command, Timing};
+use ehs_loop::rt::Update;
+use ehs_loop::telemetry::StateCode;
 use rig::live::{Loop, ThreadCounts};
 use rig::{PERIOD_S, Rig};
 
@@ -84,7 +84,7 @@ fn a_period_allocates_nothing_in_any_state() {
 /// reset; the mid-period checks and every telemetry push on the way. Returns what came
 /// back from the loop, to be freed by the caller (off the control thread).
 fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
-    use ehsd::rt::SafetySettings;
+    use ehs_loop::rt::SafetySettings;
 
     let mut back = Vec::new();
     lp.drive();
@@ -103,7 +103,7 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
         std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
     // A whole reload at once: trajectory, limits and safety bounds, gains.
     let old = lp.exchange(Update {
-        trajectory: Some((ehsd::core::SharedTrajectory(sine), 0.5)),
+        trajectory: Some((ehs_loop::core::SharedTrajectory(sine), 0.5)),
         safety: Some(SafetySettings {
             limits: ehs_safety::LimitsParams::default().si(),
             safety: ehs_safety::SafetyParams {

@@ -10,12 +10,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use ehs_config::Config;
+use ehs_loop::core::SharedTrajectory;
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ValveMode;
 use ehs_trajectory::{RefSample, Trajectory};
-use ehsd::core::SharedTrajectory;
 use ehsd::estimate_watch::{DeadTimeWatch, Warning};
-use ehsd::telemetry::{CycleRecord, StateCode};
 use rig::scenario::{self, config_file, first_trip, rmse_deg, sim_config};
 use rig::stepped::Outcome;
 
@@ -242,9 +242,9 @@ fn a_long_hold_freezes_the_estimates() {
         "{a:?} -> {b:?}"
     );
     // As `ehsctl status` shows them (the push observer aside: it tracks disturbances).
-    let shown = |e: &ehsd::estimates::EstimateRecord| ehs_ctl::OnlineEstimates {
+    let shown = |e: &ehs_loop::estimates::EstimateRecord| ehs_ctl::OnlineEstimates {
         external_torque_nm: 0.0,
-        ..e.online()
+        ..ehsd::estimates::online(&e)
     };
     assert_eq!(shown(&a), shown(&b));
     let push = run

@@ -1,11 +1,11 @@
-//! The real control loop (`ehsd::rt::run`) on the simulated joint behind its bus, on
+//! The real control loop (`ehs_loop::rt::run`) on the simulated joint behind its bus, on
 //! simulated time (`rig::stepped`): the loop sees exactly the configured dead time, the
 //! joint's true angle reaches the telemetry, and the sim backend's lock-step holds
 //! through a stall of the machine, which the deadline monitor still counts.
 
 mod rig;
 
-use ehsd::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 use rig::setup::{PERIOD_NS, PERIOD_S};
 use rig::stepped::{Action, Outcome, Stepped};
 

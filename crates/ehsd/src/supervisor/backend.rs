@@ -13,8 +13,8 @@ use ehs_node::valve_fault::ValveFaults;
 use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
 use nix::errno::Errno;
 
-use crate::bus::ControlBus;
 use crate::sim::{SimBus, SimJoint};
+use ehs_loop::bus::ControlBus;
 
 /// One of the daemon's buses.
 pub enum DaemonBus {

@@ -16,9 +16,9 @@ use crossbeam_channel::{after, never, select, tick};
 use ehs_config::Config;
 use tracing::{error, info};
 
-use crate::core::{Command, SharedTrajectory, UpdateRefusal};
-use crate::rt::{self, Ends, Shared};
-use crate::telemetry::StateCode;
+use ehs_loop::core::{Command, SharedTrajectory, UpdateRefusal};
+use ehs_loop::rt::{self, Ends, Shared};
+use ehs_loop::telemetry::StateCode;
 use lock::InstanceLock;
 use run_record::RunRecord;
 use signals::{SignalEvent, SignalEvents};

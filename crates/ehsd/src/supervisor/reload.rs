@@ -13,7 +13,7 @@ use tracing::info;
 
 use super::sinks::Note;
 use super::{Daemon, LoadedConfig, requests};
-use crate::rt::{SafetySettings, Update};
+use ehs_loop::rt::{SafetySettings, Update};
 
 impl Daemon {
     /// [`Daemon::reload`], told to the sinks: the file as read when applied, why when

@@ -11,9 +11,9 @@ use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 
 use super::sinks::Note;
 use super::{Daemon, STATE_WAIT_S};
-use crate::core::{Command, SharedTrajectory};
-use crate::rt::Update;
-use crate::telemetry::StateCode;
+use ehs_loop::core::{Command, SharedTrajectory};
+use ehs_loop::rt::Update;
+use ehs_loop::telemetry::StateCode;
 
 /// The configured trajectory, refused if it or the blend that starts it from any angle
 /// in the soft band demands more than `[limits]` allow (`TrajectorySpec::build_checked`:

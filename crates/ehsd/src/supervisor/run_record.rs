@@ -9,7 +9,7 @@ use tracing::{error, info, warn};
 
 use super::summary::{FaultEntry, Tracking, WarningEntry};
 use crate::estimate_watch::DeadTimeWatch;
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The run's record.
 #[derive(Default)]

@@ -5,7 +5,7 @@ use ehs_ctl::{FaultInfo, Status, TelemetryLine};
 use ehs_safety::{FaultKind, StopCategory};
 
 use super::Daemon;
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 impl Daemon {
     /// A one-line status for the terminal and the systemd status.
@@ -45,7 +45,7 @@ impl Daemon {
             ref_deg: r.ref_rad.to_degrees(),
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
-            estimates: r.estimates.online(),
+            estimates: crate::estimates::online(&r.estimates),
             warnings: self.record.warnings(),
             limits: Some(self.config.limits),
             config_sha256: self.config_sha256.clone(),

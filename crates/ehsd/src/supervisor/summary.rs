@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use super::sinks::SinkFailure;
 use super::{Daemon, exit};
-use crate::telemetry::StateCode;
+use ehs_loop::telemetry::StateCode;
 
 /// One fault as the summary lists it.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -119,7 +119,7 @@ impl Daemon {
             exec_time_us: self.rings.samples.exec_time(),
             faults: r.faults().to_vec(),
             max_abs_divergence_deg: r.divergence_peak_deg(),
-            estimates: r.last.estimates.online(),
+            estimates: crate::estimates::online(&r.last.estimates),
             warnings: r.raised().to_vec(),
             final_state,
             degraded: self.degraded,

@@ -16,8 +16,8 @@ use tracing::{error, info, warn};
 
 use super::backend::{self, DaemonBus, DaemonClock};
 use crate::control_socket::{Pending, SocketHandler};
-use crate::core::{Core, CoreConfig, SharedTrajectory};
-use crate::rt::{self, Channels, Clocks, Shared};
+use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
+use ehs_loop::rt::{self, Channels, Clocks, Shared};
 
 /// The control thread: it hands back what the loop owned, or why it failed.
 pub(crate) type ControlThread = JoinHandle<Result<rt::Exit<DaemonBus>, String>>;

@@ -1,4 +1,4 @@
-//! The real control loop (`ehsd::rt::run`) on its own thread, at SCHED_FIFO where
+//! The real control loop (`ehs_loop::rt::run`) on its own thread, at SCHED_FIFO where
 //! permitted, paced by a real wall clock, with the simulated joint behind the bus in
 //! lock-step on simulated time: for the no-allocation proof of the control thread and
 //! for the e-stop latency benchmark. Nothing here asserts how fast anything happens; the
@@ -11,17 +11,17 @@ use std::time::{Duration, Instant};
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_link::frame_view;
+use ehs_loop::bus::ControlBus;
+use ehs_loop::core::{Command, Core};
+use ehs_loop::rt::{Clocks, Shared, Update, run};
+use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, MonotonicClock, RtConfig};
-use ehsd::bus::ControlBus;
-use ehsd::core::{Command, Core};
-use ehsd::rt::{Clocks, Shared, Update, run};
 use ehsd::sim::SimBus;
 use ehsd::supervisor::backend::{DaemonBus, DaemonClock};
-use ehsd::telemetry::StateCode;
 use rtrb::{Consumer, Producer, RingBuffer};
 
-use ehsd::rt::Ends;
+use ehs_loop::rt::Ends;
 
 use super::setup;
 

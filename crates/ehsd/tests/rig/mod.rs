@@ -19,12 +19,12 @@ use std::time::Duration;
 use ehs_can::{MemoryBus, MemoryBusEnd};
 use ehs_control::ControllerParams;
 use ehs_link::{ControllerLink, JointNodeLink};
+use ehs_loop::core::{Core, CoreConfig, SharedTrajectory, Timing};
+use ehs_loop::telemetry::CycleRecord;
 use ehs_model::{DeadTime, Plant, PlantParams, PlantState, chamber_pressures_pa};
 use ehs_protocol::{FaultCode, NodeState, ProtocolConfig, SensorFrame, SensorStatus, ValveMode};
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
-use ehsd::core::{Core, CoreConfig, SharedTrajectory, Timing};
-use ehsd::telemetry::CycleRecord;
 
 pub const PERIOD_S: f64 = 1e-3;
 
@@ -173,11 +173,11 @@ impl Rig {
     /// Arms (100 valid frames) and starts.
     pub fn arm_and_start(&mut self) {
         self.core
-            .command(ehsd::core::Command::Arm, self.now_s)
+            .command(ehs_loop::core::Command::Arm, self.now_s)
             .expect("arm");
         self.run(110);
         self.core
-            .command(ehsd::core::Command::Start, self.now_s)
+            .command(ehs_loop::core::Command::Start, self.now_s)
             .expect("start");
     }
 
@@ -187,6 +187,6 @@ impl Rig {
 }
 
 /// Steps `rig` until a period's record is in `want`, at most `max` periods.
-pub fn run_until_state(rig: &mut Rig, want: ehsd::telemetry::StateCode, max: usize) -> bool {
+pub fn run_until_state(rig: &mut Rig, want: ehs_loop::telemetry::StateCode, max: usize) -> bool {
     (0..max).any(|_| rig.step().state == want)
 }

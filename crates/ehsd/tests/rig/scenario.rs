@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use ehs_config::Config;
-use ehsd::core::{Command, CoreConfig, SharedTrajectory};
+use ehs_loop::core::{Command, CoreConfig, SharedTrajectory};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 use ehsd::supervisor::backend::sim_joint;
-use ehsd::telemetry::{CycleRecord, StateCode};
 
 use super::setup::PERIOD_NS;
 use super::stepped::{Action, Outcome, Stepped};

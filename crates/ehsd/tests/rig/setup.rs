@@ -1,18 +1,18 @@
-//! What the loop rigs build before `ehsd::rt::run`: the simulated joint behind its bus,
+//! What the loop rigs build before `ehs_loop::rt::run`: the simulated joint behind its bus,
 //! a control core over a bus, and the loop's rings.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use ehs_control::ControllerParams;
+use ehs_loop::bus::ControlBus;
+use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
+use ehs_loop::rt::{Channels, Ends};
 use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
-use ehsd::bus::ControlBus;
-use ehsd::core::{Core, CoreConfig, SharedTrajectory};
-use ehsd::rt::{Channels, Ends};
 use ehsd::sim::{SimBus, SimJoint};
 
 pub const PERIOD_S: f64 = 1e-3;
@@ -85,5 +85,5 @@ pub fn core_with<B: ControlBus>(
 
 /// The loop's rings (`telemetry` records fit before the test must drain them).
 pub fn rings(telemetry: usize) -> (Channels, Ends) {
-    ehsd::rt::rings(16, 4, telemetry).expect("rings")
+    ehs_loop::rt::rings(16, 4, telemetry).expect("rings")
 }

@@ -1,4 +1,4 @@
-//! The real control loop (`ehsd::rt::run`) on the test's own thread, on simulated time.
+//! The real control loop (`ehs_loop::rt::run`) on the test's own thread, on simulated time.
 //!
 //! The wall clock is a [`Script`]: simulated time whose sleeps advance it at once and, on
 //! the way, perform the test's actions at their instants (operator commands, the
@@ -15,17 +15,17 @@ use std::sync::atomic::Ordering;
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_link::frame_view;
+use ehs_loop::bus::ControlBus;
+use ehs_loop::core::Command;
+use ehs_loop::rt::{Clocks, Reply, Shared, Update, run};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, CycleCounters, RtConfig, SampleRecorder, SimulatedClock};
-use ehsd::bus::ControlBus;
-use ehsd::core::Command;
-use ehsd::rt::{Clocks, Reply, Shared, Update, run};
 use ehsd::sim::{SimBus, SimJoint};
-use ehsd::telemetry::{CycleRecord, StateCode};
 use nix::errno::Errno;
 use rtrb::{Consumer, Producer, RingBuffer};
 
-use ehsd::rt::Ends;
+use ehs_loop::rt::Ends;
 
 use super::setup::{self, PERIOD_NS};
 
@@ -179,8 +179,8 @@ type OtherEnds = (
 pub struct Stepped {
     script: Script,
     control: SimulatedClock,
-    core: ehsd::core::Core<TestBus>,
-    channels: ehsd::rt::Channels,
+    core: ehs_loop::core::Core<TestBus>,
+    channels: ehs_loop::rt::Channels,
     /// The test's other ends, kept open.
     _ends: OtherEnds,
     protocol: ProtocolConfig,
@@ -230,8 +230,8 @@ impl Stepped {
     /// control clock unless `separate`.
     pub fn on(
         joint: &SimJoint,
-        cfg: ehsd::core::CoreConfig,
-        trajectory: ehsd::core::SharedTrajectory,
+        cfg: ehs_loop::core::CoreConfig,
+        trajectory: ehs_loop::core::SharedTrajectory,
         separate: bool,
     ) -> Self {
         let protocol = setup::protocol(&cfg.plant);

@@ -16,7 +16,7 @@ use tracing::info;
 use super::Sink;
 use super::disk_cap::Ledger;
 use super::row::{Row, writer};
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The black box of a run.
 pub struct BlackBox {

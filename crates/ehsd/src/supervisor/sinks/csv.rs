@@ -13,7 +13,7 @@ use ehs_config::Config;
 use super::Sink;
 use super::disk_cap::Ledger;
 use super::row::{Row, writer};
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 /// The telemetry CSV being written.
 pub struct TelemetryCsv {

@@ -21,7 +21,7 @@ use ehs_retention::{Claim, Fault, Manifest, Owner, Policy, RunFile};
 use tracing::{info, warn};
 
 use super::Sink;
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// Time between sweeps while running, s (on the records' clock).
 const SWEEP_EVERY_S: f64 = 10.0;

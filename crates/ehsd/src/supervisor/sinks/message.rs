@@ -4,7 +4,7 @@
 
 use ehs_telemetry::{Telemetry, finite};
 
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 /// `r` as the telemetry message.
 pub fn telemetry(r: &CycleRecord) -> Telemetry {

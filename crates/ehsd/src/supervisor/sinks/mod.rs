@@ -16,7 +16,7 @@ use ehs_telemetry::LatencyStats;
 use serde::Serialize;
 use tracing::error;
 
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 mod black_box;
 mod csv;

@@ -11,7 +11,7 @@ use ehs_plot::{Panel, Series, render};
 use tracing::info;
 
 use super::Sink;
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The plots sink: the history of the run, plotted into `DIR/ehsd-run.{png,svg}` at its end.
 pub struct Plots {

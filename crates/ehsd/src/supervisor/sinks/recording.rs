@@ -16,7 +16,7 @@ use serde::Serialize;
 use super::disk_cap::Ledger;
 use super::{Note, Sink, message};
 use crate::supervisor::run_record::fault_line;
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The recording being written.
 pub struct Recording {

@@ -3,7 +3,7 @@
 
 use serde::{Serialize, Serializer};
 
-use crate::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// A number written with `N` decimals (`NaN` as `NaN`).
 #[derive(Clone, Copy, Debug)]
@@ -102,8 +102,8 @@ pub fn writer<W: std::io::Write>(w: W) -> csv::Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimates::EstimateRecord;
     use ehs_control::{Estimates, Implausible};
+    use ehs_loop::estimates::EstimateRecord;
 
     fn csv_of(records: &[CycleRecord]) -> String {
         let mut w = writer(Vec::new());

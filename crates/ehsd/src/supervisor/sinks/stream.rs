@@ -9,7 +9,7 @@ use ehs_stream::Outcome;
 use tracing::{info, warn};
 
 use super::{Sink, message};
-use crate::telemetry::CycleRecord;
+use ehs_loop::telemetry::CycleRecord;
 
 /// The stream being sent.
 pub struct LiveStream {

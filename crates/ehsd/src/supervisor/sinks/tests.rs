@@ -1,7 +1,7 @@
 use std::path::Path;
 
 use super::*;
-use crate::telemetry::StateCode;
+use ehs_loop::telemetry::StateCode;
 
 /// A sink that fails at its `fail_at`-th record, counting what it took.
 struct Flaky {

@@ -25,11 +25,12 @@ use crate::bus::ControlBus;
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing, UpdateRefusal};
 use crate::telemetry::CycleRecord;
 
-/// Fault injection for the supervisor's tests (compiled only into the library's own
-/// unit tests, never into the daemon): while set, the control thread stalls at the top
-/// of each period, as a thread that is starved or hung would.
-#[cfg(test)]
-pub(crate) static STALL: AtomicBool = AtomicBool::new(false);
+/// Fault injection for the supervisor's tests (compiled only with the `stall-injection`
+/// feature, which only the daemon's test builds enable, never into the daemon): while
+/// set, the control thread stalls at the top of each period, as a thread that is
+/// starved or hung would.
+#[cfg(feature = "stall-injection")]
+pub static STALL: AtomicBool = AtomicBool::new(false);
 
 /// New settings for the control thread, applied whole at the start of a period or not at
 /// all (a reload is all or nothing). It comes back through the retired ring holding what
@@ -206,7 +207,7 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
     let mut scheduled_ns = t0_ns;
     let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
     while !shared.stop.load(Ordering::Acquire) {
-        #[cfg(test)]
+        #[cfg(feature = "stall-injection")]
         while STALL.load(Ordering::Acquire) {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
