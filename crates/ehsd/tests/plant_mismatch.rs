@@ -244,7 +244,7 @@ fn a_long_hold_freezes_the_estimates() {
     // As `ehsctl status` shows them (the push observer aside: it tracks disturbances).
     let shown = |e: &ehs_loop::estimates::EstimateRecord| ehs_ctl::OnlineEstimates {
         external_torque_nm: 0.0,
-        ..ehsd::estimates::online(&e)
+        ..ehsd::estimates::online(e)
     };
     assert_eq!(shown(&a), shown(&b));
     let push = run
