@@ -9,11 +9,12 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_control::{Controller, ControllerParams, Measurement, build};
 use ehs_link::ControllerLink;
 use ehs_model::{DeadTime, PlantParams};
 use ehs_protocol::{SensorFrame, ValveMode};
+use ehs_rt::SharedF64;
 use ehs_safety::{Fault, FaultKind, Limits, Machine, MachineParams, SafetyParams, State};
 use ehs_trajectory::{Blend, RefSample, Trajectory};
 
@@ -109,7 +110,7 @@ pub struct Timing {
 }
 
 /// The control core.
-pub struct Core<B: ControlBus> {
+pub struct Core<B: CanBus> {
     link: ControllerLink<B>,
     controller: Box<dyn Controller>,
     machine: Machine,
@@ -136,10 +137,13 @@ pub struct Core<B: ControlBus> {
     arm_allowed: bool,
     /// Displacement per radian A1*R of the nominal plant, m^3/rad (torque from P_L).
     a1r_m3_rad: f64,
+    /// The simulated joint's true angle, rad (the sim backend and tests only; the
+    /// record's `theta_true_rad`, never used by the control).
+    truth: Option<Arc<SharedF64>>,
     cycle: u64,
 }
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// A core in `Disabled`. Allocates (controller, histories): call before the
     /// control thread enters its loop.
     pub fn new(
@@ -180,10 +184,18 @@ impl<B: ControlBus> Core<B> {
             estop_requested,
             arm_allowed: true,
             a1r_m3_rad: cfg.plant.piston_area_m2() * cfg.plant.R,
+            truth: None,
             cycle: 0,
             link,
             cfg,
         }
+    }
+
+    /// Records the simulated joint's true angle from `truth` (which the simulation
+    /// publishes) in every period's `theta_true_rad`: simulator truth for the telemetry,
+    /// never seen by the control, and absent on a real joint.
+    pub fn set_truth(&mut self, truth: Arc<SharedF64>) {
+        self.truth = Some(truth);
     }
 
     /// Whether `Arm` is allowed (false after a failed start-up gate under `refuse`).

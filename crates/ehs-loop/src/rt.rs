@@ -4,7 +4,7 @@
 //! nothing and makes no blocking call: operator commands, updates and telemetry cross
 //! wait-free rings, shared status crosses atomics.
 //!
-//! The loop does not know which backend it drives: the bus ([`ControlBus`]) and the
+//! The loop does not know which backend it drives: the bus ([`CanBus`]) and the
 //! clocks ([`Clocks`]) are injected, so the code is the same for SocketCAN, for the
 //! simulated joint and for tests that drive it on simulated time.
 
@@ -21,9 +21,9 @@ use rtrb::{Consumer, Producer, RingBuffer};
 
 use nix::errno::Errno;
 
-use crate::bus::ControlBus;
 use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing, UpdateRefusal};
 use crate::telemetry::CycleRecord;
+use ehs_can::CanBus;
 
 /// Fault injection for the supervisor's tests (compiled only with the `stall-injection`
 /// feature, which only the daemon's test builds enable, never into the daemon): while
@@ -175,7 +175,7 @@ pub struct Clocks<W, C> {
 
 /// How the loop ended, and everything it owned: handed back so that the caller frees
 /// it, not the control thread (whose stack ends with the loop).
-pub struct Exit<B: ControlBus> {
+pub struct Exit<B: CanBus> {
     /// Deadline counters.
     pub counters: CycleCounters,
     /// The control core, with the bus.
@@ -188,7 +188,7 @@ pub struct Exit<B: ControlBus> {
 
 /// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
 /// `ehs_rt::apply_current_thread`.
-pub fn run<B: ControlBus, W: Clock, C: Clock>(
+pub fn run<B: CanBus, W: Clock, C: Clock>(
     mut core: Core<B>,
     clocks: Clocks<W, C>,
     rt: &RtConfig,
@@ -261,7 +261,7 @@ pub fn run<B: ControlBus, W: Clock, C: Clock>(
 }
 
 /// Applies the pending operator commands and replies to each.
-fn take_commands<B: ControlBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f64) {
+fn take_commands<B: CanBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f64) {
     while let Ok((seq, command)) = ch.commands.pop() {
         let result = core.command(command, now_s);
         let _ = ch.replies.push(Reply {
@@ -275,7 +275,7 @@ fn take_commands<B: ControlBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f6
 /// Retires what waits to be retired; then, if nothing waits any more (the retired ring
 /// may be full), applies at most one update (whole or not at all) and retires it with
 /// what it replaced and its outcome. Returns what still waits.
-fn take_update<B: ControlBus>(
+fn take_update<B: CanBus>(
     core: &mut Core<B>,
     ch: &mut Channels,
     waiting: Option<Box<Update>>,

@@ -111,7 +111,8 @@ pub struct CycleRecord {
     pub fault_value: f64,
     /// Measured (delayed) angle, rad (NaN: no valid frame yet).
     pub theta_meas_rad: f64,
-    /// True plant angle (simulated backend only; NaN on a real joint), rad.
+    /// True plant angle (a simulated joint's, through `Core::set_truth`; NaN on a real
+    /// joint), rad.
     pub theta_true_rad: f64,
     /// Angle the law acted on (predicted), rad.
     pub theta_used_rad: f64,

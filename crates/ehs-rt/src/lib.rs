@@ -8,7 +8,8 @@
 //!   measures wake-up latency and execution time, and detects overruns;
 //!   [`CycleStats`] judges deadlines on the RT thread. Neither allocates, locks, logs
 //!   or blocks (beyond the sleep itself). [`SimulatedClock`] is simulated time for a
-//!   loop in lock-step with a simulated plant, and for deterministic tests.
+//!   loop in lock-step with a simulated plant, and for deterministic tests;
+//!   [`SharedF64`] a value another thread reads without a lock.
 //! * Histograms: [`SampleSink`] ships fixed-size [`CycleSample`]s through a wait-free
 //!   ring to a non-RT [`SampleRecorder`] that keeps p50/p99/p99.9/max.
 //! * [`selftest`]: the loop without I/O, to compare with `cyclictest`.
@@ -20,6 +21,7 @@ mod config;
 mod probe;
 mod report;
 mod selftest;
+mod shared_f64;
 mod simulated;
 mod stats;
 mod timer;
@@ -32,6 +34,7 @@ pub use config::{
 pub use probe::{CpuCgroup, CpuGovernor, KernelCmdline, Rlimit, SystemInfo};
 pub use report::{ArmDecision, Gate, StartupReport};
 pub use selftest::{SELFTEST_SCHEMA_VERSION, SelftestError, SelftestResult, selftest};
+pub use shared_f64::SharedF64;
 pub use simulated::SimulatedClock;
 pub use stats::{
     ChannelError, CycleCounters, CycleSample, CycleStats, Deadline, Percentiles, SampleRecorder,

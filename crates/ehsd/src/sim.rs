@@ -23,9 +23,8 @@ use ehs_model::PlantParams;
 use ehs_node::node::{JointNode, NodeError, NodeOptions};
 use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
-use ehs_rt::SimulatedClock;
-
-use ehs_loop::bus::ControlBus;
+use ehs_rt::{SharedF64, SimulatedClock};
+use std::sync::Arc;
 
 /// Frames in flight each way; far more than one period's traffic.
 const RING_FRAMES: usize = 512;
@@ -61,6 +60,8 @@ pub struct SimBus {
     step_ns: u64,
     /// Simulated time of the node's next step; set at the first bus access.
     next_step_ns: Option<u64>,
+    /// The plant's true angle as of the last bus access, for the loop's record.
+    truth: Arc<SharedF64>,
 }
 
 impl SimBus {
@@ -86,6 +87,7 @@ impl SimBus {
             .map_err(|e| NodeError::Setting(format!("protocol: {e}")))?;
         let step_ns = u64::try_from(node.step_period().as_nanos())
             .map_err(|_| NodeError::Setting("node step out of range".into()))?;
+        let truth = Arc::new(SharedF64::new(node.plant_state().theta_rad));
         Ok(Self {
             node,
             link,
@@ -93,7 +95,15 @@ impl SimBus {
             clock,
             step_ns,
             next_step_ns: None,
+            truth,
         })
+    }
+
+    /// The plant's true (undelayed) angle, rad, as of the last bus access (the node has
+    /// run every step before it): simulator truth for the loop's record
+    /// (`Core::set_truth`), never a measurement.
+    pub fn truth(&self) -> Arc<SharedF64> {
+        self.truth.clone()
     }
 
     /// Runs the node's steps due before the current simulated time (allocation-free).
@@ -105,6 +115,7 @@ impl SimBus {
                 .step(&mut self.link, Duration::from_nanos(*next_ns));
             *next_ns += self.step_ns;
         }
+        self.truth.store(self.node.plant_state().theta_rad);
     }
 }
 
@@ -121,14 +132,6 @@ impl CanBus for SimBus {
 
     fn state(&self) -> BusState {
         self.controller.state()
-    }
-}
-
-impl ControlBus for SimBus {
-    /// The simulated plant's angle as of the last bus access (the node has run every
-    /// step before it), rad.
-    fn true_angle_rad(&self) -> Option<f64> {
-        Some(self.node.plant_state().theta_rad)
     }
 }
 
@@ -155,7 +158,7 @@ mod tests {
         clock.sleep_until_ns(1_500_000).expect("sim");
         assert!(frames(&mut bus) >= 1);
         assert_eq!(frames(&mut bus), 0);
-        assert_eq!(bus.true_angle_rad(), Some(0.0), "at rest, holding gravity");
+        assert_eq!(bus.truth().load(), 0.0, "at rest, holding gravity");
         assert_eq!(bus.node.stats().steps, 5);
         clock.sleep_until_ns(3_000_000).expect("sim");
         frames(&mut bus);

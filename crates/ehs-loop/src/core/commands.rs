@@ -1,7 +1,7 @@
 //! Operator commands (arm, start, stop, reset, e-stop) and the updates the supervisor
 //! hands over (trajectory, limits, gains), applied by the loop before the period runs.
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_control::{ControllerParams, Measurement};
 use ehs_protocol::EStopCause;
 use ehs_safety::{Fault, FaultKind, MachineParams, Refusal, Request, State};
@@ -59,7 +59,7 @@ impl std::fmt::Display for CoreRefusal {
     }
 }
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// Applies an operator command at `now_s`.
     pub fn command(&mut self, cmd: Command, now_s: f64) -> Result<(), CoreRefusal> {
         let request = match cmd {

@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_link::ControllerPoll;
 use ehs_protocol::SensorFrame;
 
@@ -33,7 +33,7 @@ impl Inbox {
     }
 }
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// Drains the bus without blocking into the inbox (frames stamped `now_s`).
     pub(super) fn drain_bus(&mut self, now_s: f64) {
         let poll = self.link.poll(Duration::from_secs_f64(now_s.max(0.0)));

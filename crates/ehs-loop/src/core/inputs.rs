@@ -2,15 +2,15 @@
 //! streak, age), the bus state, e-stop frames, the joint's heartbeat and the deadline
 //! monitor. The first fault found is kept.
 
-use crate::bus::ControlBus;
 use ehs_can::BusState;
+use ehs_can::CanBus;
 use ehs_protocol::{NodeState, SensorFrame};
 use ehs_safety::{Fault, FaultKind, State};
 
 use super::inbox::Inbox;
 use super::{Core, Timing};
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// Checks this period's inputs, keeping the first fault in `fault`, and tells the
     /// safety machine whether the sensor frame counts as valid; the sensor age, s.
     pub(super) fn check_inputs(

@@ -1,7 +1,7 @@
 //! Phase 4, the control law and the checks that need it (predictor divergence, tracking
 //! error, trip limits on the measured and the predicted state, the soft band).
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_control::{Implausible, Measurement};
 use ehs_protocol::SensorFrame;
 use ehs_safety::{Fault, FaultKind, JointReading, State};
@@ -10,7 +10,7 @@ use ehs_trajectory::{RefSample, Trajectory};
 use super::Core;
 use super::inputs::note;
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// While running or holding and no fault was found: the law on the reference and
     /// the checks that need it (faults into `fault`). The desired current, A (0 when
     /// not driving).

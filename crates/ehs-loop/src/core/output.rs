@@ -2,14 +2,14 @@
 //! (the valve command, the heartbeat at its period, one emergency frame per latched
 //! fault and, for an operator e-stop, an e-stop frame).
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_protocol::{EStopCause, FaultCode, ValveMode};
 use ehs_safety::{Drive, Fault, FaultKind, State};
 
 use super::codes::{fault_data, node_state, wire_fault_code};
 use super::{Core, Timing};
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// Phase 5: latches this period's `fault`, then what the valve gets from the safety
     /// machine: nothing, the limited current, or the ramp. An energising command
     /// computed from data older than the sensor timeout (`elapsed_s`, asked only then)

@@ -1,12 +1,12 @@
 //! Phase 7: the period's telemetry record.
 
-use crate::bus::ControlBus;
+use ehs_can::CanBus;
 use ehs_control::Measurement;
 
 use super::{Core, Timing};
 use crate::telemetry::{CycleRecord, StateCode};
 
-impl<B: ControlBus> Core<B> {
+impl<B: CanBus> Core<B> {
     /// The record of the period that measured `y`, commanded `current` and whose newest
     /// sensor frame was `sensor_age_s` old.
     pub(super) fn record(
@@ -24,7 +24,7 @@ impl<B: ControlBus> Core<B> {
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
             fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: y.theta_rad,
-            theta_true_rad: self.link.bus().true_angle_rad().unwrap_or(f64::NAN),
+            theta_true_rad: self.truth.as_ref().map_or(f64::NAN, |t| t.load()),
             theta_used_rad: self.controller.state_used().theta_rad,
             ref_rad: self.last_reference.pos_rad,
             current_a: current,

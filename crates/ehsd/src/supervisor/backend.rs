@@ -14,7 +14,6 @@ use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
 use nix::errno::Errno;
 
 use crate::sim::{SimBus, SimJoint};
-use ehs_loop::bus::ControlBus;
 
 /// One of the daemon's buses.
 pub enum DaemonBus {
@@ -77,6 +76,16 @@ pub fn sim_joint(config: &Config) -> SimJoint {
     }
 }
 
+impl DaemonBus {
+    /// The simulated joint's true angle, for the loop's record (`None` on a real bus).
+    pub fn truth(&self) -> Option<std::sync::Arc<ehs_rt::SharedF64>> {
+        match self {
+            Self::Socket(_) => None,
+            Self::Sim(b) => Some(b.truth()),
+        }
+    }
+}
+
 impl CanBus for DaemonBus {
     fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
         match self {
@@ -96,15 +105,6 @@ impl CanBus for DaemonBus {
         match self {
             Self::Socket(b) => b.state(),
             Self::Sim(b) => b.state(),
-        }
-    }
-}
-
-impl ControlBus for DaemonBus {
-    fn true_angle_rad(&self) -> Option<f64> {
-        match self {
-            Self::Socket(b) => b.true_angle_rad(),
-            Self::Sim(b) => b.true_angle_rad(),
         }
     }
 }

@@ -41,15 +41,19 @@ pub(crate) fn control_core(
     shared: &Shared,
 ) -> Result<(Core<DaemonBus>, DaemonClock)> {
     let (bus, control_clock) = backend::open(config)?;
+    let truth = bus.truth();
     let link = ControllerLink::new(bus, &config.protocol())
         .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
-    let core = Core::new(
+    let mut core = Core::new(
         link,
         CoreConfig::from_config(config),
         trajectory.clone(),
         config.realtime.max_consecutive_overruns,
         shared.estop.clone(),
     );
+    if let Some(truth) = truth {
+        core.set_truth(truth);
+    }
     Ok((core, control_clock))
 }
 

@@ -11,7 +11,6 @@ use std::time::{Duration, Instant};
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_link::frame_view;
-use ehs_loop::bus::ControlBus;
 use ehs_loop::core::{Command, Core};
 use ehs_loop::rt::{Clocks, Shared, Update, run};
 use ehs_loop::telemetry::StateCode;
@@ -74,12 +73,6 @@ impl CanBus for RecordingBus {
     }
 }
 
-impl ControlBus for RecordingBus {
-    fn true_angle_rad(&self) -> Option<f64> {
-        self.inner.true_angle_rad()
-    }
-}
-
 /// The test's ends of a [`RecordingBus`].
 pub struct Recorder {
     pub inject: Producer<Frame>,
@@ -127,12 +120,14 @@ impl Loop {
     pub fn daemon_sim() -> Self {
         let plant = setup::plant();
         let (joint, clock) = setup::joint(&plant);
+        let truth = joint.truth();
         let shared = Arc::new(Shared::default());
-        let core = setup::core(
+        let mut core = setup::core(
             DaemonBus::Sim(Box::new(joint)),
             &plant,
             shared.estop.clone(),
         );
+        core.set_truth(truth);
         let clocks = Clocks {
             wall: MonotonicClock,
             control: DaemonClock::Simulated(clock),
@@ -145,6 +140,7 @@ impl Loop {
     pub fn recording<W: Clock + Send + 'static>(wall: W) -> (Self, Recorder) {
         let plant = setup::plant();
         let (joint, clock) = setup::joint(&plant);
+        let truth = joint.truth();
         let (inject, inject_rx) = RingBuffer::new(16);
         let (events_tx, events) = RingBuffer::new(1 << 16);
         let bus = RecordingBus {
@@ -153,7 +149,8 @@ impl Loop {
             events: events_tx,
         };
         let shared = Arc::new(Shared::default());
-        let core = setup::core(bus, &plant, shared.estop.clone());
+        let mut core = setup::core(bus, &plant, shared.estop.clone());
+        core.set_truth(truth);
         let clocks = Clocks {
             wall,
             control: clock,
@@ -169,7 +166,7 @@ impl Loop {
     /// Starts `rt::run` on its own thread and waits until sensor frames flow.
     fn spawn<B, W, C>(core: Core<B>, clocks: Clocks<W, C>, shared: Arc<Shared>) -> Self
     where
-        B: ControlBus + Send + 'static,
+        B: CanBus + Send + 'static,
         W: Clock + Send + 'static,
         C: Clock + Send + 'static,
     {

@@ -4,8 +4,8 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
+use ehs_can::CanBus;
 use ehs_control::ControllerParams;
-use ehs_loop::bus::ControlBus;
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
 use ehs_loop::rt::{Channels, Ends};
 use ehs_model::PlantParams;
@@ -68,12 +68,12 @@ pub fn gentle_sine() -> SharedTrajectory {
 
 /// A control core over `bus`: a gentle sine, quick arming, deadline faults off (the
 /// loop rigs test what the loop does, not how fast the machine is).
-pub fn core<B: ControlBus>(bus: B, plant: &PlantParams, estop: Arc<AtomicBool>) -> Core<B> {
+pub fn core<B: CanBus>(bus: B, plant: &PlantParams, estop: Arc<AtomicBool>) -> Core<B> {
     core_with(bus, core_config(plant), gentle_sine(), estop)
 }
 
 /// A control core over `bus` with `cfg` and `trajectory`, deadline faults off.
-pub fn core_with<B: ControlBus>(
+pub fn core_with<B: CanBus>(
     bus: B,
     cfg: CoreConfig,
     trajectory: SharedTrajectory,

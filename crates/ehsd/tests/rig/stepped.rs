@@ -15,7 +15,6 @@ use std::sync::atomic::Ordering;
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_link::frame_view;
-use ehs_loop::bus::ControlBus;
 use ehs_loop::core::Command;
 use ehs_loop::rt::{Clocks, Reply, Shared, Update, run};
 use ehs_loop::telemetry::{CycleRecord, StateCode};
@@ -161,12 +160,6 @@ impl CanBus for TestBus {
     }
 }
 
-impl ControlBus for TestBus {
-    fn true_angle_rad(&self) -> Option<f64> {
-        self.inner.true_angle_rad()
-    }
-}
-
 /// The ends of the rings a stepped loop's test keeps open but does not use.
 type OtherEnds = (
     Consumer<Reply>,
@@ -236,6 +229,7 @@ impl Stepped {
     ) -> Self {
         let protocol = setup::protocol(&cfg.plant);
         let (joint, control) = setup::sim_joint(joint, &protocol);
+        let truth = joint.truth();
         let time = if separate {
             SimulatedClock::new(0)
         } else {
@@ -249,7 +243,8 @@ impl Stepped {
             sent: Vec::new(),
         };
         let shared = Arc::new(Shared::default());
-        let core = setup::core_with(bus, cfg, trajectory, shared.estop.clone());
+        let mut core = setup::core_with(bus, cfg, trajectory, shared.estop.clone());
+        core.set_truth(truth);
         let (channels, ends) = setup::rings(16);
         let Ends {
             commands,
