@@ -43,7 +43,8 @@ mod stream;
 
 pub use codec::{DecodeError, EncodeError, decode, encode};
 pub use config::{
-    DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, ProtocolConfig, Timing,
+    DataIdList, DataIds, Invalid, MAX_STANDARD_ID, MessageIds, NODE_ID_STRIDE, NODE_IDS,
+    ProtocolConfig, Timing,
 };
 /// The frame vocabulary the decoder reads and [`RawFrame`] implements.
 pub use embedded_can;

@@ -1,7 +1,9 @@
-//! The protocol's message streams: one per CAN ID.
+//! The protocol's message streams: one per CAN ID and joint.
 
 /// One E2E-protected message stream: one CAN ID, one transmitter, one alive
-/// counter sequence and one data ID list.
+/// counter sequence and one data ID list. A [per-node](Self::is_per_node)
+/// stream exists once per joint (node id) on a bus, each copy with its own
+/// CAN ID and data ID list; a shared one exists once.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Stream {
     /// E-stop from the external button node.
@@ -55,6 +57,14 @@ impl Stream {
             Self::HeartbeatController => "HeartbeatController",
             Self::HeartbeatJoint => "HeartbeatJoint",
         }
+    }
+
+    /// Whether every joint (node id) has its own copy of this stream, with
+    /// its own CAN ID and data ID list (`docs/protocol.md`, "Joints"): all
+    /// but the e-stops of the button and of the operator tool, which have
+    /// one sender each for all joints and which every joint receives.
+    pub const fn is_per_node(self) -> bool {
+        !matches!(self, Self::EStopButton | Self::EStopOperator)
     }
 
     /// Whether this is one of the e-stop streams.

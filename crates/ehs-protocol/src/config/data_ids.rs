@@ -2,11 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::stream::Stream;
+
 /// A data ID list: entry `c` is appended to the CRC input of a frame whose
 /// alive counter is `c`.
 pub type DataIdList = [u8; 16];
 
 /// E2E Profile 2 data ID lists of the streams (`[bus.data_ids]`).
+///
+/// These are node id 1's; another joint's per-node streams use these lists
+/// XOR (node id - 1) (`ProtocolConfig::for_node`).
 ///
 /// Defaults: one data ID per stream at every counter, 0x10 (estop_button)
 /// through 0xA0 (heartbeat_joint) in field order. A constant list keeps the
@@ -52,6 +57,24 @@ impl Default for DataIds {
             sensor: [0x80; 16],
             heartbeat_controller: [0x90; 16],
             heartbeat_joint: [0xA0; 16],
+        }
+    }
+}
+
+impl DataIds {
+    /// The list field of `stream`.
+    pub(super) fn get_mut(&mut self, stream: Stream) -> &mut DataIdList {
+        match stream {
+            Stream::EStopButton => &mut self.estop_button,
+            Stream::EStopOperator => &mut self.estop_operator,
+            Stream::EStopController => &mut self.estop_controller,
+            Stream::EStopJoint => &mut self.estop_joint,
+            Stream::EmergencyController => &mut self.emergency_controller,
+            Stream::EmergencyJoint => &mut self.emergency_joint,
+            Stream::ValveCommand => &mut self.valve_command,
+            Stream::Sensor => &mut self.sensor,
+            Stream::HeartbeatController => &mut self.heartbeat_controller,
+            Stream::HeartbeatJoint => &mut self.heartbeat_joint,
         }
     }
 }

@@ -2,10 +2,15 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::stream::Stream;
+
 /// Largest standard (11-bit) CAN identifier.
 pub const MAX_STANDARD_ID: u16 = 0x7FF;
 
 /// Standard CAN IDs of the streams (`[bus.ids]`). Lower ID = higher priority.
+///
+/// These are node id 1's; another joint's per-node streams are offset from
+/// them (`ProtocolConfig::for_node`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MessageIds {
@@ -44,6 +49,24 @@ impl Default for MessageIds {
             sensor: 0x101,
             heartbeat_controller: 0x701,
             heartbeat_joint: 0x702,
+        }
+    }
+}
+
+impl MessageIds {
+    /// The ID field of `stream`.
+    pub(super) fn get_mut(&mut self, stream: Stream) -> &mut u16 {
+        match stream {
+            Stream::EStopButton => &mut self.estop_button,
+            Stream::EStopOperator => &mut self.estop_operator,
+            Stream::EStopController => &mut self.estop_controller,
+            Stream::EStopJoint => &mut self.estop_joint,
+            Stream::EmergencyController => &mut self.emergency_controller,
+            Stream::EmergencyJoint => &mut self.emergency_joint,
+            Stream::ValveCommand => &mut self.valve_command,
+            Stream::Sensor => &mut self.sensor,
+            Stream::HeartbeatController => &mut self.heartbeat_controller,
+            Stream::HeartbeatJoint => &mut self.heartbeat_joint,
         }
     }
 }

@@ -1,12 +1,15 @@
 //! Bus configuration: CAN IDs, E2E data ID lists, scaling and timing.
 //!
 //! This is the daemon's TOML `[bus]` section, one file per subsection
-//! ([`ids`], [`data_ids`], [`timing`]) and the rules in [`validate`]. Every
-//! key except `rated_current_a` has a documented default; unknown keys are
+//! ([`ids`], [`data_ids`], [`timing`]), the per-joint IDs derived from it
+//! ([`nodes`]) and the rules in [`validate`] and [`rules`]. Every key
+//! except `rated_current_a` has a documented default; unknown keys are
 //! rejected.
 
 mod data_ids;
 mod ids;
+mod nodes;
+mod rules;
 mod timing;
 mod validate;
 
@@ -21,6 +24,7 @@ use crate::stream::Stream;
 
 pub use data_ids::{DataIdList, DataIds};
 pub use ids::{MAX_STANDARD_ID, MessageIds};
+pub use nodes::{NODE_ID_STRIDE, NODE_IDS};
 pub use timing::Timing;
 pub use validate::Invalid;
 
@@ -36,7 +40,16 @@ const fn default_stray_interval_frames() -> u8 {
     16
 }
 
+const fn default_node_id() -> u8 {
+    1
+}
+
 /// The protocol configuration (the daemon's `[bus]` section).
+///
+/// As loaded it is node id 1's, and the base of the others':
+/// [`for_node`](Self::for_node) derives the configuration a joint's link
+/// uses, [`validate_nodes`](Self::validate_nodes) checks the joints of one
+/// bus together.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProtocolConfig {
@@ -69,6 +82,11 @@ pub struct ProtocolConfig {
     /// Periods and timeouts.
     #[serde(default)]
     pub timing: Timing,
+    /// The joint whose IDs and data IDs `ids` and `data_ids` are: 1 as
+    /// loaded, another only in a configuration made by `for_node`. Not part
+    /// of the TOML.
+    #[serde(skip, default = "default_node_id")]
+    node_id: u8,
 }
 
 impl ProtocolConfig {
@@ -82,6 +100,7 @@ impl ProtocolConfig {
             ids: MessageIds::default(),
             data_ids: DataIds::default(),
             timing: Timing::default(),
+            node_id: default_node_id(),
         }
     }
 

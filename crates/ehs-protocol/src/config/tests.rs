@@ -1,6 +1,6 @@
 //! Tests of the configuration's accessors and validation rules.
 
-use super::validate::undetected_counter_flip;
+use super::rules::undetected_counter_flip;
 use super::*;
 
 fn cfg() -> ProtocolConfig {
@@ -170,5 +170,53 @@ fn rejects_bad_timing() {
         let mut c = cfg();
         mutate(&mut c.timing);
         assert_eq!(rejected(&c), key);
+    }
+}
+
+/// Why a joint's data IDs are the list XOR (node id - 1) and not + (node id
+/// - 1): XOR keeps every difference between entries, on which alone the
+/// detection of counter-bit flips depends; adding can carry and change them.
+#[test]
+fn node_data_ids_keep_the_counter_flip_detection_of_the_list() {
+    let counting: DataIdList = core::array::from_fn(|i| i as u8);
+    assert_eq!(undetected_counter_flip(&counting), None);
+    assert_eq!(
+        undetected_counter_flip(&counting.map(|d| d + 1)),
+        Some((0, 8, 38)),
+        "adding 1 would break a valid list"
+    );
+    // Lists from a fixed pseudo-random sequence, valid or not: XOR with
+    // every node's mask finds exactly the same undetected flip, if any.
+    let mut x: u32 = 0x1234_5678;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        x as u8
+    };
+    let mut lists: Vec<DataIdList> = vec![counting, [0x42; 16]];
+    lists.extend((0..40).map(|i| match i % 4 {
+        // Few distinct entries, so that some lists are valid.
+        0 => core::array::from_fn(|_| next() & 0xF0),
+        1 => [next(); 16].map(|d| d ^ (next() & 0x01)),
+        _ => core::array::from_fn(|_| next()),
+    }));
+    let valid = lists
+        .iter()
+        .filter(|l| undetected_counter_flip(l).is_none())
+        .count();
+    assert!(
+        valid >= 3 && valid < lists.len(),
+        "{valid} of {} valid",
+        lists.len()
+    );
+    for list in &lists {
+        for node_mask in 1..=3u8 {
+            assert_eq!(
+                undetected_counter_flip(&list.map(|d| d ^ node_mask)),
+                undetected_counter_flip(list),
+                "{list:02x?} ^ {node_mask}"
+            );
+        }
     }
 }
