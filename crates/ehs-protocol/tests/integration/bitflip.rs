@@ -3,8 +3,6 @@
 //! is every double- and (with the default constant data IDs) triple-bit
 //! flip.
 
-use std::collections::BTreeMap;
-
 use ehs_protocol::{DecodeError, Message, RawFrame, decode, encode};
 
 use crate::common;
@@ -42,15 +40,6 @@ fn run(messages: &[Message], patterns: &[Vec<usize>]) -> (usize, usize) {
     (tried, rejected)
 }
 
-fn one_per_stream() -> Vec<Message> {
-    let mut seen = BTreeMap::new();
-    for msg in common::edge_cases() {
-        seen.entry(msg.stream().name()).or_insert(msg);
-    }
-    assert_eq!(seen.len(), ehs_protocol::Stream::ALL.len());
-    seen.into_values().collect()
-}
-
 #[test]
 fn every_single_bit_flip_of_every_frame_type_is_rejected() {
     let mut messages = common::edge_cases();
@@ -84,7 +73,7 @@ fn every_double_bit_flip_is_rejected() {
         }
     }
     assert_eq!(patterns.len(), 2016);
-    let messages = one_per_stream();
+    let messages = common::one_per_stream();
     let (tried, rejected) = run(&messages, &patterns);
     assert_eq!(tried, messages.len() * 16 * 2016);
     assert_eq!(rejected, tried);
@@ -103,7 +92,7 @@ fn every_triple_bit_flip_is_rejected_with_default_data_ids() {
     assert_eq!(patterns.len(), 41_664);
     // The CRC outcome does not depend on the payload layout, only on the
     // counter and the (here constant) data ID list: one stream per layout.
-    let messages: Vec<_> = one_per_stream()
+    let messages: Vec<_> = common::one_per_stream()
         .into_iter()
         .filter(|m| {
             matches!(

@@ -4,7 +4,7 @@
 use ehs_protocol::embedded_can::{Frame, Id, StandardId};
 use ehs_protocol::{
     EStop, EStopCause, EStopSource, Emergency, FaultCode, Heartbeat, Message, Node, NodeState,
-    ProtocolConfig, SensorFrame, SensorStatus, ValveCommand, ValveMode,
+    ProtocolConfig, SensorFrame, SensorStatus, Stream, ValveCommand, ValveMode,
 };
 use proptest::prelude::*;
 use proptest::strategy::ValueTree;
@@ -15,6 +15,13 @@ pub const RATED_A: f64 = 1.3;
 
 pub fn cfg() -> ProtocolConfig {
     ProtocolConfig::new(RATED_A)
+}
+
+/// The test config of joint `node_id` (1..=4).
+pub fn node_cfg(node_id: u8) -> ProtocolConfig {
+    cfg()
+        .for_node(node_id)
+        .unwrap_or_else(|e| panic!("node {node_id}: {e}"))
 }
 
 /// `raw` as a standard ID; panics above 0x7FF.
@@ -245,6 +252,21 @@ pub fn edge_cases() -> Vec<Message> {
         }));
     }
     v
+}
+
+/// One message of every stream, in `Stream::ALL` order: the first edge case
+/// of each.
+pub fn one_per_stream() -> Vec<Message> {
+    let cases = edge_cases();
+    Stream::ALL
+        .iter()
+        .map(|&s| {
+            *cases
+                .iter()
+                .find(|m| m.stream() == s)
+                .unwrap_or_else(|| panic!("no edge case of {}", s.name()))
+        })
+        .collect()
 }
 
 /// One DBC signal value expected in an encoded frame.
