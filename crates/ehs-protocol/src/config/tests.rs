@@ -173,9 +173,10 @@ fn rejects_bad_timing() {
     }
 }
 
-/// Why a joint's data IDs are the list XOR (node id - 1) and not + (node id
-/// - 1): XOR keeps every difference between entries, on which alone the
-/// detection of counter-bit flips depends; adding can carry and change them.
+/// Why a joint's data IDs are the list XOR (node id − 1) and not the list
+/// plus (node id − 1): XOR keeps every difference between entries, on which
+/// alone the detection of counter-bit flips depends; adding can carry and
+/// change them.
 #[test]
 fn node_data_ids_keep_the_counter_flip_detection_of_the_list() {
     let counting: DataIdList = core::array::from_fn(|i| i as u8);

@@ -24,6 +24,17 @@ pub fn node_cfg(node_id: u8) -> ProtocolConfig {
         .unwrap_or_else(|e| panic!("node {node_id}: {e}"))
 }
 
+/// The DBC message name of `stream` on joint `node_id`: the stream's name
+/// on node id 1 and for a shared stream, with the suffix `_N2`..`_N4` on
+/// the other joints.
+pub fn message_name(stream: Stream, node_id: u8) -> String {
+    if node_id == 1 || !stream.is_per_node() {
+        stream.name().to_owned()
+    } else {
+        format!("{}_N{node_id}", stream.name())
+    }
+}
+
 /// `raw` as a standard ID; panics above 0x7FF.
 pub fn standard_id(raw: u16) -> StandardId {
     StandardId::new(raw).unwrap_or_else(|| panic!("0x{raw:X} is not a standard ID"))

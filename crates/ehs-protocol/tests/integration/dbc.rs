@@ -5,11 +5,11 @@ use std::collections::BTreeSet;
 
 use can_dbc::{AttributeValue, ByteOrder, Dbc, MessageId, Signal, ValueDescription, ValueType};
 use ehs_protocol::{
-    EStopCause, EStopSource, FaultCode, NodeState, ProtocolConfig, Stream, ValveMode, decode,
-    encode,
+    EStopCause, EStopSource, FaultCode, NODE_IDS, NodeState, ProtocolConfig, Stream, ValveMode,
+    decode, encode,
 };
 
-use crate::common::{self, close, expected_signals};
+use crate::common::{self, close, expected_signals, message_name};
 
 pub const DBC_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/ehs.dbc");
 
@@ -129,35 +129,83 @@ fn big_endian_extractor_matches_a_known_layout() {
     assert_eq!(bit_mask(&y), 0xF << 16);
 }
 
+/// The DBC name of joint `node_id`'s valve/joint node.
+fn joint(node_id: u8) -> String {
+    if node_id == 1 {
+        "JOINT".to_owned()
+    } else {
+        format!("JOINT_N{node_id}")
+    }
+}
+
+/// Every stream on a bus with all four joints, each once: (stream, node
+/// id, that joint's config). Shared streams are listed with node id 1.
+fn bus_streams() -> Vec<(Stream, u8, ProtocolConfig)> {
+    NODE_IDS
+        .flat_map(|n| {
+            let cfg = common::node_cfg(n);
+            Stream::ALL
+                .into_iter()
+                .filter(move |s| n == 1 || s.is_per_node())
+                .map(move |s| (s, n, cfg))
+        })
+        .collect()
+}
+
 #[test]
-fn dbc_lists_every_stream_with_its_id_sender_and_timing() {
+fn dbc_lists_every_stream_of_every_node_with_its_id_sender_and_timing() {
     let dbc = dbc();
-    let cfg = common::cfg();
     let nodes: BTreeSet<_> = dbc.nodes.iter().map(|n| n.0.as_str()).collect();
     assert_eq!(
         nodes,
-        BTreeSet::from(["EHSD", "JOINT", "ESTOP_BUTTON", "EHSCTL"])
+        BTreeSet::from([
+            "EHSD",
+            "JOINT",
+            "JOINT_N2",
+            "JOINT_N3",
+            "JOINT_N4",
+            "ESTOP_BUTTON",
+            "EHSCTL"
+        ])
     );
-    assert_eq!(dbc.messages.len(), Stream::ALL.len());
-    for stream in Stream::ALL {
+    let streams = bus_streams();
+    assert_eq!(streams.len(), 2 + 8 * 4);
+    assert_eq!(dbc.messages.len(), streams.len());
+    for (stream, node_id, cfg) in streams {
         let id = std_id(&cfg, stream);
+        let name = message_name(stream, node_id);
         let msg = dbc
             .messages
             .iter()
             .find(|m| m.id == id)
-            .unwrap_or_else(|| panic!("{} (0x{:03X}) missing", stream.name(), cfg.id(stream)));
-        assert_eq!(msg.name, stream.name());
-        assert_eq!(msg.size, 8, "{}", msg.name);
+            .unwrap_or_else(|| panic!("{name} (0x{:03X}) missing", cfg.id(stream)));
+        assert_eq!(msg.name, name);
+        assert_eq!(msg.size, 8, "{name}");
         let sender = match stream {
-            Stream::EStopButton => "ESTOP_BUTTON",
-            Stream::EStopOperator => "EHSCTL",
+            Stream::EStopButton => "ESTOP_BUTTON".to_owned(),
+            Stream::EStopOperator => "EHSCTL".to_owned(),
             Stream::EStopController
             | Stream::EmergencyController
             | Stream::ValveCommand
-            | Stream::HeartbeatController => "EHSD",
-            _ => "JOINT",
+            | Stream::HeartbeatController => "EHSD".to_owned(),
+            _ => joint(node_id),
         };
-        assert_eq!(msg.transmitter.as_deref(), Some(sender), "{}", msg.name);
+        assert_eq!(msg.transmitter.as_deref(), Some(sender.as_str()), "{name}");
+        // A joint's per-node stream goes to or comes from that joint only;
+        // the shared e-stops go to every joint.
+        let joints: BTreeSet<String> = msg
+            .signals
+            .iter()
+            .flat_map(|s| s.receivers.iter().cloned())
+            .chain(msg.transmitter.clone())
+            .filter(|n| n.starts_with("JOINT"))
+            .collect();
+        let expected: BTreeSet<String> = if stream.is_per_node() {
+            BTreeSet::from([joint(node_id)])
+        } else {
+            NODE_IDS.map(joint).collect()
+        };
+        assert_eq!(joints, expected, "{name} joints");
 
         let ms = |d: Option<core::time::Duration>| d.map(|d| d.as_millis() as u64);
         let cycle = if stream.is_estop() {
@@ -168,14 +216,12 @@ fn dbc_lists_every_stream_with_its_id_sender_and_timing() {
         assert_eq!(
             int_attribute(&dbc, id, "GenMsgCycleTime").filter(|&c| c != 0),
             cycle,
-            "{} GenMsgCycleTime",
-            msg.name
+            "{name} GenMsgCycleTime"
         );
         assert_eq!(
             int_attribute(&dbc, id, "RxTimeoutMs").filter(|&c| c != 0),
             ms(cfg.timeout(stream)),
-            "{} RxTimeoutMs",
-            msg.name
+            "{name} RxTimeoutMs"
         );
         let data_ids = cfg
             .data_ids(stream)
@@ -186,32 +232,33 @@ fn dbc_lists_every_stream_with_its_id_sender_and_timing() {
         assert_eq!(
             dbc.resolved_message_attribute(id, "E2EDataIDs"),
             Some(&AttributeValue::String(data_ids)),
-            "{} E2EDataIDs",
-            msg.name
+            "{name} E2EDataIDs"
         );
         for signal in ["Crc", "Counter"] {
             assert!(
                 dbc.signal_comment(id, signal)
                     .is_some_and(|c| !c.is_empty()),
-                "{}.{signal} has no comment",
-                msg.name
+                "{name}.{signal} has no comment"
             );
         }
-        assert!(
-            dbc.message_comment(id).is_some(),
-            "{} has no comment",
-            msg.name
-        );
+        assert!(dbc.message_comment(id).is_some(), "{name} has no comment");
     }
 }
 
+/// The value table of `signal` in every message of `stream`, of every node.
 fn assert_table(dbc: &Dbc, stream: Stream, signal: &str, expected: Vec<(i64, String)>) {
-    let cfg = common::cfg();
-    let mut got = choices(dbc, std_id(&cfg, stream), signal);
-    got.sort();
     let mut expected = expected;
     expected.sort();
-    assert_eq!(got, expected, "VAL_ of {}.{signal}", stream.name());
+    for (_, node_id, cfg) in bus_streams().into_iter().filter(|b| b.0 == stream) {
+        let mut got = choices(dbc, std_id(&cfg, stream), signal);
+        got.sort();
+        assert_eq!(
+            got,
+            expected,
+            "VAL_ of {}.{signal}",
+            message_name(stream, node_id)
+        );
+    }
 }
 
 fn table<T: core::fmt::Debug + Copy>(all: &[T], raw: fn(T) -> u8) -> Vec<(i64, String)> {
@@ -277,19 +324,20 @@ fn dbc_value_tables_match_the_rust_enums() {
     }
 }
 
-/// Every frame the codec produces reads back, through the DBC's signal
-/// definitions, as the physical values the codec decodes; no bit outside
-/// a DBC signal is set; values lie within the DBC ranges unless they are a
-/// described special value.
+/// Every frame the codec produces, for every node id, reads back, through
+/// the DBC's signal definitions of that node's message, as the physical
+/// values the codec decodes; no bit outside a DBC signal is set; values lie
+/// within the DBC ranges unless they are a described special value.
 #[test]
 fn dbc_decodes_every_encoded_frame_to_the_same_physical_values() {
     let dbc = dbc();
-    let cfg = common::cfg();
     let mut messages = common::edge_cases();
     messages.extend(common::draw(common::any_message(), 500));
     let mut checked = 0;
     for (n, original) in messages.iter().enumerate() {
         let counter = (n % 16) as u8;
+        let node_id = (n % 4) as u8 + 1;
+        let cfg = common::node_cfg(node_id);
         let frame = encode(original, counter, &cfg).unwrap_or_else(|e| panic!("{e}"));
         let (msg, _) = decode(&frame, &cfg).unwrap_or_else(|e| panic!("{e}"));
         let id = MessageId::Standard(frame.id.as_raw());
@@ -298,6 +346,7 @@ fn dbc_decodes_every_encoded_frame_to_the_same_physical_values() {
             .iter()
             .find(|m| m.id == id)
             .unwrap_or_else(|| panic!("0x{:03X} not in DBC", frame.id.as_raw()));
+        assert_eq!(dbc_msg.name, message_name(msg.stream(), node_id));
         let expected = expected_signals(&msg, counter, frame.data[0], cfg.rated_current_a);
         assert_eq!(
             dbc_msg

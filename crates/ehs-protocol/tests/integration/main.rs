@@ -5,6 +5,7 @@ mod cantools;
 mod common;
 mod config;
 mod dbc;
+mod dbc_render;
 mod nodes;
 mod receiver;
 mod roundtrip;
