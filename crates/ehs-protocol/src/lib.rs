@@ -12,6 +12,10 @@
 //!   alive-counter sequence, and counts every [`Classification`].
 //! - [`ProtocolConfig`] is the daemon's `[bus]` TOML section; call
 //!   [`ProtocolConfig::validate`] after loading it.
+//! - Up to four joints (node ids 1..=4) share a bus, each with its own CAN
+//!   IDs and data IDs: [`ProtocolConfig::for_node`] derives a joint's
+//!   configuration, [`ProtocolConfig::validate_nodes`] checks the joints of
+//!   one bus together.
 //!
 //! The wire format is specified in `docs/protocol.md` and `config/ehs.dbc`.
 //!

@@ -43,7 +43,9 @@ impl Stream {
         Self::HeartbeatJoint,
     ];
 
-    /// The message name used in `config/ehs.dbc` and in logs.
+    /// The message name used in `config/ehs.dbc` and in logs: node id 1's
+    /// (and a shared stream's); the DBC names the per-node streams of node
+    /// ids 2..=4 with the suffix `_N2`..`_N4`.
     pub const fn name(self) -> &'static str {
         match self {
             Self::EStopButton => "EStopButton",
