@@ -48,7 +48,8 @@ impl ProtocolConfig {
     /// `for_node` (derive every joint's from the loaded `[bus]`
     /// configuration), or if a derived ID is not an 11-bit ID. The other
     /// rules are [`validate_nodes`](Self::validate_nodes)'s, over all
-    /// joints of a bus.
+    /// joints of a bus. The node id is not part of the TOML: serialise the
+    /// loaded configuration, not a derived one.
     pub fn for_node(&self, node_id: u8) -> Result<Self, Invalid> {
         self.check_loaded()?;
         check_node_id(node_id)?;
