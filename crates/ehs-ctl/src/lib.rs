@@ -48,7 +48,7 @@ mod protocol;
 mod server;
 mod status;
 
-pub use client::{Client, ClientError, MAX_RESPONSE_BYTES, REPLY_TIMEOUT};
+pub use client::{Client, ClientError, MAX_RESPONSE_BYTES, REPLY_TIMEOUT, send_estop};
 pub use protocol::{
     DEFAULT_TELEMETRY_HZ, MAX_REQUEST_BYTES, MAX_TELEMETRY_HZ, MAX_UPLOAD_BYTES, Request,
     RequestError, Response, SCHEMA_VERSION, SchemaError, check_response_schema, is_csv_path,
@@ -56,7 +56,7 @@ pub use protocol::{
 pub use server::{
     Access, AccessError, BindError, CLIENT_TIMEOUT, Clock, DEFAULT_CONNECTIONS_PER_UID,
     ESTOP_GRACE, Handler, Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS,
-    MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup, Peer, Server, SystemClock,
+    MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup, Peer, QUIET_GRACE, Server, SystemClock,
 };
 pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
 
@@ -64,3 +64,13 @@ pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, War
 pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";
 /// The socket's default permission bits: owner and group may connect.
 pub const DEFAULT_SOCKET_MODE: u32 = 0o660;
+
+/// The e-stop socket of the control socket `socket`: `SOCKET.estop` beside it (e.g.
+/// `/run/ehsd/ehsd.sock.estop`), a datagram socket that takes only `estop`, so that
+/// nothing on the control socket can crowd an e-stop out ([`Server::bind`] creates
+/// it, [`send_estop`] uses it).
+pub fn estop_socket_path(socket: &std::path::Path) -> std::path::PathBuf {
+    let mut name = socket.as_os_str().to_owned();
+    name.push(".estop");
+    name.into()
+}

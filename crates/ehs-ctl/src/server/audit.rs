@@ -1,6 +1,7 @@
-//! The audit trail: every operator command accepted or refused, every e-stop and every
-//! refused connection, with the peer's uid and pid (tracing target `audit`, each
-//! message starting `audit: ` for logs that do not show targets).
+//! The audit trail: every operator command accepted or refused, every e-stop (those of
+//! the e-stop socket at most one line a second, with a count) and refused connections
+//! (likewise), with the peer's uid and pid (tracing target `audit`, each message
+//! starting `audit: ` for logs that do not show targets).
 
 use std::time::{Duration, Instant};
 
@@ -9,7 +10,8 @@ use tracing::{info, warn};
 use super::access::Peer;
 use crate::{Request, Response};
 
-/// Refused connections are logged at most this often (a flood would fill the log).
+/// Refused connections, and e-stops of the e-stop socket, are logged at most this often
+/// (a flood would fill the log).
 const REFUSAL_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
 /// An operator command (or an e-stop) the handler answered.
@@ -65,5 +67,42 @@ impl Refusals {
         let also = std::mem::take(&mut self.unlogged);
         warn!(target: "audit", uid, pid, also_refused = also, "audit: connection refused: {reason}");
         self.last = Some(now);
+    }
+}
+
+/// Logs the e-stops of the e-stop socket: each one, except that within
+/// [`REFUSAL_LOG_INTERVAL`] of a logged one they are counted and the count goes with
+/// the next line logged (a flood of datagrams would fill the log).
+#[derive(Debug, Default)]
+pub(crate) struct Estops {
+    last: Option<Instant>,
+    unlogged: u64,
+}
+
+impl Estops {
+    /// An e-stop from `peer` (None: a sender without credentials) answered at `now`.
+    pub(crate) fn answered(&mut self, peer: Option<&Peer>, response: &Response, now: Instant) {
+        if self
+            .last
+            .is_some_and(|last| now.duration_since(last) < REFUSAL_LOG_INTERVAL)
+        {
+            self.unlogged += 1;
+            return;
+        }
+        self.last = Some(now);
+        let also = std::mem::take(&mut self.unlogged);
+        let (uid, pid) = peer.map_or((None, None), |p| (Some(p.uid), Some(p.pid)));
+        let cmd = "estop";
+        match response {
+            Response::Error(error) => {
+                warn!(target: "audit", uid, pid, cmd, also, "audit: e-stop socket: refused by ehsd: {error}");
+            }
+            Response::Done {
+                message: Some(message),
+            } => {
+                info!(target: "audit", uid, pid, cmd, also, "audit: e-stop socket: accepted: {message}")
+            }
+            _ => info!(target: "audit", uid, pid, cmd, also, "audit: e-stop socket: accepted"),
+        }
     }
 }

@@ -1,17 +1,17 @@
-//! Setting the socket up: its directory, a stale file left by a dead daemon, its mode
-//! and group; and removing it again.
+//! Setting the sockets up: the control socket and, beside it, the e-stop socket
+//! ([`crate::estop_socket_path`]); their directory, stale files left by a dead daemon,
+//! their mode and group ([`super::place`]); and removing them again.
 
 use std::fs;
 use std::io;
-use std::os::unix::fs::{FileTypeExt, MetadataExt, PermissionsExt};
-use std::os::unix::net::UnixListener;
+use std::os::unix::net::{UnixDatagram, UnixListener};
 use std::path::{Path, PathBuf};
 
 use nix::errno::Errno;
-use nix::sys::socket::{AddressFamily, SockFlag, SockType, UnixAddr, connect, socket};
-use nix::unistd::{Group, chown};
-use tracing::warn;
+use nix::sys::socket::{SockType, setsockopt, sockopt::PassCred};
+use nix::unistd::Group;
 
+use super::place::{self, Placed};
 use crate::io::describe;
 
 /// Why the socket could not be set up.
@@ -26,16 +26,45 @@ pub enum BindError {
         cause: io::Error,
     },
     /// Something other than a socket is in the way.
-    #[error("{} exists and is not a socket; refusing to remove it", path.display())]
+    #[error(
+        "{} exists and is {what} owned by {owner}, not a socket; refusing to remove it",
+        path.display()
+    )]
     NotASocket {
         /// The socket path.
         path: PathBuf,
+        /// What it is, e.g. "a regular file".
+        what: &'static str,
+        /// Its owner, e.g. `uid 1001 (alice)`.
+        owner: String,
     },
-    /// A live server (another ehsd) is listening on the path.
-    #[error("another ehsd is already listening on {}", path.display())]
+    /// A symbolic link is at the path: never followed (it could point anywhere).
+    #[error(
+        "{} is a symbolic link to {target} owned by {owner}; refusing to follow or remove it",
+        path.display()
+    )]
+    Symlink {
+        /// The socket path.
+        path: PathBuf,
+        /// Where it points.
+        target: String,
+        /// Its owner.
+        owner: String,
+    },
+    /// A live socket that is not this server's is at the path (another ehsd, or
+    /// another program).
+    #[error(
+        "{} is a live socket owned by {owner}, {server}: not this daemon's; refusing to \
+         replace it (stop that program, or give ehsd another socket path)",
+        path.display()
+    )]
     InUse {
         /// The socket path.
         path: PathBuf,
+        /// The socket file's owner.
+        owner: String,
+        /// Who serves it, e.g. `listened on by pid 4242 of uid 1001 (alice)`.
+        server: String,
     },
     /// The existing socket file could not be checked or removed.
     #[error("cannot replace the stale socket {}: {}", path.display(), describe(cause))]
@@ -89,20 +118,22 @@ pub enum BindError {
     },
 }
 
-/// The bound socket file: the listener, and the file's identity so that only our own
-/// file is removed on drop.
+/// The bound sockets, and their files (removed on drop if they are still ours).
 #[derive(Debug)]
 pub(crate) struct Bound {
     pub(crate) listener: UnixListener,
+    /// The e-stop socket, receiving its senders' credentials.
+    pub(crate) estop: UnixDatagram,
     pub(crate) path: PathBuf,
-    /// Device and inode of the socket file.
-    file_id: (u64, u64),
+    _files: [Placed; 2],
 }
 
 impl Bound {
-    /// Binds `path` with `mode` and `group` (see [`super::Server::bind`]).
+    /// Binds `path` and its e-stop socket with `mode` and `group` (see
+    /// [`super::Server::bind`]).
     pub(crate) fn new(path: &Path, mode: u32, group: Option<String>) -> Result<Self, BindError> {
         let path = path.to_path_buf();
+        let estop_path = crate::estop_socket_path(&path);
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty())
             && !dir.is_dir()
         {
@@ -111,97 +142,42 @@ impl Bound {
                 cause,
             })?;
         }
-        remove_stale(&path)?;
-        let listener = UnixListener::bind(&path).map_err(|cause| BindError::Bind {
-            path: path.clone(),
-            cause,
-        })?;
-        let meta = fs::symlink_metadata(&path).map_err(|cause| BindError::Bind {
-            path: path.clone(),
-            cause,
-        })?;
-        // From here on, dropping `bound` on an error removes the socket file.
-        let bound = Self {
-            listener,
-            file_id: (meta.dev(), meta.ino()),
-            path,
+        let gid = match &group {
+            None => None,
+            Some(name) => match Group::from_name(name) {
+                Ok(Some(g)) => Some((g.gid, name.as_str())),
+                Ok(None) => {
+                    return Err(BindError::UnknownGroup {
+                        group: name.clone(),
+                    });
+                }
+                Err(cause) => {
+                    return Err(BindError::GroupLookup {
+                        group: name.clone(),
+                        cause,
+                    });
+                }
+            },
         };
-        fs::set_permissions(&bound.path, fs::Permissions::from_mode(mode)).map_err(|cause| {
-            BindError::Mode {
-                path: bound.path.clone(),
-                mode,
-                cause,
-            }
+        place::clear(&path, SockType::Stream)?;
+        place::clear(&estop_path, SockType::Datagram)?;
+        let (listener, file) = place::place(&path, mode, gid, |inner| UnixListener::bind(inner))?;
+        let (estop, estop_file) = place::place(&estop_path, mode, gid, |inner| {
+            let socket = UnixDatagram::bind(inner)?;
+            setsockopt(&socket, PassCred, &true)?;
+            Ok(socket)
         })?;
-        if let Some(group) = group {
-            let gid = match Group::from_name(&group) {
-                Ok(Some(g)) => g.gid,
-                Ok(None) => return Err(BindError::UnknownGroup { group }),
-                Err(cause) => return Err(BindError::GroupLookup { group, cause }),
-            };
-            chown(&bound.path, None, Some(gid)).map_err(|cause| BindError::Group {
-                path: bound.path.clone(),
-                group,
-                cause,
-            })?;
-        }
-        bound
-            .listener
-            .set_nonblocking(true)
-            .map_err(|cause| BindError::Bind {
-                path: bound.path.clone(),
-                cause,
-            })?;
-        Ok(bound)
-    }
-}
-
-impl Drop for Bound {
-    fn drop(&mut self) {
-        let ours =
-            fs::symlink_metadata(&self.path).is_ok_and(|m| (m.dev(), m.ino()) == self.file_id);
-        if ours && let Err(e) = fs::remove_file(&self.path) {
-            warn!("cannot remove {}: {}", self.path.display(), describe(&e));
-        }
-    }
-}
-
-/// Removes `path` if it is a socket that nothing listens on; refuses if something does.
-fn remove_stale(path: &Path) -> Result<(), BindError> {
-    let stale = |cause| BindError::Stale {
-        path: path.to_path_buf(),
-        cause,
-    };
-    let meta = match fs::symlink_metadata(path) {
-        Ok(meta) => meta,
-        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(stale(e)),
-    };
-    if !meta.file_type().is_socket() {
-        return Err(BindError::NotASocket {
-            path: path.to_path_buf(),
-        });
-    }
-    if is_listening(path).map_err(stale)? {
-        return Err(BindError::InUse {
-            path: path.to_path_buf(),
-        });
-    }
-    fs::remove_file(path).map_err(stale)
-}
-
-/// Probes with a non-blocking connect, which cannot hang on a stuck server.
-fn is_listening(path: &Path) -> io::Result<bool> {
-    let fd = socket(
-        AddressFamily::Unix,
-        SockType::Stream,
-        SockFlag::SOCK_NONBLOCK | SockFlag::SOCK_CLOEXEC,
-        None,
-    )?;
-    let addr = UnixAddr::new(path)?;
-    match connect(std::os::fd::AsRawFd::as_raw_fd(&fd), &addr) {
-        Ok(()) | Err(Errno::EAGAIN | Errno::EINPROGRESS) => Ok(true),
-        Err(Errno::ECONNREFUSED) => Ok(false),
-        Err(e) => Err(e.into()),
+        let nonblocking = |cause| BindError::Bind {
+            path: path.clone(),
+            cause,
+        };
+        listener.set_nonblocking(true).map_err(nonblocking)?;
+        estop.set_nonblocking(true).map_err(nonblocking)?;
+        Ok(Self {
+            listener,
+            estop,
+            path: path.clone(),
+            _files: [file, estop_file],
+        })
     }
 }

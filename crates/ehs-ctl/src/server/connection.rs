@@ -13,7 +13,7 @@ use serde::Serialize;
 use tracing::error;
 
 use super::access::Peer;
-use super::limits::Admit;
+use super::limits::{Admit, ESTOP_GRACE};
 use super::worker::Worker;
 use crate::{Request, Response, SCHEMA_VERSION};
 
@@ -94,12 +94,19 @@ pub(crate) struct Conn {
     /// When the connection last had nothing to do (connected or answered); for
     /// [`Phase::Refused`], when it was accepted.
     pub(crate) idle_since: Instant,
+    /// When the client's last bytes were read.
+    pub(crate) heard_at: Instant,
     /// The client has sent all it will (end of input).
     pub(crate) eof: bool,
     /// The client has gone (hang-up or error): nothing more can be sent.
     pub(crate) gone: bool,
     /// A telemetry request was read: later lines are ignored.
     pub(crate) stream_requested: bool,
+    /// The front request waits for a turn with the handler (its uid has all of its
+    /// turns taken).
+    pub(crate) waiting: bool,
+    /// A turn was handed to this connection: its front request goes to the worker.
+    pub(crate) turn_granted: bool,
     input: Vec<u8>,
     max_line: usize,
     output: Vec<u8>,
@@ -125,9 +132,12 @@ impl Conn {
             in_flight: None,
             worker: None,
             idle_since: now,
+            heard_at: now,
             eof: false,
             gone: false,
             stream_requested: false,
+            waiting: false,
+            turn_granted: false,
             input: Vec::new(),
             max_line: crate::MAX_REQUEST_BYTES,
             output: Vec::new(),
@@ -145,12 +155,16 @@ impl Conn {
         self.in_flight.is_some() || !self.jobs.is_empty()
     }
 
-    /// Waiting for its next request: nothing queued, running or unsent, not streaming.
-    pub(crate) fn idle(&self) -> bool {
+    /// True if closing it to make room loses nothing of what the client sent: no
+    /// request queued, running or unanswered, not streaming, and nothing heard from it
+    /// (connected, answered or a byte received) for `grace`.
+    pub(crate) fn evictable(&self, now: Instant, grace: Duration) -> bool {
         matches!(self.phase, Phase::Requests)
             && !self.busy()
+            && !self.stream_requested
             && self.output.is_empty()
             && !self.gone
+            && now >= self.idle_since.max(self.heard_at) + grace
     }
 
     /// True while the queue has room for another request.
@@ -180,7 +194,7 @@ impl Conn {
     }
 
     /// Reads what the client sent, up to the turn's budget (discarded while streaming).
-    pub(crate) fn read(&mut self) -> io::Result<()> {
+    pub(crate) fn read(&mut self, now: Instant) -> io::Result<()> {
         let mut chunk = [0u8; 16 << 10];
         let mut taken = 0;
         while taken < READ_BUDGET && self.input.len() <= self.max_line {
@@ -191,6 +205,7 @@ impl Conn {
                 }
                 Ok(n) => {
                     taken += n;
+                    self.heard_at = now;
                     if !matches!(self.phase, Phase::Streaming(_)) {
                         self.input.extend_from_slice(&chunk[..n]);
                     }
@@ -259,6 +274,18 @@ impl Conn {
         self.stalled_since.map(|since| since + timeout)
     }
 
+    /// Why the server closes this connection now, if its time is up: no complete
+    /// request within `timeout`, or a refused connection's e-stop grace over.
+    pub(crate) fn closing_reason(&self, now: Instant, timeout: Duration) -> Option<String> {
+        match &self.phase {
+            Phase::Requests if !self.busy() && now >= self.idle_since + timeout => {
+                let secs = timeout.as_secs_f64();
+                Some(format!("no complete request within {secs} s; closing"))
+            }
+            Phase::Refused(reason) if now >= self.idle_since + ESTOP_GRACE => Some(reason.clone()),
+            _ => None,
+        }
+    }
     /// True once the connection can be dropped: gone, or finished and flushed.
     pub(crate) fn finished(&self) -> bool {
         if self.gone {
@@ -276,7 +303,7 @@ impl Conn {
 }
 
 /// Serialises `value` as one line. Never fails: the protocol's types always encode.
-fn encode(value: &impl Serialize) -> Vec<u8> {
+pub(crate) fn encode(value: &impl Serialize) -> Vec<u8> {
     let mut line = serde_json::to_vec(value).unwrap_or_else(|e| {
         error!("control socket: cannot encode a response: {e}");
         format!(

@@ -2,26 +2,30 @@
 //!
 //! One I/O thread polls every connection (nonblocking, each with its own buffers), so
 //! no client waits on another: a silent or slow client holds only its own connection.
-//! Requests for the handler run on a thread of their connection's own ([`worker`]);
-//! `estop` runs on the I/O thread as soon as its line is read. Each connection's peer
-//! credentials (`SO_PEERCRED`) decide what it may ask ([`Access`]) and count against
-//! its uid's connection limit ([`Limits`]); operator commands and refusals go in the
-//! audit trail ([`audit`]).
+//! Requests for the handler run on a thread of their connection's own ([`worker`]),
+//! each when its uid has a turn free ([`Limits`]); `estop` runs on the I/O thread as
+//! soon as its line is read. Each connection's peer credentials (`SO_PEERCRED`) decide
+//! what it may ask ([`Access`]); operator commands and refusals go in the audit trail
+//! ([`audit`]). Beside it, the e-stop socket has a thread of its own ([`estop`]).
 
 use std::fmt;
 use std::io;
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread;
+
+use tracing::error;
 
 mod access;
 mod audit;
 mod bind;
 mod clock;
 mod connection;
+mod estop;
 mod event_loop;
 mod limits;
+mod place;
 mod worker;
 
 pub use access::{Access, AccessError, OperatorGroup, Peer};
@@ -29,7 +33,7 @@ pub use bind::BindError;
 pub use clock::{Clock, SystemClock};
 pub use limits::{
     CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, ESTOP_GRACE, Limits, MAX_CONNECTIONS,
-    MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID,
+    MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, QUIET_GRACE,
 };
 
 use crate::{Request, Response, TelemetryLine};
@@ -44,9 +48,10 @@ pub trait Handler {
     ///
     /// Each connection's requests come in order from a thread of that connection's
     /// own, so a slow answer delays only its own client. `Request::Estop` instead is
-    /// called on the server's I/O thread the moment its line is read, ahead of
-    /// anything queued: push it straight to the control thread and return, never
-    /// block. Operator commands reach `handle` only from operators
+    /// called on the server's e-stop thread (the e-stop socket) or its I/O thread (an
+    /// `estop` line on the control socket) the moment it is read, ahead of anything
+    /// queued, possibly from both at once: push it straight to the control thread and
+    /// return, never block. Operator commands reach `handle` only from operators
     /// ([`Request::needs_operator`], [`Access`]). `Request::Telemetry` never reaches
     /// `handle`: the server streams it from [`Handler::telemetry`].
     fn handle(&self, req: Request) -> Response;
@@ -86,10 +91,15 @@ impl fmt::Debug for Server {
 }
 
 impl Server {
-    /// Binds the socket at `path` with permission bits `mode` (e.g. `0o660`) and, if
-    /// given, the group named `group`. Creates a missing parent directory, removes a
-    /// stale socket file that nothing listens on, and refuses when a live server does.
-    /// Setting the group needs the privilege to `chown` (root, or membership of it).
+    /// Binds the control socket at `path` and the e-stop socket beside it
+    /// ([`crate::estop_socket_path`]) with permission bits `mode` (e.g. `0o660`) and,
+    /// if given, the group named `group`. Creates a missing parent directory, removes a
+    /// stale socket file that nothing is bound to, and refuses a live socket (saying
+    /// whose it is and who serves it), a symbolic link (never followed) or any other
+    /// file at either path. Each socket gets its mode and group under a private name
+    /// and is then linked into place, so that nobody else writing in the directory can
+    /// redirect them. Setting the group needs the privilege to `chown` (root, or
+    /// membership of it).
     ///
     /// Operators are root and this process's effective uid until [`Self::with_access`]
     /// says otherwise; the limits are [`Limits::default`].
@@ -144,17 +154,32 @@ impl Server {
     /// Serves clients until `shutdown` becomes true (seen within 100 ms), then closes
     /// every connection, waits for handler calls still running, and returns.
     ///
-    /// A connection may send several requests, one per line, answered in order. A
-    /// request that cannot be parsed gets an error and the connection is closed; so
-    /// does a connection without a complete request within the idle timeout. A uid at
-    /// its limit makes room by closing its own oldest idle connection; with none idle,
-    /// a connection over its uid's limit, or over [`MAX_CONNECTIONS`], may still send
-    /// an `estop` within 100 ms; anything else is told that the daemon is busy. A panic
-    /// in the handler is logged and ends only that connection (with an "internal
-    /// error" answer). Returns an error only if the server's own sockets fail.
+    /// The e-stop socket runs every `estop` datagram on a thread of its own. On the
+    /// control socket, a connection may send several requests, one per line, answered
+    /// in order. A request that cannot be parsed gets an error and the connection is
+    /// closed; so does a connection without a complete request within the idle
+    /// timeout. A request for the handler waits while its uid has
+    /// [`Limits::connections_per_uid`] of them running, and is never refused for it.
+    /// With [`MAX_CONNECTIONS`] open, a new connection makes room by closing one quiet
+    /// for [`QUIET_GRACE`] of the uid holding the most; with none such it may still
+    /// send an `estop` within 100 ms, and anything else is told that the daemon is
+    /// busy. A panic in the handler is logged and ends only that connection (with an
+    /// "internal error" answer). Returns an error only if the server's own sockets
+    /// fail.
     pub fn serve(&self, handler: impl Handler + Sync, shutdown: &AtomicBool) -> io::Result<()> {
         let handler = &handler;
+        let ended = AtomicBool::new(false);
         thread::scope(|scope| {
+            let estop = thread::Builder::new()
+                .name("ehsd-estop".into())
+                .spawn_scoped(scope, || {
+                    let served =
+                        estop::serve(&self.bound.estop, handler, &*self.clock, shutdown, &ended);
+                    if let Err(e) = &served {
+                        error!("e-stop socket failed: {}", crate::io::describe(e));
+                    }
+                    served
+                })?;
             let setup = Setup {
                 listener: &self.bound.listener,
                 shutdown,
@@ -162,7 +187,12 @@ impl Server {
                 access: &self.access,
                 limits: self.limits,
             };
-            EventLoop::new(setup, handler, scope)?.run()
+            let served = EventLoop::new(setup, handler, scope).and_then(|mut l| l.run());
+            ended.store(true, Ordering::Release);
+            let estop = estop
+                .join()
+                .unwrap_or_else(|_| Err(io::Error::other("panicked")));
+            served.and(estop)
         })
     }
 }

@@ -9,7 +9,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser};
-use ehs_ctl::{Client, ClientError, DEFAULT_SOCKET, Request, Response, TelemetryLine, is_csv_path};
+use ehs_ctl::{
+    Client, ClientError, DEFAULT_SOCKET, Request, Response, TelemetryLine, is_csv_path, send_estop,
+};
 
 use printable::{printable, printable_json};
 
@@ -90,6 +92,12 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli, out: &mut impl Write) -> Result<(), Failure> {
+    if cli.command == Request::Estop {
+        // Its own socket, which nothing on the control socket can crowd out.
+        let (response, raw) = send_estop(&cli.socket)
+            .map_err(|e| Failure::Message(format!("{e}; the e-stop is not confirmed")))?;
+        return show(cli, out, response, &raw);
+    }
     let requests = plan(&cli.command)?;
     let mut client = Client::connect(&cli.socket)?;
     for request in &requests {
@@ -99,26 +107,30 @@ fn run(cli: &Cli, out: &mut impl Write) -> Result<(), Failure> {
         if stream {
             return telemetry(&mut client, cli.count, cli.json, out);
         }
-        if cli.json {
-            writeln!(out, "{}", printable_json(&raw))?;
-        }
-        match response {
-            Response::Error(_) if cli.json => return Err(Failure::Reported),
-            Response::Error(error) => return Err(Failure::Message(error)),
-            _ if cli.json => {}
-            Response::Status(status) => write!(out, "{}", human::status(&status))?,
-            Response::Done { message } => {
-                writeln!(out, "{}", printable(message.as_deref().unwrap_or("ok")))?;
-            }
-            Response::Telemetry { .. } => {
-                return Err(Failure::Message(format!(
-                    "unexpected answer: {}",
-                    printable(&raw)
-                )));
-            }
-        }
+        show(cli, out, response, &raw)?;
     }
     Ok(())
+}
+
+/// Prints one answer (raw with `--json`); an error answer is a failure.
+fn show(cli: &Cli, out: &mut impl Write, response: Response, raw: &str) -> Result<(), Failure> {
+    if cli.json {
+        writeln!(out, "{}", printable_json(raw))?;
+    }
+    match response {
+        Response::Error(_) if cli.json => Err(Failure::Reported),
+        Response::Error(error) => Err(Failure::Message(error)),
+        _ if cli.json => Ok(()),
+        Response::Status(status) => Ok(write!(out, "{}", human::status(&status))?),
+        Response::Done { message } => {
+            writeln!(out, "{}", printable(message.as_deref().unwrap_or("ok")))?;
+            Ok(())
+        }
+        Response::Telemetry { .. } => Err(Failure::Message(format!(
+            "unexpected answer: {}",
+            printable(raw)
+        ))),
+    }
 }
 
 /// The requests a command line sends: a `.csv` file is read here and uploaded (the

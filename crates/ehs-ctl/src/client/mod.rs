@@ -1,4 +1,11 @@
-//! A blocking client for the control socket (used by `ehsctl`).
+//! A blocking client for the control socket (used by `ehsctl`), and for the e-stop
+//! socket ([`send_estop`]). It trusts an answer only from a daemon it may take for
+//! ehsd ([`trust`]).
+
+mod estop;
+mod trust;
+
+pub use estop::send_estop;
 
 use std::io;
 use std::os::unix::net::UnixStream;
@@ -7,6 +14,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
+use crate::Peer;
 use crate::io::{LineReader, ReadError, describe, send_all};
 use crate::protocol::{Request, Response, SCHEMA_VERSION, SchemaError, check_response_schema};
 
@@ -41,6 +49,21 @@ pub enum ClientError {
     /// The daemon speaks another version of the protocol.
     #[error(transparent)]
     Schema(#[from] SchemaError),
+    /// The process serving the socket is not one the client may take for ehsd (e.g. a
+    /// user's own listening socket at the path): nothing it says is believed.
+    #[error(
+        "refusing to trust {}: it is served by uid {} (pid {}), neither root, nor you, nor \
+         the owner of a socket only that owner could have put there ({reason})",
+        path.display(), peer.uid, peer.pid
+    )]
+    Untrusted {
+        /// The socket path.
+        path: PathBuf,
+        /// Who serves it, as the kernel says.
+        peer: Peer,
+        /// Why its owner is not trusted either.
+        reason: String,
+    },
 }
 
 /// A request as `ehsctl` sends it: with this crate's [`SCHEMA_VERSION`].
@@ -67,13 +90,17 @@ pub struct Client {
 }
 
 impl Client {
-    /// Connects to the socket at `path`.
+    /// Connects to the socket at `path`, if the process serving it is trusted
+    /// (`SO_PEERCRED`: root, this user, or the owner of a socket only it could have
+    /// put at `path`); nothing is sent to another.
     pub fn connect(path: impl AsRef<Path>) -> Result<Self, ClientError> {
         let path = path.as_ref();
         let stream = UnixStream::connect(path).map_err(|cause| ClientError::Connect {
             path: path.to_path_buf(),
             cause,
         })?;
+        let peer = Peer::of(&stream).map_err(ClientError::Io)?;
+        trust::check(path, &peer)?;
         stream
             .set_write_timeout(Some(REPLY_TIMEOUT))
             .map_err(ClientError::Io)?;
@@ -85,13 +112,7 @@ impl Client {
 
     /// Sends `request` as one line, with the protocol's `schema_version`.
     pub fn send(&mut self, request: &Request) -> Result<(), ClientError> {
-        let versioned = Versioned {
-            request,
-            schema_version: SCHEMA_VERSION,
-        };
-        let mut line =
-            serde_json::to_vec(&versioned).map_err(|e| ClientError::Invalid(e.to_string()))?;
-        line.push(b'\n');
+        let line = request_line(request)?;
         send_all(&self.stream, &line).map_err(ClientError::Io)
     }
 
@@ -119,12 +140,28 @@ impl Client {
     pub fn request(&mut self, request: &Request) -> Result<(Response, String), ClientError> {
         self.send(request)?;
         let line = self.read_line()?;
-        let invalid = |e: serde_json::Error| ClientError::Invalid(e.to_string());
-        let value: serde_json::Value = serde_json::from_str(&line).map_err(invalid)?;
-        check_response_schema(&value)?;
-        let response = Response::deserialize(value).map_err(invalid)?;
-        Ok((response, line))
+        Ok((parse_response(&line)?, line))
     }
+}
+
+/// A request line as `ehsctl` sends it, with this crate's [`SCHEMA_VERSION`].
+fn request_line(request: &Request) -> Result<Vec<u8>, ClientError> {
+    let versioned = Versioned {
+        request,
+        schema_version: SCHEMA_VERSION,
+    };
+    let mut line =
+        serde_json::to_vec(&versioned).map_err(|e| ClientError::Invalid(e.to_string()))?;
+    line.push(b'\n');
+    Ok(line)
+}
+
+/// A response line, checked for its `schema_version`.
+fn parse_response(line: &str) -> Result<Response, ClientError> {
+    let invalid = |e: serde_json::Error| ClientError::Invalid(e.to_string());
+    let value: serde_json::Value = serde_json::from_str(line).map_err(invalid)?;
+    check_response_schema(&value)?;
+    Response::deserialize(value).map_err(invalid)
 }
 
 #[cfg(test)]
