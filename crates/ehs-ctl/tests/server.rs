@@ -1,38 +1,21 @@
 //! The server on a real socket: every command, bad input of every kind, stuck and
-//! vanishing clients, connection caps, shutdown, and binding rules. Timeouts run on an
-//! injected clock; that a connection is served without waiting for another is shown
-//! by the order of events, never by how long something took.
+//! vanishing clients, telemetry streams, shutdown (floods: `tests/flood.rs`; binding:
+//! `tests/bind.rs`). Timeouts run on an injected clock; that a connection is served
+//! without waiting for another is shown by the order of events, never by how long
+//! something took.
 
 mod common;
 
-use std::fs;
 use std::io::Write;
-use std::os::unix::fs::{MetadataExt, PermissionsExt};
-use std::os::unix::net::{UnixListener, UnixStream};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::os::unix::net::UnixStream;
 use std::thread;
 use std::time::{Duration, Instant};
 
 use common::{
-    ARM_REFUSAL, ManualClock, TestServer, connect, exchange, is_closed, is_quiet, read_line,
-    status_works,
+    ARM_REFUSAL, TestServer, connect, error_of, exchange, is_closed, is_quiet, on_manual_clock,
+    read_line, response, status_works,
 };
-use ehs_ctl::{
-    BindError, ESTOP_GRACE, Limits, MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, Server,
-    TelemetryLine,
-};
-
-fn response(line: &str) -> Response {
-    serde_json::from_str(line).unwrap_or_else(|e| panic!("bad response {line:?}: {e}"))
-}
-
-fn error_of(line: &str) -> String {
-    match response(line) {
-        Response::Error(e) => e,
-        other => panic!("expected an error, got {other:?}"),
-    }
-}
+use ehs_ctl::{MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, TelemetryLine};
 
 /// Retries `f` for up to 3 s (for effects the server applies asynchronously).
 fn eventually(mut f: impl FnMut() -> bool) -> bool {
@@ -139,19 +122,6 @@ fn bad_requests_get_an_error_close_the_connection_and_disturb_nothing() {
     assert!(server.requests().iter().all(|r| *r == Request::Status));
 }
 
-/// A server on a manual clock with the idle timeout `timeout`.
-fn on_manual_clock(timeout: Duration, per_uid: usize) -> (TestServer, Arc<ManualClock>) {
-    let clock = ManualClock::new();
-    let server_clock = clock.clone();
-    let server = TestServer::start_with(move |server| {
-        server.with_clock(server_clock).with_limits(Limits {
-            connections_per_uid: per_uid,
-            idle_timeout: timeout,
-        })
-    });
-    (server, clock)
-}
-
 #[test]
 fn a_silent_client_is_closed_at_the_idle_timeout_and_blocks_nobody() {
     let timeout = Duration::from_millis(800);
@@ -192,7 +162,7 @@ fn no_request_waits_behind_another_connections_request() {
     let server = TestServer::start();
     server.fake.gate.close();
     let (_, mut held) = exchange_later(&server, b"{\"cmd\":\"start\"}\n");
-    assert!(eventually(|| server.fake.gate.waiting() == 1));
+    server.fake.gate.await_waiting(1);
     // The handler is busy with `held`: others are answered all the same.
     assert!(status_works(&server));
     let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
@@ -210,8 +180,9 @@ fn an_estop_behind_a_held_request_runs_at_once_and_is_answered_in_order() {
     server.fake.gate.close();
     let (_, mut stream) = exchange_later(&server, b"{\"cmd\":\"start\"}\n{\"cmd\":\"estop\"}\n");
     // The e-stop runs while `start` is held in the handler (or not yet in it).
-    assert!(eventually(|| server.requests().contains(&Request::Estop)));
-    assert!(eventually(|| server.fake.gate.waiting() == 1));
+    server.fake.await_requests(2);
+    server.fake.gate.await_waiting(1);
+    assert!(server.requests().contains(&Request::Estop));
     assert!(
         is_quiet(&stream),
         "the e-stop's answer must wait for start's"
@@ -310,84 +281,6 @@ fn telemetry_streams_are_capped_and_their_slots_come_back() {
 }
 
 #[test]
-fn a_uid_at_its_limit_makes_room_by_closing_its_own_oldest_idle_connection() {
-    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 3);
-    let uid = nix::unistd::geteuid();
-    let mut idle: Vec<_> = (0..3).map(|_| connect(&server)).collect();
-    let (status, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
-    assert!(matches!(response(&status), Response::Status(_)), "{status}");
-    assert_eq!(
-        error_of(&read_line(&mut idle[0])),
-        format!("closed: uid {uid} opened a newer control connection over its limit of 3")
-    );
-    assert!(is_closed(&mut idle[0]));
-    assert!(is_quiet(&idle[1]), "only the oldest made room");
-}
-
-#[test]
-fn a_uid_whose_connections_are_all_streaming_still_gets_estop_through_and_nothing_else() {
-    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 2);
-    let uid = nix::unistd::geteuid();
-    let streams: Vec<_> = (0..2).map(|_| open_telemetry(&server, 10)).collect();
-    // Nothing idle to close: over its limit, a connection may only e-stop.
-    let (busy, mut stream) = exchange(&server, b"{\"cmd\":\"status\"}\n");
-    assert_eq!(
-        error_of(&busy),
-        format!(
-            "ehsd is busy: uid {uid} has 2 control connections open, its limit; close some and try again"
-        )
-    );
-    assert!(is_closed(&mut stream));
-    let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
-    assert_eq!(response(&estop), Response::message("e-stopped"));
-    assert!(server.requests().contains(&Request::Estop));
-
-    drop(streams);
-    assert!(eventually(|| status_works(&server)));
-}
-
-#[test]
-fn a_refused_connection_that_sends_nothing_is_closed_when_its_estop_grace_runs_out() {
-    let (server, clock) = on_manual_clock(Duration::from_secs(10), 2);
-    let uid = nix::unistd::geteuid();
-    let _streams: Vec<_> = (0..2).map(|_| open_telemetry(&server, 10)).collect();
-    let busy = format!(
-        "ehsd is busy: uid {uid} has 2 control connections open, its limit; close some and try again"
-    );
-    let mut silent = connect(&server);
-    // A later connection's refusal is answered at once; the server accepts in
-    // order, so the silent one was accepted (its grace started) before it.
-    let turn = || {
-        let (line, _) = exchange(&server, b"{\"cmd\":\"status\"}\n");
-        assert_eq!(error_of(&line), busy);
-    };
-    turn();
-    clock.advance(ESTOP_GRACE - Duration::from_millis(1));
-    turn();
-    assert!(is_quiet(&silent), "refused before its grace ran out");
-    clock.advance(Duration::from_millis(1));
-    assert_eq!(error_of(&read_line(&mut silent)), busy);
-    assert!(is_closed(&mut silent));
-}
-
-#[test]
-fn a_flood_of_one_uid_cannot_crowd_out_its_estop() {
-    let (server, _clock) = on_manual_clock(Duration::from_secs(10), 1);
-    let uid = nix::unistd::geteuid();
-    let _held = connect(&server);
-    // Silent connections at the limit: each closes the one before it (the clock
-    // stands still, so no idle timeout has run out); the e-stop's closes the last.
-    let mut flood: Vec<_> = (0..40).map(|_| connect(&server)).collect();
-    let (estop, _) = exchange(&server, b"{\"cmd\":\"estop\"}\n");
-    assert_eq!(response(&estop), Response::message("e-stopped"));
-    for i in [0, 39] {
-        let stream = &mut flood[i];
-        assert!(error_of(&read_line(stream)).starts_with(&format!("closed: uid {uid}")));
-        assert!(is_closed(stream));
-    }
-}
-
-#[test]
 fn a_non_operator_may_watch_and_estop_but_not_command() {
     let uid = nix::unistd::geteuid();
     let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
@@ -481,94 +374,4 @@ fn shutdown_returns_promptly_with_clients_open_and_removes_the_socket() {
     let took = server.stop();
     assert!(took < Duration::from_secs(20), "shutdown took {took:?}");
     assert!(!server.path.exists(), "socket file left behind");
-}
-
-fn bind_error(result: Result<Server, BindError>) -> String {
-    result.unwrap_err().to_string()
-}
-
-#[test]
-fn socket_mode_is_0660_and_a_missing_directory_is_created() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("run/ehsd/ehsd.sock");
-    let server = Server::bind(&path, 0o660, None).unwrap();
-    let mode = fs::metadata(&path).unwrap().permissions().mode();
-    assert_eq!(mode & 0o7777, 0o660, "mode {mode:o}");
-    assert_eq!(server.path(), path);
-    drop(server);
-    assert!(!path.exists());
-}
-
-#[test]
-fn a_stale_socket_is_replaced_but_a_live_one_is_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("ehsd.sock");
-    drop(UnixListener::bind(&path).unwrap());
-    let refused = UnixStream::connect(&path).unwrap_err();
-    assert_eq!(refused.kind(), std::io::ErrorKind::ConnectionRefused);
-    let first = Server::bind(&path, 0o660, None).unwrap();
-
-    assert_eq!(
-        bind_error(Server::bind(&path, 0o660, None)),
-        format!("another ehsd is already listening on {}", path.display())
-    );
-    // The refused bind must leave the live server's socket working.
-    let shutdown = AtomicBool::new(false);
-    thread::scope(|s| {
-        s.spawn(|| first.serve(common::Fake::default(), &shutdown));
-        let mut client = ehs_ctl::Client::connect(&path).unwrap();
-        let (answer, _) = client.request(&Request::Status).unwrap();
-        assert!(matches!(answer, Response::Status(_)));
-        shutdown.store(true, std::sync::atomic::Ordering::Release);
-    });
-}
-
-#[test]
-fn a_file_that_is_not_a_socket_is_left_alone() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("ehsd.sock");
-    fs::write(&path, "precious").unwrap();
-    assert_eq!(
-        bind_error(Server::bind(&path, 0o660, None)),
-        format!(
-            "{} exists and is not a socket; refusing to remove it",
-            path.display()
-        )
-    );
-    assert_eq!(fs::read_to_string(&path).unwrap(), "precious");
-}
-
-#[test]
-fn an_impossible_directory_is_a_clear_error() {
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("file");
-    fs::write(&file, "").unwrap();
-    let path = file.join("ehsd/ehsd.sock");
-    assert_eq!(
-        bind_error(Server::bind(&path, 0o660, None)),
-        format!(
-            "cannot create socket directory {}: Not a directory",
-            file.join("ehsd").display()
-        )
-    );
-}
-
-#[test]
-fn groups_are_resolved_by_name_and_unknown_ones_refused() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("ehsd.sock");
-    assert_eq!(
-        bind_error(Server::bind(
-            &path,
-            0o660,
-            Some("no-such-group-ehsd".into())
-        )),
-        "unknown group \"no-such-group-ehsd\" for the socket"
-    );
-    assert!(!path.exists(), "a refused bind leaves no socket behind");
-
-    let gid = nix::unistd::getegid();
-    let group = nix::unistd::Group::from_gid(gid).unwrap().unwrap();
-    let _server = Server::bind(&path, 0o660, Some(group.name)).unwrap();
-    assert_eq!(fs::metadata(&path).unwrap().gid(), gid.as_raw());
 }

@@ -8,13 +8,18 @@
 //! to check.
 
 use std::io::{self, IoSliceMut};
+use std::mem;
 use std::os::fd::{AsFd, AsRawFd};
 use std::os::unix::net::UnixDatagram;
+use std::panic::{self, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use nix::errno::Errno;
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-use nix::sys::socket::{ControlMessageOwned, MsgFlags, UnixAddr, UnixCredentials, recvmsg, sendto};
+use nix::sys::socket::{
+    ControlMessageOwned, MsgFlags, SockaddrLike, UnixAddr, UnixCredentials, recvmsg, sendto,
+};
+use tracing::error;
 
 use super::access::Peer;
 use super::audit::Estops;
@@ -27,6 +32,8 @@ use crate::{MAX_REQUEST_BYTES, Request, RequestError, Response};
 const POLL_SLICE_MS: u16 = 100;
 /// Datagrams read per wake-up before the flags are looked at again.
 const BATCH: usize = 256;
+/// The answer when ehsd failed answering (logged).
+const INTERNAL_ERROR: &str = "internal error in ehsd (see its log): the e-stop is not confirmed";
 
 /// One datagram as received.
 struct Datagram {
@@ -58,11 +65,18 @@ pub(crate) fn serve<H: Handler + ?Sized>(
             let Some(datagram) = receive(socket, &mut buf, &mut cmsg)? else {
                 break;
             };
-            let answer = answer(handler, &buf[..datagram.len], &datagram, clock, &mut log);
-            if let Some(to) = datagram.from.filter(|a| !a.is_unnamed()) {
+            // A bug answering one datagram must not end the e-stop socket.
+            let answered = panic::catch_unwind(AssertUnwindSafe(|| {
+                answer(handler, &buf[..datagram.len], &datagram, clock, &mut log)
+            }));
+            let answer = answered.unwrap_or_else(|_| {
+                error!("e-stop socket: answering a datagram panicked (a bug in ehsd)");
+                Response::error(INTERNAL_ERROR)
+            });
+            if let Some(to) = &datagram.from {
                 // A sender that takes no answer loses it, nothing else.
                 let flags = MsgFlags::MSG_DONTWAIT | MsgFlags::MSG_NOSIGNAL;
-                let _ = sendto(socket.as_raw_fd(), &encode(&answer), &to, flags);
+                let _ = sendto(socket.as_raw_fd(), &encode(&answer), to, flags);
             }
         }
     }
@@ -70,11 +84,7 @@ pub(crate) fn serve<H: Handler + ?Sized>(
 }
 
 /// The next datagram, None when there is none (or the read was interrupted).
-fn receive(
-    socket: &UnixDatagram,
-    buf: &mut [u8],
-    cmsg: &mut [u8],
-) -> io::Result<Option<Datagram>> {
+fn receive(socket: &UnixDatagram, buf: &mut [u8], cmsg: &mut [u8]) -> io::Result<Option<Datagram>> {
     let mut iov = [IoSliceMut::new(buf)];
     let flags = MsgFlags::MSG_DONTWAIT | MsgFlags::MSG_CMSG_CLOEXEC;
     let msg = match recvmsg::<UnixAddr>(socket.as_raw_fd(), &mut iov, Some(cmsg), flags) {
@@ -92,10 +102,15 @@ fn receive(
             _ => None,
         })
     });
+    // An unnamed sender (no address to answer) comes with an address no longer than
+    // its family; nix's accessors must not see it (they assert on it).
+    let from = msg
+        .address
+        .filter(|a| a.len() as usize > mem::size_of::<nix::libc::sa_family_t>());
     Ok(Some(Datagram {
         len: msg.bytes,
         truncated: msg.flags.contains(MsgFlags::MSG_TRUNC) || msg.bytes > MAX_REQUEST_BYTES + 1,
-        from: msg.address,
+        from,
         peer,
     }))
 }
@@ -116,9 +131,8 @@ fn answer<H: Handler + ?Sized>(
     };
     match request {
         Ok(Request::Estop) => {
-            let answer = worker::call(handler, Request::Estop).unwrap_or_else(|| {
-                Response::error("internal error in ehsd (see its log): e-stop not confirmed")
-            });
+            let answer = worker::call(handler, Request::Estop)
+                .unwrap_or_else(|| Response::error(INTERNAL_ERROR));
             log.answered(datagram.peer.as_ref(), &answer, clock.now());
             answer
         }

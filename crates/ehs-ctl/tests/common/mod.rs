@@ -2,6 +2,8 @@
 
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub mod other_uid;
+
 use std::io::{self, Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::PathBuf;
@@ -11,7 +13,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{
-    Clock, FaultInfo, Handler, OnlineEstimates, Request, Response, Server, Status, Summary,
+    Clock, FaultInfo, Handler, Limits, OnlineEstimates, Request, Response, Server, Status, Summary,
     TelemetryLine,
 };
 
@@ -23,9 +25,13 @@ pub const ARM_REFUSAL: &str =
 #[derive(Default)]
 pub struct Fake {
     requests: Mutex<Vec<Request>>,
+    recorded: Condvar,
     ticks: AtomicU64,
     pub gate: Gate,
 }
+
+/// How long a test waits for something the server must do before it calls it hung.
+const HANG_GUARD: Duration = Duration::from_secs(20);
 
 /// Holds `start` requests in the handler until opened.
 #[derive(Default)]
@@ -50,9 +56,24 @@ impl Gate {
         self.waiting.load(Ordering::Acquire)
     }
 
+    /// Blocks until `n` requests are held (a guard panics after 20 s).
+    pub fn await_waiting(&self, n: u64) {
+        let closed = self.closed.lock().unwrap();
+        let (_closed, timeout) = self
+            .changed
+            .wait_timeout_while(closed, HANG_GUARD, |_| self.waiting() < n)
+            .unwrap();
+        assert!(
+            !timeout.timed_out(),
+            "{} of {n} requests held",
+            self.waiting()
+        );
+    }
+
     fn pass(&self) {
         let mut closed = self.closed.lock().unwrap();
         self.waiting.fetch_add(1, Ordering::AcqRel);
+        self.changed.notify_all();
         while *closed {
             closed = self.changed.wait(closed).unwrap();
         }
@@ -137,9 +158,26 @@ pub fn velocity_fault() -> FaultInfo {
     }
 }
 
+impl Fake {
+    /// Blocks until the handler has had `n` requests (a guard panics after 20 s).
+    pub fn await_requests(&self, n: usize) {
+        let requests = self.requests.lock().unwrap();
+        let (requests, timeout) = self
+            .recorded
+            .wait_timeout_while(requests, HANG_GUARD, |r| r.len() < n)
+            .unwrap();
+        assert!(
+            !timeout.timed_out(),
+            "{} of {n} requests: {requests:?}",
+            requests.len()
+        );
+    }
+}
+
 impl Handler for Fake {
     fn handle(&self, req: Request) -> Response {
         self.requests.lock().unwrap().push(req.clone());
+        self.recorded.notify_all();
         match req {
             Request::Status => Response::status(status()),
             Request::Arm => Response::error(ARM_REFUSAL),
@@ -227,6 +265,8 @@ impl TestServer {
 
 impl Drop for TestServer {
     fn drop(&mut self) {
+        // A test that failed with a request held must not hang the others.
+        self.fake.gate.open();
         self.shutdown.store(true, Ordering::Release);
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
@@ -293,4 +333,30 @@ pub fn exchange(server: &TestServer, bytes: &[u8]) -> (String, UnixStream) {
 pub fn status_works(server: &TestServer) -> bool {
     let (line, _) = exchange(server, b"{\"cmd\":\"status\"}\n");
     matches!(serde_json::from_str(&line), Ok(Response::Status(_)))
+}
+
+/// A server on a manual clock with the idle timeout `timeout` and `per_uid` turns.
+pub fn on_manual_clock(timeout: Duration, per_uid: usize) -> (TestServer, Arc<ManualClock>) {
+    let clock = ManualClock::new();
+    let server_clock = clock.clone();
+    let server = TestServer::start_with(move |server| {
+        server.with_clock(server_clock).with_limits(Limits {
+            connections_per_uid: per_uid,
+            idle_timeout: timeout,
+        })
+    });
+    (server, clock)
+}
+
+/// A response line, parsed.
+pub fn response(line: &str) -> Response {
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("bad response {line:?}: {e}"))
+}
+
+/// The error of an error response line.
+pub fn error_of(line: &str) -> String {
+    match response(line) {
+        Response::Error(e) => e,
+        other => panic!("expected an error, got {other:?}"),
+    }
 }
