@@ -1,5 +1,6 @@
-//! The audit trail: every operator command accepted or refused, and every e-stop, is
-//! logged with the peer's uid; status requests are not.
+//! The audit trail: every operator command accepted or refused, and every e-stop (those
+//! of the e-stop socket at most one a second, with a count), is logged with the
+//! peer's uid; status requests are not.
 
 mod common;
 
@@ -62,6 +63,11 @@ fn operator_commands_refusals_and_estops_are_logged_with_the_uid() {
     session(&operators, &["status", "stop", "arm", "estop"]);
     let watchers = TestServer::start_with(|s| s.with_access(Access::new(vec![], None)));
     session(&watchers, &["status", "reset"]);
+    // The e-stop socket's: one line for the first, the next within a second counted.
+    for _ in 0..2 {
+        ehs_ctl::send_estop(&watchers.path).unwrap();
+    }
+    watchers.fake.await_requests(3);
 
     let lines = log.audit_lines();
     let expect = [
@@ -88,8 +94,13 @@ fn operator_commands_refusals_and_estops_are_logged_with_the_uid() {
     assert!(has("estop", "accepted: e-stopped"), "{lines:#?}");
     assert!(has("reset", "refused: not an operator"), "{lines:#?}");
     assert!(
+        has("estop", "e-stop socket: accepted: e-stopped")
+            && lines.iter().any(|l| l.contains("also=0")),
+        "{lines:#?}"
+    );
+    assert!(
         !lines.iter().any(|l| l.contains("cmd=\"status\"")),
         "{lines:#?}"
     );
-    assert_eq!(lines.len(), 4, "{lines:#?}");
+    assert_eq!(lines.len(), 5, "{lines:#?}");
 }

@@ -242,3 +242,80 @@ fn telemetry_prints_count_lines() {
         assert!(json.get("ok").is_none());
     }
 }
+
+#[test]
+fn estop_uses_the_control_socket_when_there_is_no_estop_socket_and_resends_if_cut_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.sock");
+    let listener = UnixListener::bind(&path).unwrap();
+    let daemon = std::thread::spawn(move || {
+        let mut lines = Vec::new();
+        // The first connection is closed without an answer, its line unread or read.
+        for answer in [
+            None,
+            Some("{\"ok\":true,\"schema_version\":2,\"message\":\"stopped\"}\n"),
+        ] {
+            let (mut stream, _) = listener.accept().unwrap();
+            let mut line = Vec::new();
+            let mut byte = [0u8; 1];
+            while stream
+                .read(&mut byte)
+                .is_ok_and(|n| n == 1 && byte[0] != b'\n')
+            {
+                line.push(byte[0]);
+            }
+            lines.push(String::from_utf8(line).unwrap());
+            if let Some(answer) = answer {
+                stream.write_all(answer.as_bytes()).unwrap();
+            }
+        }
+        lines
+    });
+    let output = ehsctl(&path, &["estop"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(stdout(&output), "stopped\n");
+    let estop = "{\"cmd\":\"estop\",\"schema_version\":2}";
+    assert_eq!(daemon.join().unwrap(), [estop, estop]);
+}
+
+#[test]
+fn a_fake_daemon_of_another_user_cannot_confirm_an_estop() {
+    if !common::other_uid::can_switch_uid() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(
+        dir.path(),
+        std::os::unix::fs::PermissionsExt::from_mode(0o1777),
+    )
+    .unwrap();
+    let path = dir.path().join("ehsd.sock");
+    let _fake = common::other_uid::Other::start(&format!("fake {}", path.display()));
+    let nobody = common::other_uid::NOBODY;
+    for (args, socket) in [
+        (&["estop"][..], ehs_ctl::estop_socket_path(&path)),
+        (&["status"], path.clone()),
+    ] {
+        // The fake answers everything with "e-stop requested: valve de-energised".
+        let output = ehsctl(&path, args);
+        assert_eq!(output.status.code(), Some(1), "{args:?}");
+        assert_eq!(stdout(&output), "", "a forged answer was printed");
+        let text = stderr(&output);
+        assert!(
+            text.starts_with(&format!(
+                "ehsctl: error: refusing to trust {}: it is served by uid {nobody} (pid ",
+                socket.display()
+            )),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!(
+                "({} is writable by others (mode 1777))",
+                dir.path().display()
+            )),
+            "{text}"
+        );
+    }
+    let output = ehsctl(&path, &["estop"]);
+    assert!(stderr(&output).ends_with("; the e-stop is not confirmed\n"));
+}

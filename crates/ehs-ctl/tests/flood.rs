@@ -17,7 +17,9 @@ use common::{
     TestServer, connect, error_of, exchange, is_closed, is_quiet, on_manual_clock, read_line,
     response,
 };
-use ehs_ctl::{ESTOP_GRACE, MAX_CONNECTIONS, QUIET_GRACE, Request, Response, send_estop};
+use ehs_ctl::{
+    Access, ESTOP_GRACE, Limits, MAX_CONNECTIONS, QUIET_GRACE, Request, Response, send_estop,
+};
 
 /// Long enough that no connection of these tests reaches its idle timeout.
 const IDLE: Duration = Duration::from_secs(60);
@@ -189,6 +191,52 @@ fn a_flood_of_another_uid_never_touches_this_uids_connections() {
     assert!(mine.iter().all(is_quiet), "a connection of mine was closed");
     let (answer, _) = send_estop(&server.path).unwrap();
     assert_eq!(answer, Response::message("e-stopped"));
+    drop(flood);
+}
+
+#[test]
+fn with_the_flooders_connections_all_busy_a_uid_makes_room_from_its_own() {
+    if !other_uid::can_switch_uid() {
+        return;
+    }
+    let clock = common::ManualClock::new();
+    let server_clock = clock.clone();
+    let server = TestServer::start_with(move |server| {
+        let operators = Access::new(vec![0, other_uid::NOBODY], None);
+        server
+            .with_clock(server_clock)
+            .with_limits(Limits {
+                connections_per_uid: 8,
+                idle_timeout: IDLE,
+            })
+            .with_access(operators)
+    });
+    server.fake.gate.close();
+    other_uid::open_to_all(server.dir.path(), &server.path);
+    let mut mine = silent(&server, 3);
+    let flood = Other::start(&format!(
+        "start {} {}",
+        MAX_CONNECTIONS - 4,
+        server.path.display()
+    ));
+    // Each of the flood's starts was read when its connection was accepted, before
+    // this one: 8 are with the handler, the others wait their turn.
+    let (status, _probe) = exchange(&server, STATUS);
+    assert!(is_status(&status));
+    server.fake.gate.await_waiting(8);
+    clock.advance(QUIET_GRACE);
+    let (status, _) = exchange(&server, STATUS);
+    assert!(is_status(&status), "the newest request answered");
+    assert_eq!(
+        error_of(&read_line(&mut mine[0])),
+        format!(
+            "closed: all {MAX_CONNECTIONS} control connections are open, 4 of them uid {}'s; \
+             this one, quiet longest, made room for a newer one",
+            uid()
+        )
+    );
+    assert!(mine[1..].iter().all(is_quiet));
+    server.fake.gate.open();
     drop(flood);
 }
 

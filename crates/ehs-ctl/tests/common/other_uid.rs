@@ -17,7 +17,7 @@ const TASK: &str = "EHS_CTL_OTHER_UID_TASK";
 /// the same line).
 const READY: &str = "other-uid helper: ready";
 /// What the fake daemon answers to everything.
-pub const FORGED: &str =
+const FORGED: &str =
     "{\"ok\":true,\"schema_version\":2,\"message\":\"e-stop requested: valve de-energised\"}\n";
 
 /// True if this process may start clients of another uid (it runs as root).
@@ -37,7 +37,7 @@ pub struct Other {
 
 impl Other {
     /// Starts the helper on `task`: `silent N PATH` opens N connections to PATH and
-    /// holds them; `fake PATH` listens at PATH (and its e-stop socket) and answers
+    /// holds them; `start N PATH` does too, sending `start` on each; `fake PATH` listens at PATH (and its e-stop socket) and answers
     /// everything with [`FORGED`]. Returns once it reports that it has.
     pub fn start(task: &str) -> Self {
         let mut child = Command::new(std::env::current_exe().unwrap())
@@ -93,9 +93,13 @@ fn other_uid_helper() {
     let words: Vec<&str> = task.split(' ').collect();
     let mut held = Vec::new();
     match words[..] {
-        ["silent", n, path] => {
+        [what @ ("silent" | "start"), n, path] => {
             for _ in 0..n.parse::<usize>().unwrap() {
-                held.push(UnixStream::connect(path).unwrap());
+                let mut stream = UnixStream::connect(path).unwrap();
+                if what == "start" {
+                    stream.write_all(b"{\"cmd\":\"start\"}\n").unwrap();
+                }
+                held.push(stream);
             }
         }
         ["fake", path] => fake(Path::new(path)),

@@ -17,9 +17,20 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     /// Makes room for a new connection of `uid` by closing, of the uid holding the
     /// most connections (`uid` itself if it holds as many), the one quiet longest and
     /// for at least [`QUIET_GRACE`] (nothing queued, running or unsent, not
-    /// streaming), with a last line saying why. With none such, nothing is closed.
+    /// streaming), with a last line saying why; failing that, `uid`'s own. With none
+    /// such, nothing is closed.
     pub(super) fn make_room_for(&mut self, uid: u32, now: Instant) {
-        let victim = self.admission.heaviest(uid);
+        let heaviest = self.admission.heaviest(uid);
+        for victim in [heaviest, uid] {
+            if self.close_quiet_longest(victim, now) {
+                return;
+            }
+        }
+    }
+
+    /// Closes `victim`'s connection quiet longest, if one has been for [`QUIET_GRACE`]
+    /// once what it sent is read; true if one was (or had gone).
+    fn close_quiet_longest(&mut self, victim: u32, now: Instant) -> bool {
         let mut quiet: Vec<(Instant, u64)> = self
             .conns
             .iter()
@@ -37,7 +48,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
             if conn.finished() {
                 // Drained to its end: the client had gone.
                 self.remove(id);
-                return;
+                return true;
             }
             if !conn.evictable(now, QUIET_GRACE) {
                 continue;
@@ -51,8 +62,9 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
                 conn.send_line(&Response::error(reason), now);
                 let _ = conn.flush(now);
             }
-            return;
+            return true;
         }
+        false
     }
 
     /// Reads what connection `id`'s client has sent and runs its complete lines (an
