@@ -1,18 +1,19 @@
 //! `estop` and `status` under a flood of other clients, measured (never asserted):
 //!
 //! ```sh
-//! cargo bench -p ehs-ctl --bench flood [-- --socket PATH] [--trials N] [--same-uid]
+//! cargo bench -p ehs-ctl --bench flood [-- --socket PATH] [--trials N] [--same-uid] [--gap-ms MS]
 //! ```
 //!
-//! The flood is issue 10's: 8 clients that keep their connection and send `status`
-//! every 1.5 s, and 60 silent connections, each opened again as soon as the server
-//! closes it. Run as root, the flood runs as `nobody` (a member of the socket's group
-//! who is not an operator, as in the issue) and the operator's requests as root;
-//! otherwise, or with `--same-uid`, both share one uid and its connection limit (the
-//! operator's `estop` then goes through the grace given to a connection over it, and
-//! `status` may be refused: counted, not timed). Each trial opens a
-//! connection and times `estop` (with the moment the handler had it), then `reset`
-//! and `status`, from connect to answer.
+//! The flood is the one of "Hardening, second pass": 60 clients sending `status` as
+//! fast as they are answered and 60 silent connections, each connection opened again
+//! as soon as the server closes it. Run as root, the flood runs as `nobody` (a member
+//! of the socket's group who is not an operator) and the operator's requests as root;
+//! otherwise, or with `--same-uid`, both share one uid. Each trial times, from
+//! connect to answer: an `estop` on the e-stop socket (what `ehsctl estop` sends, with
+//! the moment the handler had it), an `estop` line on the control socket sent
+//! `--gap-ms` (default 0) after connecting, without resending (a connection closed
+//! before its answer is counted as lost), `status`, and `reset`. A "busy" answer is
+//! counted, not timed.
 //!
 //! Without `--socket`, the server runs here with a handler shaped like ehsd's (e-stop
 //! flag set at once; everything else answered by a supervisor thread on a 10 ms
@@ -31,13 +32,24 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{Client, Handler, Request, Response, Server, TelemetryLine};
+use ehs_ctl::{Client, ClientError, Handler, Request, Response, Server, TelemetryLine, send_estop};
 
-/// Clients of the flood that send `status` every [`STATUS_EVERY`].
-const STATUS_CLIENTS: usize = 8;
-const STATUS_EVERY: Duration = Duration::from_millis(1500);
+/// Clients of the flood sending `status` as fast as they are answered.
+const BUSY: usize = 60;
 /// Silent connections of the flood.
 const SILENT: usize = 60;
+
+/// What a trial measured.
+#[derive(Default)]
+struct Samples {
+    estop: Vec<Duration>,
+    applied: Vec<Duration>,
+    stream_estop: Vec<Duration>,
+    stream_lost: usize,
+    status: Vec<Duration>,
+    reset: Vec<Duration>,
+    busy: usize,
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -56,10 +68,11 @@ fn main() {
     let trials: usize = value("--trials")
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
+    let gap = Duration::from_millis(value("--gap-ms").and_then(|s| s.parse().ok()).unwrap_or(0));
     let as_nobody = nix::unistd::geteuid().is_root() && !args.iter().any(|a| a == "--same-uid");
     match value("--socket") {
-        Some(socket) => measure(Path::new(&socket), trials, as_nobody, None),
-        None => in_process(trials, as_nobody),
+        Some(socket) => measure(Path::new(&socket), trials, gap, as_nobody, None),
+        None => in_process(trials, gap, as_nobody),
     }
 }
 
@@ -72,7 +85,10 @@ struct Model {
 impl Handler for Model {
     fn handle(&self, req: Request) -> Response {
         if req == Request::Estop {
-            *self.estop_at.lock().unwrap() = Some(Instant::now());
+            self.estop_at
+                .lock()
+                .unwrap()
+                .get_or_insert_with(Instant::now);
             return Response::message("e-stopped");
         }
         let (tx, rx) = channel();
@@ -86,7 +102,7 @@ impl Handler for Model {
     }
 }
 
-fn in_process(trials: usize, as_nobody: bool) {
+fn in_process(trials: usize, gap: Duration, as_nobody: bool) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
     let path = dir.path().join("ehsd.sock");
@@ -109,34 +125,44 @@ fn in_process(trials: usize, as_nobody: bool) {
         let (model, shutdown) = (model.clone(), shutdown.clone());
         thread::spawn(move || server.serve(&*model, &shutdown))
     };
-    measure(&path, trials, as_nobody, Some(&model));
+    measure(&path, trials, gap, as_nobody, Some(&model));
     shutdown.store(true, Ordering::Release);
     serving.join().unwrap().unwrap();
 }
 
 /// Floods `socket` from a child process (as `nobody` if `as_nobody`), then measures.
-fn measure(socket: &Path, trials: usize, as_nobody: bool, model: Option<&Model>) {
+fn measure(socket: &Path, trials: usize, gap: Duration, as_nobody: bool, model: Option<&Model>) {
     let mut child = spawn_flood(socket, trials, as_nobody);
     thread::sleep(Duration::from_secs(3)); // the flood connected and running
-    let (mut estop, mut applied, mut status) = (Vec::new(), Vec::new(), Vec::new());
-    let mut busy = 0;
+    let mut s = Samples::default();
     for _ in 0..trials {
+        let take_applied =
+            |model: Option<&Model>| model.and_then(|m| m.estop_at.lock().unwrap().take());
         let start = Instant::now();
-        let answer = ask(socket, &Request::Estop);
-        estop.push(start.elapsed());
+        let (answer, _) = send_estop(socket).expect("the e-stop socket answers");
+        s.estop.push(start.elapsed());
         assert!(answer.is_ok(), "estop: {answer:?}");
-        if let Some(at) = model.and_then(|m| m.estop_at.lock().unwrap().take()) {
-            applied.push(at - start);
+        if let Some(at) = take_applied(model) {
+            s.applied.push(at - start);
         }
         let start = Instant::now();
-        match ask(socket, &Request::Status) {
-            Response::Error(e) if e.starts_with("ehsd is busy") => busy += 1,
-            Response::Error(e) => panic!("status: {e}"),
-            _ => status.push(start.elapsed()),
+        match stream_estop(socket, gap) {
+            Ok(Response::Error(e)) if e.starts_with("ehsd is busy") => s.busy += 1,
+            Ok(answer) if answer.is_ok() => s.stream_estop.push(start.elapsed()),
+            Ok(answer) => panic!("estop: {answer:?}"),
+            Err(_) => s.stream_lost += 1,
         }
-        while let Response::Error(e) = ask(socket, &Request::Reset) {
-            assert!(e.starts_with("ehsd is busy"), "reset: {e}");
-            thread::sleep(Duration::from_millis(5));
+        let _ = take_applied(model);
+        for (request, samples) in [
+            (Request::Status, &mut s.status),
+            (Request::Reset, &mut s.reset),
+        ] {
+            let start = Instant::now();
+            match ask(socket, &request) {
+                Response::Error(e) if e.starts_with("ehsd is busy") => s.busy += 1,
+                Response::Error(e) => panic!("{}: {e}", request.cmd()),
+                _ => samples.push(start.elapsed()),
+            }
         }
         thread::sleep(Duration::from_millis(50));
     }
@@ -144,18 +170,26 @@ fn measure(socket: &Path, trials: usize, as_nobody: bool, model: Option<&Model>)
     let _ = child.wait();
     let flooder = if as_nobody { "nobody" } else { "the same uid" };
     println!(
-        "flood: {STATUS_CLIENTS} status clients every {STATUS_EVERY:?} + {SILENT} silent connections as {flooder}; {trials} trials"
+        "flood: {BUSY} clients sending status as fast as answered + {SILENT} silent connections as {flooder}; {trials} trials"
     );
-    report("estop answered", &mut estop);
-    if !applied.is_empty() {
-        report("estop in the handler", &mut applied);
-    }
-    report("status answered", &mut status);
-    println!("status refused busy     {busy} of {trials}");
+    report("estop (e-stop socket)", &mut s.estop);
+    report("  in the handler", &mut s.applied);
+    report(&format!("estop line, {gap:?} gap"), &mut s.stream_estop);
+    println!("  lost (closed unanswered) {} of {trials}", s.stream_lost);
+    report("status answered", &mut s.status);
+    report("reset answered", &mut s.reset);
+    println!("refused busy            {}", s.busy);
+}
+
+/// An `estop` line on the control socket, `gap` after connecting; no resend.
+fn stream_estop(socket: &Path, gap: Duration) -> Result<Response, ClientError> {
+    let mut client = Client::connect(socket)?;
+    thread::sleep(gap);
+    client.request(&Request::Estop).map(|(r, _)| r)
 }
 
 fn spawn_flood(socket: &Path, trials: usize, as_nobody: bool) -> Child {
-    let seconds = 10 + trials / 10;
+    let seconds = 10 + trials / 5;
     let mut command = Command::new(std::env::current_exe().unwrap());
     command
         .arg("--flood")
@@ -174,72 +208,68 @@ fn ask(socket: &Path, request: &Request) -> Response {
 
 fn report(what: &str, samples: &mut [Duration]) {
     if samples.is_empty() {
-        println!("{what:<22} none");
+        println!("{what:<24} none");
         return;
     }
     samples.sort();
     let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
     println!(
-        "{what:<22} p50 {:7.3} ms  p99 {:7.3} ms  max {:7.3} ms",
+        "{what:<24} p50 {:7.3} ms  p90 {:7.3} ms  p99 {:7.3} ms  max {:7.3} ms  ({} samples)",
         ms(at(0.5)),
+        ms(at(0.9)),
         ms(at(0.99)),
-        ms(at(1.0))
+        ms(at(1.0)),
+        samples.len()
     );
 }
 
-/// The flood itself, for `seconds`.
+/// The flood itself, for `seconds`: each thread keeps one connection going.
 fn flood(socket: &Path, seconds: Duration) {
     let end = Instant::now() + seconds;
     let socket: PathBuf = socket.to_path_buf();
-    let mut threads = Vec::new();
-    for _ in 0..STATUS_CLIENTS {
-        let socket = socket.clone();
-        threads.push(thread::spawn(move || {
-            while Instant::now() < end {
-                let Ok(mut stream) = UnixStream::connect(&socket) else {
-                    thread::sleep(Duration::from_millis(10));
-                    continue;
-                };
-                stream
-                    .set_read_timeout(Some(Duration::from_secs(5)))
-                    .unwrap();
-                let mut buf = [0u8; 8192];
-                while Instant::now() < end
-                    && stream.write_all(b"{\"cmd\":\"status\"}\n").is_ok()
-                    && stream.read(&mut buf).is_ok_and(|n| n > 0)
-                {
-                    thread::sleep(STATUS_EVERY);
-                }
-            }
-        }));
-    }
-    for _ in 0..SILENT {
-        let socket = socket.clone();
-        threads.push(thread::spawn(move || {
-            while Instant::now() < end {
-                match UnixStream::connect(&socket) {
-                    Ok(mut stream) => {
-                        stream
-                            .set_read_timeout(Some(Duration::from_secs(1)))
-                            .unwrap();
-                        let mut buf = [0u8; 512];
-                        // Held, sending nothing, until the server closes it.
-                        while Instant::now() < end {
-                            match stream.read(&mut buf) {
-                                Ok(0) => break,
-                                Ok(_) => {}
-                                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
-                                Err(_) => break,
-                            }
-                        }
+    let threads: Vec<_> = (0..BUSY + SILENT)
+        .map(|i| {
+            let socket = socket.clone();
+            thread::spawn(move || {
+                while Instant::now() < end {
+                    match UnixStream::connect(&socket) {
+                        Ok(stream) => hold(stream, i < BUSY, end),
+                        Err(_) => thread::sleep(Duration::from_millis(1)),
                     }
-                    Err(_) => thread::sleep(Duration::from_millis(10)),
                 }
-            }
-        }));
-    }
+            })
+        })
+        .collect();
     for t in threads {
         let _ = t.join();
+    }
+}
+
+/// One flood connection until the server closes it: `busy` sends `status` again as
+/// soon as an answer has come; otherwise it sends nothing.
+fn hold(mut stream: UnixStream, busy: bool, end: Instant) {
+    stream
+        .set_read_timeout(Some(Duration::from_millis(500)))
+        .unwrap();
+    let mut buf = [0u8; 16 << 10];
+    while Instant::now() < end {
+        if busy && stream.write_all(b"{\"cmd\":\"status\"}\n").is_err() {
+            return;
+        }
+        // Until a newline (an answer) or the server closes the connection.
+        loop {
+            match stream.read(&mut buf) {
+                Ok(0) => return,
+                Ok(n) if buf[..n].contains(&b'\n') => break,
+                Ok(_) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if Instant::now() >= end {
+                        return;
+                    }
+                }
+                Err(_) => return,
+            }
+        }
     }
 }

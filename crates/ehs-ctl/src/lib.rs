@@ -4,11 +4,13 @@
 //! * [`Request`], [`Response`], [`Status`], [`TelemetryLine`]: the protocol, as plain
 //!   serde types with no dependency on the daemon, versioned by [`SCHEMA_VERSION`].
 //!   [`Request`] is also `ehsctl`'s command line.
-//! * [`Server`]: binds the socket (mode, group, stale-file handling) and serves it on a
-//!   non-real-time thread through a [`Handler`] the daemon implements; who may send
-//!   which request ([`Access`], from the peer's `SO_PEERCRED`) and how much one client
-//!   may hold ([`Limits`]).
-//! * [`Client`]: the blocking client `ehsctl` uses.
+//! * [`Server`]: binds the socket and its e-stop socket ([`estop_socket_path`]: mode,
+//!   group, stale files, nothing followed) and serves them on non-real-time threads
+//!   through a [`Handler`] the daemon implements; who may send which request
+//!   ([`Access`], from the peer's `SO_PEERCRED`) and how much one client may hold
+//!   ([`Limits`]).
+//! * [`Client`]: the blocking client `ehsctl` uses, and [`send_estop`]; both believe
+//!   only a daemon they may take for ehsd ([`ClientError::Untrusted`]).
 //!
 //! ```no_run
 //! use std::sync::atomic::AtomicBool;

@@ -136,7 +136,7 @@ pub struct WarningInfo {
     /// The warning's name, e.g. `DeadTimeOutsideBand`.
     pub kind: String,
     /// One line with the values, e.g. "dead-time estimate 0.112 s is 0.012 s from
-    /// [plant] dead_time_s 0.100 s (band 0.010 s)".
+    /// \[plant\] dead_time_s 0.100 s (band 0.010 s)".
     pub message: String,
 }
 
