@@ -176,7 +176,7 @@ impl Bound {
         Ok(Self {
             listener,
             estop,
-            path: path.clone(),
+            path,
             _files: [file, estop_file],
         })
     }
