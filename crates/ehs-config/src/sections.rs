@@ -196,7 +196,8 @@ pub struct DaemonParams {
     /// Group whose members may also arm, start, stop, reset, reload and select or
     /// upload trajectories (empty: none; root and the daemon's own user always may).
     pub operator_group: String,
-    /// Control connections one user may have open at once.
+    /// Requests of one user the control socket runs at once; more wait their turn in
+    /// arrival order (never refused; the e-stop has a socket of its own).
     pub socket_connections_per_uid: usize,
     /// How long a connection may go without a complete request before it is closed, s.
     pub socket_idle_timeout_s: f64,
