@@ -1,22 +1,32 @@
 //! The control core: what the real-time thread does each period, allocation-free, one
 //! file per phase in the order of [`Core::cycle_checked`]: operator commands and updates
 //! (`commands`, taken by the loop before the period), the bus drain into the inbox
-//! (`inbox`), the input checks (`inputs`), the law and its checks (`law`), the safety
-//! machine's decision and the frames sent (`output`), the record (`record`). Faults
-//! found in a period take effect in the same period's command. A mid-period
-//! [`Core::estop_check`] bounds the e-stop latency to half a period.
+//! (`inbox`), the input checks (`inputs`), the law and its checks (`law`, on the
+//! reference kept in `reference`), the safety machine's decision and the frames sent
+//! (`output`), the record (`record`). A mid-period [`Core::estop_check`] bounds the
+//! e-stop latency to half a period.
+//!
+//! The period is a pipeline of values: each phase takes what the one before returned and
+//! returns its own (`Inputs` → `LawOutput` → `Decision` → [`CycleRecord`]). The first
+//! fault found in a period is the one kept (the input checks in their order, then the
+//! law's, which run only when the inputs found none) and takes effect in the same
+//! period's command. [`Core`] keeps only what a later period needs.
+//!
+//! Time is a [`Duration`] since the loop's first reading of its control clock (the
+//! crate's docs say why); seconds as `f64` only where a real number is consumed.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 use ehs_can::CanBus;
-use ehs_control::{Controller, ControllerParams, Measurement, build};
+use ehs_control::{Controller, ControllerParams, build};
 use ehs_link::ControllerLink;
-use ehs_model::{DeadTime, PlantParams};
-use ehs_protocol::{SensorFrame, ValveMode};
+use ehs_model::PlantParams;
+use ehs_protocol::ValveMode;
 use ehs_rt::SharedF64;
 use ehs_safety::{Fault, FaultKind, Limits, Machine, MachineParams, SafetyParams, State};
-use ehs_trajectory::{Blend, RefSample, Trajectory};
+use ehs_trajectory::{RefSample, Trajectory};
 
 use crate::telemetry::CycleRecord;
 
@@ -27,10 +37,13 @@ mod inputs;
 mod law;
 mod output;
 mod record;
+mod reference;
 
 pub use codes::wire_fault_code;
 pub use commands::{CoreRefusal, UpdateRefusal};
 use inbox::Inbox;
+use inputs::SensorState;
+use reference::Reference;
 
 /// A trajectory shared between the supervisor (which builds and finally frees it) and
 /// the control thread (which samples it): cloning it never allocates.
@@ -94,52 +107,79 @@ impl CoreConfig {
     }
 }
 
+/// The safety machine's settings: `safety`'s arming count and ramp at the control period
+/// `period_s` (s). Both the core's construction and an update of `[safety]` build them here.
+fn machine_params(safety: &SafetyParams, period_s: f64) -> MachineParams {
+    MachineParams {
+        arm_valid_frames: safety.arm_valid_frames,
+        ramp_s: safety.ramp_s,
+        period_s,
+    }
+}
+
 /// Per-period timing, measured by the caller's timer.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timing {
-    /// Monotonic time of this period's wake-up, s.
-    pub now_s: f64,
-    /// Wake-up latency, s.
-    pub latency_s: f64,
-    /// Execution time of the previous period, s.
-    pub exec_s: f64,
+    /// This period's start on the control clock, since the loop's first reading of it.
+    pub now: Duration,
+    /// Wake-up latency on the wall clock.
+    pub latency: Duration,
+    /// Execution time of the previous period on the wall clock.
+    pub exec: Duration,
     /// Consecutive missed deadlines up to this period.
     pub consecutive_overruns: u32,
     /// Periods that overran their deadline since start (the summary's `overruns`).
     pub overruns: u64,
 }
 
-/// The control core.
-pub struct Core<B: CanBus> {
-    link: ControllerLink<B>,
-    controller: Box<dyn Controller>,
-    machine: Machine,
-    cfg: CoreConfig,
+/// The bounds fixed at construction: the protocol's timeouts and the deadline fault's
+/// count.
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    /// No usable sensor frame for longer is a timeout; older data never energises.
+    sensor_timeout: Duration,
+    /// Our heartbeat's period.
+    heartbeat_period: Duration,
+    /// No joint heartbeat for longer is a lost joint.
+    heartbeat_timeout: Duration,
+    /// Consecutive missed deadlines that are a fault.
     max_overruns: u32,
-    sensor_timeout_s: f64,
-    heartbeat_period_s: f64,
-    heartbeat_timeout_s: f64,
-    trajectory: SharedTrajectory,
-    active: Option<Blend<SharedTrajectory>>,
-    started_at_s: f64,
-    hold_ref: RefSample,
-    ref_history: DeadTime<f64>,
-    sensor: Option<SensorFrame>,
-    sensor_at_s: Option<f64>,
+}
+
+/// The control core. Its fields are what survives from one period to the next; what a
+/// period computes travels in the phases' values.
+pub struct Core<B: CanBus> {
+    /// The protocol endpoint and its bus (receivers, alive counters, the joint's newest
+    /// heartbeat).
+    link: ControllerLink<B>,
+    /// The law, with its predictor's and estimator's state.
+    controller: Box<dyn Controller>,
+    /// The safety state machine.
+    machine: Machine,
+    /// The settings (an update swaps its parts).
+    cfg: CoreConfig,
+    /// Timeouts and the overrun bound.
+    bounds: Bounds,
+    /// The reference: trajectory, blend under way, hold target, delayed references.
+    reference: Reference,
+    /// The newest valid sensor frame, when it came, the corrupt-frame streak.
+    sensor: SensorState,
+    /// What the mid-period drain found, for the next period.
     inbox: Inbox,
-    last_theta_rad: Option<f64>,
-    corrupt_streak: u32,
+    /// The current last commanded, A (the limiter's and the ramp's start).
     applied_a: f64,
-    last_reference: RefSample,
-    last_heartbeat_s: f64,
+    /// When our last heartbeat went out (none yet: the first period sends one).
+    last_heartbeat: Option<Duration>,
+    /// The latched fault already announced by an emergency frame.
     reported_fault: Option<Fault>,
+    /// The operator's e-stop flag (set by other threads, taken here).
     estop_requested: Arc<AtomicBool>,
+    /// Whether `Arm` is allowed (the start-up gate).
     arm_allowed: bool,
-    /// Displacement per radian A1*R of the nominal plant, m^3/rad (torque from P_L).
-    a1r_m3_rad: f64,
     /// The simulated joint's true angle, rad (the sim backend and tests only; the
     /// record's `theta_true_rad`, never used by the control).
     truth: Option<Arc<SharedF64>>,
+    /// Periods run.
     cycle: u64,
 }
 
@@ -154,36 +194,25 @@ impl<B: CanBus> Core<B> {
         estop_requested: Arc<AtomicBool>,
     ) -> Self {
         let timing = link.config().timing;
-        let us = |v: u32| f64::from(v) * 1e-6;
-        let machine = Machine::new(MachineParams {
-            arm_valid_frames: cfg.safety.arm_valid_frames,
-            ramp_s: cfg.safety.ramp_s,
-            period_s: cfg.period_s,
-        });
+        let us = |v: u32| Duration::from_micros(u64::from(v));
+        let bounds = Bounds {
+            sensor_timeout: us(timing.sensor_timeout_us),
+            heartbeat_period: us(timing.heartbeat_period_us),
+            heartbeat_timeout: us(timing.heartbeat_timeout_us),
+            max_overruns,
+        };
         Self {
             controller: build(&cfg.controller, &cfg.plant),
-            machine,
-            max_overruns,
-            sensor_timeout_s: us(timing.sensor_timeout_us),
-            heartbeat_period_s: us(timing.heartbeat_period_us),
-            heartbeat_timeout_s: us(timing.heartbeat_timeout_us),
-            trajectory,
-            active: None,
-            started_at_s: 0.0,
-            hold_ref: RefSample::default(),
-            ref_history: DeadTime::from_seconds(cfg.plant.dead_time_s, cfg.period_s, 0.0),
-            sensor: None,
-            sensor_at_s: None,
+            machine: Machine::new(machine_params(&cfg.safety, cfg.period_s)),
+            bounds,
+            reference: Reference::new(trajectory, &cfg),
+            sensor: SensorState::default(),
             inbox: Inbox::default(),
-            last_theta_rad: None,
-            corrupt_streak: 0,
             applied_a: 0.0,
-            last_reference: RefSample::default(),
-            last_heartbeat_s: f64::NEG_INFINITY,
+            last_heartbeat: None,
             reported_fault: None,
             estop_requested,
             arm_allowed: true,
-            a1r_m3_rad: cfg.plant.piston_area_m2() * cfg.plant.R,
             truth: None,
             cycle: 0,
             link,
@@ -220,10 +249,10 @@ impl<B: CanBus> Core<B> {
 
     /// Runs one period.
     pub fn cycle(&mut self, timing: Timing) -> CycleRecord {
-        self.cycle_checked(timing, || 0.0)
+        self.cycle_checked(timing, || Duration::ZERO)
     }
 
-    /// Runs one period; `elapsed_s` (seconds since this period read the bus) is asked
+    /// Runs one period; `elapsed` (control time since this period read the bus) is asked
     /// just before an energising command goes out. A command computed from data older
     /// than the sensor timeout (the thread was preempted, or the process stopped, between
     /// reading and sending) is stale: the period becomes a deadline fault (category 0)
@@ -231,36 +260,33 @@ impl<B: CanBus> Core<B> {
     pub fn cycle_checked(
         &mut self,
         timing: Timing,
-        elapsed_s: impl FnOnce() -> f64,
+        elapsed: impl FnOnce() -> Duration,
     ) -> CycleRecord {
-        let now = timing.now_s;
         self.cycle += 1;
         // 1. The operator's e-stop flag (commands and updates came before the period).
         if self.estop_requested.swap(false, Ordering::AcqRel) {
             self.estop(FaultKind::EStopOperator);
         }
         // 2. Drain the bus.
-        let inbox = self.take_inbox(now);
-        // 3. Input checks (the first fault found is kept).
-        let mut fault = None;
-        let sensor_age_s = self.check_inputs(&inbox, &timing, &mut fault);
+        let inbox = self.take_inbox(timing.now);
+        // 3. Input checks and the measurement.
+        let inputs = self.check_inputs(&inbox, &timing);
         // 4. The law and the checks that need it.
-        let y = self.measurement();
-        let desired = self.control(now, &y, &mut fault);
+        let law = self.control(timing.now, &inputs);
         // 5. What the safety machine lets the valve have.
-        let (current, mode) = self.decide(fault, desired, &timing, elapsed_s);
+        let decision = self.decide(&law, &timing, elapsed);
         // 6. Valve command, heartbeat, emergency frames.
-        self.send_outputs(current, mode, now);
+        self.send_outputs(&decision, timing.now);
         // 7. The record.
-        self.record(&timing, &y, current, sensor_age_s)
+        self.record(&timing, &inputs, &decision)
     }
 
-    /// Phase 8, the mid-period check: an operator e-stop request or an engaged e-stop
-    /// frame stops the valve now instead of at the next period. Returns true if it
-    /// stopped.
-    pub fn estop_check(&mut self, now_s: f64) -> bool {
+    /// Phase 8, the mid-period check at `now` (control time): an operator e-stop request
+    /// or an engaged e-stop frame stops the valve now instead of at the next period.
+    /// Returns true if it stopped.
+    pub fn estop_check(&mut self, now: Duration) -> bool {
         let requested = self.estop_requested.swap(false, Ordering::AcqRel);
-        let bus = self.take_estop_frame(now_s);
+        let bus = self.take_estop_frame(now);
         if !requested && !bus {
             return false;
         }
@@ -280,15 +306,5 @@ impl<B: CanBus> Core<B> {
     fn estop(&mut self, kind: FaultKind) {
         self.machine
             .fault(Fault::new(kind, f64::NAN), self.applied_a);
-    }
-
-    /// This period's measurement: the newest valid sensor frame's angle (NaN before the
-    /// first) and load pressure, and the current last applied.
-    fn measurement(&self) -> Measurement {
-        Measurement {
-            theta_rad: self.sensor.and_then(|s| s.angle_rad).unwrap_or(f64::NAN),
-            pl_pa: self.sensor.and_then(|s| self.load_pressure(&s)),
-            applied_current_a: self.applied_a,
-        }
     }
 }

@@ -10,6 +10,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU16, AtomicU64, Ordering};
+use std::time::Duration;
 
 use ehs_control::ControllerParams;
 use ehs_rt::{
@@ -205,7 +206,8 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
     let mut retire_later: Option<Box<Update>> = None;
     let mut exec_ns = 0u64;
     let mut scheduled_ns = t0_ns;
-    let seconds = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
+    // The control path's time (crate::core): since the first reading, exactly.
+    let since_start = |ns: u64| Duration::from_nanos(ns.saturating_sub(t0_ns));
     while !shared.stop.load(Ordering::Acquire) {
         #[cfg(feature = "stall-injection")]
         while STALL.load(Ordering::Acquire) {
@@ -216,8 +218,8 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
         scheduled_ns += period_ns;
         control.sleep_until_ns(scheduled_ns)?;
         let start_ns = control.now_ns()?;
-        let now_s = seconds(start_ns);
-        take_commands(&mut core, &mut ch, now_s);
+        let now = since_start(start_ns);
+        take_commands(&mut core, &mut ch, now);
         retire_later = take_update(&mut core, &mut ch, retire_later);
 
         // A command computed from data older than the sensor timeout is stale (the
@@ -225,15 +227,15 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
         // bus): it is never sent. Measured on the control clock (simulated time does
         // not move within a period: the simulated joint waits for the command).
         let timing = Timing {
-            now_s,
-            latency_s: wake.latency_ns as f64 * 1e-9,
-            exec_s: exec_ns as f64 * 1e-9,
+            now,
+            latency: Duration::from_nanos(wake.latency_ns),
+            exec: Duration::from_nanos(exec_ns),
             consecutive_overruns: stats.counters().consecutive_missed,
             overruns: stats.counters().overruns,
         };
         let record = core.cycle_checked(timing, || match control.now_ns() {
-            Ok(t) => t.saturating_sub(start_ns) as f64 * 1e-9,
-            Err(_) => f64::INFINITY,
+            Ok(t) => Duration::from_nanos(t.saturating_sub(start_ns)),
+            Err(_) => Duration::MAX,
         });
         publish(shared, &mut ch, record);
         exec_ns = timer.since_wake_ns()?;
@@ -250,7 +252,7 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
             .clock()
             .sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
         control.sleep_until_ns(scheduled_ns + period_ns / 2)?;
-        core.estop_check(seconds(control.now_ns()?));
+        core.estop_check(since_start(control.now_ns()?));
     }
     Ok(Exit {
         counters: stats.counters(),
@@ -261,9 +263,9 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
 }
 
 /// Applies the pending operator commands and replies to each.
-fn take_commands<B: CanBus>(core: &mut Core<B>, ch: &mut Channels, now_s: f64) {
+fn take_commands<B: CanBus>(core: &mut Core<B>, ch: &mut Channels, now: Duration) {
     while let Ok((seq, command)) = ch.commands.pop() {
-        let result = core.command(command, now_s);
+        let result = core.command(command, now);
         let _ = ch.replies.push(Reply {
             command,
             result,

@@ -13,7 +13,7 @@ fn arms_after_a_hundred_valid_frames_then_tracks_the_sine_through_the_dead_time(
     let mut rig = Rig::new(0.1);
     rig.run(10);
     assert_eq!(rig.core.state(), State::Disabled);
-    rig.core.command(Command::Arm, rig.now_s).unwrap();
+    rig.core.command(Command::Arm, rig.now).unwrap();
     rig.run(99);
     assert!(
         matches!(rig.core.state(), State::Arming { .. }),
@@ -23,7 +23,7 @@ fn arms_after_a_hundred_valid_frames_then_tracks_the_sine_through_the_dead_time(
     rig.run(2);
     assert_eq!(rig.core.state(), State::Armed);
     assert_eq!(rig.current_a, 0.0, "armed is de-energised");
-    rig.core.command(Command::Start, rig.now_s).unwrap();
+    rig.core.command(Command::Start, rig.now).unwrap();
     rig.run(5000);
     assert_eq!(rig.core.state(), State::Running);
     // RMS of (true angle - reference) over the last 3 s.
@@ -53,7 +53,7 @@ fn arms_after_a_hundred_valid_frames_then_tracks_the_sine_through_the_dead_time(
 fn start_needs_armed_and_reports_why() {
     let mut rig = Rig::new(0.0);
     rig.run(5);
-    let e = rig.core.command(Command::Start, rig.now_s).unwrap_err();
+    let e = rig.core.command(Command::Start, rig.now).unwrap_err();
     assert!(e.to_string().contains("arm first"), "{e}");
 }
 
@@ -62,11 +62,11 @@ fn reset_never_re_energises_and_restart_needs_arm_and_start() {
     let mut rig = Rig::new(0.0);
     rig.arm_and_start();
     rig.run(300);
-    rig.core.command(Command::EStop, rig.now_s).unwrap();
+    rig.core.command(Command::EStop, rig.now).unwrap();
     rig.step();
     assert_eq!(rig.current_a, 0.0);
     assert_eq!(rig.records.last().unwrap().state, StateCode::EStopped);
-    rig.core.command(Command::Reset, rig.now_s).unwrap();
+    rig.core.command(Command::Reset, rig.now).unwrap();
     rig.run(300);
     assert_eq!(rig.core.state(), State::Disabled);
     assert!(
@@ -74,7 +74,7 @@ fn reset_never_re_energises_and_restart_needs_arm_and_start() {
             .iter()
             .all(|r| r.current_a == 0.0)
     );
-    assert!(rig.core.command(Command::Start, rig.now_s).is_err());
+    assert!(rig.core.command(Command::Start, rig.now).is_err());
     rig.arm_and_start();
     rig.run(50);
     assert_eq!(rig.core.state(), State::Running);
@@ -85,7 +85,7 @@ fn restart_begins_at_the_measured_position() {
     let mut rig = Rig::new(0.0);
     rig.arm_and_start();
     rig.run(700);
-    rig.core.command(Command::Stop, rig.now_s).unwrap();
+    rig.core.command(Command::Stop, rig.now).unwrap();
     rig.run(100);
     assert_eq!(rig.core.state(), State::Disabled);
     let here = rig.true_angle();
@@ -151,7 +151,7 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
     let mut rig = Rig::new(0.0);
     rig.arm_and_start();
     rig.run(50);
-    rig.core.command(Command::EStop, rig.now_s).unwrap();
+    rig.core.command(Command::EStop, rig.now).unwrap();
     rig.step();
     let engaged = |rig: &Rig| {
         rig.node
@@ -159,7 +159,7 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
             .map(|e| e.value.engaged)
     };
     assert_eq!(engaged(&rig), Some(true));
-    rig.core.command(Command::Reset, rig.now_s).unwrap();
+    rig.core.command(Command::Reset, rig.now).unwrap();
     rig.node_receive();
     assert_eq!(
         engaged(&rig),
@@ -169,7 +169,7 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
 
     // A joint that still reports its e-stop latch keeps the core arming.
     rig.joint_state = NodeState::EStop;
-    rig.core.command(Command::Arm, rig.now_s).unwrap();
+    rig.core.command(Command::Arm, rig.now).unwrap();
     rig.run(300);
     assert_eq!(rig.records.last().unwrap().state, StateCode::Arming);
     rig.joint_state = NodeState::Arming;

@@ -96,7 +96,7 @@ fn an_engaged_estop_frame_on_the_bus_stops_the_valve() {
     rig.node
         .send_estop(ehs_protocol::EStopCause::ButtonPressed, true)
         .unwrap();
-    assert!(rig.core.estop_check(rig.now_s));
+    assert!(rig.core.estop_check(rig.now));
     rig.node_receive();
     assert_eq!(rig.current_a, 0.0);
     assert!(matches!(rig.core.state(), State::EStopped(f) if f.kind == FaultKind::EStopBus));
@@ -109,7 +109,7 @@ fn an_operator_estop_flag_is_acted_on_mid_period() {
     rig.run(100);
     assert!(rig.current_a != 0.0);
     rig.estop.store(true, std::sync::atomic::Ordering::Release);
-    assert!(rig.core.estop_check(rig.now_s));
+    assert!(rig.core.estop_check(rig.now));
     rig.node_receive();
     assert_eq!(rig.current_a, 0.0);
 }

@@ -13,7 +13,7 @@ use ehs_loop::core::{Command, Timing};
 use ehs_loop::rt::Update;
 use ehs_loop::telemetry::StateCode;
 use rig::live::{Loop, ThreadCounts};
-use rig::{PERIOD_S, Rig};
+use rig::{PERIOD, PERIOD_S, Rig};
 
 #[global_allocator]
 static GLOBAL: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAllocator;
@@ -29,7 +29,7 @@ fn counted_period(rig: &mut Rig) -> u64 {
         p2_pa: Some(p2.max(0.0)),
     };
     rig.node.send_sensor(&frame).expect("fits");
-    if ((rig.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
+    if (rig.now.as_nanos() / PERIOD.as_nanos()).is_multiple_of(20) {
         let state = ehs_protocol::NodeState::Running;
         rig.node
             .send_heartbeat(state, ehs_protocol::FaultCode::NONE)
@@ -37,14 +37,14 @@ fn counted_period(rig: &mut Rig) -> u64 {
     }
     let before = allocations();
     rig.core.cycle(Timing {
-        now_s: rig.now_s,
+        now: rig.now,
         ..Timing::default()
     });
-    rig.core.estop_check(rig.now_s + 0.5 * PERIOD_S);
+    rig.core.estop_check(rig.now + PERIOD / 2);
     let used = allocations() - before;
     rig.node_receive();
     rig.plant.advance(rig.current_a, 0.0, PERIOD_S);
-    rig.now_s += PERIOD_S;
+    rig.now += PERIOD;
     used
 }
 
@@ -66,12 +66,12 @@ fn a_period_allocates_nothing_in_any_state() {
     }
     assert_eq!(rig.core.state(), ehs_safety::State::Running);
     let before = allocations();
-    rig.core.command(Command::Stop, rig.now_s).expect("stop");
+    rig.core.command(Command::Stop, rig.now).expect("stop");
     total += allocations() - before;
     for _ in 0..100 {
         total += counted_period(&mut rig);
     }
-    rig.core.command(Command::EStop, rig.now_s).expect("estop");
+    rig.core.command(Command::EStop, rig.now).expect("estop");
     for _ in 0..100 {
         total += counted_period(&mut rig);
     }

@@ -1,13 +1,15 @@
 //! Operator commands (arm, start, stop, reset, e-stop) and the updates the supervisor
 //! hands over (trajectory, limits, gains), applied by the loop before the period runs.
 
+use std::time::Duration;
+
 use ehs_can::CanBus;
 use ehs_control::{ControllerParams, Measurement};
 use ehs_protocol::EStopCause;
-use ehs_safety::{Fault, FaultKind, MachineParams, Refusal, Request, State};
+use ehs_safety::{FaultKind, Refusal, Request, State};
 use ehs_trajectory::Blend;
 
-use super::{Command, Core};
+use super::{Command, Core, machine_params};
 use crate::rt::Update;
 
 /// Why the control thread refused an [`Update`] (it applied none of it).
@@ -60,14 +62,11 @@ impl std::fmt::Display for CoreRefusal {
 }
 
 impl<B: CanBus> Core<B> {
-    /// Applies an operator command at `now_s`.
-    pub fn command(&mut self, cmd: Command, now_s: f64) -> Result<(), CoreRefusal> {
+    /// Applies an operator command at `now` (control time).
+    pub fn command(&mut self, cmd: Command, now: Duration) -> Result<(), CoreRefusal> {
         let request = match cmd {
             Command::EStop => {
-                self.machine.fault(
-                    Fault::new(FaultKind::EStopOperator, f64::NAN),
-                    self.applied_a,
-                );
+                self.estop(FaultKind::EStopOperator);
                 return Ok(());
             }
             Command::Arm if !self.arm_allowed => return Err(CoreRefusal::GateRefused),
@@ -78,26 +77,24 @@ impl<B: CanBus> Core<B> {
         };
         if request == Request::Start {
             let theta = self
-                .fresh_angle(now_s)
+                .fresh_angle(now)
                 .ok_or(CoreRefusal::NotAtAValidPosition)?;
             if self.cfg.limits.outside_soft_band(theta) {
                 return Err(CoreRefusal::NotAtAValidPosition);
             }
-            let blend = Blend::new(theta, self.cfg.blend_s, self.trajectory.clone())
+            let blend = Blend::new(theta, self.cfg.blend_s, self.reference.trajectory.clone())
                 .map_err(|_| CoreRefusal::NotAtAValidPosition)?;
             self.machine
                 .request(request, self.applied_a)
                 .map_err(CoreRefusal::Safety)?;
             // Bumpless start: re-seed estimator and predictor from the measurement.
-            let pl = self.sensor.and_then(|s| self.load_pressure(&s));
+            let pl = self.sensor.frame.and_then(|s| self.load_pressure(&s));
             self.controller.reset(&Measurement {
                 theta_rad: theta,
                 pl_pa: pl,
                 applied_current_a: 0.0,
             });
-            self.ref_history.fill(theta);
-            self.active = Some(blend);
-            self.started_at_s = now_s;
+            self.reference.start(blend, theta, now);
             return Ok(());
         }
         let latched = self.machine.state().latched();
@@ -134,11 +131,9 @@ impl<B: CanBus> Core<B> {
             return Err(UpdateRefusal::TrajectoryWhileMoving);
         }
         if let Some(s) = &mut update.safety {
-            let accepted = self.machine.set_params(MachineParams {
-                arm_valid_frames: s.safety.arm_valid_frames,
-                ramp_s: s.safety.ramp_s,
-                period_s: self.cfg.period_s,
-            });
+            let accepted = self
+                .machine
+                .set_params(machine_params(&s.safety, self.cfg.period_s));
             debug_assert!(accepted, "checked inactive above");
             std::mem::swap(&mut self.cfg.limits, &mut s.limits);
             std::mem::swap(&mut self.cfg.safety, &mut s.safety);
@@ -148,8 +143,8 @@ impl<B: CanBus> Core<B> {
             std::mem::swap(&mut self.cfg.controller, params);
         }
         if let Some((trajectory, blend_s)) = &mut update.trajectory {
-            self.active = None;
-            std::mem::swap(&mut self.trajectory, trajectory);
+            self.reference.active = None;
+            std::mem::swap(&mut self.reference.trajectory, trajectory);
             std::mem::swap(&mut self.cfg.blend_s, blend_s);
         }
         Ok(())
@@ -162,12 +157,12 @@ impl<B: CanBus> Core<B> {
         self.cfg.controller = params.clone();
     }
 
-    /// The measured angle if the newest sensor frame is fresh and has one.
-    fn fresh_angle(&self, now_s: f64) -> Option<f64> {
-        let at = self.sensor_at_s?;
-        if now_s - at > self.sensor_timeout_s {
+    /// The measured angle if the newest sensor frame is fresh at `now` and has one.
+    fn fresh_angle(&self, now: Duration) -> Option<f64> {
+        let at = self.sensor.at?;
+        if now.saturating_sub(at) > self.bounds.sensor_timeout {
             return None;
         }
-        self.sensor?.angle_rad
+        self.sensor.frame?.angle_rad
     }
 }

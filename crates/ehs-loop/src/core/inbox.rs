@@ -34,21 +34,21 @@ impl Inbox {
 }
 
 impl<B: CanBus> Core<B> {
-    /// Drains the bus without blocking into the inbox (frames stamped `now_s`).
-    pub(super) fn drain_bus(&mut self, now_s: f64) {
-        let poll = self.link.poll(Duration::from_secs_f64(now_s.max(0.0)));
+    /// Drains the bus without blocking into the inbox (frames stamped `now`).
+    fn drain_bus(&mut self, now: Duration) {
+        let poll = self.link.poll(now);
         self.inbox.add(&poll);
     }
 
     /// Drains the bus and takes everything that arrived since the last period.
-    pub(super) fn take_inbox(&mut self, now_s: f64) -> Inbox {
-        self.drain_bus(now_s);
+    pub(super) fn take_inbox(&mut self, now: Duration) -> Inbox {
+        self.drain_bus(now);
         std::mem::take(&mut self.inbox)
     }
 
     /// Drains the bus and takes only whether an engaged e-stop frame arrived.
-    pub(super) fn take_estop_frame(&mut self, now_s: f64) -> bool {
-        self.drain_bus(now_s);
+    pub(super) fn take_estop_frame(&mut self, now: Duration) -> bool {
+        self.drain_bus(now);
         std::mem::take(&mut self.inbox.estop_engaged)
     }
 }

@@ -2,29 +2,45 @@
 //! (the valve command, the heartbeat at its period, one emergency frame per latched
 //! fault and, for an operator e-stop, an e-stop frame).
 
+use std::time::Duration;
+
 use ehs_can::CanBus;
 use ehs_protocol::{EStopCause, FaultCode, ValveMode};
 use ehs_safety::{Drive, Fault, FaultKind, State};
 
 use super::codes::{fault_data, node_state, wire_fault_code};
+use super::law::LawOutput;
 use super::{Core, Timing};
 
+/// What phase 5 decided the valve gets.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Decision {
+    /// The current commanded, A.
+    pub(super) current_a: f64,
+    /// The command's mode.
+    pub(super) mode: ValveMode,
+}
+
 impl<B: CanBus> Core<B> {
-    /// Phase 5: latches this period's `fault`, then what the valve gets from the safety
-    /// machine: nothing, the limited current, or the ramp. An energising command
-    /// computed from data older than the sensor timeout (`elapsed_s`, asked only then)
-    /// is stale: a deadline fault, zero.
+    /// Phase 5: latches the period's fault (or, without one, starts a hold the law
+    /// asked for), then what the valve gets from the safety machine: nothing, the
+    /// limited current, or the ramp. An energising command computed from data older
+    /// than the sensor timeout (`elapsed`, asked only then) is stale: a deadline fault,
+    /// zero.
     pub(super) fn decide(
         &mut self,
-        fault: Option<Fault>,
-        desired: f64,
+        law: &LawOutput,
         timing: &Timing,
-        elapsed_s: impl FnOnce() -> f64,
-    ) -> (f64, ValveMode) {
-        if let Some(f) = fault {
+        elapsed: impl FnOnce() -> Duration,
+    ) -> Decision {
+        if let Some(f) = law.fault {
             self.machine.fault(f, self.applied_a);
         }
-        let (current, mode) = match self.machine.tick() {
+        if let Some(at) = law.hold_at {
+            self.reference.hold_at(at);
+            self.machine.set_hold(true);
+        }
+        let (current_a, mode) = match self.machine.tick() {
             Drive::Off => {
                 let mode = if matches!(self.machine.state(), State::Arming { .. }) {
                     // Clears a latched deadman at the node; never energises.
@@ -37,30 +53,35 @@ impl<B: CanBus> Core<B> {
             Drive::Control | Drive::Hold => (
                 self.cfg
                     .limits
-                    .limit_current(desired, self.applied_a, self.cfg.period_s),
+                    .limit_current(law.desired_a, self.applied_a, self.cfg.period_s),
                 ValveMode::Active,
             ),
             Drive::Ramp(u) => (u, ValveMode::Active),
         };
-        if mode == ValveMode::Active && elapsed_s() > self.sensor_timeout_s {
+        if mode == ValveMode::Active && elapsed() > self.bounds.sensor_timeout {
             self.machine.fault(
                 Fault::new(FaultKind::Overrun, f64::from(timing.consecutive_overruns)),
                 self.applied_a,
             );
-            return (0.0, ValveMode::Disabled);
+            return Decision {
+                current_a: 0.0,
+                mode: ValveMode::Disabled,
+            };
         }
-        (current, mode)
+        Decision { current_a, mode }
     }
 
-    /// Phase 6: the valve command, then the heartbeat and the emergency frames.
-    pub(super) fn send_outputs(&mut self, current: f64, mode: ValveMode, now: f64) {
-        if mode != ValveMode::Active {
-            self.active = self
+    /// Phase 6: the valve command (a blend ends with the joint's activity), then the
+    /// heartbeat and the emergency frames.
+    pub(super) fn send_outputs(&mut self, decision: &Decision, now: Duration) {
+        if decision.mode != ValveMode::Active {
+            self.reference.active = self
+                .reference
                 .active
                 .take()
                 .filter(|_| self.machine.state().is_active());
         }
-        self.send(current, mode);
+        self.send(decision.current_a, decision.mode);
         self.housekeeping(now);
     }
 
@@ -76,7 +97,7 @@ impl<B: CanBus> Core<B> {
 
     /// Heartbeat at its period; one emergency frame (and, for e-stops, one e-stop
     /// frame) when a fault latches.
-    fn housekeeping(&mut self, now: f64) {
+    fn housekeeping(&mut self, now: Duration) {
         let state = self.machine.state();
         let latched = state.latched();
         if latched.is_some() && self.reported_fault.is_none() {
@@ -90,8 +111,11 @@ impl<B: CanBus> Core<B> {
                 }
             }
         }
-        if now - self.last_heartbeat_s >= self.heartbeat_period_s {
-            self.last_heartbeat_s = now;
+        let due = self
+            .last_heartbeat
+            .is_none_or(|at| now.saturating_sub(at) >= self.bounds.heartbeat_period);
+        if due {
+            self.last_heartbeat = Some(now);
             let code = latched.map_or(FaultCode::NONE, |f| wire_fault_code(f.kind));
             let _ = self.link.send_heartbeat(node_state(&state), code);
         }

@@ -27,6 +27,7 @@ use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
 
 pub const PERIOD_S: f64 = 1e-3;
+pub const PERIOD: Duration = Duration::from_millis(1);
 
 pub struct Rig {
     pub core: Core<MemoryBusEnd>,
@@ -34,7 +35,8 @@ pub struct Rig {
     pub plant: Plant,
     pub delay: DeadTime<PlantState>,
     pub params: PlantParams,
-    pub now_s: f64,
+    /// Control time (the core's).
+    pub now: Duration,
     pub estop: Arc<AtomicBool>,
     /// The joint stops sending sensor frames.
     pub silent: bool,
@@ -104,7 +106,7 @@ impl Rig {
             plant,
             delay: DeadTime::new(samples, start),
             params,
-            now_s: 0.0,
+            now: Duration::ZERO,
             estop,
             silent: false,
             next_sensor: None,
@@ -131,22 +133,26 @@ impl Rig {
                 p2_pa: Some(p2.max(0.0)),
             });
             self.node.send_sensor(&frame).expect("sensor frame fits");
-            if self.heartbeats && ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
+            if self.heartbeats && (self.now.as_nanos() / PERIOD.as_nanos()).is_multiple_of(20) {
                 let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
             }
         }
-        let elapsed_s = if self.on_time { 0.0 } else { 1.0 };
+        let elapsed = if self.on_time {
+            Duration::ZERO
+        } else {
+            Duration::from_secs(1)
+        };
         let timing = Timing {
-            now_s: self.now_s,
-            latency_s: 0.0,
-            exec_s: 0.0,
+            now: self.now,
+            latency: Duration::ZERO,
+            exec: Duration::ZERO,
             consecutive_overruns: self.overruns,
             overruns: u64::from(self.overruns),
         };
-        let record = self.core.cycle_checked(timing, || elapsed_s);
+        let record = self.core.cycle_checked(timing, || elapsed);
         self.node_receive();
         self.plant.advance(self.current_a, 0.0, PERIOD_S);
-        self.now_s += PERIOD_S;
+        self.now += PERIOD;
         self.records.push(record);
         record
     }
@@ -154,7 +160,7 @@ impl Rig {
     /// The node takes the newest command: active commands drive the valve, anything
     /// else de-energises it.
     pub fn node_receive(&mut self) {
-        self.node.poll(Duration::from_secs_f64(self.now_s));
+        self.node.poll(self.now);
         if let Some(cmd) = self.node.latest_command() {
             self.current_a = if cmd.value.mode == ValveMode::Active {
                 cmd.value.current_a
@@ -173,11 +179,11 @@ impl Rig {
     /// Arms (100 valid frames) and starts.
     pub fn arm_and_start(&mut self) {
         self.core
-            .command(ehs_loop::core::Command::Arm, self.now_s)
+            .command(ehs_loop::core::Command::Arm, self.now)
             .expect("arm");
         self.run(110);
         self.core
-            .command(ehs_loop::core::Command::Start, self.now_s)
+            .command(ehs_loop::core::Command::Start, self.now)
             .expect("start");
     }
 
