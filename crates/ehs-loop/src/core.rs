@@ -38,6 +38,8 @@ mod law;
 mod output;
 mod record;
 mod reference;
+#[cfg(test)]
+mod tests;
 
 pub use codes::wire_fault_code;
 pub use commands::{CoreRefusal, UpdateRefusal};
