@@ -12,7 +12,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
-use crossbeam_channel::{after, never, select, tick};
+use crossbeam_channel::{never, select, tick};
 use ehs_config::Config;
 use tracing::{error, info};
 
@@ -204,15 +204,20 @@ impl Daemon {
     }
 
     /// Runs until a stop signal or the end of `--duration`, then stops cleanly: answers
-    /// requests, reloads on SIGHUP, drains the rings every tick.
+    /// requests, reloads on SIGHUP, drains the rings every tick. A `--duration` is
+    /// measured on the records' clock (the control clock: simulated time on the sim
+    /// backend, so that a run's result does not depend on the machine's speed), from the
+    /// start of the trajectory.
     pub fn run(&mut self, signals: &SignalEvents) -> Result<Summary> {
         let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
-        let end = match self.options.duration_s {
+        let end_s = match self.options.duration_s {
             Some(duration_s) => {
                 self.start_timed_run(duration_s)?;
-                after(Duration::from_secs_f64(duration_s))
+                let end_s = self.record.last.t_s + duration_s;
+                self.record.tracking_until_s = Some(end_s);
+                Some(end_s)
             }
-            None => never(),
+            None => None,
         };
         let ticks = tick(TICK);
         let mut requests = self.socket.requests.clone();
@@ -236,8 +241,10 @@ impl Daemon {
                         last_status = Instant::now();
                         self.show_status();
                     }
+                    if end_s.is_some_and(|end_s| self.record.last.t_s >= end_s) {
+                        break;
+                    }
                 }
-                recv(end) -> _ => break,
             }
         }
         if self.options.live {

@@ -20,6 +20,9 @@ pub struct RunRecord {
     watch: DeadTimeWatch,
     raised: Vec<WarningEntry>,
     divergence_peak_rad: Option<f64>,
+    /// A timed run's end on the records' clock, s: the tracking error counts records up
+    /// to it (the periods until the stop takes effect depend on the machine's speed).
+    pub tracking_until_s: Option<f64>,
     /// The newest record.
     pub last: CycleRecord,
 }
@@ -57,6 +60,7 @@ impl RunRecord {
         if let Some(since) = self.running_since_s
             && r.state == StateCode::Running
             && r.t_s - since >= config.reference.blend_s.max(1.0)
+            && self.tracking_until_s.is_none_or(|until| r.t_s <= until)
         {
             let e = if r.theta_true_rad.is_finite() {
                 r.theta_true_rad - r.ref_rad
