@@ -19,7 +19,6 @@
 //! receivers, `outbox.rs` keeps the alive counters of the sent streams,
 //! `estops.rs` the e-stops received.
 
-mod compat;
 mod controller;
 mod error;
 mod estops;
@@ -30,7 +29,6 @@ mod outbox;
 mod role;
 mod stamped;
 
-pub use compat::{frame_view, to_can_frame};
 pub use controller::{ControllerEnd, ControllerLink, ControllerPoll, controller_receive_ids};
 pub use error::LinkError;
 pub use inbox::LinkCounters;

@@ -289,7 +289,7 @@ mod tests {
                 Outgoing::Drop => assert_eq!(n % 4, 0, "frame {n}"),
                 Outgoing::Send(raw) => {
                     assert_ne!(n % 4, 0);
-                    let bad_crc = decode(raw.view(), &cfg()).is_err();
+                    let bad_crc = decode(raw, &cfg()).is_err();
                     assert_eq!(bad_crc, n % 3 == 0, "frame {n}");
                 }
                 Outgoing::Delay(..) => panic!("no jitter configured"),
@@ -315,7 +315,7 @@ mod tests {
         let counters: Vec<u8> = (0..8u8)
             .map(
                 |c| match f.sensor_frame(ms(u64::from(c)), frame(c), &cfg()) {
-                    Outgoing::Send(raw) => decode(raw.view(), &cfg()).expect("valid CRC").1,
+                    Outgoing::Send(raw) => decode(&raw, &cfg()).expect("valid CRC").1,
                     other => panic!("unexpected {other:?}"),
                 },
             )

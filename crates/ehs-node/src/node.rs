@@ -14,6 +14,7 @@ use crate::faults::{FaultInjector, FaultStats, Outgoing};
 use crate::heartbeat_watch::HeartbeatWatch;
 use crate::node_options::whole_steps;
 pub use crate::node_options::{NodeError, NodeOptions};
+pub use crate::node_stats::{NodeStats, Truth};
 use crate::valve_fault::{ValveFaultInjector, ValveFaultStatus};
 
 /// The node's default step: it polls the bus, checks its deadman and
@@ -34,44 +35,11 @@ const ESTOP_SOURCES: [EStopSource; 3] = [
     EStopSource::Controller,
 ];
 
-/// What the node did since it started.
+/// Ticks of the periodic streams that passed in missed steps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct NodeStats {
-    /// Steps run.
-    pub steps: u64,
-    /// Usable valve commands received.
-    pub commands: u64,
-    /// Deadman trips (each latched until a fault reset).
-    pub deadman_trips: u64,
-    /// Controller heartbeats lost (each latched until a fault reset).
-    pub heartbeat_losses: u64,
-    /// E-stops latched.
-    pub estops: u64,
-    /// Fault resets that cleared something.
-    pub fault_resets: u64,
-    /// Frames the node tried to send but the bus refused.
-    pub tx_errors: u64,
-    /// Frames that could not be encoded.
-    pub encode_errors: u64,
-    /// The first transmit or encode error.
-    pub first_tx_error: Option<LinkError>,
-}
-
-/// The true plant at a sensor tick, for traces and tracking metrics.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Truth {
-    /// Node time of the tick.
-    pub t: Duration,
-    /// The plant state (not delayed).
-    pub state: PlantState,
-    /// Coil current applied now, A.
-    pub current_a: f64,
-    /// Largest |coil current| applied since the previous tick, A.
-    pub peak_current_a: f64,
-    /// The node's state.
-    pub node_state: NodeState,
-    /// How late this step ran (its `now` after its nominal time).
-    pub late: Duration,
+struct Owed {
+    sensor: bool,
+    heartbeat: bool,
 }
 
 /// The simulated joint node: valve command handling with deadman, the plant
@@ -102,6 +70,10 @@ pub struct JointNode {
     estop_latched: bool,
     fault: FaultCode,
     pending: Option<(RawFrame, Duration)>,
+    /// The newest output of the dead-time line: what the sensor reports.
+    seen: PlantState,
+    /// Ticks of the sensor and heartbeat streams passed in missed steps, not yet sent.
+    owed: Owed,
     faults: FaultInjector,
     valve: ValveFaultInjector,
     valve_current_a: f64,
@@ -185,6 +157,8 @@ impl JointNode {
             estop_latched: false,
             fault: FaultCode::NONE,
             pending: None,
+            seen: start,
+            owed: Owed::default(),
             faults: FaultInjector::new(options.faults, step),
             valve: ValveFaultInjector::new(options.valve_faults),
             valve_current_a: 0.0,
@@ -234,7 +208,9 @@ impl JointNode {
             self.send_raw(link, &frame, t);
         }
         let mut truth = None;
-        if self.steps % self.sensor_every == 0 {
+        let sensor_tick = self.steps % self.sensor_every == 0;
+        if sensor_tick || self.owed.sensor {
+            self.stats.merged_sensor_frames += u64::from(sensor_tick && self.owed.sensor);
             truth = Some(Truth {
                 t,
                 state: self.plant.state(),
@@ -244,20 +220,50 @@ impl JointNode {
                 late,
             });
             self.peak_current_a = self.current_a.abs();
-            self.send_sensor(link, t);
+            self.send_sensor(link, t, sensor_tick);
         }
-        if self.steps % self.heartbeat_every == 0 && !self.faults.silenced(t) {
+        let heartbeat_tick = self.steps % self.heartbeat_every == 0;
+        self.stats.merged_heartbeats += u64::from(heartbeat_tick && self.owed.heartbeat);
+        if (heartbeat_tick || self.owed.heartbeat) && !self.faults.silenced(t) {
             let sent = link.send_heartbeat(self.node_state(), self.fault);
             self.note(sent);
         }
+        self.owed = Owed::default();
+        self.integrate(t);
+        truth
+    }
 
+    /// Integrates the plant over `steps` node steps the loop missed (it woke that many
+    /// steps late): the valve current in force drives it, as it did the real valve, and
+    /// the dead-time line takes the sensor ticks among them; nothing is polled or sent.
+    /// The next [`step`](Self::step) polls, checks the deadman on the node's own clock,
+    /// and sends at most one frame per stream for the ticks passed (the merged ones are
+    /// counted). Allocation-free.
+    pub fn coast(&mut self, steps: u64) {
+        for _ in 0..steps {
+            let t = self.time();
+            if self.steps % self.sensor_every == 0 {
+                self.seen = self.delay.push(self.plant.state());
+                self.stats.merged_sensor_frames += u64::from(self.owed.sensor);
+                self.owed.sensor = true;
+            }
+            if self.steps % self.heartbeat_every == 0 {
+                self.stats.merged_heartbeats += u64::from(self.owed.heartbeat);
+                self.owed.heartbeat = true;
+            }
+            self.stats.missed_steps += 1;
+            self.integrate(t);
+        }
+    }
+
+    /// One step of the valve and the plant at node time `t`.
+    fn integrate(&mut self, t: Duration) {
         self.valve_current_a = self.valve.current_a(t, self.current_a, &self.plant);
         self.plant
             .advance(self.valve_current_a, 0.0, self.step.as_secs_f64());
         self.peak_current_a = self.peak_current_a.max(self.current_a.abs());
         self.steps += 1;
         self.stats.steps = self.steps;
-        truth
     }
 
     /// Node time: steps run times the step.
@@ -501,12 +507,16 @@ impl JointNode {
         }
     }
 
-    fn send_sensor<B: CanBus>(&mut self, link: &mut JointNodeLink<B>, t: Duration) {
-        let seen = self.delay.push(self.plant.state());
+    /// Sends the sensor frame; at a sensor `tick` the dead-time line takes the state
+    /// first (a frame owed for a missed tick reports what the line gave then).
+    fn send_sensor<B: CanBus>(&mut self, link: &mut JointNodeLink<B>, t: Duration, tick: bool) {
+        if tick {
+            self.seen = self.delay.push(self.plant.state());
+        }
         if self.faults.silenced(t) {
             return;
         }
-        let frame = self.faults.sensor_values(t, self.sensor_frame(&seen));
+        let frame = self.faults.sensor_values(t, self.sensor_frame(&self.seen));
         let raw = match link.encode(&Message::Sensor(frame)) {
             Ok(raw) => raw,
             Err(error) => {

@@ -1,14 +1,12 @@
 //! The end-of-run summary: printed lines and the `--stats` JSON.
 
 use ehs_can::CanBus;
-use ehs_link::{ControllerLink, JointNodeLink, LinkCounters};
+use ehs_link::{Link, LinkCounters, Role};
 use ehs_protocol::{RxCounters, Stream};
+use ehs_rt::CycleCounters;
 use serde_json::{Map, Value, json};
 
-use crate::clock::Ticker;
-use crate::controller::LoopController;
 use crate::node::JointNode;
-use crate::run::Tracking;
 
 fn rx_json(c: &RxCounters) -> Value {
     json!({
@@ -20,7 +18,7 @@ fn rx_json(c: &RxCounters) -> Value {
     })
 }
 
-fn link_json(c: &LinkCounters) -> Value {
+fn counters_json(c: &LinkCounters) -> Value {
     json!({
         "frames": c.frames, "extended": c.extended, "unknown_id": c.unknown_id,
         "other_stream": c.other_stream, "bus_errors": c.bus_errors,
@@ -28,31 +26,28 @@ fn link_json(c: &LinkCounters) -> Value {
     })
 }
 
-/// Per-stream receive counters and sent counts of a link, by DBC name.
-fn streams_json(
-    counters: impl Fn(Stream) -> Option<RxCounters>,
-    sent: impl Fn(Stream) -> Option<u64>,
-) -> (Value, Value) {
+/// A link's part of the stats: per-stream receive counters (`rx`) and sent counts
+/// (`sent`) by DBC name, and its own counters (`link`).
+pub fn link_json<B: CanBus, R: Role>(link: &Link<B, R>) -> Value {
     let mut rx = Map::new();
     let mut tx = Map::new();
     for stream in Stream::ALL {
-        if let Some(c) = counters(stream) {
+        if let Some(c) = link.counters(stream) {
             rx.insert(stream.name().into(), rx_json(&c));
         }
-        if let Some(n) = sent(stream) {
+        if let Some(n) = link.sent(stream) {
             tx.insert(stream.name().into(), n.into());
         }
     }
-    (Value::Object(rx), Value::Object(tx))
+    json!({ "rx": rx, "link": counters_json(&link.link_counters()), "sent": tx })
 }
 
 /// The node's part of the stats.
-pub fn node_json<B: CanBus>(node: &JointNode, link: &JointNodeLink<B>) -> Value {
+pub fn node_json<B: CanBus, R: Role>(node: &JointNode, link: &Link<B, R>) -> Value {
     let s = node.stats();
     let f = node.fault_stats();
     let v = node.valve_fault_status();
-    let (rx, sent) = streams_json(|st| link.counters(st), |st| link.sent(st));
-    json!({
+    let mut out = json!({
         "state": format!("{:?}", node.node_state()),
         "fault_code": node.fault().0,
         "fault": node.fault().name(),
@@ -63,46 +58,36 @@ pub fn node_json<B: CanBus>(node: &JointNode, link: &JointNodeLink<B>) -> Value 
         "estops": s.estops, "fault_resets": s.fault_resets, "tx_errors": s.tx_errors,
         "encode_errors": s.encode_errors,
         "first_tx_error": s.first_tx_error.map(|e| e.to_string()),
+        "missed_steps": s.missed_steps,
+        "merged_sensor_frames": s.merged_sensor_frames,
+        "merged_heartbeats": s.merged_heartbeats,
         "faults": {
             "dropped": f.dropped, "corrupted": f.corrupted, "frozen": f.frozen,
             "delayed": f.delayed, "bad_values": f.bad_values, "silenced": f.silenced,
             "valve_reversed": v.reversed, "valve_stuck_opening_m": v.stuck_opening_m,
         },
-        "rx": rx,
-        "link": link_json(&link.link_counters()),
-        "sent": sent,
-    })
+    });
+    merge(&mut out, link_json(link));
+    out
 }
 
-/// The stand-in controller's part of the stats.
-pub fn controller_json<B: CanBus>(controller: &LoopController, link: &ControllerLink<B>) -> Value {
-    let s = controller.stats();
-    let (rx, sent) = streams_json(|st| link.counters(st), |st| link.sent(st));
+/// Adds `more`'s keys to the object `into`.
+pub fn merge(into: &mut Value, more: Value) {
+    if let (Some(into), Value::Object(more)) = (into.as_object_mut(), more) {
+        into.extend(more);
+    }
+}
+
+/// A loop's timing from its timer's counters: wake-ups (`steps`), deadlines missed
+/// (`late_steps`: skipped, never run back to back), the largest wake-up delay.
+pub fn timing_json(c: &CycleCounters) -> Value {
     json!({
-        "state": format!("{:?}", controller.state()),
-        "fault_code": controller.fault().0,
-        "fault": controller.fault().name(),
-        "cycles": s.cycles, "active_commands": s.active_commands,
-        "send_errors": s.send_errors,
-        "first_send_error": s.first_send_error.map(|e| e.to_string()),
-        "rx": rx,
-        "link": link_json(&link.link_counters()),
-        "sent": sent,
+        "steps": c.cycles,
+        "late_steps": c.missed_deadlines,
+        "overruns": c.overruns,
+        "max_late_us": c.max_latency_ns / 1000,
+        "max_exec_us": c.max_exec_ns / 1000,
     })
-}
-
-/// Loop timing.
-pub fn timing_json(ticker: &Ticker) -> Value {
-    json!({
-        "steps": ticker.ticks(),
-        "late_steps": ticker.late_ticks(),
-        "max_late_us": ticker.max_late().as_micros() as u64,
-    })
-}
-
-/// Tracking error of the closed loop.
-pub fn tracking_json(t: &Tracking) -> Value {
-    json!({ "samples": t.samples, "rms_error_deg": t.rms_deg(), "peak_error_deg": t.peak_deg() })
 }
 
 /// Short human-readable lines for a stats object built from the parts above.
@@ -111,7 +96,7 @@ pub fn summary_lines(stats: &Value) -> Vec<String> {
     let n = |v: &Value| v.as_u64().unwrap_or(0);
     if let Some(t) = stats.get("timing") {
         lines.push(format!(
-            "ran {} steps of 100 us, {} late by more than a step, max wake-up delay {} us",
+            "{} wake-ups, {} deadlines missed (skipped), max wake-up delay {} us",
             n(&t["steps"]),
             n(&t["late_steps"]),
             n(&t["max_late_us"])

@@ -1,6 +1,6 @@
-//! The `ehs-node` binary: the memory-bus closed loop and its candump record
-//! checked by cantools, and clear errors for bad input. The cantools checks
-//! fail (they do not skip) when python3 or cantools is missing.
+//! The `ehs-node` binary: the memory-bus closed loop (ehsd's control loop around the
+//! node) and its candump record checked by cantools, and clear errors for bad input.
+//! The cantools checks fail (they do not skip) when python3 or cantools is missing.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -50,11 +50,17 @@ fn check_record(log: &Path) -> Output {
 fn memory_run_records_a_log_that_cantools_decodes_with_valid_crcs() {
     let log = tmp("memory.log");
     let stats = tmp("memory.json");
+    // In real time: the loop keeps ehsd's deadline faults, here with a threshold that a
+    // machine busy with other tests does not reach (what is tested is the record).
+    let config = tmp("patient.toml");
+    std::fs::write(&config, "[realtime]\nmax_consecutive_overruns = 1000\n").expect("write");
     let out = plant(&[
         "--bus",
         "memory",
         "--duration",
         "2",
+        "--config",
+        config.to_str().expect("utf-8"),
         "--record",
         log.to_str().expect("utf-8"),
         "--stats",
@@ -185,38 +191,86 @@ fn a_memory_run_reports_a_stopped_loop_as_an_error() {
     ]);
     assert!(!out.status.success());
     let stderr = text(&out.stderr);
+    // ehsd's input check, in the period that reads the first bad frame.
     assert!(
-        stderr.contains("the closed loop stopped: controller Fault (CTRL_SENSOR_IMPLAUSIBLE)"),
+        stderr.contains(
+            "the closed loop stopped: controller faulted at t = 1.002 s (E102 SensorImplausible"
+        ),
         "{stderr}"
     );
 }
 
 #[test]
-fn valve_fault_flags_reach_the_plant_and_the_stats() {
+fn valve_fault_flags_reach_the_plant_and_ehsds_loop_trips_on_them() {
     let run = |name: &str, flags: &[&str]| {
         let stats = tmp(&format!("valve-{name}.json"));
         let mut args = vec!["--bus", "memory", "--fast", "--duration", "2", "--stats"];
         args.push(stats.to_str().expect("utf-8"));
         args.extend_from_slice(flags);
         let out = plant(&args);
-        // The stand-in controller has no supervisor: it runs on, and does not notice.
-        assert!(out.status.success(), "{}", text(&out.stderr));
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&stats).expect("stats")).expect("json");
-        json
+        (out, json)
     };
-    let healthy = run("healthy", &[]);
-    let reversed = run("reversed", &["--reversed-valve-after", "1"]);
-    let stuck = run("stuck", &["--stuck-valve-after", "1"]);
-    let rms = |j: &serde_json::Value| j["tracking"]["rms_error_deg"].as_f64().expect("rms");
+    let (out, healthy) = run("healthy", &[]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
     assert_eq!(healthy["node"]["faults"]["valve_reversed"], false);
     assert!(healthy["node"]["faults"]["valve_stuck_opening_m"].is_null());
+    let rms = healthy["tracking"]["rms_error_deg"].as_f64().expect("rms");
+    assert!(rms < 1.0, "{rms}");
+    let (reversed_out, reversed) = run("reversed", &["--reversed-valve-after", "1"]);
+    let (stuck_out, stuck) = run("stuck", &["--stuck-valve-after", "1"]);
     assert_eq!(reversed["node"]["faults"]["valve_reversed"], true);
     let opening = stuck["node"]["faults"]["valve_stuck_opening_m"].as_f64();
     assert!(opening.is_some_and(f64::is_finite), "{:?}", stuck["node"]);
-    // Either fault wrecks the tracking that the healthy valve achieves.
-    assert!(rms(&healthy) < 1.0, "{}", rms(&healthy));
-    assert!(rms(&reversed) > 5.0 && rms(&stuck) > 5.0);
+    // The daemon's loop notices either fault from the joint's motion and stops the run
+    // within half a second (the stats are still written).
+    for (out, json) in [(reversed_out, reversed), (stuck_out, stuck)] {
+        assert_clear_error(&out, &["the closed loop stopped: controller faulted at t = 1."]);
+        assert_eq!(json["controller"]["state"], "faulted", "{json}");
+        let ending = json["controller"]["ending"].as_str().expect("ending");
+        let t_s: f64 = ending
+            .split("t = ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next())
+            .and_then(|t| t.parse().ok())
+            .expect("a trip time");
+        assert!((1.0..1.5).contains(&t_s), "{ending}");
+    }
+}
+
+#[test]
+fn a_csv_reference_is_held_to_the_configured_limits() {
+    let write = |name: &str, text: &str| {
+        let path = tmp(name);
+        std::fs::write(&path, text).expect("write");
+        path
+    };
+    let config = |name: &str, csv: &Path, extra: &str| {
+        let text = format!(
+            "[reference]\ntrajectory = \"{}\"\n{extra}",
+            csv.to_str().expect("utf-8")
+        );
+        write(&format!("{name}.toml"), &text)
+    };
+    let run = |config: &Path| {
+        plant(&[
+            "--bus",
+            "memory",
+            "--fast",
+            "--duration",
+            "0.2",
+            "--config",
+            config.to_str().expect("utf-8"),
+        ])
+    };
+    // 50 deg: inside +-120 deg, beyond the default soft limit of 45 deg.
+    let high = write("high.csv", "time_s,angle_rad\n0,0\n2,0.8727\n");
+    assert_clear_error(&run(&config("high", &high, "")), &["angle_max_rad"]);
+    let ok = write("ok.csv", "time_s,angle_rad\n0,0\n2,0.5\n");
+    assert!(run(&config("ok", &ok, "")).status.success());
+    let narrow = config("narrow", &ok, "[limits]\nangle_soft_max_deg = 20.0\n");
+    assert_eq!(run(&narrow).status.code(), Some(1));
 }
 
 /// One error line on stderr, no panic, exit status 1.

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use ehs_can::{CanBus, MemoryBus, MemoryBusEnd};
-use ehs_link::{ControllerLink, JointNodeLink, frame_view};
+use ehs_link::{ControllerLink, JointNodeLink};
 use ehs_model::PlantParams;
 use ehs_node::node::{JointNode, NodeOptions};
 use ehs_protocol::{FaultCode, Message, NodeState, ProtocolConfig, ValveMode, decode};
@@ -66,7 +66,7 @@ impl Rig {
     fn emergencies(&mut self) -> Vec<(FaultCode, [u8; 4])> {
         let mut out = Vec::new();
         while let Ok(Some(frame)) = self.controller.bus_mut().try_recv() {
-            if let Ok((Message::Emergency(e), _)) = decode(frame_view(&frame), &self.cfg) {
+            if let Ok((Message::Emergency(e), _)) = decode(&frame, &self.cfg) {
                 out.push((e.fault, e.data));
             }
         }

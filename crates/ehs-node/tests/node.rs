@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use ehs_can::embedded_can::Frame as _;
 use ehs_can::{CanBus, MemoryBus, MemoryBusEnd, StandardId};
-use ehs_link::{ControllerLink, JointNodeLink, frame_view, to_can_frame};
+use ehs_link::{ControllerLink, JointNodeLink};
 use ehs_model::PlantParams;
 use ehs_node::faults::FaultConfig;
 use ehs_node::node::{JointNode, NodeOptions, STEP};
@@ -93,12 +93,17 @@ impl Rig {
     fn node_messages(&mut self) -> Vec<Message> {
         let mut out = Vec::new();
         while let Ok(Some(frame)) = self.controller.bus_mut().try_recv() {
-            if let Ok((msg, _)) = decode(frame_view(&frame), &self.cfg) {
+            if let Ok((msg, _)) = decode(&frame, &self.cfg) {
                 out.push(msg);
             }
         }
         out
     }
+}
+
+/// A protocol frame as it goes onto the bus.
+fn on_bus(raw: &ehs_protocol::RawFrame) -> ehs_can::Frame {
+    ehs_can::Frame::from_array(raw.id, raw.data)
 }
 
 fn emergencies(msgs: &[Message]) -> Vec<FaultCode> {
@@ -267,7 +272,7 @@ fn a_short_ttl_expires_before_the_deadman() {
     let frame = encode(&msg, 0, &rig.cfg).expect("encodes");
     rig.controller
         .bus_mut()
-        .send(&to_can_frame(&frame).expect("ok"))
+        .send(&on_bus(&frame))
         .expect("room");
     let sent_at = rig.now();
     let mut steps = 0;
@@ -294,7 +299,7 @@ fn estops_latch_and_clear_only_after_release_and_fault_reset() {
         });
         let frame = encode(&msg, button, &ProtocolConfig::new(0.01)).expect("encodes");
         button = (button + 1) & 0x0F;
-        bus.send(&to_can_frame(&frame).expect("ok")).expect("room");
+        bus.send(&on_bus(&frame)).expect("room");
     };
     estop(true, rig.controller.bus_mut());
     rig.commands(ValveMode::Active, 0.002, 5);
@@ -344,11 +349,11 @@ fn rejected_frames_never_move_the_valve() {
     bad_inverse.reseal(&cfg).expect("known id");
     let id = StandardId::new(0x100).expect("valid");
     let bad = [
-        to_can_frame(&bad_crc).expect("ok"),
-        to_can_frame(&bad_inverse).expect("ok"),
+        on_bus(&bad_crc),
+        on_bus(&bad_inverse),
         ehs_can::Frame::new(id, &active(3).data[..6]).expect("fits"),
         ehs_can::Frame::new_remote(id, 8).expect("fits"),
-        to_can_frame(&active(2)).expect("ok"), // stale counter: Repeated
+        on_bus(&active(2)), // stale counter: Repeated
     ];
     for frame in &bad {
         rig.controller.bus_mut().send(frame).expect("room");
@@ -495,7 +500,7 @@ fn one_stray_or_late_frame_costs_at_most_one_command_and_the_deadman_holds() {
             ttl_ms: 3,
             supervisor: NodeState::Running,
         });
-        to_can_frame(&encode(&msg, counter, &cfg).expect("encodes")).expect("ok")
+        on_bus(&encode(&msg, counter, &cfg).expect("encodes"))
     };
     let mut order: Vec<u8> = (0..40u8).map(|i| i % 16).collect();
     order.swap(25, 26);

@@ -32,14 +32,6 @@ pub struct RawFrame {
 }
 
 impl RawFrame {
-    /// The frame itself, which the decoder takes as it is.
-    ///
-    /// Compatibility: kept for callers written against the former
-    /// `FrameView` (`decode(raw.view(), cfg)`); new code passes `&raw`.
-    pub fn view(&self) -> &Self {
-        self
-    }
-
     /// Recomputes the E2E CRC (byte 0) from bytes 1..=7, using the data ID
     /// of the frame's stream and alive counter. For fault injection (a
     /// corrupted value with a valid CRC) and fuzzing; `encode` already

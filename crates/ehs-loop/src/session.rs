@@ -1,0 +1,208 @@
+//! A timed run of the real loop ([`rt::run`](crate::rt::run)) with its supervisor on the
+//! loop's own thread, for what closes a loop around a joint without the daemon: the
+//! simulated node's closed-loop mode (`ehs-node --bus memory`) and the vcan tests.
+//!
+//! The supervisor does what the daemon's does for `ehsd --duration`, through the same
+//! rings: it arms once the sensor frames are fresh, starts once armed, and ends the loop
+//! after the planned time, at a fault or e-stop, or when asked. It runs inside the loop's
+//! wall-clock sleeps ([`Session`] is the wall clock), after the period's work, so it
+//! acts at the same cycles on every run: on simulated time the whole run is
+//! deterministic. It only pops and pushes the rings: no allocation, no lock.
+
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ehs_can::CanBus;
+use ehs_rt::{Clock, RtConfig};
+use nix::errno::Errno;
+
+use crate::core::{Command, Core, CoreRefusal};
+use crate::rt::{self, Clocks, Ends, Exit, Shared};
+use crate::telemetry::{CycleRecord, StateCode};
+
+/// Sensor frames count as flowing (arming may begin) once the newest is this young, s
+/// (as the daemon waits for them).
+const SENSOR_FRESH_S: f64 = 0.01;
+/// Commands (and replies) in flight: the supervisor sends two.
+const COMMAND_RING: usize = 4;
+/// Telemetry records in flight: drained twice a period.
+const TELEMETRY_RING: usize = 64;
+
+/// How a session ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Ending {
+    /// It ran for the planned time and was still under control at its end.
+    Completed,
+    /// The stop flag was set (a signal).
+    Stopped,
+    /// The joint faulted or was e-stopped: the first record in that state.
+    Tripped(CycleRecord),
+    /// The core refused a command (say, a start outside the soft band).
+    Refused(Command, CoreRefusal),
+    /// The planned time passed before the joint was running (no sensor frames, or the
+    /// arming never completed): the last record.
+    NeverRan(CycleRecord),
+}
+
+/// What the supervisor is waiting for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    /// Fresh sensor frames, to arm.
+    Sensor,
+    /// `Armed`, to start.
+    Armed,
+    /// `Running`, after the start.
+    Started,
+    /// The end of the planned time.
+    Running,
+    /// Nothing: the loop leaves at its next period.
+    Done,
+}
+
+/// The supervisor's state, borrowed at each of the loop's sleeps.
+struct Supervisor<'a, F> {
+    ends: Ends,
+    shared: &'a Shared,
+    stop: &'a AtomicBool,
+    cycles: u64,
+    phase: Phase,
+    seq: u64,
+    ending: Option<Ending>,
+    started_s: Option<f64>,
+    on_record: F,
+}
+
+/// The wall clock of a session: `wall`, with the supervisor run at each sleep.
+pub struct Session<'a, W, F> {
+    wall: W,
+    supervisor: RefCell<Supervisor<'a, F>>,
+}
+
+/// How a session ended, and what the loop owned.
+pub struct Outcome<B: CanBus> {
+    /// Why it ended.
+    pub ending: Ending,
+    /// Loop time of the first period running under control (after the start), s.
+    pub started_s: Option<f64>,
+    /// The loop's counters, core and rings (freed by the caller).
+    pub exit: Exit<B>,
+}
+
+impl<F: FnMut(&CycleRecord)> Supervisor<'_, F> {
+    /// Takes the loop's new records and replies and acts on them.
+    fn consult(&mut self) {
+        while let Ok(reply) = self.ends.replies.pop() {
+            if let Err(refusal) = reply.result {
+                self.end(Ending::Refused(reply.command, refusal));
+            }
+        }
+        while let Ok(r) = self.ends.telemetry.pop() {
+            (self.on_record)(&r);
+            self.take(&r);
+        }
+        if self.stop.load(Ordering::Acquire) {
+            self.end(Ending::Stopped);
+        }
+    }
+
+    /// One record: the next command when its time has come, the end when it is due.
+    fn take(&mut self, r: &CycleRecord) {
+        let tripped = matches!(r.state, StateCode::Faulted | StateCode::EStopped);
+        let last = r.cycle >= self.cycles;
+        match self.phase {
+            Phase::Done => {}
+            _ if tripped => self.end(Ending::Tripped(*r)),
+            Phase::Running if last => self.end(Ending::Completed),
+            Phase::Running if !r.state.drives_valve() => self.end(Ending::Tripped(*r)),
+            _ if last => self.end(Ending::NeverRan(*r)),
+            Phase::Sensor if r.theta_meas_rad.is_finite() && r.sensor_age_s < SENSOR_FRESH_S => {
+                self.command(Command::Arm, Phase::Armed);
+            }
+            Phase::Armed if r.state == StateCode::Armed => {
+                self.command(Command::Start, Phase::Started);
+            }
+            Phase::Started if r.state == StateCode::Running => {
+                self.started_s = Some(r.t_s);
+                self.phase = Phase::Running;
+            }
+            _ => {}
+        }
+    }
+
+    fn command(&mut self, command: Command, next: Phase) {
+        self.seq += 1;
+        // The ring has room: the supervisor sends one command per phase.
+        let _ = self.ends.commands.push((self.seq, command));
+        self.phase = next;
+    }
+
+    fn end(&mut self, ending: Ending) {
+        if self.ending.is_none() {
+            self.ending = Some(ending);
+            self.phase = Phase::Done;
+            self.shared.stop.store(true, Ordering::Release);
+        }
+    }
+}
+
+impl<W: Clock, F: FnMut(&CycleRecord)> Clock for &Session<'_, W, F> {
+    fn now_ns(&self) -> Result<u64, Errno> {
+        self.wall.now_ns()
+    }
+
+    /// Runs the supervisor, then sleeps on the wall clock.
+    fn sleep_until_ns(&self, deadline_ns: u64) -> Result<u32, Errno> {
+        self.supervisor.borrow_mut().consult();
+        self.wall.sleep_until_ns(deadline_ns)
+    }
+}
+
+/// Runs `core` on `clocks` (as [`rt::run`]) for `duration_s` of loop time, arming and
+/// starting it on the way; every period's record goes to `on_record` (on the loop's
+/// thread: it must not allocate). Ends early at a trip, a refused command, or when `stop`
+/// is set. The loop's last period is the one whose record ends the session.
+pub fn run<B, W, C>(
+    core: Core<B>,
+    clocks: Clocks<W, C>,
+    rt: &RtConfig,
+    duration_s: f64,
+    stop: &AtomicBool,
+    on_record: impl FnMut(&CycleRecord),
+) -> Result<Outcome<B>, Errno>
+where
+    B: CanBus,
+    W: Clock,
+    C: Clock,
+{
+    let (channels, ends) =
+        rt::rings(COMMAND_RING, 1, TELEMETRY_RING).map_err(|_| Errno::EINVAL)?;
+    let shared = Shared::default();
+    let period_s = rt.period_ns() as f64 * 1e-9;
+    let session = Session {
+        wall: clocks.wall,
+        supervisor: RefCell::new(Supervisor {
+            ends,
+            shared: &shared,
+            stop,
+            cycles: (duration_s / period_s).round().max(1.0) as u64,
+            phase: Phase::Sensor,
+            seq: 0,
+            ending: None,
+            started_s: None,
+            on_record,
+        }),
+    };
+    let looped = Clocks {
+        wall: &session,
+        control: clocks.control,
+    };
+    let exit = rt::run(core, looped, rt, channels, &shared)?;
+    let mut supervisor = session.supervisor.into_inner();
+    // The records of the last period, published after the last sleep.
+    supervisor.consult();
+    Ok(Outcome {
+        ending: supervisor.ending.unwrap_or(Ending::Stopped),
+        started_s: supervisor.started_s,
+        exit,
+    })
+}
