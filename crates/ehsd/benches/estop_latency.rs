@@ -258,7 +258,7 @@ fn bus_path(trials: usize) -> Result<Vec<Trial>> {
             (i % 16) as u8,
             &bench.recorder.protocol,
         )?;
-        let frame = ehs_link::to_can_frame(&encoded)?;
+        let frame = ehs_can::Frame::from_array(encoded.id, encoded.data);
         random_phase(&mut rng);
         let t_req = now_ns();
         bench

@@ -168,11 +168,11 @@ fn reset_after_an_operator_estop_releases_it_for_the_node_and_arming_waits_for_t
     );
 
     // A joint that still reports its e-stop latch keeps the core arming.
-    rig.joint_state = NodeState::EStop;
+    rig.joint_state = Some(NodeState::EStop);
     rig.core.command(Command::Arm, rig.now_s).unwrap();
     rig.run(300);
     assert_eq!(rig.records.last().unwrap().state, StateCode::Arming);
-    rig.joint_state = NodeState::Arming;
+    rig.joint_state = Some(NodeState::Arming);
     rig.run(130);
     assert_eq!(rig.core.state(), State::Armed);
 }

@@ -184,7 +184,7 @@ fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
                     valve_fault: true,
                     ..Default::default()
                 },
-                angle_rad: Some(r.plant.state().theta_rad),
+                angle_rad: Some(r.true_angle()),
                 p1_pa: None,
                 p2_pa: None,
             })
@@ -196,7 +196,7 @@ fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
             |r| r.heartbeats = false,
         ),
         ("joint reports e-stop", FaultKind::JointFault, d(), |r| {
-            r.joint_state = ehs_protocol::NodeState::EStop
+            r.joint_state = Some(ehs_protocol::NodeState::EStop)
         }),
         (
             "tracking error",
@@ -207,12 +207,8 @@ fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
                 divergence_max_deg: 90.0,
                 ..d()
             },
-            |r| {
-                // The joint is pushed off the reference by an outside torque.
-                let mut s = r.plant.state();
-                s.theta_rad += 15f64.to_radians();
-                r.plant.set_state(s);
-            },
+            // The joint is pushed off the reference by an outside torque.
+            |r| r.push_joint(15f64.to_radians()),
         ),
         (
             "predictor divergence",
@@ -223,11 +219,7 @@ fn every_fault_source_takes_effect_in_the_period_that_finds_it() {
                 angle_step_max_deg: 90.0,
                 ..d()
             },
-            |r| {
-                let mut s = r.plant.state();
-                s.theta_rad -= 8f64.to_radians();
-                r.plant.set_state(s);
-            },
+            |r| r.push_joint(-8f64.to_radians()),
         ),
     ];
     for (name, kind, safety, provoke) in cases {

@@ -23,7 +23,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use ehs_ctl::{Client, Request, Server};
-use ehs_link::to_can_frame;
 use ehs_loop::core::Command;
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
@@ -191,7 +190,7 @@ fn an_estop_frame_at_any_phase_is_in_the_command_of_the_next_half_period_check()
         engaged: true,
     };
     let encoded = ehs_protocol::encode(&Message::EStop(engaged), 0, &protocol).expect("encode");
-    let frame = to_can_frame(&encoded).expect("frame");
+    let frame = ehs_can::Frame::from_array(encoded.id, encoded.data);
     let (run, log) = run_trials(Action::Arrive(frame), phases(0xD1B5_4A32_D192_ED03));
     check("e-stop frame", &run, &log, FaultKind::EStopBus);
 }

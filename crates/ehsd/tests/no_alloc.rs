@@ -20,21 +20,7 @@ static GLOBAL: ehs_alloc_count::CountingAllocator = ehs_alloc_count::CountingAll
 
 /// One period like `Rig::step`, counting only the core's own allocations.
 fn counted_period(rig: &mut Rig) -> u64 {
-    let seen = rig.delay.push(rig.plant.state());
-    let (p1, p2) = ehs_model::chamber_pressures_pa(seen.pl_pa, rig.params.Ps, rig.params.eta);
-    let frame = ehs_protocol::SensorFrame {
-        status: Default::default(),
-        angle_rad: Some(seen.theta_rad),
-        p1_pa: Some(p1.max(0.0)),
-        p2_pa: Some(p2.max(0.0)),
-    };
-    rig.node.send_sensor(&frame).expect("fits");
-    if ((rig.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
-        let state = ehs_protocol::NodeState::Running;
-        rig.node
-            .send_heartbeat(state, ehs_protocol::FaultCode::NONE)
-            .expect("fits");
-    }
+    rig.before_cycle();
     let before = allocations();
     rig.core.cycle(Timing {
         now_s: rig.now_s,
@@ -42,9 +28,7 @@ fn counted_period(rig: &mut Rig) -> u64 {
     });
     rig.core.estop_check(rig.now_s + 0.5 * PERIOD_S);
     let used = allocations() - before;
-    rig.node_receive();
-    rig.plant.advance(rig.current_a, 0.0, PERIOD_S);
-    rig.now_s += PERIOD_S;
+    rig.after_cycle();
     used
 }
 
@@ -139,7 +123,7 @@ fn assert_nothing_allocated(counts: ThreadCounts) {
 
 #[test]
 fn the_control_thread_of_the_sim_backend_allocates_and_frees_nothing_after_start_up() {
-    // The daemon's own types: DaemonBus::Sim on DaemonClock::Simulated, monotonic wall
+    // The daemon's own types: SimBus on its SimulatedClock, monotonic wall
     // clock. The bus path's e-stop comes from the flag here (the daemon's bus has no
     // injection); the generic bus below takes a frame.
     let mut lp = Loop::daemon_sim();
@@ -174,5 +158,5 @@ fn estop_frame(protocol: &ehs_protocol::ProtocolConfig) -> ehs_can::Frame {
         engaged: true,
     };
     let encoded = ehs_protocol::encode(&Message::EStop(engaged), 0, protocol).expect("encode");
-    ehs_link::to_can_frame(&encoded).expect("frame")
+    ehs_can::Frame::from_array(encoded.id, encoded.data)
 }

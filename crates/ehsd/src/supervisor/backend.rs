@@ -1,63 +1,58 @@
 //! The daemon's backends as the control thread sees them: a bus and the clock the
 //! control acts on. `socketcan`: the interface, on the monotonic clock. `sim`: the
-//! simulated joint behind a bus ([`SimBus`]), on simulated time that the control loop
-//! moves one period per cycle. Static dispatch, no allocation after start-up.
+//! simulated joint behind a bus (`ehs_node::sim::SimBus`), on simulated time that the
+//! control loop moves one period per cycle.
+//!
+//! Each backend has its own types; [`start`] opens the configured one and starts the
+//! control thread on it through one generic function (`threads::spawn_control`),
+//! instantiated once per backend: the loop is compiled for each, with no dynamic
+//! dispatch and no forwarding on the real-time path.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Result, anyhow};
-use ehs_can::{BusError, BusState, CanBus, Frame, SocketCanBus};
+use ehs_can::SocketCanBus;
 use ehs_config::{Backend, Config};
 use ehs_link::controller_receive_ids;
+use ehs_loop::core::SharedTrajectory;
+use ehs_loop::rt::{Channels, Shared};
+use ehs_node::sim::{SimBus, SimJoint};
 use ehs_node::valve_fault::ValveFaults;
-use ehs_rt::{Clock, MonotonicClock, SimulatedClock};
-use nix::errno::Errno;
+use ehs_rt::{MonotonicClock, SimulatedClock};
 
-use crate::sim::{SimBus, SimJoint};
+use super::threads::{self, ControlThread};
 
-/// One of the daemon's buses.
-pub enum DaemonBus {
-    /// A SocketCAN interface.
-    Socket(SocketCanBus),
-    /// The simulated joint.
-    Sim(Box<SimBus>),
-}
-
-/// The clock the control acts on: the monotonic clock on a real bus, simulated time for
-/// the simulated joint.
-#[derive(Clone, Debug)]
-pub enum DaemonClock {
-    /// `CLOCK_MONOTONIC`.
-    Monotonic(MonotonicClock),
-    /// Simulated time, shared with the [`SimBus`].
-    Simulated(SimulatedClock),
-}
-
-/// Opens the configured backend: its bus and its control clock.
-pub fn open(config: &Config) -> Result<(DaemonBus, DaemonClock)> {
+/// Opens the configured backend, builds the control core over its bus and starts the
+/// control thread on its control clock (see `threads::spawn_control`); whether the run
+/// is degraded.
+pub(crate) fn start(
+    config: &Config,
+    trajectory: &SharedTrajectory,
+    channels: Channels,
+    shared: &Arc<Shared>,
+) -> Result<(ControlThread, bool)> {
     let protocol = config.protocol();
     match config.bus.backend {
         Backend::Sim => {
             let clock = SimulatedClock::new(0);
-            let joint = SimBus::new(
+            let bus = SimBus::new(
                 &sim_joint(config),
                 &protocol,
                 config.controller.period_s,
                 clock.clone(),
             )
             .map_err(|e| anyhow!("cannot start the simulated joint: {e}"))?;
-            Ok((
-                DaemonBus::Sim(Box::new(joint)),
-                DaemonClock::Simulated(clock),
-            ))
+            let truth = bus.truth();
+            let mut core = threads::control_core(config, trajectory, shared, bus)?;
+            core.set_truth(truth);
+            threads::spawn_control(core, clock, config, channels, shared)
         }
         Backend::Socketcan => {
             let ids = controller_receive_ids(&protocol);
             let bus = SocketCanBus::open(&config.bus.interface, &ids)?;
-            Ok((
-                DaemonBus::Socket(bus),
-                DaemonClock::Monotonic(MonotonicClock),
-            ))
+            let core = threads::control_core(config, trajectory, shared, bus)?;
+            threads::spawn_control(core, MonotonicClock, config, channels, shared)
         }
     }
 }
@@ -73,54 +68,5 @@ pub fn sim_joint(config: &Config) -> SimJoint {
             stuck_after: at(sim.stuck_valve_after_s),
         },
         ..SimJoint::new(sim.joint_plant(&config.plant))
-    }
-}
-
-impl DaemonBus {
-    /// The simulated joint's true angle, for the loop's record (`None` on a real bus).
-    pub fn truth(&self) -> Option<std::sync::Arc<ehs_rt::SharedF64>> {
-        match self {
-            Self::Socket(_) => None,
-            Self::Sim(b) => Some(b.truth()),
-        }
-    }
-}
-
-impl CanBus for DaemonBus {
-    fn try_recv(&mut self) -> Result<Option<Frame>, BusError> {
-        match self {
-            Self::Socket(b) => b.try_recv(),
-            Self::Sim(b) => b.try_recv(),
-        }
-    }
-
-    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        match self {
-            Self::Socket(b) => b.send(frame),
-            Self::Sim(b) => b.send(frame),
-        }
-    }
-
-    fn state(&self) -> BusState {
-        match self {
-            Self::Socket(b) => b.state(),
-            Self::Sim(b) => b.state(),
-        }
-    }
-}
-
-impl Clock for DaemonClock {
-    fn now_ns(&self) -> Result<u64, Errno> {
-        match self {
-            Self::Monotonic(c) => c.now_ns(),
-            Self::Simulated(c) => c.now_ns(),
-        }
-    }
-
-    fn sleep_until_ns(&self, deadline_ns: u64) -> Result<u32, Errno> {
-        match self {
-            Self::Monotonic(c) => c.sleep_until_ns(deadline_ns),
-            Self::Simulated(c) => c.sleep_until_ns(deadline_ns),
-        }
     }
 }

@@ -168,10 +168,8 @@ impl Daemon {
         };
         let sinks = Sinks::open(&config, outputs).map_err(exit::refused)?;
         let shared = Arc::new(Shared::default());
-        let (core, control_clock) = threads::control_core(&config, &trajectory, &shared)?;
         let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
-        let (control, degraded) =
-            threads::spawn_control(core, control_clock, &config, channels, &shared)?;
+        let (control, degraded) = backend::start(&config, &trajectory, channels, &shared)?;
         let socket = threads::serve_socket(&config, &shared)?;
         Ok(Self {
             _lock: lock,

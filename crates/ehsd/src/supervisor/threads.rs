@@ -8,19 +8,28 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use crossbeam_channel::Receiver;
+use ehs_can::CanBus;
 use ehs_config::Config;
 use ehs_ctl::{Access, Limits, Server, TelemetryLine};
 use ehs_link::ControllerLink;
-use ehs_rt::{ArmDecision, MonotonicClock, StartupReport};
+use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
 use tracing::{error, info, warn};
 
-use super::backend::{self, DaemonBus, DaemonClock};
 use crate::control_socket::{Pending, SocketHandler};
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
 use ehs_loop::rt::{self, Channels, Clocks, Shared};
 
+/// What the control thread hands back when its loop ends.
+pub(crate) struct ControlExit {
+    /// Deadline counters.
+    pub counters: CycleCounters,
+    /// Everything the loop owned (`rt::Exit`: the core with the bus, the rings), whatever
+    /// the backend's types: freed by the supervisor, not the control thread.
+    _owned: Box<dyn Send>,
+}
+
 /// The control thread: it hands back what the loop owned, or why it failed.
-pub(crate) type ControlThread = JoinHandle<Result<rt::Exit<DaemonBus>, String>>;
+pub(crate) type ControlThread = JoinHandle<Result<ControlExit, String>>;
 
 /// The control socket's thread and what the supervisor shares with it.
 pub(crate) struct SocketThread {
@@ -34,38 +43,38 @@ pub(crate) struct SocketThread {
     pub thread: Option<JoinHandle<()>>,
 }
 
-/// The control core over the configured backend, and the backend's control clock.
-pub(crate) fn control_core(
+/// The control core over `bus` (a backend's).
+pub(crate) fn control_core<B: CanBus>(
     config: &Config,
     trajectory: &SharedTrajectory,
     shared: &Shared,
-) -> Result<(Core<DaemonBus>, DaemonClock)> {
-    let (bus, control_clock) = backend::open(config)?;
-    let truth = bus.truth();
+    bus: B,
+) -> Result<Core<B>> {
     let link = ControllerLink::new(bus, &config.protocol())
         .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
-    let mut core = Core::new(
+    Ok(Core::new(
         link,
         CoreConfig::from_config(config),
         trajectory.clone(),
         config.realtime.max_consecutive_overruns,
         shared.estop.clone(),
-    );
-    if let Some(truth) = truth {
-        core.set_truth(truth);
-    }
-    Ok((core, control_clock))
+    ))
 }
 
-/// Starts the control thread (SCHED_FIFO, locked memory, ...: the start-up report) and
-/// waits for its report; whether the run is degraded.
-pub(crate) fn spawn_control(
-    core: Core<DaemonBus>,
-    control_clock: DaemonClock,
+/// Starts the control thread (SCHED_FIFO, locked memory, ...: the start-up report) on
+/// `core`, paced by the monotonic clock and acting on `control_clock`, and waits for its
+/// report; whether the run is degraded. Instantiated once per backend.
+pub(crate) fn spawn_control<B, C>(
+    core: Core<B>,
+    control_clock: C,
     config: &Config,
     channels: Channels,
     shared: &Arc<Shared>,
-) -> Result<(ControlThread, bool)> {
+) -> Result<(ControlThread, bool)>
+where
+    B: CanBus + Send + 'static,
+    C: Clock + Send + 'static,
+{
     let (report_tx, report_rx) = crossbeam_channel::bounded::<(StartupReport, ArmDecision)>(1);
     let rt_config = config.realtime.clone();
     let thread_shared = shared.clone();
@@ -82,7 +91,12 @@ pub(crate) fn spawn_control(
                 wall: MonotonicClock,
                 control: control_clock,
             };
-            rt::run(core, clocks, &rt_config, channels, &thread_shared).map_err(|e| e.to_string())
+            let exit = rt::run(core, clocks, &rt_config, channels, &thread_shared)
+                .map_err(|e| e.to_string())?;
+            Ok(ControlExit {
+                counters: exit.counters,
+                _owned: Box::new(exit),
+            })
         })
         .context("cannot start the control thread")?;
     let (report, decision) = report_rx

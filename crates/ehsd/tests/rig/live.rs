@@ -10,14 +10,12 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
-use ehs_link::frame_view;
 use ehs_loop::core::{Command, Core};
 use ehs_loop::rt::{Clocks, Shared, Update, run};
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, MonotonicClock, RtConfig};
-use ehsd::sim::SimBus;
-use ehsd::supervisor::backend::{DaemonBus, DaemonClock};
+use ehs_node::sim::SimBus;
 use rtrb::{Consumer, Producer, RingBuffer};
 
 use ehs_loop::rt::Ends;
@@ -92,7 +90,7 @@ impl Recorder {
 
     /// The valve command a frame carries, if it is one.
     pub fn command_mode(&self, f: &Frame) -> Option<(ValveMode, f64)> {
-        match decode(frame_view(f), &self.protocol) {
+        match decode(f, &self.protocol) {
             Ok((Message::ValveCommand(c), _)) => Some((c.mode, c.current_a)),
             _ => None,
         }
@@ -115,22 +113,19 @@ pub struct Loop {
 }
 
 impl Loop {
-    /// The loop as the daemon runs its sim backend: `DaemonBus::Sim` on
-    /// `DaemonClock::Simulated`, paced by the monotonic clock.
+    /// The loop as the daemon runs its sim backend: its own types, the core over the
+    /// simulated joint's bus (`SimBus`) acting on simulated time, paced by the monotonic
+    /// clock.
     pub fn daemon_sim() -> Self {
         let plant = setup::plant();
         let (joint, clock) = setup::joint(&plant);
         let truth = joint.truth();
         let shared = Arc::new(Shared::default());
-        let mut core = setup::core(
-            DaemonBus::Sim(Box::new(joint)),
-            &plant,
-            shared.estop.clone(),
-        );
+        let mut core = setup::core(joint, &plant, shared.estop.clone());
         core.set_truth(truth);
         let clocks = Clocks {
             wall: MonotonicClock,
-            control: DaemonClock::Simulated(clock),
+            control: clock,
         };
         Self::spawn(core, clocks, shared)
     }
@@ -263,7 +258,11 @@ impl Loop {
         self.wait_for(StateCode::Armed);
         self.command(Command::Start);
         self.wait_for(StateCode::Running);
-        thread::sleep(Duration::from_millis(3));
+        let running = self.shared.heartbeat.load(Ordering::Acquire);
+        self.wait_until(
+            |lp| lp.shared.heartbeat.load(Ordering::Acquire) >= running + 3,
+            "periods running",
+        );
     }
 
     /// Resets and waits for disabled.

@@ -1,10 +1,13 @@
-//! A deterministic in-process rig: the control core and a simulated joint node on a
-//! memory bus, stepped period by period (no real time), for the core's tests. Its
+//! A deterministic in-process rig: the control core and the simulated joint node
+//! (`ehs_node`'s `JointNode`, the node of the sim backend and of `ehs-node`) on a memory
+//! bus, stepped period by period (no real time), for the core's tests; what the real
+//! node does not do on cue goes through an injection layer on the bus ([`inject`]). Its
 //! modules run the whole control loop: on simulated time on the test's thread
 //! ([`stepped`]), or on a real thread paced by a real clock ([`live`]).
 
 #![allow(dead_code)]
 
+pub mod inject;
 pub mod live;
 pub mod process;
 pub mod rng;
@@ -21,36 +24,53 @@ use ehs_control::ControllerParams;
 use ehs_link::{ControllerLink, JointNodeLink};
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory, Timing};
 use ehs_loop::telemetry::CycleRecord;
-use ehs_model::{DeadTime, Plant, PlantParams, PlantState, chamber_pressures_pa};
-use ehs_protocol::{FaultCode, NodeState, ProtocolConfig, SensorFrame, SensorStatus, ValveMode};
+use ehs_model::PlantParams;
+use ehs_node::node::{JointNode, NodeOptions, STEP};
+use ehs_protocol::{NodeState, ProtocolConfig, SensorFrame};
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
 
-pub const PERIOD_S: f64 = 1e-3;
+use inject::{Faults, Inject};
 
+pub const PERIOD_S: f64 = 1e-3;
+const PERIOD: Duration = Duration::from_millis(1);
+/// The joint's angle at the start, at rest holding gravity, rad.
+const START_RAD: f64 = 0.1;
+
+/// The core and the joint node, one period per [`Rig::step`]. In each period the node's
+/// step at the period's start sends its sensor frame before the core runs (so that the
+/// core sees exactly the joint's dead time), and its next step, 100 us later, takes the
+/// period's command. The public knobs below act from the next period on.
 pub struct Rig {
-    pub core: Core<MemoryBusEnd>,
+    pub core: Core<Inject<MemoryBusEnd>>,
+    /// The joint node's link (its end of the bus).
     pub node: JointNodeLink<MemoryBusEnd>,
-    pub plant: Plant,
-    pub delay: DeadTime<PlantState>,
-    pub params: PlantParams,
+    /// The simulated joint node.
+    pub joint: JointNode,
     pub now_s: f64,
     pub estop: Arc<AtomicBool>,
-    /// The joint stops sending sensor frames.
+    /// The joint's frames are lost (it seems silent).
     pub silent: bool,
     /// Overrides the next sensor frame.
     pub next_sensor: Option<SensorFrame>,
     pub overruns: u32,
+    /// The coil current the node applies, A.
     pub current_a: f64,
-    /// What the joint's heartbeats report.
-    pub joint_state: NodeState,
-    /// The joint sends heartbeats.
+    /// What the joint's heartbeats report instead of the node's own state.
+    pub joint_state: Option<NodeState>,
+    /// The joint's heartbeats reach the core.
     pub heartbeats: bool,
     /// The next command is still on time when it is ready to be sent.
     pub on_time: bool,
     /// The controller end's bus state, as the CAN controller would report it.
     pub bus_state: ehs_can::StateHandle,
     pub records: Vec<CycleRecord>,
+    /// The sensor reads the joint this far off its angle (pushed by an outside torque).
+    angle_offset_rad: f64,
+    /// Periods run.
+    periods: u32,
+    /// Time of the node's next step.
+    next_step: Duration,
 }
 
 pub fn sine() -> SharedTrajectory {
@@ -76,11 +96,13 @@ impl Rig {
         let protocol = ProtocolConfig::new(params.rated_current);
         let (a, b) = MemoryBus::pair(256);
         let bus_state = a.state_handle();
-        let link = ControllerLink::new(a, &protocol).expect("valid protocol");
+        let link = ControllerLink::new(Inject::new(a, &protocol), &protocol).expect("protocol");
         let node = JointNodeLink::new(b, &protocol).expect("valid protocol");
+        let options = NodeOptions::new(&protocol, START_RAD);
+        let joint = JointNode::new(&params, &protocol, &options).expect("valid joint");
         let cfg = CoreConfig {
             period_s: PERIOD_S,
-            plant: params.clone(),
+            plant: params,
             controller: ControllerParams::default(),
             limits: limits.si(),
             safety,
@@ -88,53 +110,31 @@ impl Rig {
         };
         let estop = Arc::new(AtomicBool::new(false));
         let core = Core::new(link, cfg, sine(), 2, estop.clone());
-        let mut plant = Plant::new(&params);
-        let start = PlantState {
-            theta_rad: 0.1,
-            pl_pa: params.gravity_torque * 0.1f64.sin() / (params.piston_area_m2() * params.R),
-            ..PlantState::default()
-        };
-        plant.set_state(start);
-        // The node sends its frame in the same step, before the core runs: the core sees
-        // exactly the dead time.
-        let samples = ehs_model::samples_for(dead_time_s, PERIOD_S);
         Self {
             core,
             node,
-            plant,
-            delay: DeadTime::new(samples, start),
-            params,
+            joint,
             now_s: 0.0,
             estop,
             silent: false,
             next_sensor: None,
             overruns: 0,
             current_a: 0.0,
-            joint_state: NodeState::Running,
+            joint_state: None,
             heartbeats: true,
             on_time: true,
             bus_state,
             records: Vec::new(),
+            angle_offset_rad: 0.0,
+            periods: 0,
+            next_step: Duration::ZERO,
         }
     }
 
-    /// One period: the node sends its (delayed) sensor frame, the core runs, the node
-    /// applies the command it received, the plant integrates.
+    /// One period: the node's step at its start (its sensor frame), the core, then the
+    /// node's steps through the rest of it (the first takes the command).
     pub fn step(&mut self) -> CycleRecord {
-        let seen = self.delay.push(self.plant.state());
-        if !self.silent {
-            let (p1, p2) = chamber_pressures_pa(seen.pl_pa, self.params.Ps, self.params.eta);
-            let frame = self.next_sensor.take().unwrap_or(SensorFrame {
-                status: SensorStatus::default(),
-                angle_rad: Some(seen.theta_rad),
-                p1_pa: Some(p1.max(0.0)),
-                p2_pa: Some(p2.max(0.0)),
-            });
-            self.node.send_sensor(&frame).expect("sensor frame fits");
-            if self.heartbeats && ((self.now_s / PERIOD_S).round() as u64).is_multiple_of(20) {
-                let _ = self.node.send_heartbeat(self.joint_state, FaultCode::NONE);
-            }
-        }
+        self.before_cycle();
         let elapsed_s = if self.on_time { 0.0 } else { 1.0 };
         let timing = Timing {
             now_s: self.now_s,
@@ -144,24 +144,55 @@ impl Rig {
             overruns: u64::from(self.overruns),
         };
         let record = self.core.cycle_checked(timing, || elapsed_s);
-        self.node_receive();
-        self.plant.advance(self.current_a, 0.0, PERIOD_S);
-        self.now_s += PERIOD_S;
+        self.after_cycle();
         self.records.push(record);
         record
     }
 
-    /// The node takes the newest command: active commands drive the valve, anything
-    /// else de-energises it.
-    pub fn node_receive(&mut self) {
-        self.node.poll(Duration::from_secs_f64(self.now_s));
-        if let Some(cmd) = self.node.latest_command() {
-            self.current_a = if cmd.value.mode == ValveMode::Active {
-                cmd.value.current_a
-            } else {
-                0.0
-            };
+    /// Before the core's period: the knobs into the injection layer, the node's steps
+    /// up to the period's start.
+    pub fn before_cycle(&mut self) {
+        let faults = Faults {
+            silent: self.silent,
+            no_heartbeats: !self.heartbeats,
+            joint_state: self.joint_state,
+            next_sensor: self.next_sensor.take(),
+            angle_offset_rad: self.angle_offset_rad,
+        };
+        self.core.link_mut().bus_mut().faults = faults;
+        self.node_receive();
+    }
+
+    /// After the core's period: the time moves one period, the node steps through it.
+    pub fn after_cycle(&mut self) {
+        self.periods += 1;
+        self.now_s = self.now().as_secs_f64();
+        let end = self.now();
+        while self.next_step < end {
+            self.joint.step(&mut self.node, self.next_step);
+            self.next_step += STEP;
         }
+        self.current_a = self.joint.current_a();
+    }
+
+    /// The node runs its steps up to now: it takes what the core sent since.
+    pub fn node_receive(&mut self) {
+        let now = self.now();
+        while self.next_step <= now {
+            self.joint.step(&mut self.node, self.next_step);
+            self.next_step += STEP;
+        }
+        self.current_a = self.joint.current_a();
+    }
+
+    /// The rig's time.
+    fn now(&self) -> Duration {
+        PERIOD * self.periods
+    }
+
+    /// From now on the joint is `rad` off where it was, as the core sees it.
+    pub fn push_joint(&mut self, rad: f64) {
+        self.angle_offset_rad += rad;
     }
 
     pub fn run(&mut self, periods: usize) {
@@ -182,7 +213,7 @@ impl Rig {
     }
 
     pub fn true_angle(&self) -> f64 {
-        self.plant.state().theta_rad
+        self.joint.plant_state().theta_rad
     }
 }
 

@@ -13,7 +13,7 @@ use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
-use ehsd::sim::{SimBus, SimJoint};
+use ehs_node::sim::{SimBus, SimJoint};
 
 pub const PERIOD_S: f64 = 1e-3;
 pub const PERIOD_NS: u64 = 1_000_000;

@@ -14,13 +14,12 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
-use ehs_link::frame_view;
 use ehs_loop::core::Command;
 use ehs_loop::rt::{Clocks, Reply, Shared, Update, run};
 use ehs_loop::telemetry::{CycleRecord, StateCode};
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, CycleCounters, RtConfig, SampleRecorder, SimulatedClock};
-use ehsd::sim::{SimBus, SimJoint};
+use ehs_node::sim::{SimBus, SimJoint};
 use nix::errno::Errno;
 use rtrb::{Consumer, Producer, RingBuffer};
 
@@ -312,7 +311,7 @@ impl Stepped {
             .bus()
             .sent
             .iter()
-            .filter_map(|(t_ns, f)| match decode(frame_view(f), &self.protocol) {
+            .filter_map(|(t_ns, f)| match decode(f, &self.protocol) {
                 Ok((Message::ValveCommand(c), _)) => Some(Sent {
                     t_ns: *t_ns,
                     mode: c.mode,
