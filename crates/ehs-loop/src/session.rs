@@ -174,8 +174,7 @@ where
     W: Clock,
     C: Clock,
 {
-    let (channels, ends) =
-        rt::rings(COMMAND_RING, 1, TELEMETRY_RING).map_err(|_| Errno::EINVAL)?;
+    let (channels, ends) = rt::rings(COMMAND_RING, 1, TELEMETRY_RING).map_err(|_| Errno::EINVAL)?;
     let shared = Shared::default();
     let period_s = rt.period_ns() as f64 * 1e-9;
     let session = Session {

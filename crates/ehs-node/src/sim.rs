@@ -233,8 +233,8 @@ mod tests {
             trace: TraceSink::new(Some(rows_tx)),
         };
         let joint = SimJoint::new(&plant);
-        let mut bus = SimBus::with_outputs(&joint, &cfg, 1e-3, clock.clone(), outputs)
-            .expect("joint");
+        let mut bus =
+            SimBus::with_outputs(&joint, &cfg, 1e-3, clock.clone(), outputs).expect("joint");
         frames(&mut bus);
         clock.sleep_until_ns(2_050_000).expect("sim");
         frames(&mut bus);

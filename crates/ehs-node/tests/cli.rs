@@ -226,7 +226,10 @@ fn valve_fault_flags_reach_the_plant_and_ehsds_loop_trips_on_them() {
     // The daemon's loop notices either fault from the joint's motion and stops the run
     // within half a second (the stats are still written).
     for (out, json) in [(reversed_out, reversed), (stuck_out, stuck)] {
-        assert_clear_error(&out, &["the closed loop stopped: controller faulted at t = 1."]);
+        assert_clear_error(
+            &out,
+            &["the closed loop stopped: controller faulted at t = 1."],
+        );
         assert_eq!(json["controller"]["state"], "faulted", "{json}");
         let ending = json["controller"]["ending"].as_str().expect("ending");
         let t_s: f64 = ending

@@ -40,8 +40,8 @@ fn closed_loop(
     };
     let proto = config.protocol();
     let clock = SimulatedClock::new(0);
-    let bus = SimBus::new(&joint, &proto, config.controller.period_s, clock.clone())
-        .expect("joint");
+    let bus =
+        SimBus::new(&joint, &proto, config.controller.period_s, clock.clone()).expect("joint");
     let truth = bus.truth();
     let mut core = Core::new(
         ControllerLink::new(bus, &proto).expect("link"),
@@ -94,7 +94,10 @@ fn the_daemons_loop_tracks_the_sine_through_the_node() {
         assert_eq!(records.len(), 4000, "one record per period");
         let started_s = outcome.started_s.expect("started");
         // Armed after the default 100 valid frames.
-        assert!(started_s > 0.1 && started_s < 0.12, "started at {started_s} s");
+        assert!(
+            started_s > 0.1 && started_s < 0.12,
+            "started at {started_s} s"
+        );
         let (rms, peak, samples) = tracking_deg(&records, started_s);
         // 1e-4 rad angle and 1 kPa pressure quantisation, and the loop's one period
         // of transport with no dead time configured.
@@ -117,7 +120,10 @@ fn a_silent_node_trips_the_sensor_timeout() {
     };
     let (outcome, records) = closed_loop(&Config::default(), faults, 1.0);
     let r = trip(&outcome);
-    assert_eq!((r.state, r.fault_code), (StateCode::Faulted, FaultKind::SensorTimeout.code()));
+    assert_eq!(
+        (r.state, r.fault_code),
+        (StateCode::Faulted, FaultKind::SensorTimeout.code())
+    );
     assert_eq!(r.current_a, 0.0, "zero in the period that finds it");
     // The node's time starts with the loop's first period; the last frame left at
     // 500 ms of it, and the 3 ms timeout is exceeded at the fourth period after.

@@ -139,7 +139,10 @@ fn the_step_loop_skips_missed_deadlines_and_never_bursts() {
     assert_eq!(sensors + s.merged_sensor_frames, sensor_ticks);
     let heartbeats = link.sent(Stream::HeartbeatJoint).expect("sent");
     assert_eq!(heartbeats + s.merged_heartbeats, s.steps.div_ceil(200));
-    assert!(s.merged_sensor_frames > 100, "ticks passed were merged: {s:?}");
+    assert!(
+        s.merged_sensor_frames > 100,
+        "ticks passed were merged: {s:?}"
+    );
     // One trace row per sensor frame, each at the clock reading of the step that sent
     // it, no two at one wake-up: no frames back to back.
     let rows: Vec<TraceRow> = std::iter::from_fn(|| rows.pop().ok()).collect();

@@ -1,5 +1,5 @@
-//! The `ehs-node` binary as the joint node on vcan0, against the SMC-SP
-//! stand-in controller (and raw frames) in this test process.
+//! The `ehs-node` binary as the joint node on vcan0, against ehsd's own control
+//! loop (and raw frames) in this test process.
 //! Run with `cargo xtask vcan-test`.
 //!
 //! In the VM (software emulation on a shared 2-core host) timing is
@@ -11,16 +11,19 @@
 //! - time the deadman on CLOCK_MONOTONIC of both processes (candump's
 //!   kernel timestamps jitter by about 1 ms in the VM) and allow only the
 //!   node's own reported lateness on top of the 3 ms;
-//! - give the closed loop timeouts longer than most VM stalls, and repeat
-//!   an attempt stopped by a longer one.
+//! - give the closed loop timeouts longer than most VM stalls (a longer one
+//!   fails the test: nothing is repeated);
+//! - count rates on each sender's own schedule, not on the wall clock.
 //!
 //! Each test prints what it measured (libtest shows it when a test fails).
 //!
 //! Files: `node.rs` (the ehs-node process and the controller-side link),
-//! `commands.rs` (raw valve commands); one test per file: `closed_loop.rs`,
+//! `controller.rs` (ehsd's loop against it), `commands.rs` (raw valve commands);
+//! one test per file: `closed_loop.rs`,
 //! `deadman.rs`, `rejection.rs`, `rates.rs`, `interface.rs`.
 
 mod commands;
+mod controller;
 mod node;
 
 mod closed_loop;

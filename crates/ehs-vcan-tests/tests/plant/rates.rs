@@ -1,83 +1,133 @@
-//! candump sees the protocol's IDs at their nominal rates while the
-//! stand-in controller and ehs-node run over vcan0.
+//! candump sees every frame of ehsd's control loop and of ehs-node over vcan0, each
+//! stream at its rate on its sender's own schedule: one valve command per period of the
+//! loop, a heartbeat per 20 ms of its clock, and one sensor frame and heartbeat per tick
+//! of the node's step schedule (a late node merges the ticks it slept through into one
+//! frame, and says so). Counts on the senders' own clocks, not wall-time rates: a VM
+//! stall changes how many periods there were, never these identities.
 
 use ehs_config::Config;
-use ehs_node::clock::Ticker;
-use ehs_node::controller::LoopController;
-use ehs_protocol::decode;
+use ehs_protocol::{Stream, decode};
 use ehs_vcan_tests::{Candump, VCAN0, standard_id};
+use serde_json::Value;
 
-use crate::node::{PERIOD, Plant, controller_link, tmp, wait_for_plant};
+use crate::controller::run_loop;
+use crate::node::{NODE_STEP, Plant, controller_link, stats, tmp, wait_for_plant, write_config};
+
+/// Timeouts and the deadline fault at the protocol's maximum of 15 periods, so that a
+/// VM stall is less likely to end the loop early (it would still be counted right).
+const RATES_CONFIG: &str = "\
+[bus.protocol.timing]
+sensor_timeout_us = 15000
+valve_deadman_us = 15000
+
+[realtime]
+max_consecutive_overruns = 15
+";
+
+/// The loop's run, s.
+const LOOP_S: f64 = 5.0;
+
+fn count(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
 
 #[test]
-fn candump_sees_the_protocol_ids_at_their_rates() {
-    let config = Config::default();
+fn candump_sees_every_frame_at_its_senders_rate() {
+    let config_path = write_config("rates.toml", RATES_CONFIG);
+    let config = Config::load(&config_path).unwrap_or_else(|e| panic!("{e}"));
     let cfg = config.protocol();
-    let plant = Plant::spawn("rates", &[]);
+    let stats_path = tmp("rates-stats.json");
+    // candump listens before either sender starts and until both have stopped.
+    let candump = Candump::start(VCAN0, &[], tmp("rates.log")).expect("candump starts");
+    let plant = Plant::spawn(
+        "rates",
+        &[
+            "--config",
+            config_path.to_str().expect("utf-8"),
+            "--stats",
+            stats_path.to_str().expect("utf-8"),
+        ],
+    );
     let mut link = controller_link(&cfg);
     wait_for_plant(&mut link);
-    // The stand-in controller sends a command every period and a heartbeat
-    // every 20 ms whatever its state (a VM stall may stop the loop; it then
-    // sends Disabled commands at the same rate).
-    let mut controller = LoopController::new(&config, &cfg).expect("valid");
-    let mut ticker = Ticker::realtime(PERIOD).expect("clock");
-    let mut candump = None;
-    for cycle in 0..5500u32 {
-        if cycle == 500 {
-            candump = Some(Candump::start(VCAN0, &[], tmp("rates.log")).expect("candump starts"));
-        }
-        let now = ticker.tick().expect("clock");
-        controller.cycle(&mut link, now);
-    }
-    let frames = candump.expect("started").stop().expect("candump log");
+    let run = run_loop(&config, link, LOOP_S);
     plant.stop();
+    let frames = candump.stop().expect("candump log");
+    let s = stats(&stats_path);
 
-    let first = frames.first().expect("frames").seconds();
-    let last = frames.last().expect("frames").seconds();
-    let span = last - first;
-    let rate = |id: u16| {
+    let seen = |stream: Stream| {
+        let id = cfg.id(stream);
         frames
             .iter()
             .filter(|l| standard_id(&l.frame) == Some(id))
-            .count() as f64
-            / span
+            .count() as u64
     };
-    let ids = [0x100u16, 0x101, 0x701, 0x702];
-    let rates: Vec<(u16, f64)> = ids.into_iter().map(|id| (id, rate(id))).collect();
-    println!(
-        "candump -L over {span:.3} s: {}; controller {} late cycles, max wake-up delay {:?}",
-        rates
-            .iter()
-            .map(|(id, r)| format!("{id:03X} {r:.1}/s"))
-            .collect::<Vec<_>>()
-            .join(", "),
-        ticker.late_ticks(),
-        ticker.max_late()
-    );
-    let mut emergencies = 0;
-    for frame in frames.iter().map(|l| &l.frame) {
-        let id = standard_id(frame).expect("standard IDs only");
+    for logged in &frames {
+        let frame = &logged.frame;
         assert!(decode(frame, &cfg).is_ok(), "invalid frame {frame}");
-        match id {
-            0x100 | 0x101 | 0x701 | 0x702 => {}
-            // A deadman trip after a VM stall: one emergency frame.
-            0x082 => emergencies += 1,
-            _ => panic!("unexpected frame {frame}"),
-        }
     }
+    // Every frame on the bus is one its sender counted, and the other way round.
+    let controller = run.outcome.exit.core.link();
+    let mut total = 0;
+    for stream in Stream::ALL {
+        let sent = match controller.sent(stream) {
+            Some(n) => n,
+            None => s["node"]["sent"].get(stream.name()).map_or(0, count),
+        };
+        assert_eq!(seen(stream), sent, "{}", stream.name());
+        total += sent;
+    }
+    assert_eq!(frames.len() as u64, total, "frames of no stream");
+
+    // The loop: a command every period, a heartbeat every 20 ms of its clock (each
+    // at the first period at least 20 ms after the previous one).
+    let c = run.outcome.exit.counters;
+    let commands = seen(Stream::ValveCommand);
+    assert_eq!(commands, c.cycles, "one command per period");
+    let last = run.records.last().expect("records");
+    let gap_s = run
+        .records
+        .windows(2)
+        .map(|w| w[1].t_s - w[0].t_s)
+        .fold(0.0, f64::max);
+    let heartbeat_s = f64::from(cfg.timing.heartbeat_period_us) * 1e-6;
+    let beats = seen(Stream::HeartbeatController) as f64;
+    let span_s = last.t_s - run.records[0].t_s;
     assert!(
-        emergencies <= 1,
-        "{emergencies} emergencies: the latch must hold"
+        beats <= span_s / heartbeat_s + 1.0 && beats >= span_s / (heartbeat_s + gap_s),
+        "{beats} heartbeats over {span_s} s (longest gap {gap_s} s)"
     );
-    // The loops sleep to absolute deadlines, so their long-run rates hold
-    // even when single periods are late; over the 5 s window, 15 % for the
-    // emulated VM (a 100 ms stall at the window's end leaves a backlog of
-    // 2 %; stalls of that size were seen).
-    for (id, r) in &rates {
-        let nominal = if *id < 0x700 { 1000.0 } else { 50.0 };
-        assert!(
-            (0.85 * nominal..=1.15 * nominal).contains(r),
-            "{id:03X}: {r:.1}/s"
-        );
-    }
+
+    // The node: one frame per tick of its schedule, or one for the ticks merged.
+    let node = &s["node"];
+    let steps = count(&node["steps"]);
+    let per = |period_us: u32| u64::from(period_us) / NODE_STEP.as_micros() as u64;
+    let sensor_ticks = steps.div_ceil(per(cfg.timing.sensor_period_us));
+    let heartbeat_ticks = steps.div_ceil(per(cfg.timing.heartbeat_period_us));
+    let merged = (
+        count(&node["merged_sensor_frames"]),
+        count(&node["merged_heartbeats"]),
+    );
+    assert_eq!(seen(Stream::Sensor) + merged.0, sensor_ticks);
+    assert_eq!(seen(Stream::HeartbeatJoint) + merged.1, heartbeat_ticks);
+    assert!(merged.0 <= count(&node["missed_steps"]));
+    println!(
+        "candump -L over vcan0: {} frames; loop {} periods, {} commands, {beats} \
+         heartbeats over {span_s:.3} s, {} overruns ({} deadlines missed, longest gap \
+         {:.1} ms), ended {:?}; node {steps} steps ({} missed), {} sensor frames ({} \
+         merged), {} heartbeats ({} merged), max wake-up delay {} us",
+        frames.len(),
+        c.cycles,
+        commands,
+        c.overruns,
+        c.missed_deadlines,
+        gap_s * 1e3,
+        run.outcome.ending,
+        node["missed_steps"],
+        seen(Stream::Sensor),
+        merged.0,
+        seen(Stream::HeartbeatJoint),
+        merged.1,
+        s["timing"]["max_late_us"],
+    );
 }

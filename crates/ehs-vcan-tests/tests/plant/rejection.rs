@@ -5,10 +5,10 @@
 use ehs_can::embedded_can::Frame as _;
 use ehs_can::{CanBus, ExtendedId, Frame, SocketCanBus, StandardId};
 use ehs_config::Config;
-use ehs_node::clock::Ticker;
 use ehs_protocol::{
     Message, ProtocolConfig, RawFrame, SensorFrame, SensorStatus, Stream, ValveMode, encode,
 };
+use ehs_rt::PeriodicTimer;
 use ehs_vcan_tests::{VCAN0, read_trace};
 
 use crate::commands::{command, on_bus, send_command};
@@ -76,7 +76,9 @@ fn corrupted_replayed_short_and_foreign_frames_are_rejected_and_counted() {
     let mut link = controller_link(&cfg);
     wait_for_plant(&mut link);
     let mut bus = SocketCanBus::open(VCAN0, &[]).expect("send socket");
-    let mut ticker = Ticker::realtime(PERIOD).expect("clock");
+    // ehsd's schedule: a late period skips the deadlines it missed (never a burst).
+    let period_ns = u64::try_from(PERIOD.as_nanos()).expect("fits");
+    let mut timer = PeriodicTimer::start(period_ns).expect("clock");
     let mut counter = 0u8;
     // Genuine commands keep the valve disabled; every injected frame would
     // command 80 % current if it were accepted.
@@ -84,7 +86,7 @@ fn corrupted_replayed_short_and_foreign_frames_are_rejected_and_counted() {
     let mut genuine_commands =
         |n: u32, bus: &mut SocketCanBus, counter: &mut u8, genuine: &mut u64| {
             for _ in 0..n {
-                ticker.tick().expect("clock");
+                timer.wait().expect("clock");
                 send_command(bus, ValveMode::Disabled, counter, &cfg);
                 *genuine += 1;
             }

@@ -13,9 +13,9 @@ use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_loop::core::{Command, Core};
 use ehs_loop::rt::{Clocks, Shared, Update, run};
 use ehs_loop::telemetry::StateCode;
+use ehs_node::sim::SimBus;
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, MonotonicClock, RtConfig};
-use ehs_node::sim::SimBus;
 use rtrb::{Consumer, Producer, RingBuffer};
 
 use ehs_loop::rt::Ends;

@@ -9,11 +9,11 @@ use ehs_control::ControllerParams;
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
 use ehs_loop::rt::{Channels, Ends};
 use ehs_model::PlantParams;
+use ehs_node::sim::{SimBus, SimJoint};
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::SimulatedClock;
 use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{Sine, Trajectory};
-use ehs_node::sim::{SimBus, SimJoint};
 
 pub const PERIOD_S: f64 = 1e-3;
 pub const PERIOD_NS: u64 = 1_000_000;

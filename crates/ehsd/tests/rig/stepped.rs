@@ -17,9 +17,9 @@ use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_loop::core::Command;
 use ehs_loop::rt::{Clocks, Reply, Shared, Update, run};
 use ehs_loop::telemetry::{CycleRecord, StateCode};
+use ehs_node::sim::{SimBus, SimJoint};
 use ehs_protocol::{Message, ProtocolConfig, ValveMode, decode};
 use ehs_rt::{Clock, CycleCounters, RtConfig, SampleRecorder, SimulatedClock};
-use ehs_node::sim::{SimBus, SimJoint};
 use nix::errno::Errno;
 use rtrb::{Consumer, Producer, RingBuffer};
 

@@ -157,4 +157,3 @@ fn positive_seconds(text: &str) -> Result<Duration, String> {
         d => Ok(d),
     }
 }
-

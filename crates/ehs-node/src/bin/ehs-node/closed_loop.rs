@@ -80,8 +80,7 @@ pub(crate) fn memory(
         false => monotonic_now().context("CLOCK_MONOTONIC")?,
     };
     let control = SimulatedClock::new(u64::try_from(start.as_nanos()).context("clock")?);
-    let (frames, trace, outputs) =
-        outputs::start(args, MEMORY_IFACE, WallClock::anchored(start))?;
+    let (frames, trace, outputs) = outputs::start(args, MEMORY_IFACE, WallClock::anchored(start))?;
     let bus = SimBus::with_outputs(
         joint,
         proto,
@@ -93,9 +92,7 @@ pub(crate) fn memory(
     let mut tracking = Tracking::default();
     let mut started_s = None;
     let track = |r: &CycleRecord| {
-        if r.state == StateCode::Running
-            && r.t_s - *started_s.get_or_insert(r.t_s) >= SETTLE_S
-        {
+        if r.state == StateCode::Running && r.t_s - *started_s.get_or_insert(r.t_s) >= SETTLE_S {
             tracking.add(r.theta_true_rad - r.ref_rad);
         }
     };
