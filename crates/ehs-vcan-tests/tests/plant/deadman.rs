@@ -85,9 +85,9 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
     // reset applied (the state leaves Fault), then the step that latched
     // the deadman (the first Fault row after it). The trace is in the node's
     // step order, each trial one clear-then-trip, so the k-th trip is trial
-    // k's. Not by the rows' times: a row carries its step's nominal time, and
-    // a node the VM stalled runs the steps it owes back to back, stamped
-    // before the sends they poll.
+    // k's. Not by the rows' times: a row carries the clock reading of the
+    // step that wrote it, and a node the VM stalled coasts over the steps it
+    // missed and polls the sends of the stall only at its next step.
     let mut clean = Vec::new();
     let mut spoiled = Vec::new();
     let mut late_trips = Vec::new();
@@ -122,8 +122,8 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
         }
         // The step that polled the last command ran at most a step after it, or, if
         // the node stalled, late: the first trace row after the send carries that
-        // lateness, whenever it was written (after a stall the node runs its steps
-        // back to back, so the row may fall well after the send).
+        // lateness, whenever it was written (after a stall the node's first step
+        // polls what was sent during it, so the row may fall well after the send).
         let late_poll = window.iter().map(|r| r.late_ms).fold(0.0, f64::max);
         // The current is zero from the start of the trip step on.
         let max_ms = trip.at_ms() - last.0; // the command left at `last.0` at the earliest
