@@ -5,7 +5,7 @@
 //! The supervisor does what the daemon's does for `ehsd --duration`, through the same
 //! rings: it arms once the sensor frames are fresh, starts once armed, and ends the loop
 //! after the planned time, at a fault or e-stop, or when asked. It runs inside the loop's
-//! wall-clock sleeps ([`Session`] is the wall clock), after the period's work, so it
+//! wall-clock sleeps (the session is its wall clock), after the period's work, so it
 //! acts at the same cycles on every run: on simulated time the whole run is
 //! deterministic. It only pops and pushes the rings: no allocation, no lock.
 
@@ -73,7 +73,7 @@ struct Supervisor<'a, F> {
 }
 
 /// The wall clock of a session: `wall`, with the supervisor run at each sleep.
-pub struct Session<'a, W, F> {
+struct Session<'a, W, F> {
     wall: W,
     supervisor: RefCell<Supervisor<'a, F>>,
 }
@@ -204,4 +204,69 @@ where
         started_s: supervisor.started_s,
         exit,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use ehs_can::MemoryBus;
+    use ehs_control::ControllerParams;
+    use ehs_link::ControllerLink;
+    use ehs_model::PlantParams;
+    use ehs_protocol::ProtocolConfig;
+    use ehs_rt::SimulatedClock;
+    use ehs_safety::{LimitsParams, SafetyParams};
+    use ehs_trajectory::{Sine, Trajectory};
+
+    use super::*;
+    use crate::core::{CoreConfig, SharedTrajectory};
+
+    /// A session over a bus with nobody on the other end, on simulated time.
+    fn silent(duration_s: f64, stop: &AtomicBool) -> (Ending, u64, u64) {
+        let plant = PlantParams::default();
+        let (bus, _far_end) = MemoryBus::pair(64);
+        let link =
+            ControllerLink::new(bus, &ProtocolConfig::new(plant.rated_current)).expect("protocol");
+        let sine: Arc<dyn Trajectory> = Arc::new(Sine::new(0.0, 0.1, 1.0).expect("sine"));
+        let cfg = CoreConfig {
+            period_s: 1e-3,
+            plant,
+            controller: ControllerParams::default(),
+            limits: LimitsParams::default().si(),
+            safety: SafetyParams::default(),
+            blend_s: 0.5,
+        };
+        let core = Core::new(link, cfg, SharedTrajectory(sine), 2, Arc::default());
+        let clock = SimulatedClock::new(0);
+        let clocks = Clocks {
+            wall: clock.clone(),
+            control: clock,
+        };
+        let mut records = 0;
+        let outcome = run(core, clocks, &RtConfig::default(), duration_s, stop, |_| {
+            records += 1;
+        })
+        .expect("simulated time");
+        (outcome.ending, outcome.exit.counters.cycles, records)
+    }
+
+    #[test]
+    fn without_sensor_frames_it_never_arms_and_ends_after_the_planned_periods() {
+        let (ending, cycles, records) = silent(0.25, &AtomicBool::new(false));
+        match ending {
+            Ending::NeverRan(r) => {
+                assert_eq!((r.cycle, r.state), (250, StateCode::Disabled));
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!((cycles, records), (250, 250), "the last period ends it");
+    }
+
+    #[test]
+    fn the_stop_flag_ends_it_at_once() {
+        let (ending, cycles, _) = silent(10.0, &AtomicBool::new(true));
+        assert_eq!(ending, Ending::Stopped);
+        assert!(cycles <= 2, "{cycles} periods");
+    }
 }

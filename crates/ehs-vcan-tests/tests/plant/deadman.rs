@@ -6,12 +6,19 @@ use std::time::Duration;
 
 use ehs_can::SocketCanBus;
 use ehs_config::Config;
+use ehs_link::ControllerLink;
+use ehs_node::clock::monotonic_now;
 use ehs_protocol::{FaultCode, Message, ProtocolConfig, ValveMode, decode};
+use ehs_rt::PeriodicTimer;
 use ehs_vcan_tests::{Candump, LoggedFrame, TraceRow, VCAN0, read_trace};
 use serde_json::Value;
 
 use crate::commands::timed_send;
-use crate::node::{NODE_STEP, Plant, controller_link, stats, tmp, wait_for_plant};
+use crate::node::{NODE_STEP, PERIOD, Plant, controller_link, stats, tmp, wait_for_plant};
+
+/// How long a trial waits for the node's trip before it is declared missing: far
+/// beyond the 3 ms deadman, so only a node that does not trip reaches it.
+const TRIP_WAIT: Duration = Duration::from_secs(2);
 
 /// Trials per run.
 const TRIALS: usize = 20;
@@ -67,7 +74,7 @@ fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
         let reset = timed_send(&mut bus, ValveMode::FaultReset, &mut counter, &cfg);
         let active = timed_send(&mut bus, ValveMode::Active, &mut counter, &cfg);
         sends.push([reset, active]);
-        std::thread::sleep(Duration::from_millis(20));
+        wait_for_trip(&mut link);
     }
     plant.stop();
     Trials {
@@ -75,6 +82,30 @@ fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
         frames: candump.stop().expect("candump log"),
         rows: read_trace(&trace).expect("trace"),
         stats: stats(&stats_path),
+    }
+}
+
+/// Polls `link` every period until the node's next deadman emergency arrives: the
+/// trial's silence lasts until the node has tripped, however late it ran.
+fn wait_for_trip(link: &mut ControllerLink<SocketCanBus>) {
+    let previous = link.joint_emergency().map(|e| e.received_at);
+    let period_ns = u64::try_from(PERIOD.as_nanos()).expect("fits");
+    let mut timer = PeriodicTimer::start(period_ns).expect("clock");
+    let start = monotonic_now().expect("clock");
+    loop {
+        timer.wait().expect("clock");
+        let now = monotonic_now().expect("clock");
+        link.poll(now);
+        let tripped = link.joint_emergency().is_some_and(|e| {
+            Some(e.received_at) != previous && e.value.fault == FaultCode::JOINT_COMMAND_TIMEOUT
+        });
+        if tripped {
+            return;
+        }
+        assert!(
+            now - start < TRIP_WAIT,
+            "no deadman trip within {TRIP_WAIT:?} of silence"
+        );
     }
 }
 
