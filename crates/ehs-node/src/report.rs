@@ -151,7 +151,7 @@ pub fn summary_lines(stats: &Value) -> Vec<String> {
     if let Some(t) = stats.get("tracking") {
         match (t["rms_error_deg"].as_f64(), t["peak_error_deg"].as_f64()) {
             (Some(rms), Some(peak)) => lines.push(format!(
-                "tracking error of the true angle (t >= 1 s): rms {rms:.4} deg, peak {peak:.4} deg, {} samples",
+                "tracking error of the true angle (from 1 s after the start): rms {rms:.4} deg, peak {peak:.4} deg, {} samples",
                 n(&t["samples"])
             )),
             _ => lines.push("tracking error: no samples (shorter than 1 s?)".into()),

@@ -23,7 +23,7 @@ use ehs_node::record::WallClock;
 use ehs_node::report;
 use ehs_node::sim::{SimBus, SimJoint, SimOutputs};
 use ehs_protocol::ProtocolConfig;
-use ehs_rt::{MonotonicClock, SimulatedClock};
+use ehs_rt::{MonotonicClock, RtConfig, SimulatedClock};
 use ehs_safety::FaultKind;
 use serde_json::{Value, json};
 
@@ -32,6 +32,11 @@ use crate::outputs;
 
 /// Interface name written in the record of a memory-bus run.
 const MEMORY_IFACE: &str = "mem0";
+/// Deadlines missed in a row that make a deadline fault without `--config`: the sim
+/// backend's (`config/sim.toml`), not a real joint's 2. In lock-step a stall of the
+/// machine pauses joint and controller together, so it cannot hurt the simulated
+/// joint; the stats still count every missed deadline.
+const LOCK_STEP_OVERRUNS: u32 = 100;
 /// Errors are taken from this long after the start on (as in ehs-sim: the start-up
 /// transient is excluded), s.
 const SETTLE_S: f64 = 1.0;
@@ -88,7 +93,14 @@ pub(crate) fn memory(
         control.clone(),
         SimOutputs { frames, trace },
     )?;
-    let core = control_core(config, proto, bus)?;
+    let rt = match args.config {
+        Some(_) => config.realtime.clone(),
+        None => RtConfig {
+            max_consecutive_overruns: LOCK_STEP_OVERRUNS,
+            ..config.realtime.clone()
+        },
+    };
+    let core = control_core(config, proto, bus, rt.max_consecutive_overruns)?;
     let mut tracking = Tracking::default();
     let mut started_s = None;
     let track = |r: &CycleRecord| {
@@ -96,7 +108,7 @@ pub(crate) fn memory(
             tracking.add(r.theta_true_rad - r.ref_rad);
         }
     };
-    let rt = &config.realtime;
+    let rt = &rt;
     let run_s = duration.as_secs_f64();
     let outcome = match args.fast {
         true => {
@@ -132,11 +144,13 @@ pub(crate) fn memory(
     check(&outcome)
 }
 
-/// The daemon's control core for `config` over `bus`, recording the joint's true angle.
+/// The daemon's control core for `config` over `bus`, recording the joint's true angle;
+/// a deadline fault after `max_overruns` missed periods in a row.
 fn control_core(
     config: &Config,
     proto: &ProtocolConfig,
     bus: SimBus,
+    max_overruns: u32,
 ) -> anyhow::Result<Core<SimBus>> {
     let trajectory = config
         .reference
@@ -148,7 +162,7 @@ fn control_core(
         link,
         CoreConfig::from_config(config),
         SharedTrajectory(Arc::from(trajectory)),
-        config.realtime.max_consecutive_overruns,
+        max_overruns,
         Arc::new(AtomicBool::new(false)),
     );
     core.set_truth(truth);
