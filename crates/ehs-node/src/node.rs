@@ -35,11 +35,13 @@ const ESTOP_SOURCES: [EStopSource; 3] = [
     EStopSource::Controller,
 ];
 
-/// Ticks of the periodic streams that passed in missed steps.
+/// What missed steps left for the next step: the ticks of the periodic streams that
+/// passed, and the node time of the first of them (the next step is late from then).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 struct Owed {
     sensor: bool,
     heartbeat: bool,
+    since: Option<Duration>,
 }
 
 /// The simulated joint node: valve command handling with deadman, the plant
@@ -176,7 +178,9 @@ impl JointNode {
         let offset = now.saturating_sub(t);
         let epoch = self.epoch.map_or(offset, |e| e.min(offset));
         self.epoch = Some(epoch);
-        let late = now.saturating_sub(epoch + t);
+        // How late this step's work is: since the first step it stands for (the steps
+        // coasted over included).
+        let late = now.saturating_sub(epoch + self.owed.since.unwrap_or(t));
         let poll = link.poll(now);
         if poll.controller_heartbeat.is_some() {
             self.heartbeat.seen(now);
@@ -238,10 +242,12 @@ impl JointNode {
     /// the dead-time line takes the sensor ticks among them; nothing is polled or sent.
     /// The next [`step`](Self::step) polls, checks the deadman on the node's own clock,
     /// and sends at most one frame per stream for the ticks passed (the merged ones are
-    /// counted). Allocation-free.
+    /// counted); it reports itself late from the first missed step on (`Truth::late`,
+    /// the deadman's emergency). Allocation-free.
     pub fn coast(&mut self, steps: u64) {
         for _ in 0..steps {
             let t = self.time();
+            self.owed.since.get_or_insert(t);
             if self.steps % self.sensor_every == 0 {
                 self.seen = self.delay.push(self.plant.state());
                 self.stats.merged_sensor_frames += u64::from(self.owed.sensor);

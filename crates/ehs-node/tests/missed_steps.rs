@@ -110,8 +110,10 @@ fn the_deadman_acts_on_the_nodes_own_clock_at_the_first_step_after_a_stall() {
     });
     let e = emergency.expect("an emergency frame");
     assert_eq!(e.fault, FaultCode::JOINT_COMMAND_TIMEOUT);
-    // 5.1 ms since the command was polled, by the node's clock.
+    // 5.1 ms since the command was polled, by the node's clock; the tripping step
+    // reports itself 5 ms late (from the first step it missed), in 0.1 ms.
     assert_eq!(u16::from_le_bytes([e.data[0], e.data[1]]), 5100);
+    assert_eq!(e.data[3], 50);
 }
 
 #[test]

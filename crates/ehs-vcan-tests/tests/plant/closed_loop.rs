@@ -30,8 +30,16 @@ const SETTLE_S: f64 = 1.0;
 /// the CAN frames carry it (so that the offline run sees the same
 /// resolution), 1 kHz, and the sensor timeout and valve deadman at the
 /// protocol's maximum of 15 periods, longer than most of the VM's stalls; the
-/// loop's deadline fault after as many missed periods.
+/// loop's deadline fault after as many missed periods. Without the online
+/// adaptation (the paper's fixed model, offline too): a node process the VM
+/// stalls holds a stale current for up to 16 ms, which the estimator rightly
+/// takes for a valve of another flow gain (E204, flow gain 2.05, in the first
+/// VM run of this loop); identification and that trip are tested on simulated
+/// time (`crates/ehsd/tests/plant_mismatch.rs`).
 const LOOP_CONFIG: &str = "\
+[controller.adaptation]
+enabled = false
+
 [plant]
 dead_time_s = 0.05
 angle_resolution_rad = 1e-4

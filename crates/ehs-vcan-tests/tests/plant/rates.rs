@@ -16,6 +16,9 @@ use crate::node::{NODE_STEP, Plant, controller_link, stats, tmp, wait_for_plant,
 /// Timeouts and the deadline fault at the protocol's maximum of 15 periods, so that a
 /// VM stall is less likely to end the loop early (it would still be counted right).
 const RATES_CONFIG: &str = "\
+[bus.protocol]
+rated_current_a = 0.010
+
 [bus.protocol.timing]
 sensor_timeout_us = 15000
 valve_deadman_us = 15000
