@@ -3,8 +3,9 @@
 //! the next one takes) and the loop that runs it on an absolute schedule with a
 //! mid-period e-stop check ([`rt`]), over any `ehs_can::CanBus`, and the fixed-size
 //! record each period leaves ([`telemetry`], [`estimates`]). Everything that closes a
-//! loop around a joint, real or simulated, runs this loop: the daemon, the simulated
-//! node's closed-loop mode and the vcan tests.
+//! loop around a joint, real or simulated, runs this loop: the daemon, and, with the
+//! daemon's supervisor steps on the loop's thread ([`session`]), the simulated node's
+//! closed-loop mode and the vcan tests.
 //!
 //! # Time
 //!
@@ -23,4 +24,5 @@
 pub mod core;
 pub mod estimates;
 pub mod rt;
+pub mod session;
 pub mod telemetry;

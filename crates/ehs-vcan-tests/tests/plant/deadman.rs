@@ -6,12 +6,19 @@ use std::time::Duration;
 
 use ehs_can::SocketCanBus;
 use ehs_config::Config;
+use ehs_link::ControllerLink;
+use ehs_node::clock::monotonic_now;
 use ehs_protocol::{FaultCode, Message, ProtocolConfig, ValveMode, decode};
+use ehs_rt::PeriodicTimer;
 use ehs_vcan_tests::{Candump, LoggedFrame, TraceRow, VCAN0, read_trace};
 use serde_json::Value;
 
 use crate::commands::timed_send;
-use crate::node::{NODE_STEP, Plant, controller_link, stats, tmp, wait_for_plant};
+use crate::node::{NODE_STEP, PERIOD, Plant, controller_link, stats, tmp, wait_for_plant};
+
+/// How long a trial waits for the node's trip before it is declared missing: far
+/// beyond the 3 ms deadman, so only a node that does not trip reaches it.
+const TRIP_WAIT: Duration = Duration::from_secs(2);
 
 /// Trials per run.
 const TRIALS: usize = 20;
@@ -67,7 +74,7 @@ fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
         let reset = timed_send(&mut bus, ValveMode::FaultReset, &mut counter, &cfg);
         let active = timed_send(&mut bus, ValveMode::Active, &mut counter, &cfg);
         sends.push([reset, active]);
-        std::thread::sleep(Duration::from_millis(20));
+        wait_for_trip(&mut link);
     }
     plant.stop();
     Trials {
@@ -78,6 +85,30 @@ fn run_trials(cfg: &ProtocolConfig, trials: usize) -> Trials {
     }
 }
 
+/// Polls `link` every period until the node's next deadman emergency arrives: the
+/// trial's silence lasts until the node has tripped, however late it ran.
+fn wait_for_trip(link: &mut ControllerLink<SocketCanBus>) {
+    let previous = link.joint_emergency().map(|e| e.received_at);
+    let period_ns = u64::try_from(PERIOD.as_nanos()).expect("fits");
+    let mut timer = PeriodicTimer::start(period_ns).expect("clock");
+    let start = monotonic_now().expect("clock");
+    loop {
+        timer.wait().expect("clock");
+        let now = monotonic_now().expect("clock");
+        link.poll(now);
+        let tripped = link.joint_emergency().is_some_and(|e| {
+            Some(e.received_at) != previous && e.value.fault == FaultCode::JOINT_COMMAND_TIMEOUT
+        });
+        if tripped {
+            return;
+        }
+        assert!(
+            now - start < TRIP_WAIT,
+            "no deadman trip within {TRIP_WAIT:?} of silence"
+        );
+    }
+}
+
 /// Finds each trial's trip on the node's trace.
 fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
     let (sends, rows) = (&trials.sends, &trials.rows);
@@ -85,9 +116,9 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
     // reset applied (the state leaves Fault), then the step that latched
     // the deadman (the first Fault row after it). The trace is in the node's
     // step order, each trial one clear-then-trip, so the k-th trip is trial
-    // k's. Not by the rows' times: a row carries its step's nominal time, and
-    // a node the VM stalled runs the steps it owes back to back, stamped
-    // before the sends they poll.
+    // k's. Not by the rows' times: a row carries the clock reading of the
+    // step that wrote it, and a node the VM stalled coasts over the steps it
+    // missed and polls the sends of the stall only at its next step.
     let mut clean = Vec::new();
     let mut spoiled = Vec::new();
     let mut late_trips = Vec::new();
@@ -122,8 +153,8 @@ fn trips(trials: &Trials, deadman_ms: f64, step_ms: f64) -> Trips {
         }
         // The step that polled the last command ran at most a step after it, or, if
         // the node stalled, late: the first trace row after the send carries that
-        // lateness, whenever it was written (after a stall the node runs its steps
-        // back to back, so the row may fall well after the send).
+        // lateness, whenever it was written (after a stall the node's first step
+        // polls what was sent during it, so the row may fall well after the send).
         let late_poll = window.iter().map(|r| r.late_ms).fold(0.0, f64::max);
         // The current is zero from the start of the trip step on.
         let max_ms = trip.at_ms() - last.0; // the command left at `last.0` at the earliest
