@@ -5,12 +5,14 @@
 //! * `daemon-check`: the daemon on the simulated joint against cyclictest and the
 //!   offline simulation in the same minute (a measurement, not part of `ci`).
 //! * `fuzz`: every cargo-fuzz target for some minutes each (not part of `ci`).
+//! * `deb`: the Debian package in `target/debian/` (cargo-deb; not part of `ci`).
 //! * `ci`: installs the Python packages the tests use, checks formatting, runs clippy and
 //!   the workspace tests, verifies the systemd units, then `vcan-test`.
 
 mod artifacts;
 mod daemon_check;
 mod daemon_sinks;
+mod deb;
 mod fuzz;
 mod host;
 mod initramfs;
@@ -37,6 +39,8 @@ enum Task {
     DaemonCheck(daemon_check::Options),
     /// Run every fuzz target (installing cargo-fuzz if missing) for some minutes each.
     Fuzz(fuzz::Options),
+    /// Build the Debian package in target/debian/ (installing cargo-deb if missing).
+    Deb(deb::Options),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +49,7 @@ fn main() -> ExitCode {
         Task::Ci(options) => ci(&workspace, &options),
         Task::DaemonCheck(options) => daemon_check::run(&workspace, &options),
         Task::Fuzz(options) => fuzz::run(&workspace, &options),
+        Task::Deb(options) => deb::run(&workspace, &options),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
