@@ -8,7 +8,8 @@
 # resolve) and a stub executable at every absolute path an Exec*= line names (verify
 # checks that each command exists and is executable). Any message from verify, a
 # warning included, fails the check; a deliberately broken copy of a unit must fail
-# too, which proves the check is live. The helper script is syntax-checked with sh -n,
+# too, which proves the check is live. The helper script and the Debian maintainer
+# scripts are syntax-checked with sh -n, the other scripts with bash -n,
 # the udev rules with `udevadm verify` where the host has it (systemd 254+), and the
 # .netdev/.network files get a section-name check only (systemd-analyze does not verify
 # systemd-networkd files).
@@ -71,11 +72,22 @@ if sh -n "$here/ehsd-rt-budget"; then
 else
     status=1
 fi
-if bash -n "$here/install.sh"; then
-    echo "ok   install.sh (bash -n)"
-else
-    status=1
-fi
+for script in install.sh test-install.sh test-deb.sh; do
+    if bash -n "$here/$script"; then
+        echo "ok   $script (bash -n)"
+    else
+        status=1
+    fi
+done
+# The Debian package's maintainer scripts: cargo-deb puts its fragments at #DEBHELPER#.
+for script in "$here"/debian/*; do
+    if sh -n "$script" && grep -q '^#DEBHELPER#$' "$script"; then
+        echo "ok   debian/$(basename "$script") (sh -n, #DEBHELPER#)"
+    else
+        echo "FAIL debian/$(basename "$script"): a syntax error or no #DEBHELPER# line"
+        status=1
+    fi
+done
 
 # `udevadm verify` exists from systemd 254 on; older hosts skip the rules check.
 if udevadm verify --help >/dev/null 2>&1; then
