@@ -50,13 +50,14 @@ dpkg-deb -c "$deb" | awk '{ print $1, $2, $6 }' >"$scratch/contents"
 dpkg-deb -e "$deb" "$scratch/control"
 mkdir "$scratch/data"
 dpkg-deb -x "$deb" "$scratch/data"
-has() { grep -qxF -- "$1 root/root ./${2#/}" "$scratch/contents"; }
+has() { grep -qxE -- "$1 (root/root|0/0) \./${2#/}" "$scratch/contents"; }
 
 for f in /usr/bin/ehsd /usr/bin/ehsctl /usr/bin/ehs-sim /usr/bin/ehs-node \
     /usr/lib/ehsd/ehsd-rt-budget; do
     check "$f -rwxr-xr-x root/root" has -rwxr-xr-x "$f"
 done
-docs=(/usr/share/doc/ehsd/README.md /usr/share/doc/ehsd/copyright)
+docs=(/usr/share/doc/ehsd/README.md /usr/share/doc/ehsd/copyright
+    /usr/share/doc/ehsd/changelog.Debian.gz)
 for f in "$repo"/docs/*.md "$repo"/docs/figures/*.png "$repo"/docs/plotjuggler/*.xml; do
     docs+=("/usr/share/doc/ehsd/${f#"$repo"/docs/}")
 done
@@ -99,7 +100,7 @@ check "no maintainer script starts or restarts a unit" bash -c \
     "! grep -hE 'deb-systemd-invoke (start|restart|try-restart)' '$scratch'/control/p*"
 
 if command -v lintian >/dev/null; then
-    lintian --no-tag-display-limit "$deb" >"$scratch/lintian" 2>&1 || true
+    lintian --tag-display-limit 0 "$deb" >"$scratch/lintian" 2>&1 || true
     sed 's/^/     lintian: /' "$scratch/lintian"
     check "lintian: no errors" bash -c "! grep -q '^E:' '$scratch/lintian'"
 else

@@ -80,7 +80,7 @@ for script in install.sh test-install.sh test-deb.sh; do
     fi
 done
 # The Debian package's maintainer scripts: cargo-deb puts its fragments at #DEBHELPER#.
-for script in "$here"/debian/*; do
+for script in "$here"/debian/postinst "$here"/debian/postrm; do
     if sh -n "$script" && grep -q '^#DEBHELPER#$' "$script"; then
         echo "ok   debian/$(basename "$script") (sh -n, #DEBHELPER#)"
     else

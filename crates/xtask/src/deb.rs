@@ -34,8 +34,12 @@ const OPERATOR_GROUP: &str = "ehsd-operator";
 /// `target/release/deb/ehsd.toml` of the package metadata.
 const CONFFILE: &str = "deb/ehsd.toml";
 
+/// The Debian changelog, whose newest entry names the package's version.
+const CHANGELOG: &str = "systemd/debian/changelog";
+
 /// Builds the package; prints the path of the `.deb`.
 pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
+    check_changelog(workspace)?;
     ensure_cargo_deb(workspace)?;
     let mut build = workspace.cargo();
     build.args(["build", "--release"]);
@@ -57,6 +61,53 @@ pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     let deb = cargo_deb(workspace, options)?;
     println!("deb: built {}", deb.display());
     Ok(())
+}
+
+/// Fails unless the newest entry of [`CHANGELOG`] is the version cargo-deb gives the
+/// package: the ehsd crate's version with the revision 1.
+fn check_changelog(workspace: &Workspace) -> anyhow::Result<()> {
+    let output = crate::host::run_captured(workspace.cargo().args([
+        "metadata",
+        "--format-version",
+        "1",
+        "--no-deps",
+    ]))?;
+    let metadata: serde_json::Value =
+        serde_json::from_slice(&output.stdout).context("cannot parse cargo metadata")?;
+    let version = metadata["packages"]
+        .as_array()
+        .and_then(|packages| packages.iter().find(|package| package["name"] == "ehsd"))
+        .and_then(|package| package["version"].as_str())
+        .context("cargo metadata names no package ehsd with a version")?;
+    let expected = format!("{version}-1");
+    let path = workspace.root.join(CHANGELOG);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let newest = changelog_version(&text).with_context(|| format!("{}", path.display()))?;
+    if newest != expected {
+        bail!(
+            "{}: the newest entry is {newest}, the package is {expected}: add an entry for \
+             {expected} at the top (dch -v {expected})",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// The version of the newest entry of a Debian changelog of the package ehsd, from its
+/// first line `ehsd (VERSION) DISTRIBUTION; urgency=...`.
+fn changelog_version(text: &str) -> anyhow::Result<&str> {
+    let first = text.lines().next().unwrap_or_default();
+    let version = first
+        .strip_prefix("ehsd (")
+        .and_then(|rest| rest.split_once(')'))
+        .map(|(version, _)| version.trim())
+        .filter(|version| !version.is_empty());
+    version.with_context(|| {
+        format!(
+            "the first line should read `ehsd (VERSION) unstable; urgency=medium`, not {first:?}"
+        )
+    })
 }
 
 /// Makes `cargo deb` available, installing cargo-deb from crates.io if it is missing.
@@ -144,8 +195,7 @@ fn run_step(command: &mut Command) -> anyhow::Result<()> {
 
 fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
     if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
@@ -165,9 +215,13 @@ fn packaged_config(text: &str) -> anyhow::Result<String> {
         let trimmed = line.trim_start();
         if let Some(header) = trimmed.strip_prefix('[') {
             let end = header.find(']').unwrap_or(header.len());
-            header[..end].trim_matches(['[', ' ']).clone_into(&mut table);
+            header[..end]
+                .trim_matches(['[', ' '])
+                .clone_into(&mut table);
         }
-        let setting = trimmed.split_once('=').filter(|(key, _)| key.trim() == "operator_group");
+        let setting = trimmed
+            .split_once('=')
+            .filter(|(key, _)| key.trim() == "operator_group");
         let Some((key, value)) = setting.filter(|_| table == "daemon") else {
             lines.push(line.to_owned());
             continue;
@@ -230,7 +284,11 @@ mod tests {
             .filter(|(before, after)| before != after)
             .collect();
         assert_eq!(changed.len(), 1, "{changed:?}");
-        assert!(changed[0].1.starts_with("operator_group = \"ehsd-operator\""));
+        assert!(
+            changed[0]
+                .1
+                .starts_with("operator_group = \"ehsd-operator\"")
+        );
         assert_eq!(text.lines().count(), packaged.lines().count());
     }
 
@@ -251,7 +309,29 @@ mod tests {
     fn a_group_already_set_is_refused() {
         let error =
             packaged_config("[daemon]\noperator_group = \"wheel\"\n").expect_err("already set");
-        assert!(error.to_string().contains("already set (\"wheel\")"), "{error}");
+        assert!(
+            error.to_string().contains("already set (\"wheel\")"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn the_changelog_version_is_read_from_its_first_line() {
+        let text = "ehsd (0.2.0-1) unstable; urgency=medium\n\n  * x\n\n -- a <b>  date\n";
+        assert_eq!(changelog_version(text).expect("version"), "0.2.0-1");
+        let error = changelog_version("other (1.0) unstable; urgency=low\n").expect_err("name");
+        assert!(error.to_string().contains("should read"), "{error}");
+        assert!(changelog_version("").is_err());
+    }
+
+    #[test]
+    fn the_repository_changelog_names_a_version() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../..")
+            .join(CHANGELOG);
+        let text = std::fs::read_to_string(path).expect("the changelog");
+        let version = changelog_version(&text).expect("version");
+        assert_eq!(version, format!("{}-1", env!("CARGO_PKG_VERSION")));
     }
 
     #[test]
