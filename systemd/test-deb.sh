@@ -34,16 +34,21 @@ scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
 
 status=0
+passed=0
+failed=0
 check() { # check DESCRIPTION COMMAND...
     local what=$1
     shift
     if "$@"; then
         echo "ok   $what"
+        passed=$((passed + 1))
     else
         echo "FAIL $what"
+        failed=$((failed + 1))
         status=1
     fi
 }
+summary() { echo "test-deb: $passed passed, $failed failed"; }
 
 # "MODE OWNER PATH" of every entry.
 dpkg-deb -c "$deb" | awk '{ print $1, $2, $6 }' >"$scratch/contents"
@@ -107,7 +112,7 @@ else
     echo "skip lintian (not installed: apt-get install lintian)"
 fi
 
-[ "$install" = yes ] || exit "$status"
+[ "$install" = yes ] || { summary; exit "$status"; }
 
 # Files of systemd/install.sh would shadow the package's (/etc/systemd/system comes before
 # /usr/lib/systemd/system, /usr/local/bin before /usr/bin), and dpkg would ask about a
@@ -155,4 +160,5 @@ for f in "${bins[@]}" "${units[@]}" /usr/lib/ehsd /usr/lib/sysusers.d/ehsd.conf 
 done
 check "purged: no statoverride left" bash -c "! dpkg-statoverride --list /etc/ehsd/ehsd.toml >/dev/null"
 check "purged: dpkg knows no ehsd" bash -c "! dpkg-query -W -f '\${db:Status-Status}' ehsd 2>/dev/null | grep -qv not-installed"
+summary
 exit "$status"

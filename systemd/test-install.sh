@@ -24,16 +24,21 @@ for b in ehsd ehsctl ehs-sim ehs-node; do
 done
 
 status=0
+passed=0
+failed=0
 check() { # check DESCRIPTION COMMAND...
     local what=$1
     shift
     if "$@"; then
         echo "ok   $what"
+        passed=$((passed + 1))
     else
         echo "FAIL $what"
+        failed=$((failed + 1))
         status=1
     fi
 }
+summary() { echo "test-install: $passed passed, $failed failed"; }
 mode_is() { [ -e "$root$2" ] && [ "$(stat -c %a "$root$2")" = "$1" ]; }
 install_into_root() { DESTDIR=$root CARGO_TARGET_DIR=$target "$here/install.sh" "$@" >"$scratch/log" 2>&1; }
 
@@ -84,4 +89,5 @@ check "install.sh --uninstall from DESTDIR" install_into_root --uninstall
 left=$(cd "$root" && find . -type f ! -path './etc/ehsd/*' | sort)
 check "--uninstall leaves only /etc/ehsd${left:+ (left: $left)}" test -z "$left"
 check "--uninstall keeps /etc/ehsd/ehsd.toml" test -f "$root/etc/ehsd/ehsd.toml"
+summary
 exit "$status"
