@@ -138,3 +138,24 @@ fn a_bad_duration_is_a_usage_error() {
         assert!(err.contains("--duration"), "{err}");
     }
 }
+
+#[test]
+fn a_live_socket_that_is_not_this_daemons_refuses_the_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("ehsd.toml");
+    std::fs::write(&cfg, config(dir.path(), "", "sine", "")).unwrap();
+    // Someone else listens at the socket path.
+    let _other = std::os::unix::net::UnixListener::bind(dir.path().join("ehsd.sock")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ehsd"))
+        .arg("--config")
+        .arg(&cfg)
+        .env_remove("JOURNAL_STREAM")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(78), "{err}");
+    assert!(
+        err.contains("live socket") && err.contains("socket_path"),
+        "{err}"
+    );
+}

@@ -125,13 +125,18 @@ pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThr
     let daemon = &config.daemon;
     let group = Some(daemon.socket_group.clone()).filter(|g| !g.is_empty());
     let operators = Some(daemon.operator_group.as_str()).filter(|g| !g.is_empty());
-    let access = Access::for_daemon(operators).context("[daemon] operator_group")?;
+    // A socket path held by something else, a link, an unknown group: a restart cannot
+    // help, so these are refused starts (78), not errors systemd would restart.
+    let access = Access::for_daemon(operators)
+        .context("[daemon] operator_group")
+        .map_err(super::exit::refused)?;
     let limits = Limits {
         connections_per_uid: daemon.socket_connections_per_uid,
         idle_timeout: Duration::from_secs_f64(daemon.socket_idle_timeout_s),
     };
     let server = Server::bind(&daemon.socket_path, ehs_ctl::DEFAULT_SOCKET_MODE, group)
-        .context("cannot open the control socket")?
+        .context("cannot open the control socket ([daemon] socket_path)")
+        .map_err(super::exit::refused)?
         .with_access(access)
         .with_limits(limits);
     info!(
