@@ -9,6 +9,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use ehs_control::ControllerParams;
+pub use ehs_invalid::Invalid;
 use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
 use ehs_rt::RtConfig;
@@ -71,6 +72,22 @@ impl fmt::Display for ConfigError {
     }
 }
 
+/// A section of the configuration that failed validation: which, and what in it
+/// (displayed as `[section] key: reason`).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("[{section}] {invalid}")]
+pub struct SectionInvalid {
+    /// The section, e.g. `plant` or `telemetry`.
+    pub section: &'static str,
+    /// The key within it and why.
+    pub invalid: Invalid,
+}
+
+/// Puts an [`Invalid`] of `section` in its section.
+fn in_section(section: &'static str) -> impl Fn(Invalid) -> SectionInvalid {
+    move |invalid| SectionInvalid { section, invalid }
+}
+
 impl Config {
     /// Reads and validates the file at `path`, which must be a regular file (a FIFO,
     /// device or directory is refused without blocking).
@@ -113,77 +130,58 @@ impl Config {
             location: e.span().map(|s| line_col(text, s.start)),
             reason: e.message().trim().to_owned(),
         })?;
-        config
-            .validate()
-            .map_err(|(section, key, reason)| ConfigError {
-                path: origin.to_owned(),
-                location: locate(text, section, key),
-                reason: format!("[{section}] {key}: {reason}"),
-            })?;
+        config.validate().map_err(|e| ConfigError {
+            path: origin.to_owned(),
+            location: locate(text, e.section, e.invalid.key),
+            reason: e.to_string(),
+        })?;
         Ok(config)
     }
 
-    /// Checks every section; on failure returns (section, dotted key, reason).
-    pub fn validate(&self) -> Result<(), (&'static str, &'static str, String)> {
-        self.plant
-            .validate()
-            .map_err(|e| ("plant", e.key, e.reason))?;
+    /// Checks every section; on failure returns the section and what in it is invalid.
+    pub fn validate(&self) -> Result<(), SectionInvalid> {
+        self.plant.validate().map_err(in_section("plant"))?;
         self.controller
             .validate()
-            .map_err(|e| ("controller", e.key, e.reason))?;
-        self.reference
-            .validate()
-            .map_err(|e| ("reference", e.key, e.reason))?;
-        self.bus
-            .validate(&self.plant)
-            .map_err(|(k, r)| ("bus", k, r))?;
-        self.limits
-            .validate()
-            .map_err(|e| ("limits", e.key, e.reason))?;
-        self.safety
-            .validate()
-            .map_err(|e| ("safety", e.key, e.reason))?;
-        self.realtime
-            .validate()
-            .map_err(|e| ("realtime", e.key, e.reason))?;
+            .map_err(in_section("controller"))?;
+        self.reference.validate().map_err(in_section("reference"))?;
+        self.bus.validate(&self.plant).map_err(in_section("bus"))?;
+        self.limits.validate().map_err(in_section("limits"))?;
+        self.safety.validate().map_err(in_section("safety"))?;
+        self.realtime.validate().map_err(in_section("realtime"))?;
         if self.realtime.period_s != self.controller.period_s {
-            return Err((
-                "realtime",
+            return Err(in_section("realtime")(Invalid::new(
                 "period_s",
                 format!(
                     "must equal [controller] period_s ({} s), got {} s",
                     self.controller.period_s, self.realtime.period_s
                 ),
-            ));
+            )));
         }
         if self.limits.current_max_a > self.plant.current_limit {
-            return Err((
-                "limits",
+            return Err(in_section("limits")(Invalid::new(
                 "current_max_a",
                 format!(
                     "must not exceed [plant] current_limit ({} A), got {} A",
                     self.plant.current_limit, self.limits.current_max_a
                 ),
-            ));
+            )));
         }
-        self.telemetry
-            .validate()
-            .map_err(|(k, r)| ("telemetry", k, r))?;
-        self.daemon.validate().map_err(|(k, r)| ("daemon", k, r))?;
+        self.telemetry.validate().map_err(in_section("telemetry"))?;
+        self.daemon.validate().map_err(in_section("daemon"))?;
         self.sim
             .validate(self.bus.backend)
-            .map_err(|(k, r)| ("sim", k, r))?;
+            .map_err(in_section("sim"))?;
         let adaptation = &self.controller.adaptation;
         if adaptation.enabled && self.safety.dead_time_band_s >= adaptation.dead_time_search_s {
-            return Err((
-                "safety",
+            return Err(in_section("safety")(Invalid::new(
                 "dead_time_band_s",
                 format!(
                     "must be below [controller.adaptation] dead_time_search_s ({} s: the \
                      estimate never leaves a band as wide as its search), got {} s",
                     adaptation.dead_time_search_s, self.safety.dead_time_band_s
                 ),
-            ));
+            )));
         }
         Ok(())
     }

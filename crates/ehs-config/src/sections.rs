@@ -1,5 +1,6 @@
 //! The daemon's own sections: `[bus]`, `[telemetry]`, `[daemon]`.
 
+use ehs_invalid::Invalid;
 use ehs_model::PlantParams;
 use ehs_protocol::ProtocolConfig;
 use serde::{Deserialize, Serialize};
@@ -47,11 +48,11 @@ impl BusParams {
     }
 
     /// Checks the interface name and the protocol.
-    pub fn validate(&self, plant: &PlantParams) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self, plant: &PlantParams) -> Result<(), Invalid> {
         if self.backend == Backend::Socketcan {
             let name = &self.interface;
             if name.is_empty() || name.len() > 15 || name.contains(['/', ' ', '\0']) {
-                return Err((
+                return Err(Invalid::new(
                     "interface",
                     format!(
                         "'{name}' is not a valid interface name (1-15 characters, no '/' or spaces)"
@@ -60,9 +61,9 @@ impl BusParams {
             }
         }
         let protocol = self.protocol(plant);
-        protocol.validate().map_err(|e| (e.key, e.reason))?;
+        protocol.validate()?;
         if (protocol.rated_current_a - plant.rated_current).abs() > 1e-12 {
-            return Err((
+            return Err(Invalid::new(
                 "protocol.rated_current_a",
                 format!(
                     "must equal [plant] rated_current ({} A), got {} A",
@@ -117,27 +118,27 @@ impl Default for TelemetryParams {
 
 impl TelemetryParams {
     /// Checks ranges.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(self.log_interval_s.is_finite() && (0.05..=3600.0).contains(&self.log_interval_s)) {
-            return Err((
+            return Err(Invalid::new(
                 "log_interval_s",
                 format!("must be in [0.05, 3600] s, got {}", self.log_interval_s),
             ));
         }
         if !(1024..=1 << 22).contains(&self.ring_capacity) {
-            return Err((
+            return Err(Invalid::new(
                 "ring_capacity",
                 format!("must be in 1024..=4194304, got {}", self.ring_capacity),
             ));
         }
         if !(self.stream_hz.is_finite() && self.stream_hz > 0.0 && self.stream_hz <= 10_000.0) {
-            return Err((
+            return Err(Invalid::new(
                 "stream_hz",
                 format!("must be in (0, 10000] Hz, got {}", self.stream_hz),
             ));
         }
         if !self.stream_udp.is_empty() && !has_port(&self.stream_udp) {
-            return Err((
+            return Err(Invalid::new(
                 "stream_udp",
                 format!(
                     "must be HOST:PORT (or \"\" for none), got '{}'",
@@ -146,7 +147,7 @@ impl TelemetryParams {
             ));
         }
         if !(self.disk_cap_mb.is_finite() && (0.0..=1e9).contains(&self.disk_cap_mb)) {
-            return Err((
+            return Err(Invalid::new(
                 "disk_cap_mb",
                 format!(
                     "must be in [0, 1e9] MB (0: no cap), got {}",
@@ -155,7 +156,7 @@ impl TelemetryParams {
             ));
         }
         if !(self.keep_fault_s.is_finite() && (0.0..=1e10).contains(&self.keep_fault_s)) {
-            return Err((
+            return Err(Invalid::new(
                 "keep_fault_s",
                 format!(
                     "must be in [0, 1e10] s (604800: 7 days), got {}",
@@ -168,9 +169,9 @@ impl TelemetryParams {
             .file_name()
             .map_or(0, |n| n.to_string_lossy().matches("{start}").count());
         if start > 1 || start != in_name {
-            return Err((
+            return Err(Invalid::new(
                 "mcap_path",
-                "{start} may appear once, in the file name".into(),
+                "{start} may appear once, in the file name",
             ));
         }
         Ok(())
@@ -217,9 +218,9 @@ impl Default for DaemonParams {
 
 impl DaemonParams {
     /// Checks the socket path and the socket's limits.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if self.socket_path.is_empty() || self.socket_path.len() > 100 {
-            return Err((
+            return Err(Invalid::new(
                 "socket_path",
                 format!(
                     "must be 1-100 bytes (a Unix socket path), got {} bytes",
@@ -228,14 +229,14 @@ impl DaemonParams {
             ));
         }
         if !(1..=64).contains(&self.socket_connections_per_uid) {
-            return Err((
+            return Err(Invalid::new(
                 "socket_connections_per_uid",
                 format!("must be 1 to 64, got {}", self.socket_connections_per_uid),
             ));
         }
         let timeout = self.socket_idle_timeout_s;
         if !(timeout.is_finite() && (0.1..=60.0).contains(&timeout)) {
-            return Err((
+            return Err(Invalid::new(
                 "socket_idle_timeout_s",
                 format!("must be in [0.1, 60] s, got {timeout}"),
             ));

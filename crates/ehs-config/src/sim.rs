@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use ehs_invalid::Invalid;
 use ehs_model::PlantParams;
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +40,7 @@ impl SimParams {
     }
 
     /// Checks the keys (not the file: [`SimParams::load_plant`]).
-    pub fn validate(&self, backend: Backend) -> Result<(), (&'static str, String)> {
+    pub fn validate(&self, backend: Backend) -> Result<(), Invalid> {
         if backend != Backend::Sim && self.is_set() {
             let key = if self.plant_file.is_empty() {
                 if self.reversed_valve_after_s.is_some() {
@@ -50,15 +51,14 @@ impl SimParams {
             } else {
                 "plant_file"
             };
-            return Err((
+            return Err(Invalid::new(
                 key,
                 "only for [bus] backend = \"sim\" (it sets up the simulated joint; a real \
-                 joint is what it is)"
-                    .into(),
+                 joint is what it is)",
             ));
         }
         if self.plant_file.trim() != self.plant_file {
-            return Err((
+            return Err(Invalid::new(
                 "plant_file",
                 format!("'{}' has leading or trailing spaces", self.plant_file),
             ));
@@ -70,7 +70,7 @@ impl SimParams {
             if let Some(v) = value
                 && !(v.is_finite() && (0.0..=MAX_INJECTION_S).contains(&v))
             {
-                return Err((
+                return Err(Invalid::new(
                     key,
                     format!("must be in [0, {MAX_INJECTION_S:e}] s, got {v}"),
                 ));

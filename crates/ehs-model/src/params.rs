@@ -97,24 +97,8 @@ impl Default for PlantParams {
     }
 }
 
-/// A parameter that failed validation: its key and why.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Invalid {
-    /// The key within its section, e.g. `beta_e`.
-    pub key: &'static str,
-    /// Why it was rejected, e.g. `must be > 0, got -1`.
-    pub reason: String,
-}
-
-impl Invalid {
-    /// Builds an `Invalid` for `key`.
-    pub fn new(key: &'static str, reason: impl Into<String>) -> Self {
-        Self {
-            key,
-            reason: reason.into(),
-        }
-    }
-}
+/// A parameter that failed validation: the workspace's one validation error.
+pub use ehs_invalid::Invalid;
 
 /// Checks that `value` is finite and inside `[lo, hi]`.
 pub fn check_range(key: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), Invalid> {

@@ -42,15 +42,8 @@ pub enum OnGateFailure {
     Degraded,
 }
 
-/// A `[realtime]` value that failed validation: its key and why.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct Invalid {
-    /// The key within `[realtime]`, e.g. `priority`.
-    pub key: &'static str,
-    /// Why it was rejected, e.g. `must be in 1..=99, got 0`.
-    pub reason: String,
-}
+/// A `[realtime]` value that failed validation (the workspace's one validation error).
+pub use ehs_invalid::Invalid;
 
 /// Shortest accepted control period, s.
 pub const MIN_PERIOD_S: f64 = 1.0e-4;
@@ -83,7 +76,7 @@ impl RtConfig {
     /// Checks every value's range.
     pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=99).contains(&self.priority) {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "priority",
                 format!("must be in 1..=99, got {}", self.priority),
             ));
@@ -91,11 +84,14 @@ impl RtConfig {
         if let Some(cpu) = self.cpu {
             let max = nix::sched::CpuSet::count();
             if cpu >= max {
-                return Err(invalid("cpu", format!("must be below {max}, got {cpu}")));
+                return Err(Invalid::new(
+                    "cpu",
+                    format!("must be below {max}, got {cpu}"),
+                ));
             }
         }
         if !self.period_s.is_finite() || !(MIN_PERIOD_S..=MAX_PERIOD_S).contains(&self.period_s) {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "period_s",
                 format!(
                     "must be in [{MIN_PERIOD_S:e}, {MAX_PERIOD_S:e}] s, got {:e}",
@@ -104,7 +100,7 @@ impl RtConfig {
             ));
         }
         if self.cpu_latency_limit_us > MAX_CPU_LATENCY_LIMIT_US {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "cpu_latency_limit_us",
                 format!(
                     "must be at most {MAX_CPU_LATENCY_LIMIT_US}, got {}",
@@ -113,7 +109,7 @@ impl RtConfig {
             ));
         }
         if self.prefault_stack_bytes > MAX_PREFAULT_STACK_BYTES {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "prefault_stack_bytes",
                 format!(
                     "must be at most {MAX_PREFAULT_STACK_BYTES}, got {}",
@@ -122,7 +118,7 @@ impl RtConfig {
             ));
         }
         if !(1..=MAX_CONSECUTIVE_OVERRUNS).contains(&self.max_consecutive_overruns) {
-            return Err(invalid(
+            return Err(Invalid::new(
                 "max_consecutive_overruns",
                 format!(
                     "must be in 1..={MAX_CONSECUTIVE_OVERRUNS}, got {}",
@@ -138,10 +134,6 @@ impl RtConfig {
         // Validated range [1e-4, 1] s: the product is in [1e5, 1e9] and exact to 1 ns.
         (self.period_s * 1e9).round() as u64
     }
-}
-
-fn invalid(key: &'static str, reason: String) -> Invalid {
-    Invalid { key, reason }
 }
 
 #[cfg(test)]

@@ -4,16 +4,10 @@ use thiserror::Error;
 
 use crate::{BeyondLimits, MAX_ANGLE_DEG, MAX_ANGLE_RAD};
 
-/// A parameter outside its valid range. `key` names the parameter: the config key for
-/// [`crate::ReferenceParams::validate`], the argument name for constructors.
-#[derive(Clone, Debug, PartialEq, Error)]
-#[error("{key}: {reason}")]
-pub struct Invalid {
-    /// The parameter's name.
-    pub key: &'static str,
-    /// Why its value is refused.
-    pub reason: String,
-}
+/// A parameter outside its valid range (the workspace's one validation error). `key`
+/// names the parameter: the config key for [`crate::ReferenceParams::validate`], the
+/// argument name for constructors.
+pub use ehs_invalid::Invalid;
 
 /// Why a trajectory could not be built.
 #[derive(Debug, Error)]
@@ -68,15 +62,6 @@ pub enum TrajectoryError {
         "unknown trajectory `{0}`: expected sine, step, gait, excitation or a path ending in .csv"
     )]
     UnknownTrajectory(String),
-}
-
-impl Invalid {
-    pub(crate) fn new(key: &'static str, reason: impl Into<String>) -> Self {
-        Self {
-            key,
-            reason: reason.into(),
-        }
-    }
 }
 
 /// `value` if finite.

@@ -7,24 +7,9 @@ use super::ProtocolConfig;
 use super::nodes::check_node_set;
 use super::rules;
 
-/// A rejected configuration value: which key and why.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("{key}: {reason}")]
-pub struct Invalid {
-    /// Dotted TOML key, e.g. `bus.ids.sensor`.
-    pub key: &'static str,
-    /// One-line reason.
-    pub reason: String,
-}
-
-impl Invalid {
-    pub(super) fn new(key: &'static str, reason: impl Into<String>) -> Self {
-        Self {
-            key,
-            reason: reason.into(),
-        }
-    }
-}
+/// A rejected configuration value (the workspace's one validation error): its dotted
+/// TOML key, e.g. `bus.ids.sensor`, and why.
+pub use ehs_invalid::Invalid;
 
 impl ProtocolConfig {
     /// Checks every rule of `docs/protocol.md` ("Configuration") on this
