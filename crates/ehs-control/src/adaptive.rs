@@ -198,8 +198,8 @@ impl AdaptivePredictor {
         let m = &self.mechanics;
         Estimates {
             dead_time_s: self.delay_gain.delay_samples as f64 * self.period_s,
-            flow_gain: self.delay_gain.gain,
-            supply_pressure_pa: self.delay_gain.supply * self.predictor.nominal().ps,
+            flow_gain_ratio: self.delay_gain.gain,
+            supply_pa: self.delay_gain.supply * self.predictor.nominal().ps,
             inertia_kg_m2: m.j,
             damping_nm_s_rad: m.b,
             gravity_torque_nm: m.gravity_torque,

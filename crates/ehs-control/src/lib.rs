@@ -43,69 +43,10 @@ pub struct Measurement {
     pub applied_current_a: f64,
 }
 
-/// An online estimate that left its plausible range: the joint is broken (a reversed,
-/// stuck or disconnected valve, a lost link), not to be adapted to.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Implausible {
-    /// The valve's flow gain at no load (gain times the square root of the relative
-    /// supply), relative to the model's.
-    FlowGain(f64),
-    /// The inertia, relative to the model's.
-    Inertia(f64),
-    /// The supply pressure, relative to the model's.
-    Supply(f64),
-}
-
-impl std::fmt::Display for Implausible {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::FlowGain(g) => write!(f, "flow gain {g:.3} of the model's"),
-            Self::Inertia(r) => write!(f, "inertia {r:.3} of the model's"),
-            Self::Supply(r) => write!(f, "supply pressure {r:.3} of the model's"),
-        }
-    }
-}
-
-/// What a controller estimates online about the plant (NaN where it estimates nothing).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Estimates {
-    /// The dead time it compensates, s.
-    pub dead_time_s: f64,
-    /// The flow gain, relative to the nominal model's (1: as configured).
-    pub flow_gain: f64,
-    /// The supply pressure, Pa.
-    pub supply_pressure_pa: f64,
-    /// Inertia, kg m^2.
-    pub inertia_kg_m2: f64,
-    /// Damping, N m s/rad.
-    pub damping_nm_s_rad: f64,
-    /// Gravity torque amplitude, N m.
-    pub gravity_torque_nm: f64,
-    /// Constant external torque, N m (positive towards positive angles).
-    pub external_torque_nm: f64,
-    /// The dead time estimate sits at an end of its search band: the true one may be
-    /// beyond it.
-    pub dead_time_at_limit: bool,
-    /// An estimate outside its plausible range (the model in use keeps the last
-    /// plausible one).
-    pub implausible: Option<Implausible>,
-}
-
-impl Default for Estimates {
-    fn default() -> Self {
-        Self {
-            dead_time_s: f64::NAN,
-            flow_gain: f64::NAN,
-            supply_pressure_pa: f64::NAN,
-            inertia_kg_m2: f64::NAN,
-            damping_nm_s_rad: f64::NAN,
-            gravity_torque_nm: f64::NAN,
-            external_torque_nm: f64::NAN,
-            dead_time_at_limit: false,
-            implausible: None,
-        }
-    }
-}
+/// What a controller estimates online about the plant, and an estimate that left its
+/// plausible range: the workspace's one estimates type (`ehs-telemetry`), which the
+/// control thread's record, `ehsctl status`, the recordings and the simulator carry.
+pub use ehs_telemetry::{Estimates, Implausible};
 
 /// A control law: one call per period, allocation-free.
 pub trait Controller: Send {

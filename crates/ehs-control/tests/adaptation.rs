@@ -99,7 +99,7 @@ fn the_estimates_find_a_rig_that_is_not_the_model() {
     };
     let e = *run(&truth, Valve::Healthy, 6.0, 99.0).last().unwrap();
     assert!((e.dead_time_s - 0.106).abs() < 1.5e-3, "{e:?}");
-    let effective_gain = e.flow_gain * (e.supply_pressure_pa / 10.0e6).sqrt();
+    let effective_gain = e.flow_gain_ratio * (e.supply_pa / 10.0e6).sqrt();
     assert!((effective_gain - 0.8).abs() < 0.02, "{e:?}");
     assert!((e.inertia_kg_m2 - 1.2).abs() < 0.02, "{e:?}");
     assert!((e.damping_nm_s_rad - 6.0).abs() < 0.2, "{e:?}");
@@ -118,7 +118,7 @@ fn a_long_hold_freezes_the_estimates() {
     // From a second into the hold (the windows have emptied) to its end, 24 s later.
     let (start, end) = (all[6], all[29]);
     for (a, b, what) in [
-        (start.flow_gain, end.flow_gain, "flow gain"),
+        (start.flow_gain_ratio, end.flow_gain_ratio, "flow gain"),
         (start.inertia_kg_m2, end.inertia_kg_m2, "inertia"),
         (start.damping_nm_s_rad, end.damping_nm_s_rad, "damping"),
         (start.dead_time_s, end.dead_time_s, "dead time"),
@@ -139,7 +139,7 @@ fn a_reversed_valve_is_implausible_not_adapted_to() {
         matches!(after.implausible, Some(Implausible::FlowGain(g)) if g < 0.5),
         "{after:?}"
     );
-    let kept = after.flow_gain * (after.supply_pressure_pa / 10.0e6).sqrt();
+    let kept = after.flow_gain_ratio * (after.supply_pa / 10.0e6).sqrt();
     assert!(
         kept > 0.5,
         "the model keeps the last plausible flow: {after:?}"
@@ -179,6 +179,6 @@ fn a_start_after_an_implausible_estimate_learns_again_from_the_configured_model(
     );
     assert!(again.iter().all(|e| e.implausible.is_none()), "{again:?}");
     let e = again.last().unwrap();
-    assert!((e.flow_gain - 1.0).abs() < 0.05, "{e:?}");
+    assert!((e.flow_gain_ratio - 1.0).abs() < 0.05, "{e:?}");
     assert!((e.dead_time_s - 0.1).abs() < 1.5e-3, "{e:?}");
 }

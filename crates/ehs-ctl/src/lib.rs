@@ -60,7 +60,7 @@ pub use server::{
     ESTOP_GRACE, Handler, Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS,
     MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup, Peer, QUIET_GRACE, Server, SystemClock,
 };
-pub use status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
+pub use status::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
 
 /// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).
 pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";

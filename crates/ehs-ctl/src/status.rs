@@ -1,11 +1,11 @@
 //! The payloads of `status` and of the telemetry stream (see `docs/ehsctl.md`).
 
-use serde::{Deserialize, Deserializer, Serialize};
+use ehs_telemetry::{Estimates, StateCode, nan, nan_if_null};
+use serde::{Deserialize, Serialize};
 
-/// Deserialises a number, or `null` (how JSON carries NaN) as NaN.
-fn nan_if_null<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
-}
+/// One telemetry sample as `telemetry` streams it, generated from the one table of the
+/// telemetry's fields (`ehs_telemetry::telemetry_fields!`).
+pub use ehs_telemetry::TelemetryLine;
 
 /// A latched fault as reported by `status`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -24,8 +24,9 @@ pub struct FaultInfo {
 }
 
 /// Percentiles of a timing histogram, microseconds: the daemon's one latency type
-/// (`ehs_rt::Percentiles`, the same JSON in the summary and the selftest).
-pub use ehs_rt::Percentiles as Summary;
+/// (`ehs_telemetry::Percentiles`, the same JSON in the summary, the selftest and the
+/// recording's `/latency`).
+pub use ehs_telemetry::Percentiles as Summary;
 
 /// The payload of a status response. Measurements that are unavailable (no valid
 /// sensor frame yet) are NaN, carried as JSON `null`.
@@ -33,7 +34,7 @@ pub use ehs_rt::Percentiles as Summary;
 pub struct Status {
     /// Safety state: `disabled`, `arming`, `armed`, `running`, `holding`, `stopping`,
     /// `faulted` or `e-stopped`.
-    pub state: String,
+    pub state: StateCode,
     /// The latched fault while `faulted` or `e-stopped`.
     pub fault: Option<FaultInfo>,
     /// True while the daemon runs with reduced guarantees (for example without
@@ -70,9 +71,10 @@ pub struct Status {
     /// that does not report it).
     #[serde(default = "nan", deserialize_with = "nan_if_null")]
     pub divergence_deg: f64,
-    /// The controller's online estimates of the plant.
+    /// The controller's online estimates of the plant: the ones it uses (the last
+    /// plausible ones), NaN (JSON `null`) where it estimates nothing.
     #[serde(default)]
-    pub estimates: OnlineEstimates,
+    pub estimates: Estimates,
     /// Warnings in force (no trip), e.g. the dead-time estimate outside its band.
     #[serde(default)]
     pub warnings: Vec<WarningInfo>,
@@ -86,56 +88,6 @@ pub struct Status {
     pub config_sha256: String,
 }
 
-/// The controller's online estimates of the plant as `status` reports them: the ones it
-/// uses (the last plausible ones). NaN (JSON `null`) where it estimates nothing (a law
-/// without adaptation).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct OnlineEstimates {
-    /// The dead time the predictor compensates, s.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub dead_time_s: f64,
-    /// The dead-time estimate sits at an end of its search band (the true dead time
-    /// may be beyond it).
-    pub dead_time_at_limit: bool,
-    /// The flow gain relative to the configured model's (1: as configured).
-    #[serde(deserialize_with = "nan_if_null")]
-    pub flow_gain_ratio: f64,
-    /// Supply pressure, MPa.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub supply_mpa: f64,
-    /// Inertia, kg m^2.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub inertia_kg_m2: f64,
-    /// Viscous damping, N m s/rad.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub damping_nm_s_rad: f64,
-    /// Gravity torque amplitude, N m.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub gravity_torque_nm: f64,
-    /// Constant external torque (a push), N m, positive towards positive angles.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub external_torque_nm: f64,
-    /// An estimate outside its plausible range (never applied; a fault while
-    /// running), e.g. "flow gain -0.830 of the model's"; None if all are plausible.
-    pub implausible: Option<String>,
-}
-
-impl Default for OnlineEstimates {
-    fn default() -> Self {
-        Self {
-            dead_time_s: f64::NAN,
-            dead_time_at_limit: false,
-            flow_gain_ratio: f64::NAN,
-            supply_mpa: f64::NAN,
-            inertia_kg_m2: f64::NAN,
-            damping_nm_s_rad: f64::NAN,
-            gravity_torque_nm: f64::NAN,
-            external_torque_nm: f64::NAN,
-            implausible: None,
-        }
-    }
-}
-
 /// A warning in force: something to look at that does not stop the joint.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct WarningInfo {
@@ -146,43 +98,4 @@ pub struct WarningInfo {
     /// One line with the values, e.g. "dead-time estimate 0.112 s is 0.012 s from
     /// \[plant\] dead_time_s 0.100 s (band 0.010 s)".
     pub message: String,
-}
-
-fn nan() -> f64 {
-    f64::NAN
-}
-
-/// One telemetry sample, streamed as a bare JSON object per line (no `ok` field).
-/// Unavailable measurements are NaN, carried as JSON `null`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TelemetryLine {
-    /// Time since the daemon started, s.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub t_s: f64,
-    /// Safety state name (as in [`Status::state`]).
-    pub state: String,
-    /// Measured joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub theta_deg: f64,
-    /// Reference joint angle, degrees.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub ref_deg: f64,
-    /// Commanded valve current, mA.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub current_ma: f64,
-    /// Load pressure (chamber pressure difference), MPa.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub pl_mpa: f64,
-    /// Wake-up latency of the cycle that produced this sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub latency_us: f64,
-    /// Execution time of the cycle that produced this sample, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub exec_us: f64,
-    /// The Smith predictor's measured-minus-model angle gap, degrees.
-    #[serde(default = "nan", deserialize_with = "nan_if_null")]
-    pub divergence_deg: f64,
-    /// The online dead-time estimate, s (NaN without one).
-    #[serde(default = "nan", deserialize_with = "nan_if_null")]
-    pub dead_time_est_s: f64,
 }

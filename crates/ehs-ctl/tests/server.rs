@@ -225,7 +225,7 @@ fn telemetry_streams_samples_and_survives_a_client_vanishing() {
         start.elapsed()
     );
     assert!(samples.windows(2).all(|w| w[1].t_s > w[0].t_s));
-    assert_eq!(samples[0].state, "running");
+    assert_eq!(samples[0].state.name(), "running");
     drop(stream);
     assert!(status_works(&server));
     assert_eq!(server.requests(), [Request::Status]);

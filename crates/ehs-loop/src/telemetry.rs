@@ -1,98 +1,27 @@
 //! The fixed-size record the control thread pushes every period into a wait-free ring
 //! for the supervisor (logs, histograms, CSV, black box).
 
+use ehs_protocol::NodeState;
 use serde::Serialize;
 
-use crate::estimates::EstimateRecord;
+use crate::estimates::Estimates;
 
-/// The joint's safety state as the daemon reports it: in JSON and the CSV by its serde
-/// name (`disabled` .. `e-stopped`), in atomics and streams by its numeric [`code`]
-/// (the order of `ehs_safety::State`). The one state type of the daemon's outputs.
-///
-/// [`code`]: StateCode::code
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-#[repr(u8)]
-pub enum StateCode {
-    /// De-energised, waiting for arm.
-    #[default]
-    Disabled = 0,
-    /// Counting valid sensor frames.
-    Arming = 1,
-    /// Ready to start.
-    Armed = 2,
-    /// Closed-loop control.
-    Running = 3,
-    /// Holding at a soft limit.
-    Holding = 4,
-    /// Category-1 ramp.
-    Stopping = 5,
-    /// Latched fault.
-    Faulted = 6,
-    /// Latched emergency stop.
-    EStopped = 7,
-}
+/// The joint's run state as every output reports it (the record, `ehsctl status`, the
+/// events, the CSV): the one reported state type, from `ehs_safety::State::code`.
+pub use ehs_telemetry::StateCode;
 
-impl StateCode {
-    /// Every state, at the index of its code.
-    pub const ALL: [Self; 8] = [
-        Self::Disabled,
-        Self::Arming,
-        Self::Armed,
-        Self::Running,
-        Self::Holding,
-        Self::Stopping,
-        Self::Faulted,
-        Self::EStopped,
-    ];
-
-    /// The numeric code (atomics, streams).
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The state of a numeric code; unknown codes read as `Faulted` (never as a benign
-    /// state).
-    pub fn from_code(code: u8) -> Self {
-        Self::ALL
-            .get(usize::from(code))
-            .copied()
-            .unwrap_or(Self::Faulted)
-    }
-
-    /// Whether the valve may be energised in this state.
-    pub fn drives_valve(self) -> bool {
-        matches!(self, Self::Running | Self::Holding | Self::Stopping)
-    }
-
-    /// The state's name as `ehsctl status` prints it: its serde name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Disabled => "disabled",
-            Self::Arming => "arming",
-            Self::Armed => "armed",
-            Self::Running => "running",
-            Self::Holding => "holding",
-            Self::Stopping => "stopping",
-            Self::Faulted => "faulted",
-            Self::EStopped => "e-stopped",
-        }
-    }
-}
-
-impl From<&ehs_safety::State> for StateCode {
-    fn from(s: &ehs_safety::State) -> Self {
-        use ehs_safety::State;
-        match s {
-            State::Disabled => Self::Disabled,
-            State::Arming { .. } => Self::Arming,
-            State::Armed => Self::Armed,
-            State::Running => Self::Running,
-            State::Holding => Self::Holding,
-            State::Stopping { .. } => Self::Stopping,
-            State::Faulted(_) => Self::Faulted,
-            State::EStopped(_) => Self::EStopped,
-        }
+/// The state a heartbeat of the CAN protocol sends for `state`: the protocol's own
+/// encoding (`docs/protocol.md`, which merges disabled and armed into `Disarmed`),
+/// derived from the reported state by this one function.
+pub fn node_state(state: StateCode) -> NodeState {
+    match state {
+        StateCode::Disabled | StateCode::Armed => NodeState::Disarmed,
+        StateCode::Arming => NodeState::Arming,
+        StateCode::Running => NodeState::Running,
+        StateCode::Holding => NodeState::Holding,
+        StateCode::Stopping => NodeState::Stopping,
+        StateCode::Faulted => NodeState::Fault,
+        StateCode::EStopped => NodeState::EStop,
     }
 }
 
@@ -125,7 +54,7 @@ pub struct CycleRecord {
     /// Predictor divergence (measured - model, unfiltered), rad.
     pub divergence_rad: f64,
     /// The controller's online plant estimates.
-    pub estimates: EstimateRecord,
+    pub estimates: Estimates,
     /// Age of the newest valid sensor frame, s.
     pub sensor_age_s: f64,
     /// Wake-up latency of this period, s.
@@ -140,24 +69,63 @@ pub struct CycleRecord {
     pub rejected_frames: u32,
 }
 
+// Its telemetry message, CSV cells and `ehsctl telemetry` line, from the one table of
+// fields (`ehs_telemetry::telemetry_fields!`).
+ehs_telemetry::telemetry_fields!(ehs_telemetry::record_outputs, CycleRecord);
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::estimates::Implausible;
 
     #[test]
-    fn state_codes_round_trip_and_unknown_is_faulted() {
-        for raw in 0..8u8 {
-            assert_eq!(StateCode::from_code(raw) as u8, raw);
-        }
-        assert_eq!(StateCode::from_code(200), StateCode::Faulted);
+    fn the_heartbeat_state_follows_the_reported_state() {
+        let node: Vec<NodeState> = StateCode::ALL.into_iter().map(node_state).collect();
+        assert_eq!(
+            node,
+            [
+                NodeState::Disarmed,
+                NodeState::Arming,
+                NodeState::Disarmed,
+                NodeState::Running,
+                NodeState::Holding,
+                NodeState::Stopping,
+                NodeState::Fault,
+                NodeState::EStop,
+            ]
+        );
     }
 
     #[test]
-    fn the_name_is_the_serde_name_and_the_code_the_index() {
-        for (i, s) in StateCode::ALL.into_iter().enumerate() {
-            assert_eq!(usize::from(s.code()), i);
-            assert_eq!(serde_json::to_value(s).unwrap(), s.name());
-        }
-        assert_eq!(StateCode::EStopped.name(), "e-stopped");
+    fn the_message_carries_codes_and_leaves_out_what_is_not_there() {
+        let r = CycleRecord {
+            cycle: 4,
+            t_s: 0.004,
+            state: StateCode::Faulted,
+            fault_code: 204,
+            ref_rad: 0.1,
+            theta_true_rad: 0.15,
+            estimates: Estimates {
+                dead_time_s: 0.1,
+                implausible: Some(Implausible::Supply(1.5)),
+                ..Estimates::default()
+            },
+            ..CycleRecord::default()
+        };
+        let m = r.message();
+        assert_eq!((m.cycle, m.t_s), (4, 0.004));
+        assert_eq!((m.state_code, m.fault_code), (Some(6), Some(204)));
+        assert!((m.error_rad.unwrap() - 0.05).abs() < 1e-12);
+        assert_eq!(m.theta_meas_rad, None, "NaN is absent");
+        assert_eq!((m.implausible_code, m.implausible_ratio), (Some(2), Some(1.5)));
+        assert_eq!((m.pl_true_pa, m.disturbance_nm), (None, None));
+        let line = r.line();
+        assert_eq!(line.state, StateCode::Faulted);
+        assert!((line.ref_deg - 0.1f64.to_degrees()).abs() < 1e-12);
+        let mut cells = Vec::new();
+        r.csv_cells(|c| cells.push(c.to_string()));
+        assert_eq!(cells.len(), ehs_telemetry::csv_columns().count());
+        assert_eq!(cells[..4], ["4", "0.004000", "faulted", "204"]);
+        assert_eq!(cells[cells.len() - 2..], ["supply", "1.5000"]);
     }
 }

@@ -1,13 +1,13 @@
 //! Cycle statistics: fixed-size deadline counters on the RT thread, and latency
 //! histograms off it, fed through a wait-free single-producer single-consumer ring.
 
-use std::fmt;
-
 use hdrhistogram::Histogram;
 use rtrb::{Consumer, Producer, RingBuffer};
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::Serialize;
 
 use crate::timer::Wake;
+/// Percentiles of a set of durations, µs: the one latency type of every output.
+pub use ehs_telemetry::Percentiles;
 
 /// Deadline bookkeeping kept on the RT thread. Fixed size; never allocates.
 #[derive(Clone, Debug)]
@@ -215,12 +215,12 @@ impl SampleRecorder {
 
     /// Percentiles of the wake-up latencies recorded so far.
     pub fn latency(&self) -> Percentiles {
-        Percentiles::of(&self.latency)
+        percentiles(&self.latency)
     }
 
     /// Percentiles of the execution times recorded so far.
     pub fn exec_time(&self) -> Percentiles {
-        Percentiles::of(&self.exec)
+        percentiles(&self.exec)
     }
 
     /// Samples recorded so far.
@@ -239,53 +239,17 @@ impl SampleRecorder {
     }
 }
 
-/// Percentiles of a set of durations, µs: the one latency type of every output (the
-/// daemon's summary and status, the selftest), in JSON `{"p50", "p99", "p999", "max"}`
-/// under a name that carries the unit (`wakeup_latency_us`). NaN is carried as `null`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Percentiles {
-    /// Median, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p50: f64,
-    /// 99th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p99: f64,
-    /// 99.9th percentile, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub p999: f64,
-    /// Largest value, µs.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max: f64,
-}
-
-/// Deserialises a number, or `null` (how JSON carries NaN) as NaN.
-fn nan_if_null<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
-}
-
-impl Percentiles {
-    /// The percentiles of a histogram of ns (zeros when it is empty).
-    fn of(h: &Histogram<u64>) -> Self {
-        if h.is_empty() {
-            return Self::default();
-        }
-        let us = |ns: u64| ns as f64 / 1e3;
-        Self {
-            p50: us(h.value_at_quantile(0.50)),
-            p99: us(h.value_at_quantile(0.99)),
-            p999: us(h.value_at_quantile(0.999)),
-            max: us(h.max()),
-        }
+/// The percentiles of a histogram of ns, µs (zeros when it is empty).
+fn percentiles(h: &Histogram<u64>) -> Percentiles {
+    if h.is_empty() {
+        return Percentiles::default();
     }
-}
-
-impl fmt::Display for Percentiles {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us",
-            self.p50, self.p99, self.p999, self.max
-        )
+    let us = |ns: u64| ns as f64 / 1e3;
+    Percentiles {
+        p50: us(h.value_at_quantile(0.50)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        max: us(h.max()),
     }
 }
 

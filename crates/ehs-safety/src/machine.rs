@@ -6,6 +6,7 @@
 //! to `Disabled` and never re-energises the valve; running again needs `Arm`, a run of
 //! valid sensor frames, then `Start`. Allocation-free: it runs on the control thread.
 
+use ehs_telemetry::StateCode;
 use serde::Serialize;
 
 use crate::fault::{Fault, StopCategory};
@@ -41,18 +42,25 @@ pub enum State {
     EStopped(Fault),
 }
 
+impl From<&State> for StateCode {
+    fn from(s: &State) -> Self {
+        s.code()
+    }
+}
+
 impl State {
-    /// A short name for status lines.
-    pub fn name(&self) -> &'static str {
+    /// The state as every output reports it (the data it carries left out): the one
+    /// mapping from the machine's state to the reported one.
+    pub fn code(&self) -> StateCode {
         match self {
-            Self::Disabled => "disabled",
-            Self::Arming { .. } => "arming",
-            Self::Armed => "armed",
-            Self::Running => "running",
-            Self::Holding => "holding",
-            Self::Stopping { .. } => "stopping",
-            Self::Faulted(_) => "faulted",
-            Self::EStopped(_) => "e-stopped",
+            Self::Disabled => StateCode::Disabled,
+            Self::Arming { .. } => StateCode::Arming,
+            Self::Armed => StateCode::Armed,
+            Self::Running => StateCode::Running,
+            Self::Holding => StateCode::Holding,
+            Self::Stopping { .. } => StateCode::Stopping,
+            Self::Faulted(_) => StateCode::Faulted,
+            Self::EStopped(_) => StateCode::EStopped,
         }
     }
 
@@ -188,7 +196,7 @@ impl Machine {
             (request, state) => {
                 return Err(Refusal::WrongState {
                     request,
-                    state: state.name(),
+                    state: state.code().name(),
                 });
             }
         };

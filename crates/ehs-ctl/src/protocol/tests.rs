@@ -1,7 +1,7 @@
 //! The protocol's wire forms, round trips and rejections.
 
 use super::*;
-use crate::status::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
+use crate::status::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
 
 fn summary(base: f64) -> Summary {
     Summary {
@@ -14,7 +14,7 @@ fn summary(base: f64) -> Summary {
 
 fn status(fault: Option<FaultInfo>) -> Status {
     Status {
-        state: "faulted".into(),
+        state: ehs_telemetry::StateCode::Faulted,
         fault,
         degraded: true,
         uptime_s: 12.5,
@@ -29,16 +29,16 @@ fn status(fault: Option<FaultInfo>) -> Status {
         ref_deg: 12.5,
         current_ma: -3.75,
         divergence_deg: 0.5,
-        estimates: OnlineEstimates {
+        estimates: ehs_telemetry::Estimates {
             dead_time_s: 0.107,
             dead_time_at_limit: false,
             flow_gain_ratio: 0.8,
-            supply_mpa: 11.0,
+            supply_pa: 11.0e6,
             inertia_kg_m2: 1.2,
             damping_nm_s_rad: 4.0,
             gravity_torque_nm: 23.5,
             external_torque_nm: 0.5,
-            implausible: Some("supply pressure 1.510 of the model's".into()),
+            implausible: Some(ehs_telemetry::Implausible::Supply(1.51)),
         },
         warnings: vec![WarningInfo {
             code: 201,
@@ -130,31 +130,37 @@ fn every_response_round_trips() {
 fn responses_have_the_documented_flat_form() {
     assert_eq!(
         serde_json::to_string(&Response::done()).unwrap(),
-        r#"{"ok":true,"schema_version":2}"#
+        r#"{"ok":true,"schema_version":3}"#
     );
     assert_eq!(
         serde_json::to_string(&Response::error("no")).unwrap(),
-        r#"{"ok":false,"schema_version":2,"error":"no"}"#
+        r#"{"ok":false,"schema_version":3,"error":"no"}"#
     );
     assert_eq!(
         serde_json::to_string(&Response::Telemetry { rate_hz: 20 }).unwrap(),
-        r#"{"ok":true,"schema_version":2,"rate_hz":20}"#
+        r#"{"ok":true,"schema_version":3,"rate_hz":20}"#
     );
     let json = serde_json::to_string(&Response::status(status(None))).unwrap();
     assert!(
         json.starts_with(
-            r#"{"ok":true,"schema_version":2,"state":"faulted","fault":null,"degraded":true,"#
+            r#"{"ok":true,"schema_version":3,"state":"faulted","fault":null,"degraded":true,"#
         ),
         "{json}"
     );
     assert!(json.contains(r#""wakeup_latency_us":{"p50":10.0,"p99":20.0,"#));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["estimates"]["supply_pa"], 11.0e6);
+    assert_eq!(
+        v["estimates"]["implausible"],
+        serde_json::json!({"estimate": "supply", "ratio": 1.51})
+    );
 }
 
 #[test]
 fn telemetry_line_round_trips_and_nan_travels_as_null() {
     let line = TelemetryLine {
         t_s: 1.001,
-        state: "running".into(),
+        state: ehs_telemetry::StateCode::Running,
         theta_deg: 10.0,
         ref_deg: 10.5,
         current_ma: 4.25,
@@ -338,28 +344,28 @@ fn an_upload_name_is_one_printable_line() {
 fn the_schema_version_is_checked_when_given() {
     let with = |v: &str| format!(r#"{{"cmd":"status","schema_version":{v}}}"#);
     assert_eq!(
-        Request::from_line(with("2").as_bytes()).unwrap(),
+        Request::from_line(with("3").as_bytes()).unwrap(),
         Request::Status
     );
     assert_eq!(
-        rejected(with("3").as_bytes()),
-        "the client speaks socket schema_version 3, this ehsd speaks 2: use the ehsctl built with this ehsd"
+        rejected(with("4").as_bytes()),
+        "the client speaks socket schema_version 4, this ehsd speaks 3: use the ehsctl built with this ehsd"
     );
     assert_eq!(
         rejected(with("\"2\"").as_bytes()),
         "schema_version must be a whole number, got \"2\""
     );
     let response = |json: &str| check_response_schema(&serde_json::from_str(json).unwrap());
-    assert!(response(r#"{"ok":true,"schema_version":2}"#).is_ok());
+    assert!(response(r#"{"ok":true,"schema_version":3}"#).is_ok());
     assert_eq!(
         response(r#"{"ok":true}"#).unwrap_err().to_string(),
-        "ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 2: use the ehsctl built with this ehsd"
+        "ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 3: use the ehsctl built with this ehsd"
     );
     assert_eq!(
         response(r#"{"ok":true,"schema_version":7}"#)
             .unwrap_err()
             .to_string(),
-        "ehsd speaks socket schema_version 7, this ehsctl speaks 2: use the ehsctl built with this ehsd"
+        "ehsd speaks socket schema_version 7, this ehsctl speaks 3: use the ehsctl built with this ehsd"
     );
 }
 

@@ -13,7 +13,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{
-    Clock, FaultInfo, Handler, Limits, OnlineEstimates, Request, Response, Server, Status, Summary,
+    Clock, FaultInfo, Handler, Limits, Request, Response, Server, Status, Summary,
     TelemetryLine,
 };
 
@@ -108,7 +108,7 @@ impl Clock for ManualClock {
 
 pub fn status() -> Status {
     Status {
-        state: "running".into(),
+        state: ehs_telemetry::StateCode::Running,
         fault: None,
         degraded: false,
         uptime_s: 42.0,
@@ -133,11 +133,11 @@ pub fn status() -> Status {
         ref_deg: 10.75,
         current_ma: 3.25,
         divergence_deg: 0.01,
-        estimates: OnlineEstimates {
+        estimates: ehs_telemetry::Estimates {
             dead_time_s: 0.1,
             dead_time_at_limit: false,
             flow_gain_ratio: 1.0,
-            supply_mpa: 10.0,
+            supply_pa: 10.0e6,
             inertia_kg_m2: 1.0,
             damping_nm_s_rad: 5.0,
             gravity_torque_nm: 23.5,
@@ -203,7 +203,7 @@ impl Handler for Fake {
         // Every third tick has no fresh sample.
         (n % 3 != 2).then(|| TelemetryLine {
             t_s: n as f64 * 0.001,
-            state: "running".into(),
+            state: ehs_telemetry::StateCode::Running,
             theta_deg: 10.0,
             ref_deg: 10.5,
             current_ma: 3.0,

@@ -2,37 +2,53 @@
 
 use std::fmt::Write as _;
 
-use ehs_ctl::{FaultInfo, OnlineEstimates, Status, Summary, TelemetryLine, WarningInfo};
+use ehs_ctl::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
+use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 use ehs_safety::LimitsParams;
 
 use crate::printable::printable;
 
-/// Column titles for [`telemetry_row`].
-pub const TELEMETRY_HEADER: &str = "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  exec_us  divergence_deg  dead_time_est_s";
+/// Column titles for [`telemetry_row`]: the line's keys (`ehs_telemetry::LINE_COLUMNS`).
+pub fn telemetry_header() -> String {
+    columns(LINE_COLUMNS.map(|c| c.name))
+}
 
-/// One telemetry sample under [`TELEMETRY_HEADER`] (the daemon's text escaped).
+/// One telemetry sample under [`telemetry_header`] (the daemon's text escaped).
 pub fn telemetry_row(t: &TelemetryLine) -> String {
-    let row = format!(
-        "{:>9}  {:<10} {:>10} {:>10} {:>11} {:>8} {:>11} {:>8} {:>15} {:>16}",
-        num(t.t_s, 3),
-        t.state,
-        num(t.theta_deg, 3),
-        num(t.ref_deg, 3),
-        num(t.current_ma, 2),
-        num(t.pl_mpa, 3),
-        num(t.latency_us, 1),
-        num(t.exec_us, 1),
-        num(t.divergence_deg, 4),
-        num(t.dead_time_est_s, 3),
-    );
-    printable(&row).into_owned()
+    let values = t.values();
+    let cells = std::array::from_fn::<_, LINE_LEN, _>(|i| match values[i] {
+        LineValue::Num(x) => num(x, LINE_COLUMNS[i].decimals),
+        LineValue::Text(name) => name.to_owned(),
+    });
+    printable(&columns(cells)).into_owned()
+}
+
+/// `cells` in the line's columns: each at its width, right-aligned after one space, a
+/// name left-aligned after two (the first column without a separator).
+fn columns<S: AsRef<str>>(cells: [S; LINE_LEN]) -> String {
+    let mut row = String::new();
+    for (i, (c, cell)) in LINE_COLUMNS.iter().zip(&cells).enumerate() {
+        let (cell, width) = (cell.as_ref(), c.width);
+        let sep = match (i, c.left) {
+            (0, _) => "",
+            (_, true) => "  ",
+            (_, false) => " ",
+        };
+        // Writing to a String cannot fail.
+        let _ = if c.left {
+            write!(row, "{sep}{cell:<width$}")
+        } else {
+            write!(row, "{sep}{cell:>width$}")
+        };
+    }
+    row
 }
 
 /// The status report, one `key: value` line per field, values aligned (the daemon's
 /// text escaped).
 pub fn status(s: &Status) -> String {
     let rows = [
-        ("state", s.state.clone()),
+        ("state", s.state.name().into()),
         (
             "fault",
             s.fault.as_ref().map_or_else(|| "none".into(), fault),
@@ -86,7 +102,7 @@ pub fn status(s: &Status) -> String {
 }
 
 /// The online estimates, one row each.
-fn estimate_rows(e: &OnlineEstimates) -> [(&'static str, String); 8] {
+fn estimate_rows(e: &Estimates) -> [(&'static str, String); 8] {
     let mut dead_time = measure(e.dead_time_s, 3, "s");
     if e.dead_time_at_limit {
         dead_time.push_str(" (at the end of its search band)");
@@ -94,14 +110,14 @@ fn estimate_rows(e: &OnlineEstimates) -> [(&'static str, String); 8] {
     [
         ("dead time est", dead_time),
         ("flow gain est", measure(e.flow_gain_ratio, 3, "x model")),
-        ("supply est", measure(e.supply_mpa, 2, "MPa")),
+        ("supply est", measure(e.supply_pa * 1e-6, 2, "MPa")),
         ("inertia est", measure(e.inertia_kg_m2, 3, "kg m^2")),
         ("damping est", measure(e.damping_nm_s_rad, 3, "N m s/rad")),
         ("gravity est", measure(e.gravity_torque_nm, 2, "N m")),
         ("ext torque est", measure(e.external_torque_nm, 2, "N m")),
         (
             "implausible",
-            e.implausible.clone().unwrap_or_else(|| "none".into()),
+            e.implausible.map_or_else(|| "none".into(), |i| i.to_string()),
         ),
     ]
 }
@@ -192,7 +208,7 @@ mod tests {
             max: 60.0,
         };
         Status {
-            state: "faulted".into(),
+            state: ehs_telemetry::StateCode::Faulted,
             fault: Some(FaultInfo {
                 code: 302,
                 kind: "VelocityLimit".into(),
@@ -213,16 +229,16 @@ mod tests {
             ref_deg: f64::NAN,
             current_ma: -1.5,
             divergence_deg: 0.0123,
-            estimates: OnlineEstimates {
+            estimates: Estimates {
                 dead_time_s: 0.112,
                 dead_time_at_limit: true,
                 flow_gain_ratio: -0.8304,
-                supply_mpa: 10.8,
+                supply_pa: 10.8e6,
                 inertia_kg_m2: 1.2,
                 damping_nm_s_rad: 4.0,
                 gravity_torque_nm: 23.5,
                 external_torque_nm: -0.25,
-                implausible: Some("flow gain -0.830 of the model's".into()),
+                implausible: Some(ehs_telemetry::Implausible::FlowGain(-0.8304)),
             },
             warnings: vec![WarningInfo {
                 code: 202,
@@ -271,35 +287,22 @@ warnings:       W202 DeadTimeAtSearchLimit: dead-time estimate 0.112 s at the en
     #[test]
     fn control_characters_from_the_daemon_are_escaped() {
         let mut s = sample_status();
-        s.state = "running\n\u{1b}[2Jstate:".into();
+        s.trajectory = "gait\n\u{1b}[2Jstate:".into();
         s.warnings[0].message = "\u{9b}31mred".into();
         let text = status(&s);
         assert!(
-            text.starts_with("state:          running\\x0a\\x1b[2Jstate:\n"),
+            text.contains("\ntrajectory:     gait\\x0a\\x1b[2Jstate:\n"),
             "{text}"
         );
         assert!(text.contains("W202 DeadTimeAtSearchLimit: \\u{9b}31mred\n"));
         assert!(!text.chars().any(|c| c.is_control() && c != '\n'));
-        let row = telemetry_row(&TelemetryLine {
-            t_s: 1.0,
-            state: "\u{7}bell".into(),
-            theta_deg: 0.0,
-            ref_deg: 0.0,
-            current_ma: 0.0,
-            pl_mpa: 0.0,
-            latency_us: 0.0,
-            exec_us: 0.0,
-            divergence_deg: 0.0,
-            dead_time_est_s: 0.0,
-        });
-        assert!(row.contains("\\x07bell") && !row.chars().any(char::is_control));
     }
 
     #[test]
     fn telemetry_rows_line_up_with_the_header() {
         let row = telemetry_row(&TelemetryLine {
             t_s: 1.5,
-            state: "running".into(),
+            state: ehs_telemetry::StateCode::Running,
             theta_deg: 10.0,
             ref_deg: 10.25,
             current_ma: 3.5,
@@ -309,7 +312,12 @@ warnings:       W202 DeadTimeAtSearchLimit: dead-time estimate 0.112 s at the en
             divergence_deg: 0.01,
             dead_time_est_s: 0.107,
         });
-        assert_eq!(row.len(), TELEMETRY_HEADER.len());
+        assert_eq!(
+            telemetry_header(),
+            "      t_s  state       theta_deg    ref_deg  current_ma   pl_mpa  latency_us  \
+             exec_us  divergence_deg  dead_time_est_s"
+        );
+        assert_eq!(row.len(), telemetry_header().len());
         assert!(row.contains("running"));
         assert!(row.contains("n/a"));
         assert!(row.trim_start().starts_with("1.500"));

@@ -153,7 +153,7 @@ fn telemetry(
     out: &mut impl Write,
 ) -> Result<(), Failure> {
     if !json {
-        writeln!(out, "{}", human::TELEMETRY_HEADER)?;
+        writeln!(out, "{}", human::telemetry_header())?;
     }
     let mut printed = 0;
     while count.is_none_or(|n| printed < n) {
