@@ -264,7 +264,7 @@ fn the_estop_socket_answers_with_every_connection_and_turn_taken() {
     assert_eq!(answer, Response::message("e-stopped"));
     assert_eq!(
         raw,
-        "{\"ok\":true,\"schema_version\":2,\"message\":\"e-stopped\"}"
+        "{\"ok\":true,\"schema_version\":3,\"message\":\"e-stopped\"}"
     );
     let estops = server
         .requests()

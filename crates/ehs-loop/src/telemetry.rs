@@ -117,7 +117,10 @@ mod tests {
         assert_eq!((m.state_code, m.fault_code), (Some(6), Some(204)));
         assert!((m.error_rad.unwrap() - 0.05).abs() < 1e-12);
         assert_eq!(m.theta_meas_rad, None, "NaN is absent");
-        assert_eq!((m.implausible_code, m.implausible_ratio), (Some(2), Some(1.5)));
+        assert_eq!(
+            (m.implausible_code, m.implausible_ratio),
+            (Some(2), Some(1.5))
+        );
         assert_eq!((m.pl_true_pa, m.disturbance_nm), (None, None));
         let line = r.line();
         assert_eq!(line.state, StateCode::Faulted);

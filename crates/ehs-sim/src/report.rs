@@ -5,7 +5,6 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use ehs_control::{Estimates, Implausible};
 use ehs_mcap::{Options, Recorder, config_record, log_time_ns, run_metadata};
 use ehs_plot::{Panel, Series, render};
 use ehs_telemetry::{Telemetry, finite};
@@ -60,8 +59,8 @@ pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
             pl_true_pa: s.pl_true_pa,
             disturbance_nm: s.disturbance_nm,
             dead_time_est_s: s.estimates.dead_time_s,
-            flow_gain_est: s.estimates.flow_gain,
-            supply_pressure_est_pa: s.estimates.supply_pressure_pa,
+            flow_gain_est: s.estimates.flow_gain_ratio,
+            supply_pressure_est_pa: s.estimates.supply_pa,
             inertia_est_kg_m2: s.estimates.inertia_kg_m2,
             damping_est_nm_s_rad: s.estimates.damping_nm_s_rad,
             gravity_torque_est_nm: s.estimates.gravity_torque_nm,
@@ -73,18 +72,10 @@ pub fn write_csv(path: &Path, run: &RunRecord) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// One period of a run as ehsd's telemetry (no safety state or timing offline).
+/// One period of a run as ehsd's telemetry (no safety state or timing offline; the
+/// estimates as the daemon's, from the one table of fields).
 fn telemetry(cycle: u64, s: &Sample) -> Telemetry {
-    let e: &Estimates = &s.estimates;
-    // Only a law that estimates has the flags.
-    let estimating = e.dead_time_s.is_finite();
-    let (implausible_code, implausible_ratio) = match e.implausible {
-        None => (0, None),
-        Some(Implausible::FlowGain(r)) => (1, finite(r)),
-        Some(Implausible::Supply(r)) => (2, finite(r)),
-        Some(Implausible::Inertia(r)) => (3, finite(r)),
-    };
-    Telemetry {
+    let mut t = Telemetry {
         cycle,
         t_s: s.t_s,
         ref_rad: finite(s.ref_rad),
@@ -97,18 +88,10 @@ fn telemetry(cycle: u64, s: &Sample) -> Telemetry {
         pl_pa: finite(s.pl_meas_pa),
         pl_true_pa: finite(s.pl_true_pa),
         disturbance_nm: finite(s.disturbance_nm),
-        dead_time_est_s: finite(e.dead_time_s),
-        flow_gain_est_ratio: finite(e.flow_gain),
-        supply_est_pa: finite(e.supply_pressure_pa),
-        inertia_est_kg_m2: finite(e.inertia_kg_m2),
-        damping_est_nm_s_rad: finite(e.damping_nm_s_rad),
-        gravity_torque_est_nm: finite(e.gravity_torque_nm),
-        external_torque_est_nm: finite(e.external_torque_nm),
-        dead_time_at_limit: estimating.then_some(u8::from(e.dead_time_at_limit)),
-        implausible_code: estimating.then_some(implausible_code),
-        implausible_ratio,
         ..Telemetry::default()
-    }
+    };
+    t.set_estimates(&s.estimates);
+    t
 }
 
 /// Writes every run to one MCAP file: `/<label>/telemetry` per run (every period, ehsd's

@@ -1,11 +1,11 @@
 //! The PlotJuggler layouts under docs/plotjuggler: well-formed as PlotJuggler reads them
 //! (each splitter's `count` and `sizes` match its children), every curve a field of the
-//! stream (live) or of the MCAP telemetry channel (`/telemetry/...`), the same plots in
-//! both.
+//! stream (live) or of the MCAP telemetry channel (`/telemetry/...`), as the one table
+//! of the telemetry's fields lists them (`ehs_telemetry::FIELDS`), the same plots in both.
 
 use std::collections::BTreeSet;
 
-use ehs_telemetry::Telemetry;
+use ehs_telemetry::FIELDS;
 
 const LIVE: &str = include_str!("../../../docs/plotjuggler/ehsd-live.xml");
 const MCAP: &str = include_str!("../../../docs/plotjuggler/ehsd-mcap.xml");
@@ -40,13 +40,7 @@ fn curves(xml: &str) -> Vec<String> {
 
 #[test]
 fn every_curve_of_the_layouts_is_a_telemetry_field() {
-    let schema = serde_json::to_value(schemars::schema_for!(Telemetry)).unwrap();
-    let fields: BTreeSet<String> = schema["properties"]
-        .as_object()
-        .unwrap()
-        .keys()
-        .map(|k| format!("/{k}"))
-        .collect();
+    let fields: BTreeSet<String> = FIELDS.iter().map(|f| format!("/{}", f.name)).collect();
     let live = curves(LIVE);
     for c in &live {
         assert!(fields.contains(c), "{c} is not a field of the stream");

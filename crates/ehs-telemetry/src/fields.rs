@@ -325,7 +325,7 @@ macro_rules! __telemetry_msg {
         None
     };
     ($s:tt, $src:ident |$b:ident| $val:expr, $req:ident |$mv:ident| $msg:expr) => {{
-        let $mv = $crate::__telemetry_raw!($s, $src |$b| $val);
+        let $mv = $crate::__telemetry_raw!($s, $src | $b | $val);
         $msg
     }};
 }
@@ -337,7 +337,7 @@ macro_rules! __telemetry_csv_cell {
     ($s:tt, $cell:ident, $src:ident |$b:ident| $val:expr, -) => {};
     ($s:tt, $cell:ident, $src:ident |$b:ident| $val:expr,
         ($col:ident = |$cv:ident| $enc:expr)) => {{
-        let $cv = $crate::__telemetry_raw!($s, $src |$b| $val);
+        let $cv = $crate::__telemetry_raw!($s, $src | $b | $val);
         $cell($enc);
     }};
 }
@@ -349,7 +349,7 @@ macro_rules! __telemetry_line_set {
     ($s:tt, $line:ident, $src:ident |$b:ident| $val:expr, -) => {};
     ($s:tt, $line:ident, $src:ident |$b:ident| $val:expr,
         ($pos:literal $key:ident : $ty:ident = |$lv:ident| $enc:expr, $($fmt:tt)*)) => {{
-        let $lv = $crate::__telemetry_raw!($s, $src |$b| $val);
+        let $lv = $crate::__telemetry_raw!($s, $src | $b | $val);
         $line.$key = $enc;
     }};
 }

@@ -6,8 +6,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    Estimates, Field, Implausible, LineColumn, LineValue, StateCode, finite, nan,
-    nan_if_null,
+    Estimates, Field, Implausible, LineColumn, LineValue, StateCode, finite, nan, nan_if_null,
 };
 
 /// The struct [`Telemetry`] from the rows `{ [docs] name type req|opt }`.

@@ -11,9 +11,7 @@ use serde::{Deserialize, Serialize};
 /// protocol's heartbeat state is derived from it (`ehs_loop::telemetry::node_state`).
 ///
 /// [`code`]: StateCode::code
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 #[repr(u8)]
 pub enum StateCode {
@@ -91,5 +89,12 @@ impl StateCode {
 impl std::fmt::Display for StateCode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.pad(self.name())
+    }
+}
+
+/// A state equals its name (`StateCode::Running == "running"`).
+impl PartialEq<&str> for StateCode {
+    fn eq(&self, name: &&str) -> bool {
+        self.name() == *name
     }
 }

@@ -116,10 +116,18 @@ fn the_table_lists_every_message_field_once_in_order() {
     let names: std::collections::BTreeSet<&str> = FIELDS.iter().map(|f| f.name).collect();
     assert_eq!(names.len(), FIELDS.len(), "a field twice");
     assert_eq!(names, properties);
-    assert!(FIELDS.iter().all(|f| !f.unit.is_empty() && !f.doc.is_empty()));
+    assert!(
+        FIELDS
+            .iter()
+            .all(|f| !f.unit.is_empty() && !f.doc.is_empty())
+    );
     let state = FIELDS.iter().find(|f| f.name == "state_code").unwrap();
     assert_eq!(state.csv, Some("state"));
-    assert!(state.doc.starts_with("Safety state: 0 disabled"), "{}", state.doc);
+    assert!(
+        state.doc.starts_with("Safety state: 0 disabled"),
+        "{}",
+        state.doc
+    );
 }
 
 #[test]
@@ -165,7 +173,11 @@ fn the_line_has_its_columns_in_order_and_reads_missing_keys_as_nan() {
 fn the_estimates_fill_the_estimate_fields_and_codes() {
     let mut t = Telemetry::default();
     t.set_estimates(&Estimates::default());
-    assert_eq!(t, Telemetry::default(), "a law that does not estimate: all absent");
+    assert_eq!(
+        t,
+        Telemetry::default(),
+        "a law that does not estimate: all absent"
+    );
     t.set_estimates(&Estimates {
         dead_time_s: 0.1,
         supply_pa: 1.1e7,
@@ -175,7 +187,10 @@ fn the_estimates_fill_the_estimate_fields_and_codes() {
     assert_eq!(t.dead_time_est_s, Some(0.1));
     assert_eq!(t.supply_est_pa, Some(1.1e7));
     assert_eq!(t.flow_gain_est_ratio, None);
-    assert_eq!((t.dead_time_at_limit, t.implausible_code), (Some(0), Some(2)));
+    assert_eq!(
+        (t.dead_time_at_limit, t.implausible_code),
+        (Some(0), Some(2))
+    );
     assert_eq!(t.implausible_ratio, Some(1.5));
 }
 
@@ -183,7 +198,10 @@ fn the_estimates_fill_the_estimate_fields_and_codes() {
 fn an_implausible_estimate_is_named_in_json_by_its_csv_name() {
     let e = Implausible::FlowGain(-0.8);
     let v = serde_json::to_value(e).unwrap();
-    assert_eq!(v, serde_json::json!({"estimate": "flow_gain", "ratio": -0.8}));
+    assert_eq!(
+        v,
+        serde_json::json!({"estimate": "flow_gain", "ratio": -0.8})
+    );
     assert_eq!(serde_json::from_value::<Implausible>(v).unwrap(), e);
     assert_eq!((e.code(), e.name(), e.ratio()), (1, "flow_gain", -0.8));
     assert_eq!(Implausible::code_of(None), 0);

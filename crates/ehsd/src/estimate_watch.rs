@@ -171,15 +171,15 @@ impl DeadTimeWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ehs_loop::estimates::EstimateRecord;
+    use ehs_loop::estimates::Estimates;
 
     fn record(t_s: f64, dead_time_s: f64, at_limit: bool) -> CycleRecord {
         CycleRecord {
             t_s,
-            estimates: EstimateRecord {
+            estimates: Estimates {
                 dead_time_s,
                 dead_time_at_limit: at_limit,
-                ..EstimateRecord::default()
+                ..Estimates::default()
             },
             ..CycleRecord::default()
         }

@@ -4,6 +4,5 @@
 
 pub mod control_socket;
 pub mod estimate_watch;
-pub mod estimates;
 pub mod sim;
 pub mod supervisor;

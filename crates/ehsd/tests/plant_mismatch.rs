@@ -68,7 +68,7 @@ fn the_mismatched_plant_tracks_the_gait_for_10_s_without_a_trip_and_is_identifie
     assert!((e.supply_pa / 11.0e6 - 1.0).abs() < 0.05, "{e:?}");
     assert!((e.inertia_kg_m2 - 1.2).abs() < 0.03, "{e:?}");
     assert!((e.damping_nm_s_rad - 4.0).abs() < 0.2, "{e:?}");
-    assert!(!e.dead_time_at_limit && e.implausible().is_none(), "{e:?}");
+    assert!(!e.dead_time_at_limit && e.implausible.is_none(), "{e:?}");
 }
 
 /// Checks that `run` tripped within `bound_s` of `onset_s` by one of `faults` and then
@@ -131,7 +131,7 @@ fn trips_by(reversed: bool, onset_s: f64, code: u16) -> CycleRecord {
     let category_0 = code == 204;
     assert_eq!(trip.state == StateCode::Faulted, category_0, "{trip:?}");
     assert!(last.fault_value.is_finite(), "{last:?}");
-    let which = last.estimates.implausible();
+    let which = last.estimates.implausible;
     assert_eq!(which.is_some(), category_0, "{last:?}");
     println!(
         "{} at {onset_s} s: E{code} after {after_s:.3} s, value {:.4}{}",
@@ -242,9 +242,9 @@ fn a_long_hold_freezes_the_estimates() {
         "{a:?} -> {b:?}"
     );
     // As `ehsctl status` shows them (the push observer aside: it tracks disturbances).
-    let shown = |e: &ehs_loop::estimates::EstimateRecord| ehs_ctl::OnlineEstimates {
+    let shown = |e: &ehs_loop::estimates::Estimates| ehs_loop::estimates::Estimates {
         external_torque_nm: 0.0,
-        ..ehsd::estimates::online(e)
+        ..*e
     };
     assert_eq!(shown(&a), shown(&b));
     let push = run

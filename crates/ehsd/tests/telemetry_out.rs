@@ -90,7 +90,7 @@ fn a_run_is_recorded_as_mcap_with_its_events_its_configuration_and_its_latency()
         .map(|(_, _, v)| serde_json::from_value(v.clone()).unwrap())
         .collect();
     assert_eq!(latency.len(), 1);
-    assert!(latency[0].cycles >= telemetry.len() as u64 && latency[0].wakeup_p99_us.is_some());
+    assert!(latency[0].cycles >= telemetry.len() as u64 && latency[0].wakeup_latency_us.p99 > 0.0);
 
     assert_attached(&bytes, &reloaded);
 
@@ -107,7 +107,7 @@ fn assert_events(all: &[(String, u64, Value)]) {
     let states: Vec<&str> = events
         .iter()
         .filter(|e| e.kind == EventKind::State)
-        .map(|e| e.state.as_str())
+        .map(|e| e.state.name())
         .collect();
     assert_eq!(
         states,

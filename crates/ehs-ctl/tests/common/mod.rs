@@ -13,8 +13,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_ctl::{
-    Clock, FaultInfo, Handler, Limits, Request, Response, Server, Status, Summary,
-    TelemetryLine,
+    Clock, FaultInfo, Handler, Limits, Request, Response, Server, Status, Summary, TelemetryLine,
 };
 
 pub const ARM_REFUSAL: &str =

@@ -45,7 +45,7 @@ fn every_message_reads_back_with_its_schema_and_its_times() {
             "/events" => {
                 let e: Event = serde_json::from_slice(&m.data).unwrap();
                 assert_eq!(m.log_time, log_time_ns(e.t_s));
-                events.push((e.state_code, e.state));
+                events.push((e.state.code(), e.state.name()));
             }
             "/latency" => {
                 let l: LatencyStats = serde_json::from_slice(&m.data).unwrap();
@@ -63,7 +63,7 @@ fn every_message_reads_back_with_its_schema_and_its_times() {
     ]
     .into();
     assert_eq!(by_topic, expected);
-    let states: Vec<(u8, String)> = STATES.iter().map(|s| (s.1, s.2.into())).collect();
+    let states: Vec<(u8, &str)> = STATES.iter().map(|s| (s.1, s.2)).collect();
     assert_eq!(events, states);
 }
 

@@ -6,7 +6,7 @@ use std::io::{self, Cursor, Seek, SeekFrom, Write};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use ehs_mcap::{Recorder, RunChannels, config_record, log_time_ns, run_metadata};
-use ehs_telemetry::{Event, EventKind, LatencyStats, Telemetry, finite};
+use ehs_telemetry::{Event, EventKind, LatencyStats, Percentiles, StateCode, Telemetry, finite};
 
 /// The control period, s.
 pub const PERIOD_S: f64 = 0.001;
@@ -129,8 +129,7 @@ pub fn record<W: Write + Seek>(
             let event = Event {
                 t_s: t.t_s,
                 kind: EventKind::State,
-                state_code: *code,
-                state: (*name).into(),
+                state: StateCode::from_code(*code),
                 fault_code: 0,
                 text: format!("state {name}"),
             };
@@ -149,14 +148,18 @@ pub fn record<W: Write + Seek>(
 pub fn latency(cycles: u64) -> LatencyStats {
     LatencyStats {
         cycles,
-        wakeup_p50_us: Some(13.9),
-        wakeup_p99_us: Some(24.6),
-        wakeup_p999_us: Some(40.0),
-        wakeup_max_us: Some(342.0),
-        exec_p50_us: Some(3.1),
-        exec_p99_us: Some(6.7),
-        exec_p999_us: Some(9.0),
-        exec_max_us: Some(30.0),
+        wakeup_latency_us: Percentiles {
+            p50: 13.9,
+            p99: 24.6,
+            p999: 40.0,
+            max: 342.0,
+        },
+        exec_time_us: Percentiles {
+            p50: 3.1,
+            p99: 6.7,
+            p999: 9.0,
+            max: 30.0,
+        },
         ..LatencyStats::default()
     }
 }

@@ -36,21 +36,20 @@ impl RunRecord {
             self.divergence_peak_rad = Some(peak.max(r.divergence_rad.abs()));
         }
         if r.state != self.last.state {
-            match r.state {
-                StateCode::Faulted | StateCode::EStopped => {
-                    error!(
-                        code = r.fault_code,
-                        state = r.state.name(),
-                        "{}",
-                        fault_line(r)
-                    );
-                    self.faults.push(FaultEntry {
-                        t_s: r.t_s,
-                        code: r.fault_code,
-                        state: r.state,
-                    });
-                }
-                s => info!(state = s.name(), "state"),
+            if r.state.latched() {
+                error!(
+                    code = r.fault_code,
+                    state = r.state.name(),
+                    "{}",
+                    fault_line(r)
+                );
+                self.faults.push(FaultEntry {
+                    t_s: r.t_s,
+                    code: r.fault_code,
+                    state: r.state,
+                });
+            } else {
+                info!(state = r.state.name(), "state");
             }
             self.running_since_s = (r.state == StateCode::Running).then_some(r.t_s);
         }
@@ -132,7 +131,7 @@ pub(super) fn fault_line(r: &CycleRecord) -> String {
         line.push_str(&format!(" [value {:.6}]", r.fault_value));
     }
     if kind == Some(FaultKind::EstimateImplausible)
-        && let Some(i) = r.estimates.implausible()
+        && let Some(i) = r.estimates.implausible
     {
         line.push_str(&format!(": {i}"));
     }

@@ -27,7 +27,7 @@ impl Daemon {
     pub(super) fn status(&self) -> Status {
         let r = &self.record.last;
         Status {
-            state: r.state.name().into(),
+            state: r.state,
             fault: fault_info(r),
             degraded: self.degraded,
             uptime_s: self.started.elapsed().as_secs_f64(),
@@ -45,7 +45,7 @@ impl Daemon {
             ref_deg: r.ref_rad.to_degrees(),
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
-            estimates: crate::estimates::online(&r.estimates),
+            estimates: r.estimates,
             warnings: self.record.warnings(),
             limits: Some(self.config.limits),
             config_sha256: self.config_sha256.clone(),
@@ -55,18 +55,7 @@ impl Daemon {
     /// The newest record as a streamed telemetry line.
     pub(super) fn telemetry_line(&self) -> TelemetryLine {
         let r = &self.record.last;
-        TelemetryLine {
-            t_s: r.t_s,
-            state: r.state.name().into(),
-            theta_deg: r.theta_meas_rad.to_degrees(),
-            ref_deg: r.ref_rad.to_degrees(),
-            current_ma: r.current_a * 1e3,
-            pl_mpa: r.pl_pa * 1e-6,
-            latency_us: r.latency_s * 1e6,
-            exec_us: r.exec_s * 1e6,
-            divergence_deg: r.divergence_rad.to_degrees(),
-            dead_time_est_s: r.estimates.dead_time_s,
-        }
+        r.line()
     }
 }
 

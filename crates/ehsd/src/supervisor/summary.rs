@@ -3,9 +3,8 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
-use ehs_ctl::OnlineEstimates;
-use ehs_rt::{CycleCounters, Percentiles};
-use ehs_telemetry::{LatencyStats, finite};
+use ehs_rt::CycleCounters;
+use ehs_telemetry::{Estimates, LatencyStats};
 use serde::Serialize;
 
 use super::sinks::SinkFailure;
@@ -36,8 +35,9 @@ pub struct WarningEntry {
     pub message: String,
 }
 
-/// The version of the `--summary` document (`schema_version`).
-pub const SUMMARY_SCHEMA_VERSION: u32 = 2;
+/// The version of the `--summary` document (`schema_version`). 3: `estimates` is the
+/// one estimates type (`supply_pa` in Pa, `implausible` as `{"estimate", "ratio"}`).
+pub const SUMMARY_SCHEMA_VERSION: u32 = 3;
 
 /// The `--summary` document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -50,26 +50,20 @@ pub struct Summary {
     pub rmse_deg: Option<f64>,
     /// Peak |error| over the same window, deg.
     pub max_abs_err_deg: Option<f64>,
-    /// Control periods run.
-    pub cycles: u64,
-    /// Periods that overran their deadline.
-    pub overruns: u64,
-    /// Deadlines skipped in total (an overrun skips one or more).
-    pub missed_deadlines: u64,
+    /// The run's timing: `cycles`, `overruns`, `missed_deadlines`, `wakeup_latency_us`,
+    /// `exec_time_us` (µs), as the recording's `/latency`.
+    #[serde(flatten)]
+    pub latency: LatencyStats,
     /// The longest run of consecutive missed deadlines.
     pub worst_consecutive_missed: u32,
     /// The configured dead time the predictor compensates, s.
     pub dead_time_s: f64,
-    /// Wake-up latency, µs.
-    pub wakeup_latency_us: Percentiles,
-    /// Execution time per period, µs.
-    pub exec_time_us: Percentiles,
     /// Faults latched during the run.
     pub faults: Vec<FaultEntry>,
     /// Largest |Smith predictor divergence| while running or holding, deg.
     pub max_abs_divergence_deg: Option<f64>,
     /// The controller's online estimates when the daemon stopped.
-    pub estimates: OnlineEstimates,
+    pub estimates: Estimates,
     /// Warnings raised during the run.
     pub warnings: Vec<WarningEntry>,
     /// State when the daemon stopped.
@@ -92,7 +86,7 @@ impl Summary {
     /// The exit status of this run: [`exit::FAULTED`] if it ended with a latched fault
     /// or e-stop, else [`exit::SINK_LOST`] if a sink failed, else [`exit::CLEAN`].
     pub fn exit_status(&self) -> u8 {
-        if matches!(self.final_state, StateCode::Faulted | StateCode::EStopped) {
+        if self.final_state.latched() {
             exit::FAULTED
         } else if self.telemetry_error.is_some() {
             exit::SINK_LOST
@@ -110,16 +104,12 @@ impl Daemon {
             schema_version: SUMMARY_SCHEMA_VERSION,
             rmse_deg: r.tracking().rms_deg(),
             max_abs_err_deg: r.tracking().peak_deg(),
-            cycles: counters.cycles,
-            overruns: counters.overruns,
-            missed_deadlines: counters.missed_deadlines,
+            latency: latency_stats(counters, &self.rings.samples),
             worst_consecutive_missed: counters.worst_consecutive_missed,
             dead_time_s: self.config.plant.dead_time_s,
-            wakeup_latency_us: self.rings.samples.latency(),
-            exec_time_us: self.rings.samples.exec_time(),
             faults: r.faults().to_vec(),
             max_abs_divergence_deg: r.divergence_peak_deg(),
-            estimates: crate::estimates::online(&r.last.estimates),
+            estimates: r.last.estimates,
             warnings: r.raised().to_vec(),
             final_state,
             degraded: self.degraded,
@@ -142,22 +132,14 @@ fn telemetry_error(failures: &[SinkFailure]) -> Option<String> {
     })
 }
 
-/// The run's timing as the MCAP recording's `/latency` carries it (an empty
-/// histogram's percentiles left out).
+/// The run's timing, as the summary and the MCAP recording's `/latency` carry it.
 pub(super) fn latency_stats(c: &CycleCounters, samples: &ehs_rt::SampleRecorder) -> LatencyStats {
-    let (w, e) = (samples.latency(), samples.exec_time());
     LatencyStats {
         cycles: c.cycles,
         overruns: c.overruns,
         missed_deadlines: c.missed_deadlines,
-        wakeup_p50_us: finite(w.p50),
-        wakeup_p99_us: finite(w.p99),
-        wakeup_p999_us: finite(w.p999),
-        wakeup_max_us: finite(w.max),
-        exec_p50_us: finite(e.p50),
-        exec_p99_us: finite(e.p99),
-        exec_p999_us: finite(e.p999),
-        exec_max_us: finite(e.max),
+        wakeup_latency_us: samples.latency(),
+        exec_time_us: samples.exec_time(),
     }
 }
 

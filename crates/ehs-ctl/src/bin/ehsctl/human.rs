@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 
 use ehs_ctl::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
-use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 use ehs_safety::LimitsParams;
+use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 
 use crate::printable::printable;
 
@@ -117,7 +117,8 @@ fn estimate_rows(e: &Estimates) -> [(&'static str, String); 8] {
         ("ext torque est", measure(e.external_torque_nm, 2, "N m")),
         (
             "implausible",
-            e.implausible.map_or_else(|| "none".into(), |i| i.to_string()),
+            e.implausible
+                .map_or_else(|| "none".into(), |i| i.to_string()),
         ),
     ]
 }

@@ -15,7 +15,7 @@ use tracing::info;
 
 use super::Sink;
 use super::disk_cap::Ledger;
-use super::row::{Row, writer};
+use super::row::RowWriter;
 use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The black box of a run.
@@ -57,9 +57,9 @@ impl BlackBox {
             self.run_s, trigger.t_s, trigger.fault_code
         );
         let (file, path) = create_new(dir, &stem)?;
-        let mut csv = writer(file);
+        let mut csv = RowWriter::new(file);
         for r in &self.last {
-            csv.serialize(Row::from(r))
+            csv.write(r)
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }
         csv.flush()
@@ -80,8 +80,7 @@ impl Sink for BlackBox {
             self.last.pop_front();
         }
         self.last.push_back(*record);
-        let latched = matches!(record.state, StateCode::Faulted | StateCode::EStopped);
-        if latched && record.state != self.state {
+        if record.state.latched() && record.state != self.state {
             let path = self.write(record, Path::new(&config.safety.black_box_dir))?;
             info!(path = %path.display(), "black box written");
             self.ledger.fault(&path, record.t_s);

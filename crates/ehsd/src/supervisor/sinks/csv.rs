@@ -12,12 +12,12 @@ use ehs_config::Config;
 
 use super::Sink;
 use super::disk_cap::Ledger;
-use super::row::{Row, writer};
+use super::row::RowWriter;
 use ehs_loop::telemetry::CycleRecord;
 
 /// The telemetry CSV being written.
 pub struct TelemetryCsv {
-    csv: csv::Writer<Capped>,
+    csv: RowWriter<Capped>,
     path: PathBuf,
     ledger: Ledger,
 }
@@ -66,7 +66,7 @@ impl TelemetryCsv {
             ledger: ledger.clone(),
         };
         Ok(Some(Self {
-            csv: writer(capped),
+            csv: RowWriter::new(capped),
             path: path.to_path_buf(),
             ledger,
         }))
@@ -80,7 +80,7 @@ impl Sink for TelemetryCsv {
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
         self.csv
-            .serialize(Row::from(record))
+            .write(record)
             .context("cannot write the telemetry CSV")
     }
 

@@ -21,7 +21,6 @@ use ehs_loop::telemetry::CycleRecord;
 mod black_box;
 mod csv;
 mod disk_cap;
-mod message;
 mod plots;
 mod recording;
 mod row;

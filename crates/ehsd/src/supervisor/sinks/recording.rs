@@ -14,9 +14,9 @@ use ehs_telemetry::{Event, EventKind};
 use serde::Serialize;
 
 use super::disk_cap::Ledger;
-use super::{Note, Sink, message};
+use super::{Note, Sink};
 use crate::supervisor::run_record::fault_line;
-use ehs_loop::telemetry::{CycleRecord, StateCode};
+use ehs_loop::telemetry::CycleRecord;
 
 /// The recording being written.
 pub struct Recording {
@@ -77,8 +77,7 @@ impl Recording {
         let event = Event {
             t_s: last.t_s,
             kind,
-            state_code: last.state as u8,
-            state: last.state.name().into(),
+            state: last.state,
             fault_code: last.fault_code,
             text,
         };
@@ -105,7 +104,7 @@ impl Sink for Recording {
     }
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
-        let message = message::telemetry(record);
+        let message = record.message();
         put(
             &mut self.recorder,
             &self.channels.telemetry,
@@ -118,11 +117,10 @@ impl Sink for Recording {
             .is_none_or(|l| (l.state, l.fault_code) != (record.state, record.fault_code));
         self.last = Some(*record);
         if changed {
-            match record.state {
-                StateCode::Faulted | StateCode::EStopped => {
-                    self.event(EventKind::Fault, fault_line(record))?;
-                }
-                s => self.event(EventKind::State, format!("state {}", s.name()))?,
+            if record.state.latched() {
+                self.event(EventKind::Fault, fault_line(record))?;
+            } else {
+                self.event(EventKind::State, format!("state {}", record.state))?;
             }
         }
         Ok(())

@@ -8,7 +8,7 @@ use ehs_config::Config;
 use ehs_stream::Outcome;
 use tracing::{info, warn};
 
-use super::{Sink, message};
+use super::Sink;
 use ehs_loop::telemetry::CycleRecord;
 
 /// The stream being sent.
@@ -43,7 +43,7 @@ impl Sink for LiveStream {
     }
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
-        if let Outcome::Failed(e) = self.stream.offer(record.t_s, &message::telemetry(record))
+        if let Outcome::Failed(e) = self.stream.offer(record.t_s, &record.message())
             && !self.warned
         {
             self.warned = true;
