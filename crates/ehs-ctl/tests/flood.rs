@@ -290,8 +290,8 @@ fn the_estop_socket_takes_nothing_but_estop() {
             "the e-stop socket takes only {\"cmd\":\"estop\"}; send status to the control socket",
         ),
         (
-            b"{\"cmd\":\"estop\",\"schema_version\":3}",
-            "the client speaks socket schema_version 3",
+            b"{\"cmd\":\"estop\",\"schema_version\":4}",
+            "the client speaks socket schema_version 4",
         ),
         (&[b'x'; 5000], "request longer than 4096 bytes"),
     ] {

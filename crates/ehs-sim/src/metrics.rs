@@ -1,6 +1,7 @@
 //! Figures of merit of one run (errors are of the true plant angle, not of the delayed
 //! measurement).
 
+use ehs_telemetry::finite;
 use serde::Serialize;
 
 use crate::closed_loop::{Outcome, Sample};
@@ -49,10 +50,6 @@ pub struct Bounds {
     pub current_limit_a: f64,
     /// The tracking-error trip (`[safety] tracking_error_max_deg`), deg.
     pub tracking_error_max_deg: f64,
-}
-
-fn finite(x: f64) -> Option<f64> {
-    x.is_finite().then_some(x)
 }
 
 /// Computes the metrics of `samples`; `steps` selects the step-response figures.

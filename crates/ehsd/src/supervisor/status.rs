@@ -70,6 +70,6 @@ fn fault_info(r: &CycleRecord) -> Option<FaultInfo> {
             StopCategory::Cat1 => 1,
         },
         reason: kind.reason().into(),
-        value: r.fault_value.is_finite().then_some(r.fault_value),
+        value: ehs_telemetry::finite(r.fault_value),
     })
 }
