@@ -103,6 +103,7 @@ mod tests {
             t_s: 0.004,
             state: StateCode::Faulted,
             fault_code: 204,
+            theta_meas_rad: f64::NAN,
             ref_rad: 0.1,
             theta_true_rad: 0.15,
             estimates: Estimates {
