@@ -37,7 +37,7 @@ macro_rules! line_struct {
         /// One telemetry sample as `ehsctl telemetry` streams it: a bare JSON object per
         /// line (no `ok` field), in display units. Unavailable measurements are NaN,
         /// carried as JSON `null`; a key an older daemon does not send reads as NaN.
-        #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+        #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
         pub struct TelemetryLine { $($acc)* }
     };
     ([$($acc:tt)*] { $name:ident - } $($rest:tt)*) => {

@@ -200,7 +200,7 @@ impl Handler for Fake {
     fn telemetry(&self) -> Option<TelemetryLine> {
         let n = self.ticks.fetch_add(1, Ordering::Relaxed);
         // Every third tick has no fresh sample.
-        (n % 3 != 2).then(|| TelemetryLine {
+        (n % 3 != 2).then_some(TelemetryLine {
             t_s: n as f64 * 0.001,
             state: ehs_telemetry::StateCode::Running,
             theta_deg: 10.0,
