@@ -4,5 +4,4 @@
 
 pub mod control_socket;
 pub mod estimate_watch;
-pub mod estimates;
 pub mod supervisor;

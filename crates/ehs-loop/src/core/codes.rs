@@ -28,16 +28,10 @@ pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
     }
 }
 
+/// The node state the controller reports for `s`: the one mapping of the reported
+/// state ([`crate::telemetry::node_state`]).
 pub(super) fn node_state(s: &State) -> NodeState {
-    match s {
-        State::Disabled | State::Armed => NodeState::Disarmed,
-        State::Arming { .. } => NodeState::Arming,
-        State::Running => NodeState::Running,
-        State::Holding => NodeState::Holding,
-        State::Stopping { .. } => NodeState::Stopping,
-        State::Faulted(_) => NodeState::Fault,
-        State::EStopped(_) => NodeState::EStop,
-    }
+    crate::telemetry::node_state(s.code())
 }
 
 /// Emergency frame data: the daemon's own fault code, little-endian, then zeros.

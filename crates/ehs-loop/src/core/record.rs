@@ -5,7 +5,7 @@ use ehs_can::CanBus;
 use super::inputs::Inputs;
 use super::output::Decision;
 use super::{Core, Timing};
-use crate::telemetry::{CycleRecord, StateCode};
+use crate::telemetry::CycleRecord;
 
 impl<B: CanBus> Core<B> {
     /// The record of the period timed by `timing`, whose inputs were `inputs` and whose
@@ -21,7 +21,7 @@ impl<B: CanBus> Core<B> {
         CycleRecord {
             cycle: self.cycle,
             t_s: timing.now.as_secs_f64(),
-            state: StateCode::from(&state),
+            state: state.code(),
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
             fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: y.theta_rad,
@@ -31,7 +31,7 @@ impl<B: CanBus> Core<B> {
             current_a: decision.current_a,
             pl_pa: y.pl_pa.unwrap_or(f64::NAN),
             divergence_rad: self.controller.divergence().theta_rad,
-            estimates: self.controller.estimates().into(),
+            estimates: self.controller.estimates(),
             sensor_age_s: inputs
                 .sensor_age
                 .map_or(f64::INFINITY, |age| age.as_secs_f64()),
