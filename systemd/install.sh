@@ -3,7 +3,7 @@
 # systems without dpkg (on Debian/Ubuntu install the package of `cargo xtask deb`
 # instead; docs/realtime.md):
 #
-#   cargo build --release -p ehsd -p ehs-ctl -p ehs-sim -p ehs-node
+#   cargo build --release -p ehsd -p ehs-socket -p ehs-sim -p ehs-node
 #   sudo systemd/install.sh [--bench]          # DESTDIR=/some/root to stage instead
 #   sudo systemd/install.sh --uninstall        # removes it again (keeps /etc/ehsd)
 #
@@ -82,7 +82,7 @@ fi
 release=${CARGO_TARGET_DIR:-$repo/target}/release
 for b in "${bins[@]}"; do
     if [ ! -x "$release/$b" ]; then
-        echo "install.sh: $release/$b not found: run cargo build --release -p ehsd -p ehs-ctl -p ehs-sim -p ehs-node first" >&2
+        echo "install.sh: $release/$b not found: run cargo build --release -p ehsd -p ehs-socket -p ehs-sim -p ehs-node first" >&2
         exit 1
     fi
 done

@@ -25,7 +25,7 @@ use std::thread;
 use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
-use ehs_ctl::{Client, Handler, Request, Response, Server, TelemetryLine};
+use ehs_socket::{Client, Handler, Request, Response, Server, TelemetryLine};
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
 use ehs_rt::{Clock, MonotonicClock, Percentiles};

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use crossbeam_channel::{Receiver, Sender, bounded, unbounded};
-use ehs_ctl::{Handler, Request, Response, TelemetryLine};
+use ehs_socket::{Handler, Request, Response, TelemetryLine};
 
 /// A request waiting for the supervisor, with the channel for its answer.
 pub type Pending = (Request, Sender<Response>);

@@ -5,7 +5,7 @@
 //! the adapted predictor still tracks. Each excursion is reported once when it begins
 //! and once when it ends, off the control thread.
 
-use ehs_ctl::WarningInfo;
+use ehs_socket::WarningInfo;
 
 use ehs_loop::telemetry::CycleRecord;
 

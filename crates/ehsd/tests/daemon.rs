@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use ehs_ctl::{Request, Response};
+use ehs_socket::{Request, Response};
 use rig::process::Daemon;
 
 /// A config for the sim backend in `dir`, with its telemetry CSV there. Deadline faults

@@ -22,7 +22,7 @@ use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ehs_ctl::{Client, Request, Server};
+use ehs_socket::{Client, Request, Server};
 use ehs_loop::core::Command;
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};

@@ -7,7 +7,7 @@ mod rig;
 
 use std::time::Duration;
 
-use ehs_ctl::{Request, Response};
+use ehs_socket::{Request, Response};
 use rig::process::{Daemon, shipped_sim, timed};
 
 /// The gains of the report: a valve chattering at its limits within 100 ms.

@@ -9,7 +9,7 @@ mod rig;
 use std::path::Path;
 use std::process::Command;
 
-use ehs_ctl::{Request, Response};
+use ehs_socket::{Request, Response};
 use rig::process::Daemon;
 
 fn config(dir: &Path, extra_limits: &str, trajectory: &str, daemon_extra: &str) -> String {

@@ -10,7 +10,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{Client, Request, Response};
+use ehs_socket::{Client, Request, Response};
 
 /// Generous, for a busy machine: a guard against a hung test, not what is asserted.
 const WAIT: Duration = Duration::from_secs(30);

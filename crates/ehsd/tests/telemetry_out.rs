@@ -11,7 +11,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, SystemTime};
 
-use ehs_ctl::Request;
+use ehs_socket::Request;
 use ehs_telemetry::{Event, EventKind, LatencyStats, Telemetry};
 use rig::process::{Daemon, shipped_sim, timed};
 use serde_json::Value;

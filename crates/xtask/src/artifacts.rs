@@ -53,7 +53,7 @@ pub const EXTRA_BINS: &[ExtraBin] = &[
     },
     ExtraBin {
         env: "EHSCTL_BIN",
-        package: "ehs-ctl",
+        package: "ehs-socket",
         bin: "ehsctl",
         features: "",
         release: true,

@@ -24,7 +24,7 @@ pub struct Options {
 
 /// The cargo packages whose release binaries the Debian package holds: ehsd, ehsctl,
 /// ehs-sim and ehs-node.
-const PACKAGES: [&str; 4] = ["ehsd", "ehs-ctl", "ehs-sim", "ehs-node"];
+const PACKAGES: [&str; 4] = ["ehsd", "ehs-socket", "ehs-sim", "ehs-node"];
 
 /// The group of the operators that `systemd/ehsd.sysusers` creates, set as
 /// `[daemon] operator_group` in the packaged config.

@@ -1,5 +1,5 @@
 //! ehsd under test: the daemon process on the socketcan backend, driven
-//! and watched through its control socket (ehs-ctl's client, in this
+//! and watched through its control socket (ehs-socket's client, in this
 //! process: under the VM's emulation an `ehsctl` process start takes
 //! 80-400 ms of CPU, which the node's loop on the same CPU needs).
 
@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{Client, Request, Response};
+use ehs_socket::{Client, Request, Response};
 use ehs_vcan_tests::cpus::{LOOP_CPU, on_cpu};
 use ehs_vcan_tests::{Proc, tool};
 use nix::sys::signal::Signal;

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use ehs_ctl::Request;
+use ehs_socket::Request;
 use serde::Deserialize;
 
 use crate::ehsd::{Ehsd, describe, latched, state};

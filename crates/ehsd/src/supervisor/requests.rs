@@ -6,7 +6,7 @@ use std::sync::atomic::Ordering;
 
 use anyhow::{Context, Result, bail};
 use ehs_config::Config;
-use ehs_ctl::{Request, Response};
+use ehs_socket::{Request, Response};
 use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 
 use super::sinks::Note;

@@ -3,7 +3,7 @@
 //! excursion), the tracking error and the predictor's peak divergence.
 
 use ehs_config::Config;
-use ehs_ctl::WarningInfo;
+use ehs_socket::WarningInfo;
 use ehs_safety::FaultKind;
 use tracing::{error, info, warn};
 

@@ -1,7 +1,7 @@
 //! What the supervisor reports from its records: the `ehsctl status` answer and the
 //! streamed telemetry line.
 
-use ehs_ctl::{FaultInfo, Status, TelemetryLine};
+use ehs_socket::{FaultInfo, Status, TelemetryLine};
 use ehs_safety::{FaultKind, StopCategory};
 
 use super::Daemon;

@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use crossbeam_channel::Receiver;
 use ehs_can::CanBus;
 use ehs_config::Config;
-use ehs_ctl::{Access, Limits, Server, TelemetryLine};
+use ehs_socket::{Access, Limits, Server, TelemetryLine};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
 use tracing::{error, info, warn};
@@ -134,7 +134,7 @@ pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThr
         connections_per_uid: daemon.socket_connections_per_uid,
         idle_timeout: Duration::from_secs_f64(daemon.socket_idle_timeout_s),
     };
-    let server = Server::bind(&daemon.socket_path, ehs_ctl::DEFAULT_SOCKET_MODE, group)
+    let server = Server::bind(&daemon.socket_path, ehs_socket::DEFAULT_SOCKET_MODE, group)
         .context("cannot open the control socket ([daemon] socket_path)")
         .map_err(super::exit::refused)?
         .with_access(access)

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{Client, Request, Response, Status};
+use ehs_socket::{Client, Request, Response, Status};
 
 /// How long a test waits for the daemon to reach a state.
 pub const WAIT: Duration = Duration::from_secs(30);

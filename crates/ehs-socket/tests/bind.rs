@@ -10,7 +10,7 @@ use std::os::unix::net::{UnixDatagram, UnixListener, UnixStream};
 use std::sync::atomic::AtomicBool;
 use std::thread;
 
-use ehs_ctl::{BindError, Request, Response, Server, estop_socket_path};
+use ehs_socket::{BindError, Request, Response, Server, estop_socket_path};
 
 /// `uid N (name)` for this process's user, as the errors name owners.
 fn me() -> String {
@@ -72,7 +72,7 @@ fn a_stale_socket_is_replaced_but_a_live_one_is_refused() {
     let shutdown = AtomicBool::new(false);
     thread::scope(|s| {
         s.spawn(|| first.serve(common::Fake::default(), &shutdown));
-        let mut client = ehs_ctl::Client::connect(&path).unwrap();
+        let mut client = ehs_socket::Client::connect(&path).unwrap();
         let (answer, _) = client.request(&Request::Status).unwrap();
         assert!(matches!(answer, Response::Status(_)));
         shutdown.store(true, std::sync::atomic::Ordering::Release);

@@ -8,7 +8,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 
 use common::{TestServer, connect, read_line};
-use ehs_ctl::Access;
+use ehs_socket::Access;
 
 /// Everything logged, as text.
 #[derive(Clone, Default)]
@@ -65,7 +65,7 @@ fn operator_commands_refusals_and_estops_are_logged_with_the_uid() {
     session(&watchers, &["status", "reset"]);
     // The e-stop socket's: one line for the first, the next within a second counted.
     for _ in 0..2 {
-        ehs_ctl::send_estop(&watchers.path).unwrap();
+        ehs_socket::send_estop(&watchers.path).unwrap();
     }
     watchers.fake.await_requests(3);
 

@@ -5,7 +5,7 @@ use std::fs::OpenOptions;
 use std::io::Read;
 use std::os::unix::fs::OpenOptionsExt;
 
-use ehs_ctl::{MAX_UPLOAD_BYTES, Request};
+use ehs_socket::{MAX_UPLOAD_BYTES, Request};
 
 use crate::printable::printable;
 

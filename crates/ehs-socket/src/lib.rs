@@ -15,8 +15,8 @@
 //! ```no_run
 //! use std::sync::atomic::AtomicBool;
 //!
-//! use ehs_ctl::{DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Handler, Request, Response, Server};
-//! use ehs_ctl::TelemetryLine;
+//! use ehs_socket::{DEFAULT_SOCKET, DEFAULT_SOCKET_MODE, Handler, Request, Response, Server};
+//! use ehs_socket::TelemetryLine;
 //!
 //! struct Supervisor; // holds the RT thread's command queue and status snapshots
 //!

@@ -81,7 +81,7 @@ pub fn open_to_all(dir: &Path, socket: &Path) {
     let mode = |p: &Path, m| std::fs::set_permissions(p, std::fs::Permissions::from_mode(m));
     mode(dir, 0o755).unwrap();
     mode(socket, 0o666).unwrap();
-    mode(&ehs_ctl::estop_socket_path(socket), 0o666).unwrap();
+    mode(&ehs_socket::estop_socket_path(socket), 0o666).unwrap();
 }
 
 #[test]
@@ -115,7 +115,7 @@ fn other_uid_helper() {
 /// A fake daemon at `path` forging every answer.
 fn fake(path: &Path) {
     let listener = UnixListener::bind(path).unwrap();
-    let estop = UnixDatagram::bind(ehs_ctl::estop_socket_path(path)).unwrap();
+    let estop = UnixDatagram::bind(ehs_socket::estop_socket_path(path)).unwrap();
     std::thread::spawn(move || {
         for stream in listener.incoming() {
             let Ok(mut stream) = stream else { continue };

@@ -2,7 +2,7 @@
 
 use std::fmt::Write as _;
 
-use ehs_ctl::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
+use ehs_socket::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
 use ehs_safety::LimitsParams;
 use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 

@@ -8,7 +8,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use common::{ARM_REFUSAL, TestServer};
-use ehs_ctl::Request;
+use ehs_socket::Request;
 
 fn ehsctl(socket: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_ehsctl"))
@@ -207,7 +207,7 @@ fn a_daemon_of_another_schema_is_named_with_both_versions() {
 
 #[test]
 fn a_non_operator_is_told_who_may() {
-    let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let server = TestServer::start_with(|s| s.with_access(ehs_socket::Access::new(vec![], None)));
     let output = ehsctl(&server.path, &["reset"]);
     assert_eq!(output.status.code(), Some(1));
     let uid = nix::unistd::geteuid();
@@ -293,7 +293,7 @@ fn a_fake_daemon_of_another_user_cannot_confirm_an_estop() {
     let _fake = common::other_uid::Other::start(&format!("fake {}", path.display()));
     let nobody = common::other_uid::NOBODY;
     for (args, socket) in [
-        (&["estop"][..], ehs_ctl::estop_socket_path(&path)),
+        (&["estop"][..], ehs_socket::estop_socket_path(&path)),
         (&["status"], path.clone()),
     ] {
         // The fake answers everything with "e-stop requested: valve de-energised".

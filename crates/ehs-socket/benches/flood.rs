@@ -1,7 +1,7 @@
 //! `estop` and `status` under a flood of other clients, measured (never asserted):
 //!
 //! ```sh
-//! cargo bench -p ehs-ctl --bench flood [-- --socket PATH] [--trials N] [--same-uid] [--gap-ms MS]
+//! cargo bench -p ehs-socket --bench flood [-- --socket PATH] [--trials N] [--same-uid] [--gap-ms MS]
 //! ```
 //!
 //! The flood is the one of "Hardening, second pass": 60 clients sending `status` as
@@ -32,7 +32,7 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{Client, ClientError, Handler, Request, Response, Server, TelemetryLine, send_estop};
+use ehs_socket::{Client, ClientError, Handler, Request, Response, Server, TelemetryLine, send_estop};
 
 /// Clients of the flood sending `status` as fast as they are answered.
 const BUSY: usize = 60;

@@ -15,7 +15,7 @@ use common::{
     ARM_REFUSAL, TestServer, connect, error_of, exchange, is_closed, is_quiet, on_manual_clock,
     read_line, response, status_works,
 };
-use ehs_ctl::{MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, TelemetryLine};
+use ehs_socket::{MAX_TELEMETRY_STREAMS_PER_UID, Request, Response, TelemetryLine};
 
 /// Retries `f` for up to 3 s (for effects the server applies asynchronously).
 fn eventually(mut f: impl FnMut() -> bool) -> bool {
@@ -283,7 +283,7 @@ fn telemetry_streams_are_capped_and_their_slots_come_back() {
 #[test]
 fn a_non_operator_may_watch_and_estop_but_not_command() {
     let uid = nix::unistd::geteuid();
-    let server = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let server = TestServer::start_with(|s| s.with_access(ehs_socket::Access::new(vec![], None)));
     let mut stream = connect(&server);
     stream
         .write_all(b"{\"cmd\":\"arm\"}\n{\"cmd\":\"trajectory\",\"name\":\"gait\"}\n{\"cmd\":\"status\"}\n{\"cmd\":\"estop\"}\n")
@@ -311,7 +311,7 @@ fn a_non_operator_may_watch_and_estop_but_not_command() {
     );
 
     let operators =
-        TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![uid.as_raw()], None)));
+        TestServer::start_with(|s| s.with_access(ehs_socket::Access::new(vec![uid.as_raw()], None)));
     let (arm, _) = exchange(&operators, b"{\"cmd\":\"arm\"}\n");
     assert_eq!(error_of(&arm), ARM_REFUSAL, "reached the handler");
 }
@@ -331,7 +331,7 @@ fn only_an_operator_may_send_a_long_upload() {
         response(&answer),
         Response::message("uploaded /data/long.csv: 160017 bytes")
     );
-    let watcher = TestServer::start_with(|s| s.with_access(ehs_ctl::Access::new(vec![], None)));
+    let watcher = TestServer::start_with(|s| s.with_access(ehs_socket::Access::new(vec![], None)));
     let (answer, mut stream) = exchange(&watcher, &line);
     assert!(error_of(&answer).starts_with("request longer than 4096 bytes"));
     assert!(is_closed(&mut stream));

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser};
-use ehs_ctl::{
+use ehs_socket::{
     Client, ClientError, DEFAULT_SOCKET, Request, Response, TelemetryLine, is_csv_path, send_estop,
 };
 

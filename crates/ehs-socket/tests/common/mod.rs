@@ -12,7 +12,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use ehs_ctl::{
+use ehs_socket::{
     Clock, FaultInfo, Handler, Limits, Request, Response, Server, Status, Summary, TelemetryLine,
 };
 

@@ -3,7 +3,7 @@
 
 #![no_main]
 
-use ehs_ctl::Request;
+use ehs_socket::Request;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -17,7 +17,7 @@ use common::{
     TestServer, connect, error_of, exchange, is_closed, is_quiet, on_manual_clock, read_line,
     response,
 };
-use ehs_ctl::{
+use ehs_socket::{
     Access, ESTOP_GRACE, Limits, MAX_CONNECTIONS, QUIET_GRACE, Request, Response, send_estop,
 };
 
@@ -256,7 +256,7 @@ fn the_estop_socket_answers_with_every_connection_and_turn_taken() {
     // Junk on the e-stop socket first, from a sender that takes no answers.
     let junk = UnixDatagram::unbound().unwrap();
     junk.set_nonblocking(true).unwrap();
-    let estop_path = ehs_ctl::estop_socket_path(&server.path);
+    let estop_path = ehs_socket::estop_socket_path(&server.path);
     for _ in 0..1000 {
         let _ = junk.send_to(b"\x00\xffnot json", &estop_path);
     }
@@ -279,7 +279,7 @@ fn the_estop_socket_answers_with_every_connection_and_turn_taken() {
 #[test]
 fn the_estop_socket_takes_nothing_but_estop() {
     let server = TestServer::start();
-    let estop_path = ehs_ctl::estop_socket_path(&server.path);
+    let estop_path = ehs_socket::estop_socket_path(&server.path);
     let dir = tempfile::tempdir().unwrap();
     let client = UnixDatagram::bind(dir.path().join("client")).unwrap();
     client.connect(&estop_path).unwrap();
