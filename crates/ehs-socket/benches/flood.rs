@@ -32,7 +32,9 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use ehs_socket::{Client, ClientError, Handler, Request, Response, Server, TelemetryLine, send_estop};
+use ehs_socket::{
+    Client, ClientError, Handler, Request, Response, Server, TelemetryLine, send_estop,
+};
 
 /// Clients of the flood sending `status` as fast as they are answered.
 const BUSY: usize = 60;

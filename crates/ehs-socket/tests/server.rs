@@ -310,8 +310,9 @@ fn a_non_operator_may_watch_and_estop_but_not_command() {
         "arm and trajectory held back"
     );
 
-    let operators =
-        TestServer::start_with(|s| s.with_access(ehs_socket::Access::new(vec![uid.as_raw()], None)));
+    let operators = TestServer::start_with(|s| {
+        s.with_access(ehs_socket::Access::new(vec![uid.as_raw()], None))
+    });
     let (arm, _) = exchange(&operators, b"{\"cmd\":\"arm\"}\n");
     assert_eq!(error_of(&arm), ARM_REFUSAL, "reached the handler");
 }

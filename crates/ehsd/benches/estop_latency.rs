@@ -25,10 +25,10 @@ use std::thread;
 use std::time::Duration;
 
 use anyhow::{Context as _, Result, bail};
-use ehs_socket::{Client, Handler, Request, Response, Server, TelemetryLine};
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
 use ehs_rt::{Clock, MonotonicClock, Percentiles};
+use ehs_socket::{Client, Handler, Request, Response, Server, TelemetryLine};
 use ehsd::control_socket::SocketHandler;
 use nix::errno::Errno;
 use rig::live::{Event, Loop, Recorder, now_ns};

@@ -22,11 +22,11 @@ use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ehs_socket::{Client, Request, Server};
 use ehs_loop::core::Command;
 use ehs_loop::telemetry::StateCode;
 use ehs_protocol::{EStop, EStopCause, EStopSource, Message, ValveMode};
 use ehs_safety::FaultKind;
+use ehs_socket::{Client, Request, Server};
 use ehsd::control_socket::SocketHandler;
 use rig::rng::Rng;
 use rig::setup::PERIOD_NS;

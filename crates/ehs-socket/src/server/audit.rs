@@ -3,7 +3,9 @@
 //! (likewise), with the peer's uid and pid (tracing target `audit`, each message
 //! starting `audit: ` for logs that do not show targets).
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use crate::server::clock::Moment;
 
 use tracing::{info, warn};
 
@@ -49,13 +51,13 @@ pub(crate) fn forwarded(peer: &Peer, request: &Request) {
 /// of those not logged.
 #[derive(Debug, Default)]
 pub(crate) struct Refusals {
-    last: Option<Instant>,
+    last: Option<Moment>,
     unlogged: u64,
 }
 
 impl Refusals {
     /// A connection of `peer` refused at `now` for `reason`.
-    pub(crate) fn refused(&mut self, peer: &Peer, reason: &str, now: Instant) {
+    pub(crate) fn refused(&mut self, peer: &Peer, reason: &str, now: Moment) {
         if self
             .last
             .is_some_and(|last| now.duration_since(last) < REFUSAL_LOG_INTERVAL)
@@ -75,13 +77,13 @@ impl Refusals {
 /// the next line logged (a flood of datagrams would fill the log).
 #[derive(Debug, Default)]
 pub(crate) struct Estops {
-    last: Option<Instant>,
+    last: Option<Moment>,
     unlogged: u64,
 }
 
 impl Estops {
     /// An e-stop from `peer` (None: a sender without credentials) answered at `now`.
-    pub(crate) fn answered(&mut self, peer: Option<&Peer>, response: &Response, now: Instant) {
+    pub(crate) fn answered(&mut self, peer: Option<&Peer>, response: &Response, now: Moment) {
         if self
             .last
             .is_some_and(|last| now.duration_since(last) < REFUSAL_LOG_INTERVAL)

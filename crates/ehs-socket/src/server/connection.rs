@@ -5,7 +5,9 @@ use std::collections::VecDeque;
 use std::io::{self, Read};
 use std::os::fd::AsRawFd;
 use std::os::unix::net::UnixStream;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use crate::server::clock::Moment;
 
 use nix::errno::Errno;
 use nix::sys::socket::{MsgFlags, send};
@@ -44,7 +46,7 @@ pub(crate) struct Stream {
     /// Time between samples.
     pub(crate) period: Duration,
     /// When the next sample is due.
-    pub(crate) next: Instant,
+    pub(crate) next: Moment,
 }
 
 /// A request waiting its turn on its connection.
@@ -93,9 +95,9 @@ pub(crate) struct Conn {
     pub(crate) worker: Option<Worker>,
     /// When the connection last had nothing to do (connected or answered); for
     /// [`Phase::Refused`], when it was accepted.
-    pub(crate) idle_since: Instant,
+    pub(crate) idle_since: Moment,
     /// When the client's last bytes were read.
-    pub(crate) heard_at: Instant,
+    pub(crate) heard_at: Moment,
     /// The client has sent all it will (end of input).
     pub(crate) eof: bool,
     /// The client has gone (hang-up or error): nothing more can be sent.
@@ -111,13 +113,13 @@ pub(crate) struct Conn {
     max_line: usize,
     output: Vec<u8>,
     /// Since when output has been waiting without the client taking any.
-    stalled_since: Option<Instant>,
+    stalled_since: Option<Moment>,
 }
 
 impl Conn {
     /// A connection accepted at `now`, reading lines of at most
     /// [`crate::MAX_REQUEST_BYTES`] bytes.
-    pub(crate) fn new(stream: UnixStream, peer: Peer, admitted: Admit, now: Instant) -> Self {
+    pub(crate) fn new(stream: UnixStream, peer: Peer, admitted: Admit, now: Moment) -> Self {
         let phase = match &admitted {
             Admit::Refused(reason) => Phase::Refused(reason.clone()),
             Admit::Served => Phase::Requests,
@@ -158,7 +160,7 @@ impl Conn {
     /// True if closing it to make room loses nothing of what the client sent: no
     /// request queued, running or unanswered, not streaming, and nothing heard from it
     /// (connected, answered or a byte received) for `grace`.
-    pub(crate) fn evictable(&self, now: Instant, grace: Duration) -> bool {
+    pub(crate) fn evictable(&self, now: Moment, grace: Duration) -> bool {
         matches!(self.phase, Phase::Requests)
             && !self.busy()
             && !self.stream_requested
@@ -194,7 +196,7 @@ impl Conn {
     }
 
     /// Reads what the client sent, up to the turn's budget (discarded while streaming).
-    pub(crate) fn read(&mut self, now: Instant) -> io::Result<()> {
+    pub(crate) fn read(&mut self, now: Moment) -> io::Result<()> {
         let mut chunk = [0u8; 16 << 10];
         let mut taken = 0;
         while taken < READ_BUDGET && self.input.len() <= self.max_line {
@@ -242,7 +244,7 @@ impl Conn {
     }
 
     /// Queues one JSON line for the client.
-    pub(crate) fn send_line(&mut self, value: &impl Serialize, now: Instant) {
+    pub(crate) fn send_line(&mut self, value: &impl Serialize, now: Moment) {
         if self.output.is_empty() {
             self.stalled_since = Some(now);
         }
@@ -250,7 +252,7 @@ impl Conn {
     }
 
     /// Sends what the client will take now; an error means it is gone.
-    pub(crate) fn flush(&mut self, now: Instant) -> io::Result<()> {
+    pub(crate) fn flush(&mut self, now: Moment) -> io::Result<()> {
         let mut sent = 0;
         while sent < self.output.len() {
             let flags = MsgFlags::MSG_NOSIGNAL | MsgFlags::MSG_DONTWAIT;
@@ -270,13 +272,13 @@ impl Conn {
     }
 
     /// When waiting output has made the client too slow (it took none for `timeout`).
-    pub(crate) fn stall_deadline(&self, timeout: Duration) -> Option<Instant> {
+    pub(crate) fn stall_deadline(&self, timeout: Duration) -> Option<Moment> {
         self.stalled_since.map(|since| since + timeout)
     }
 
     /// Why the server closes this connection now, if its time is up: no complete
     /// request within `timeout`, or a refused connection's e-stop grace over.
-    pub(crate) fn closing_reason(&self, now: Instant, timeout: Duration) -> Option<String> {
+    pub(crate) fn closing_reason(&self, now: Moment, timeout: Duration) -> Option<String> {
         match &self.phase {
             Phase::Requests if !self.busy() && now >= self.idle_since + timeout => {
                 let secs = timeout.as_secs_f64();

@@ -21,11 +21,12 @@ use nix::sys::socket::{
 };
 use tracing::error;
 
+use super::Handler;
 use super::access::Peer;
 use super::audit::Estops;
+use super::clock::{Moment, ServerClock};
 use super::connection::encode;
 use super::worker;
-use super::{Clock, Handler};
 use crate::{MAX_REQUEST_BYTES, Request, RequestError, Response};
 
 /// Longest wait in `poll`, so that the shutdown flags are seen.
@@ -48,7 +49,7 @@ struct Datagram {
 pub(crate) fn serve<H: Handler + ?Sized>(
     socket: &UnixDatagram,
     handler: &H,
-    clock: &dyn Clock,
+    clock: &ServerClock,
     shutdown: &AtomicBool,
     ended: &AtomicBool,
 ) -> io::Result<()> {
@@ -120,7 +121,7 @@ fn answer<H: Handler + ?Sized>(
     handler: &H,
     bytes: &[u8],
     datagram: &Datagram,
-    clock: &dyn Clock,
+    clock: &ServerClock,
     log: &mut Estops,
 ) -> Response {
     let line = bytes.strip_suffix(b"\n").unwrap_or(bytes);
@@ -133,7 +134,7 @@ fn answer<H: Handler + ?Sized>(
         Ok(Request::Estop) => {
             let answer = worker::call(handler, Request::Estop)
                 .unwrap_or_else(|| Response::error(INTERNAL_ERROR));
-            log.answered(datagram.peer.as_ref(), &answer, clock.now());
+            log.answered(datagram.peer.as_ref(), &answer, Moment::now(clock));
             answer
         }
         Ok(other) => Response::error(format!(

@@ -30,7 +30,7 @@ mod worker;
 
 pub use access::{Access, AccessError, OperatorGroup, Peer};
 pub use bind::BindError;
-pub use clock::{Clock, SystemClock};
+pub use clock::{Clock, ServerClock, SystemClock};
 pub use limits::{
     CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, ESTOP_GRACE, Limits, MAX_CONNECTIONS,
     MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, QUIET_GRACE,
@@ -77,7 +77,7 @@ pub struct Server {
     bound: Bound,
     access: Access,
     limits: Limits,
-    clock: Arc<dyn Clock>,
+    clock: Arc<ServerClock>,
 }
 
 impl fmt::Debug for Server {
@@ -136,7 +136,7 @@ impl Server {
 
     /// Sets the clock the timeouts and the telemetry schedule read ([`SystemClock`]
     /// by default); for tests that drive the server's time.
-    pub fn with_clock(mut self, clock: Arc<dyn Clock>) -> Self {
+    pub fn with_clock(mut self, clock: Arc<ServerClock>) -> Self {
         self.clock = clock;
         self
     }

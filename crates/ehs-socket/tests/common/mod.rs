@@ -80,28 +80,31 @@ impl Gate {
     }
 }
 
-/// A clock that moves only when told.
+/// A clock that moves only when told (it starts an hour after its origin).
 pub struct ManualClock {
-    base: Instant,
-    offset: Mutex<Duration>,
+    now: Mutex<Duration>,
 }
 
 impl ManualClock {
     pub fn new() -> Arc<Self> {
         Arc::new(Self {
-            base: Instant::now(),
-            offset: Mutex::new(Duration::ZERO),
+            now: Mutex::new(Duration::from_secs(3600)),
         })
     }
 
     pub fn advance(&self, by: Duration) {
-        *self.offset.lock().unwrap() += by;
+        *self.now.lock().unwrap() += by;
     }
 }
 
 impl Clock for ManualClock {
-    fn now(&self) -> Instant {
-        self.base + *self.offset.lock().unwrap()
+    fn now_ns(&self) -> Result<u64, nix::errno::Errno> {
+        Ok(u64::try_from(self.now.lock().unwrap().as_nanos()).unwrap())
+    }
+
+    /// The server never sleeps on its clock; a sleep here would wait for `advance`.
+    fn sleep_until_ns(&self, _deadline_ns: u64) -> Result<u32, nix::errno::Errno> {
+        Ok(0)
     }
 }
 

@@ -3,8 +3,8 @@
 //! excursion), the tracking error and the predictor's peak divergence.
 
 use ehs_config::Config;
-use ehs_socket::WarningInfo;
 use ehs_safety::FaultKind;
+use ehs_socket::WarningInfo;
 use tracing::{error, info, warn};
 
 use super::summary::{FaultEntry, Tracking, WarningEntry};

@@ -1,8 +1,8 @@
 //! What the supervisor reports from its records: the `ehsctl status` answer and the
 //! streamed telemetry line.
 
-use ehs_socket::{FaultInfo, Status, TelemetryLine};
 use ehs_safety::{FaultKind, StopCategory};
+use ehs_socket::{FaultInfo, Status, TelemetryLine};
 
 use super::Daemon;
 use ehs_loop::telemetry::CycleRecord;

@@ -10,9 +10,9 @@ use anyhow::{Context, Result};
 use crossbeam_channel::Receiver;
 use ehs_can::CanBus;
 use ehs_config::Config;
-use ehs_socket::{Access, Limits, Server, TelemetryLine};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
+use ehs_socket::{Access, Limits, Server, TelemetryLine};
 use tracing::{error, info, warn};
 
 use crate::control_socket::{Pending, SocketHandler};

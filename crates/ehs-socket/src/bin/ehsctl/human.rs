@@ -2,8 +2,8 @@
 
 use std::fmt::Write as _;
 
-use ehs_socket::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
 use ehs_safety::LimitsParams;
+use ehs_socket::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
 use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 
 use crate::printable::printable;

@@ -15,18 +15,21 @@ use std::panic::{self, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::thread::Scope;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use crate::server::clock::Moment;
 
 use nix::errno::Errno;
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use tracing::{debug, error, warn};
 
+use super::Handler;
 use super::access::{Access, Peer};
 use super::audit::Refusals;
+use super::clock::ServerClock;
 use super::connection::{Conn, Phase};
 use super::limits::{Admission, Admit, ESTOP_GRACE, Limits};
 use super::worker::{self, Done, Wake, Wakeup};
-use super::{Clock, Handler};
 use crate::{MAX_UPLOAD_BYTES, TelemetryLine};
 
 /// Longest wait in `poll`, so that the shutdown flag and an injected clock are seen.
@@ -51,7 +54,7 @@ struct Ready {
 pub(crate) struct Setup<'a> {
     pub(crate) listener: &'a UnixListener,
     pub(crate) shutdown: &'a AtomicBool,
-    pub(crate) clock: &'a dyn Clock,
+    pub(crate) clock: &'a ServerClock,
     pub(crate) access: &'a Access,
     pub(crate) limits: Limits,
 }
@@ -69,7 +72,7 @@ pub(crate) struct EventLoop<'a, 'scope, 'env, H> {
     wakeup: Wakeup,
     done_tx: Sender<Done>,
     done_rx: Receiver<Done>,
-    accept_paused_until: Option<Instant>,
+    accept_paused_until: Option<Moment>,
     /// Connections closed with a request still with their worker, by id: their uid's
     /// turn is held until the handler returns.
     orphans: HashMap<u64, u32>,
@@ -114,10 +117,10 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
 
     /// One turn: wait for something to do, then do it.
     fn turn(&mut self) -> io::Result<()> {
-        let now = self.setup.clock.now();
+        let now = Moment::now(self.setup.clock);
         let timeout = self.poll_timeout(now);
         let ready = self.poll(now, timeout)?;
-        let now = self.setup.clock.now();
+        let now = Moment::now(self.setup.clock);
         if ready.woken {
             self.wakeup.drain();
         }
@@ -135,7 +138,7 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 
     /// Polls the listener, the wake-up socket and every connection.
-    fn poll(&self, now: Instant, timeout: Duration) -> io::Result<Ready> {
+    fn poll(&self, now: Moment, timeout: Duration) -> io::Result<Ready> {
         let listen = self.accept_paused_until.is_none_or(|t| now >= t);
         let mut fds = Vec::with_capacity(self.conns.len() + 2);
         let listener_events = if listen {
@@ -177,7 +180,7 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 
     /// Until the earliest deadline of any connection, at most [`POLL_SLICE`].
-    fn poll_timeout(&self, now: Instant) -> Duration {
+    fn poll_timeout(&self, now: Moment) -> Duration {
         let timeout = self.setup.limits.idle_timeout;
         let deadlines = self.conns.values().flat_map(|c| {
             let phase = match &c.phase {
@@ -195,7 +198,7 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 
     /// Accepts what is waiting (a batch per turn).
-    fn accept(&mut self, now: Instant) {
+    fn accept(&mut self, now: Moment) {
         for _ in 0..ACCEPT_BATCH {
             match self.setup.listener.accept() {
                 Ok((stream, _)) => self.admit(stream, now),
@@ -215,7 +218,7 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 
     /// Admits a new connection within the limits, and reads what it has sent already.
-    fn admit(&mut self, stream: UnixStream, now: Instant) {
+    fn admit(&mut self, stream: UnixStream, now: Moment) {
         let peer = match stream
             .set_nonblocking(true)
             .and_then(|()| Peer::of(&stream))
@@ -251,7 +254,7 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 
     /// Reads, runs and answers what connection `id` is ready for.
-    fn serve_io(&mut self, id: u64, revents: PollFlags, now: Instant) {
+    fn serve_io(&mut self, id: u64, revents: PollFlags, now: Moment) {
         let Some(conn) = self.conns.get_mut(&id) else {
             return;
         };

@@ -6,7 +6,9 @@
 //!
 //! [`Limits`]: super::Limits
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use crate::server::clock::Moment;
 
 use tracing::warn;
 
@@ -21,7 +23,7 @@ const INTERNAL_ERROR: &str = "internal error in ehsd (see its log); closing";
 
 impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     /// Runs the complete lines of connection `id` while it may take more.
-    pub(super) fn take_lines(&mut self, id: u64, now: Instant) {
+    pub(super) fn take_lines(&mut self, id: u64, now: Moment) {
         loop {
             let Some(conn) = self.conns.get_mut(&id) else {
                 return;
@@ -50,7 +52,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     }
 
     /// The one request of a connection over a limit: an `estop` runs, nothing else.
-    fn refused_request(&mut self, id: u64, request: Result<Request, RequestError>, now: Instant) {
+    fn refused_request(&mut self, id: u64, request: Result<Request, RequestError>, now: Moment) {
         let answer = match request {
             Ok(Request::Estop) => self.estop(id),
             _ => match &self.conns[&id].phase {
@@ -65,7 +67,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     }
 
     /// Queues (or, for `estop`, runs) one request of a served connection.
-    fn request(&mut self, id: u64, request: Result<Request, RequestError>, now: Instant) {
+    fn request(&mut self, id: u64, request: Result<Request, RequestError>, now: Moment) {
         let job = match request {
             Err(e) => {
                 let uid = self.conns[&id].peer.uid;
@@ -112,7 +114,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
 
     /// Works through connection `id`'s queue until a request is with its worker or
     /// waits for a turn.
-    pub(super) fn advance(&mut self, id: u64, now: Instant) {
+    pub(super) fn advance(&mut self, id: u64, now: Moment) {
         let Some(conn) = self.conns.get_mut(&id) else {
             return;
         };
@@ -180,7 +182,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
 
     /// Takes the workers' answers and sends them in their turn; the turns they held
     /// pass on.
-    pub(super) fn collect_answers(&mut self, now: Instant) {
+    pub(super) fn collect_answers(&mut self, now: Moment) {
         while let Ok((id, answer)) = self.done_rx.try_recv() {
             let Some(conn) = self.conns.get_mut(&id) else {
                 if let Some(uid) = self.orphans.remove(&id) {
@@ -210,7 +212,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     }
 
     /// Passes each ended turn to the connection of its uid that has waited longest.
-    pub(super) fn hand_on_turns(&mut self, now: Instant) {
+    pub(super) fn hand_on_turns(&mut self, now: Moment) {
         while let Some(uid) = self.handoffs.pop() {
             let Some(next) = self.admission.end_turn(uid) else {
                 continue;

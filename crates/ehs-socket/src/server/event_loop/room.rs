@@ -4,7 +4,7 @@
 //! what the client has sent already: an `estop` in it runs, and a complete request
 //! keeps the connection (it is answered instead).
 
-use std::time::Instant;
+use crate::server::clock::Moment;
 
 use tracing::debug;
 
@@ -19,7 +19,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     /// for at least [`QUIET_GRACE`] (nothing queued, running or unsent, not
     /// streaming), with a last line saying why; failing that, `uid`'s own. With none
     /// such, nothing is closed.
-    pub(super) fn make_room_for(&mut self, uid: u32, now: Instant) {
+    pub(super) fn make_room_for(&mut self, uid: u32, now: Moment) {
         let heaviest = self.admission.heaviest(uid);
         for victim in [heaviest, uid] {
             if self.close_quiet_longest(victim, now) {
@@ -30,8 +30,8 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
 
     /// Closes `victim`'s connection quiet longest, if one has been for [`QUIET_GRACE`]
     /// once what it sent is read; true if one was (or had gone).
-    fn close_quiet_longest(&mut self, victim: u32, now: Instant) -> bool {
-        let mut quiet: Vec<(Instant, u64)> = self
+    fn close_quiet_longest(&mut self, victim: u32, now: Moment) -> bool {
+        let mut quiet: Vec<(Moment, u64)> = self
             .conns
             .iter()
             .filter(|(_, c)| {
@@ -69,7 +69,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
 
     /// Reads what connection `id`'s client has sent and runs its complete lines (an
     /// e-stop at once), so that closing it loses nothing already sent.
-    pub(super) fn drain(&mut self, id: u64, now: Instant) {
+    pub(super) fn drain(&mut self, id: u64, now: Moment) {
         let Some(conn) = self.conns.get_mut(&id) else {
             return;
         };
@@ -88,7 +88,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
 
     /// Closes the connection over a limit kept longest (with its reason, after running
     /// an e-stop it sent), to make room for a newer one's e-stop.
-    pub(super) fn evict_oldest_refused(&mut self, now: Instant) {
+    pub(super) fn evict_oldest_refused(&mut self, now: Moment) {
         let oldest = self
             .conns
             .iter()
@@ -109,7 +109,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
     }
 
     /// Timeouts, telemetry samples and output, for every connection.
-    pub(super) fn run_timers(&mut self, now: Instant) {
+    pub(super) fn run_timers(&mut self, now: Moment) {
         let timeout = self.setup.limits.idle_timeout;
         let due: Vec<u64> = self
             .conns
