@@ -15,25 +15,25 @@
 //! links pass the decoded values and status bits on unchanged.
 //!
 //! Files: `link.rs` is what both ends share, `controller.rs` and `node.rs`
-//! what is particular to each; `inbox.rs` routes received frames to their
+//! what is particular to each; `receivers.rs` routes received frames to their
 //! receivers, `outbox.rs` keeps the alive counters of the sent streams,
 //! `estops.rs` the e-stops received.
 
 mod controller;
 mod error;
 mod estops;
-mod inbox;
 mod link;
 mod node;
 mod outbox;
+mod receivers;
 mod role;
 mod stamped;
 
 pub use controller::{ControllerEnd, ControllerLink, ControllerPoll, controller_receive_ids};
 pub use error::LinkError;
-pub use inbox::LinkCounters;
 pub use link::Link;
 pub use node::{JointNodeEnd, JointNodeLink, NodePoll, joint_receive_ids};
+pub use receivers::LinkCounters;
 pub use role::Role;
 pub use stamped::Stamped;
 

@@ -11,8 +11,8 @@ use ehs_protocol::{
 };
 
 use crate::estops::{self, EStops};
-use crate::inbox::{Inbox, LinkCounters};
 use crate::outbox::Outbox;
+use crate::receivers::{LinkCounters, StreamReceivers};
 use crate::role::{RX_STREAMS, Role, TX_STREAMS};
 use crate::{LinkError, MAX_FRAMES_PER_POLL, Stamped};
 
@@ -24,7 +24,7 @@ use crate::{LinkError, MAX_FRAMES_PER_POLL, Stamped};
 pub struct Link<B, R> {
     bus: B,
     cfg: ProtocolConfig,
-    inbox: Inbox<RX_STREAMS>,
+    receivers: StreamReceivers<RX_STREAMS>,
     outbox: Outbox<TX_STREAMS>,
     estops: EStops,
     /// The role's newest peer data.
@@ -48,7 +48,7 @@ impl<B: CanBus, R: Role> Link<B, R> {
         Ok(Self {
             bus,
             cfg: *cfg,
-            inbox: Inbox::new(R::RX, cfg),
+            receivers: StreamReceivers::new(R::RX, cfg),
             outbox: Outbox::new(R::TX, cfg),
             estops: EStops::default(),
             end: R::default(),
@@ -69,13 +69,13 @@ impl<B: CanBus, R: Role> Link<B, R> {
                 Ok(Some(frame)) => frame,
                 Ok(None) => return drain,
                 Err(error) => {
-                    self.inbox.note_bus_error();
+                    self.receivers.note_bus_error();
                     drain.bus_error = Some(error);
                     return drain;
                 }
             };
             drain.frames += 1;
-            let Some(reception) = self.inbox.route(&frame) else {
+            let Some(reception) = self.receivers.route(&frame) else {
                 drain.rejected += 1;
                 continue;
             };
@@ -92,7 +92,7 @@ impl<B: CanBus, R: Role> Link<B, R> {
                 None => {}
             }
         }
-        self.inbox.note_truncated();
+        self.receivers.note_truncated();
         drain.truncated = true;
         drain
     }
@@ -125,7 +125,7 @@ impl<B: CanBus, R: Role> Link<B, R> {
     /// Sends this end's heartbeat; the error counters come from this link's
     /// receivers, the error-passive flag from the bus state.
     pub fn send_heartbeat(&mut self, state: NodeState, fault: FaultCode) -> Result<(), LinkError> {
-        let (bad_crc_count, lost_count, sequence_error_count) = self.inbox.heartbeat_counts();
+        let (bad_crc_count, lost_count, sequence_error_count) = self.receivers.heartbeat_counts();
         let error_passive = self.bus.state() == BusState::ErrorPassive;
         self.transmit(&Message::Heartbeat(Heartbeat {
             node: R::NODE,
@@ -159,17 +159,17 @@ impl<B: CanBus, R: Role> Link<B, R> {
 
     /// Per-class counts of a received stream; `None` if not received here.
     pub fn counters(&self, stream: Stream) -> Option<RxCounters> {
-        self.inbox.counters(stream)
+        self.receivers.counters(stream)
     }
 
     /// Per-class counts summed over every received stream.
     pub fn rx_totals(&self) -> RxCounters {
-        self.inbox.totals()
+        self.receivers.totals()
     }
 
     /// Frames no receiver took, and poll statistics.
     pub fn link_counters(&self) -> LinkCounters {
-        self.inbox.link_counters()
+        self.receivers.link_counters()
     }
 
     /// Frames of `stream` put on the bus; `None` if not sent here.

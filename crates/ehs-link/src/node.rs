@@ -8,8 +8,8 @@ use ehs_protocol::{
     ValveCommand, ValveMode,
 };
 
-use crate::inbox::receive_ids;
 use crate::link::Link;
+use crate::receivers::receive_ids;
 use crate::role::{RX_STREAMS, Role, TX_STREAMS};
 use crate::{LinkError, Stamped};
 

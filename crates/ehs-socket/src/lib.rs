@@ -8,7 +8,7 @@
 //!   group, stale files, nothing followed) and serves them on non-real-time threads
 //!   through a [`Handler`] the daemon implements; who may send which request
 //!   ([`Access`], from the peer's `SO_PEERCRED`) and how much one client may hold
-//!   ([`Limits`]).
+//!   ([`SocketLimits`]).
 //! * [`Client`]: the blocking client `ehsctl` uses, and [`send_estop`]; both believe
 //!   only a daemon they may take for ehsd ([`ClientError::Untrusted`]).
 //!
@@ -57,10 +57,10 @@ pub use protocol::{
 };
 pub use server::{
     Access, AccessError, BindError, CLIENT_TIMEOUT, Clock, DEFAULT_CONNECTIONS_PER_UID,
-    ESTOP_GRACE, Handler, Limits, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS,
-    MAX_TELEMETRY_STREAMS_PER_UID, OperatorGroup, Peer, QUIET_GRACE, Server, SystemClock,
+    ESTOP_GRACE, Handler, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID,
+    OperatorGroup, Peer, QUIET_GRACE, Server, SocketLimits, SystemClock,
 };
-pub use status::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
+pub use status::{FaultInfo, Percentiles, Status, TelemetryLine, WarningInfo};
 
 /// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).
 pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";

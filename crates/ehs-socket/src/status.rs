@@ -26,7 +26,7 @@ pub struct FaultInfo {
 /// Percentiles of a timing histogram, microseconds: the daemon's one latency type
 /// (`ehs_telemetry::Percentiles`, the same JSON in the summary, the selftest and the
 /// recording's `/latency`).
-pub use ehs_telemetry::Percentiles as Summary;
+pub use ehs_telemetry::Percentiles;
 
 /// The payload of a status response. Measurements that are unavailable (no valid
 /// sensor frame yet) are NaN, carried as JSON `null`.
@@ -55,9 +55,9 @@ pub struct Status {
     /// recommended); None if never since start.
     pub last_reload: Option<String>,
     /// Control-thread wake-up latency (actual minus scheduled wake-up), µs.
-    pub wakeup_latency_us: Summary,
+    pub wakeup_latency_us: Percentiles,
     /// Control-cycle execution time, µs.
-    pub exec_time_us: Summary,
+    pub exec_time_us: Percentiles,
     /// Measured joint angle, degrees.
     #[serde(deserialize_with = "nan_if_null")]
     pub theta_deg: f64,

@@ -18,7 +18,7 @@ use common::{
     response,
 };
 use ehs_socket::{
-    Access, ESTOP_GRACE, Limits, MAX_CONNECTIONS, QUIET_GRACE, Request, Response, send_estop,
+    Access, ESTOP_GRACE, MAX_CONNECTIONS, QUIET_GRACE, Request, Response, SocketLimits, send_estop,
 };
 
 /// Long enough that no connection of these tests reaches its idle timeout.
@@ -205,7 +205,7 @@ fn with_the_flooders_connections_all_busy_a_uid_makes_room_from_its_own() {
         let operators = Access::new(vec![0, other_uid::NOBODY], None);
         server
             .with_clock(server_clock)
-            .with_limits(Limits {
+            .with_limits(SocketLimits {
                 connections_per_uid: 8,
                 idle_timeout: IDLE,
             })

@@ -1,10 +1,10 @@
 //! The protocol's wire forms, round trips and rejections.
 
 use super::*;
-use crate::status::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
+use crate::status::{FaultInfo, Percentiles, Status, TelemetryLine, WarningInfo};
 
-fn summary(base: f64) -> Summary {
-    Summary {
+fn summary(base: f64) -> Percentiles {
+    Percentiles {
         p50: base,
         p99: base * 2.0,
         p999: base * 3.0,

@@ -30,7 +30,7 @@ pub const ESTOP_GRACE: Duration = Duration::from_millis(100);
 
 /// The server's per-client limits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Limits {
+pub struct SocketLimits {
     /// Requests of one uid with the handler at once (at least 1): the requests of its
     /// other connections wait their turn, in the order they were read. (The name is
     /// the configuration key's, `[daemon] socket_connections_per_uid`; connections
@@ -42,7 +42,7 @@ pub struct Limits {
     pub idle_timeout: Duration,
 }
 
-impl Default for Limits {
+impl Default for SocketLimits {
     fn default() -> Self {
         Self {
             connections_per_uid: DEFAULT_CONNECTIONS_PER_UID,
@@ -137,7 +137,7 @@ impl Admission {
 
     /// Takes a turn with the handler for connection `id` of `uid`, or queues it for
     /// the next free one (false: [`Admission::end_turn`] hands it over later).
-    pub(crate) fn take_turn(&mut self, uid: u32, id: u64, limits: &Limits) -> bool {
+    pub(crate) fn take_turn(&mut self, uid: u32, id: u64, limits: &SocketLimits) -> bool {
         let turns = self.turns.entry(uid).or_default();
         if turns.running < limits.connections_per_uid.max(1) && turns.waiting.is_empty() {
             turns.running += 1;
@@ -208,10 +208,10 @@ fn decrement(counts: &mut HashMap<u32, usize>, uid: u32) {
 mod tests {
     use super::*;
 
-    fn limits(per_uid: usize) -> Limits {
-        Limits {
+    fn limits(per_uid: usize) -> SocketLimits {
+        SocketLimits {
             connections_per_uid: per_uid,
-            ..Limits::default()
+            ..SocketLimits::default()
         }
     }
 

@@ -3,7 +3,7 @@
 //! One I/O thread polls every connection (nonblocking, each with its own buffers), so
 //! no client waits on another: a silent or slow client holds only its own connection.
 //! Requests for the handler run on a thread of their connection's own ([`worker`]),
-//! each when its uid has a turn free ([`Limits`]); `estop` runs on the I/O thread as
+//! each when its uid has a turn free ([`SocketLimits`]); `estop` runs on the I/O thread as
 //! soon as its line is read. Each connection's peer credentials (`SO_PEERCRED`) decide
 //! what it may ask ([`Access`]); operator commands and refusals go in the audit trail
 //! ([`audit`]). Beside it, the e-stop socket has a thread of its own ([`estop`]).
@@ -32,8 +32,8 @@ pub use access::{Access, AccessError, OperatorGroup, Peer};
 pub use bind::BindError;
 pub use clock::{Clock, ServerClock, SystemClock};
 pub use limits::{
-    CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, ESTOP_GRACE, Limits, MAX_CONNECTIONS,
-    MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, QUIET_GRACE,
+    CLIENT_TIMEOUT, DEFAULT_CONNECTIONS_PER_UID, ESTOP_GRACE, MAX_CONNECTIONS,
+    MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID, QUIET_GRACE, SocketLimits,
 };
 
 use crate::{Request, Response, TelemetryLine};
@@ -76,7 +76,7 @@ impl<T: Handler + ?Sized> Handler for &T {
 pub struct Server {
     bound: Bound,
     access: Access,
-    limits: Limits,
+    limits: SocketLimits,
     clock: Arc<ServerClock>,
 }
 
@@ -102,7 +102,7 @@ impl Server {
     /// membership of it).
     ///
     /// Operators are root and this process's effective uid until [`Self::with_access`]
-    /// says otherwise; the limits are [`Limits::default`].
+    /// says otherwise; the limits are [`SocketLimits::default`].
     pub fn bind(
         path: impl AsRef<Path>,
         mode: u32,
@@ -113,7 +113,7 @@ impl Server {
         Ok(Self {
             bound,
             access,
-            limits: Limits::default(),
+            limits: SocketLimits::default(),
             clock: Arc::new(SystemClock),
         })
     }
@@ -126,8 +126,8 @@ impl Server {
     }
 
     /// Sets the per-client limits.
-    pub fn with_limits(mut self, limits: Limits) -> Self {
-        self.limits = Limits {
+    pub fn with_limits(mut self, limits: SocketLimits) -> Self {
+        self.limits = SocketLimits {
             connections_per_uid: limits.connections_per_uid.max(1),
             idle_timeout: limits.idle_timeout.max(std::time::Duration::from_millis(1)),
         };
@@ -159,7 +159,7 @@ impl Server {
     /// in order. A request that cannot be parsed gets an error and the connection is
     /// closed; so does a connection without a complete request within the idle
     /// timeout. A request for the handler waits while its uid has
-    /// [`Limits::connections_per_uid`] of them running, and is never refused for it.
+    /// [`SocketLimits::connections_per_uid`] of them running, and is never refused for it.
     /// With [`MAX_CONNECTIONS`] open, a new connection makes room by closing one quiet
     /// for [`QUIET_GRACE`] of the uid holding the most; with none such it may still
     /// send an `estop` within 100 ms, and anything else is told that the daemon is

@@ -13,7 +13,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use ehs_socket::{
-    Clock, FaultInfo, Handler, Limits, Request, Response, Server, Status, Summary, TelemetryLine,
+    Clock, FaultInfo, Handler, Percentiles, Request, Response, Server, SocketLimits, Status,
+    TelemetryLine,
 };
 
 pub const ARM_REFUSAL: &str =
@@ -119,13 +120,13 @@ pub fn status() -> Status {
         trajectory: "sine".into(),
         config_path: "/etc/ehsd/ehsd.toml".into(),
         last_reload: None,
-        wakeup_latency_us: Summary {
+        wakeup_latency_us: Percentiles {
             p50: 5.0,
             p99: 12.0,
             p999: 20.0,
             max: 31.0,
         },
-        exec_time_us: Summary {
+        exec_time_us: Percentiles {
             p50: 40.0,
             p99: 55.0,
             p999: 61.0,
@@ -344,7 +345,7 @@ pub fn on_manual_clock(timeout: Duration, per_uid: usize) -> (TestServer, Arc<Ma
     let clock = ManualClock::new();
     let server_clock = clock.clone();
     let server = TestServer::start_with(move |server| {
-        server.with_clock(server_clock).with_limits(Limits {
+        server.with_clock(server_clock).with_limits(SocketLimits {
             connections_per_uid: per_uid,
             idle_timeout: timeout,
         })

@@ -23,7 +23,7 @@ use lock::InstanceLock;
 use run_record::RunRecord;
 use signals::{SignalEvent, SignalEvents};
 use sinks::Sinks;
-use summary::Summary;
+use summary::RunSummary;
 use threads::{ControlThread, SocketThread};
 
 pub mod backend;
@@ -206,7 +206,7 @@ impl Daemon {
     /// measured on the records' clock (the control clock: simulated time on the sim
     /// backend, so that a run's result does not depend on the machine's speed), from the
     /// start of the trajectory.
-    pub fn run(&mut self, signals: &SignalEvents) -> Result<Summary> {
+    pub fn run(&mut self, signals: &SignalEvents) -> Result<RunSummary> {
         let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
         let end_s = match self.options.duration_s {
             Some(duration_s) => {
@@ -374,7 +374,7 @@ impl Daemon {
     }
 
     /// Controlled stop (valve ramped to zero), then ends the threads; the summary.
-    fn shutdown(&mut self) -> Result<Summary> {
+    fn shutdown(&mut self) -> Result<RunSummary> {
         let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
         if matches!(self.state(), StateCode::Running | StateCode::Holding) {
             self.command(Command::Stop)?;

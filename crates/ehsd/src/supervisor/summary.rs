@@ -41,7 +41,7 @@ pub const SUMMARY_SCHEMA_VERSION: u32 = 3;
 
 /// The `--summary` document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct Summary {
+pub struct RunSummary {
     /// [`SUMMARY_SCHEMA_VERSION`].
     pub schema_version: u32,
     /// RMS of (true angle - reference) while running after the blend and the first
@@ -82,7 +82,7 @@ pub struct Summary {
     pub sinks: BTreeMap<&'static str, serde_json::Value>,
 }
 
-impl Summary {
+impl RunSummary {
     /// The exit status of this run: [`exit::FAULTED`] if it ended with a latched fault
     /// or e-stop, else [`exit::SINK_LOST`] if a sink failed, else [`exit::CLEAN`].
     pub fn exit_status(&self) -> u8 {
@@ -98,9 +98,9 @@ impl Summary {
 
 impl Daemon {
     /// The summary of the run that ended in `final_state` with the deadline `counters`.
-    pub(super) fn summary(&self, counters: &CycleCounters, final_state: StateCode) -> Summary {
+    pub(super) fn summary(&self, counters: &CycleCounters, final_state: StateCode) -> RunSummary {
         let r = &self.record;
-        Summary {
+        RunSummary {
             schema_version: SUMMARY_SCHEMA_VERSION,
             rmse_deg: r.tracking().rms_deg(),
             max_abs_err_deg: r.tracking().peak_deg(),

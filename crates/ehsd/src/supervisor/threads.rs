@@ -12,7 +12,7 @@ use ehs_can::CanBus;
 use ehs_config::Config;
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
-use ehs_socket::{Access, Limits, Server, TelemetryLine};
+use ehs_socket::{Access, Server, SocketLimits, TelemetryLine};
 use tracing::{error, info, warn};
 
 use crate::control_socket::{Pending, SocketHandler};
@@ -130,7 +130,7 @@ pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThr
     let access = Access::for_daemon(operators)
         .context("[daemon] operator_group")
         .map_err(super::exit::refused)?;
-    let limits = Limits {
+    let limits = SocketLimits {
         connections_per_uid: daemon.socket_connections_per_uid,
         idle_timeout: Duration::from_secs_f64(daemon.socket_idle_timeout_s),
     };

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use ehs_safety::LimitsParams;
-use ehs_socket::{FaultInfo, Status, Summary, TelemetryLine, WarningInfo};
+use ehs_socket::{FaultInfo, Percentiles, Status, TelemetryLine, WarningInfo};
 use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 
 use crate::printable::printable;
@@ -169,7 +169,7 @@ fn fault(f: &FaultInfo) -> String {
     text
 }
 
-fn summary(s: &Summary) -> String {
+fn summary(s: &Percentiles) -> String {
     format!(
         "p50 {}  p99 {}  p99.9 {}  max {} us",
         num(s.p50, 1),
@@ -202,7 +202,7 @@ mod tests {
     use super::*;
 
     fn sample_status() -> Status {
-        let summary = Summary {
+        let summary = Percentiles {
             p50: 8.3,
             p99: 21.0,
             p999: 35.5,

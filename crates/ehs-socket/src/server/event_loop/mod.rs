@@ -28,7 +28,7 @@ use super::access::{Access, Peer};
 use super::audit::Refusals;
 use super::clock::ServerClock;
 use super::connection::{Conn, Phase};
-use super::limits::{Admission, Admit, ESTOP_GRACE, Limits};
+use super::limits::{Admission, Admit, ESTOP_GRACE, SocketLimits};
 use super::worker::{self, Done, Wake, Wakeup};
 use crate::{MAX_UPLOAD_BYTES, TelemetryLine};
 
@@ -56,7 +56,7 @@ pub(crate) struct Setup<'a> {
     pub(crate) shutdown: &'a AtomicBool,
     pub(crate) clock: &'a ServerClock,
     pub(crate) access: &'a Access,
-    pub(crate) limits: Limits,
+    pub(crate) limits: SocketLimits,
 }
 
 /// The loop's state.

@@ -1,10 +1,10 @@
 //! Requests on the I/O thread: lines taken from a connection's input, each answered at
 //! once (an e-stop, a refusal, a bad line) or queued for the connection's worker. A
-//! request for the handler needs one of its uid's turns ([`Limits`]): with all taken,
+//! request for the handler needs one of its uid's turns ([`SocketLimits`]): with all taken,
 //! it waits for the next, behind those of the uid's other connections that waited
 //! first, so that no flood of one uid refuses its newest request.
 //!
-//! [`Limits`]: super::Limits
+//! [`SocketLimits`]: super::SocketLimits
 
 use std::time::Duration;
 

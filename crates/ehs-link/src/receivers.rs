@@ -25,14 +25,14 @@ pub struct LinkCounters {
 
 /// The receivers of the `N` streams one endpoint listens to.
 #[derive(Clone, Debug)]
-pub(crate) struct Inbox<const N: usize> {
+pub(crate) struct StreamReceivers<const N: usize> {
     receivers: [Receiver; N],
     ids: [u16; N],
     cfg: ProtocolConfig,
     counters: LinkCounters,
 }
 
-impl<const N: usize> Inbox<N> {
+impl<const N: usize> StreamReceivers<N> {
     pub(crate) fn new(streams: [Stream; N], cfg: &ProtocolConfig) -> Self {
         Self {
             receivers: streams.map(|s| Receiver::new(s, cfg)),
