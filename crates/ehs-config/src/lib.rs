@@ -386,6 +386,25 @@ mod tests {
     }
 
     #[test]
+    fn the_control_stall_is_a_checked_key_with_the_real_time_default() {
+        assert_eq!(parse("").unwrap().daemon.control_stall_s, 0.1);
+        let c = parse("[daemon]\ncontrol_stall_s = 0.5\n").unwrap();
+        assert_eq!(c.daemon.control_stall_s, 0.5);
+        for bad in ["0.01", "61.0", "nan", "-1.0"] {
+            let e = parse(&format!("[daemon]\ncontrol_stall_s = {bad}\n")).unwrap_err();
+            assert_eq!(
+                e.reason,
+                format!(
+                    "[daemon] control_stall_s: must be in [0.02, 60] s, got {}",
+                    bad.parse::<f64>().unwrap()
+                ),
+                "{e}"
+            );
+            assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+        }
+    }
+
+    #[test]
     fn protocol_defaults_take_the_plants_rated_current() {
         let c = parse("[plant]\nrated_current = 0.02\ncurrent_limit = 0.02\n").unwrap();
         assert_eq!(c.protocol().rated_current_a, 0.02);

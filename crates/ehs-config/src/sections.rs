@@ -200,6 +200,11 @@ pub struct DaemonParams {
     pub socket_connections_per_uid: usize,
     /// How long a connection may go without a complete request before it is closed, s.
     pub socket_idle_timeout_s: f64,
+    /// How long the control thread's heartbeat (bumped every period) may stand still before
+    /// the supervisor ends the daemon, so that systemd restarts it disabled, s. The default
+    /// suits a SCHED_FIFO control thread on a real-time kernel (100 periods at 1 kHz); a
+    /// machine that stalls whole (a VM's host) needs more.
+    pub control_stall_s: f64,
 }
 
 impl Default for DaemonParams {
@@ -210,6 +215,7 @@ impl Default for DaemonParams {
             operator_group: String::new(),
             socket_connections_per_uid: 8,
             socket_idle_timeout_s: 2.0,
+            control_stall_s: 0.1,
         }
     }
 }
@@ -237,6 +243,14 @@ impl DaemonParams {
             return Err((
                 "socket_idle_timeout_s",
                 format!("must be in [0.1, 60] s, got {timeout}"),
+            ));
+        }
+        // At least two of the supervisor's 10 ms ticks; at most a minute.
+        let stall = self.control_stall_s;
+        if !(stall.is_finite() && (0.02..=60.0).contains(&stall)) {
+            return Err((
+                "control_stall_s",
+                format!("must be in [0.02, 60] s, got {stall}"),
             ));
         }
         Ok(())

@@ -6,10 +6,16 @@ mod rig;
 
 use std::path::Path;
 use std::process::Command;
-use std::time::Duration;
 
 use ehs_ctl::{Request, Response};
-use rig::process::Daemon;
+use rig::process::{Daemon, status_when};
+
+/// Control periods the daemon runs the trajectory before the reloads (0.5 s at 1 kHz).
+const RUN_CYCLES: u64 = 500;
+/// `--duration` of the timed run, s, and its control period (the default `[realtime]
+/// period_s`).
+const TIMED_S: f64 = 3.0;
+const PERIOD_S: f64 = 1e-3;
 
 /// A config for the sim backend in `dir`, with its telemetry CSV there. Deadline faults
 /// are relaxed: these tests are about the socket and reloads, and a shared machine
@@ -80,9 +86,11 @@ fn runs_reloads_estops_and_stops_through_its_socket() {
     d.ok(Request::Arm);
     d.wait_state("armed");
     d.ok(Request::Start { trajectory: None });
-    d.wait_state("running");
-    std::thread::sleep(Duration::from_millis(500));
-    let running = d.status();
+    let started = d.wait_state("running");
+    // The trajectory runs for RUN_CYCLES periods by the loop's own count, however slow
+    // the machine is.
+    let running = status_when(&d.socket, |s| s.cycles >= started.cycles + RUN_CYCLES);
+    assert_eq!(running.state, "running", "{running:?}");
     assert!(running.current_ma.abs() > 0.0, "{running:?}");
 
     // An invalid file is rejected with its line; the daemon keeps running on the old one.
@@ -194,7 +202,7 @@ fn a_timed_run_writes_its_summary_and_plots_into_new_directories() {
     let out = Command::new(env!("CARGO_BIN_EXE_ehsd"))
         .arg("--config")
         .arg(&cfg)
-        .args(["--duration", "3", "--summary"])
+        .args(["--duration", &TIMED_S.to_string(), "--summary"])
         .arg(&summary)
         .arg("--plots")
         .arg(&plots)
@@ -207,7 +215,10 @@ fn a_timed_run_writes_its_summary_and_plots_into_new_directories() {
     );
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
     assert_eq!(s["final_state"], "disabled", "{s}");
-    assert!(s["cycles"].as_u64().unwrap() > 1000, "{s}");
+    // The run lasted its duration on the loop's own schedule: the periods it ran plus
+    // the deadlines it skipped (a busy machine makes it skip, never end early).
+    let scheduled = s["cycles"].as_u64().unwrap() + s["missed_deadlines"].as_u64().unwrap();
+    assert!(scheduled as f64 >= TIMED_S / PERIOD_S, "{s}");
     assert!(s["rmse_deg"].as_f64().is_some_and(|e| e < 0.1), "{s}");
     // The summary is printed too.
     assert!(String::from_utf8_lossy(&out.stdout).contains("\"rmse_deg\""));

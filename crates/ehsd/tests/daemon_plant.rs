@@ -2,7 +2,9 @@
 //! timed runs of the gait with their summary, the telemetry CSV and the status over the
 //! socket (the estimates, the dead-time warnings), a reversed valve that trips, and the
 //! one-line errors for a bad plant file. What is asserted does not depend on how fast
-//! the machine is: the joint runs on simulated time, the waits are generous.
+//! the machine is: the joint runs on simulated time (one period per cycle), and each run
+//! lasts until the daemon's own status shows what the test needs (a count of cycles, a
+//! fault), not for an amount of wall time.
 
 mod rig;
 
@@ -50,15 +52,35 @@ plant_file = "{plant}"
     path
 }
 
-/// `ehsd --config CONFIG --duration S --summary DIR/summary.json`, started.
-fn timed_run(config: &Path, seconds: f64) -> Child {
+/// The `--duration` of a run, s: a bound never reached (each test ends its run).
+const RUN_BOUND_S: f64 = 600.0;
+
+/// `ehsd --config CONFIG --duration RUN_BOUND_S --summary DIR/summary.json`, started: it
+/// arms and runs the configured trajectory by itself.
+fn timed_run(config: &Path) -> Child {
     let summary = config.with_file_name("summary.json");
-    ehsd(config, &["--duration", &seconds.to_string(), "--summary"])
-        .arg(&summary)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("ehsd starts")
+    ehsd(
+        config,
+        &["--duration", &RUN_BOUND_S.to_string(), "--summary"],
+    )
+    .arg(&summary)
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("ehsd starts")
+}
+
+/// Lets the run go on until it has run `cycles` control periods (by its status), then
+/// ends it with SIGTERM (it stops the joint and writes its summary).
+fn stop_after(run: &Child, socket: &Path, cycles: u64) {
+    status_when(socket, |s| s.cycles >= cycles);
+    stop(run);
+}
+
+/// SIGTERM to the run.
+fn stop(run: &Child) {
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(run.id()).expect("pid"));
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("signal ehsd");
 }
 
 /// Waits for the run to end with the exit status `code` (0: clean; 3: ended with a
@@ -78,7 +100,7 @@ fn finish(mut child: Child, config: &Path, code: i32) -> (serde_json::Value, Str
 fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), "");
-    let run = timed_run(&cfg, 4.0);
+    let run = timed_run(&cfg);
     let socket = dir.path().join("ehsd.sock");
     let s = status_when(&socket, |s| {
         s.state == "running" && s.estimates.dead_time_s > 0.1
@@ -88,6 +110,8 @@ fn the_mismatched_plant_file_tracks_the_gait_and_reports_its_estimates() {
         s.divergence_deg.is_finite() && s.warnings.is_empty(),
         "{s:?}"
     );
+    // 4 s of the gait on the joint's clock.
+    stop_after(&run, &socket, 4000);
     let (summary, log) = finish(run, &cfg, 0);
     assert_eq!(summary["final_state"], "disabled", "{summary}");
     assert_eq!(summary["faults"], serde_json::json!([]), "{summary}");
@@ -131,7 +155,7 @@ fn a_dead_time_beyond_the_band_is_a_warning_in_the_log_the_status_and_the_summar
     )
     .unwrap();
     let cfg = config(dir.path(), &plant, "");
-    let run = timed_run(&cfg, 5.0);
+    let run = timed_run(&cfg);
     let socket = dir.path().join("ehsd.sock");
     let s = status_when(&socket, |s| s.warnings.len() == 2);
     let codes: Vec<u16> = s.warnings.iter().map(|w| w.code).collect();
@@ -140,6 +164,8 @@ fn a_dead_time_beyond_the_band_is_a_warning_in_the_log_the_status_and_the_summar
         s.estimates.dead_time_at_limit && s.state == "running",
         "{s:?}"
     );
+    // 5 s of the gait on the joint's clock.
+    stop_after(&run, &socket, 5000);
     let (summary, log) = finish(run, &cfg, 0);
     // A warning, not a trip; each logged once with its code.
     assert_eq!(summary["final_state"], "disabled", "{summary}");
@@ -164,7 +190,11 @@ fn a_reversed_valve_trips_the_daemon_and_is_logged_with_its_code() {
     let dir = tempfile::tempdir().unwrap();
     let extra = "reversed_valve_after_s = 3.0";
     let cfg = config(dir.path(), &shipped("sim-mismatched-plant.toml"), extra);
-    let (summary, log) = finish(timed_run(&cfg, 5.0), &cfg, 3);
+    let run = timed_run(&cfg);
+    let socket = dir.path().join("ehsd.sock");
+    status_when(&socket, |s| s.state == "faulted");
+    stop(&run);
+    let (summary, log) = finish(run, &cfg, 3);
     assert_eq!(summary["final_state"], "faulted", "{summary}");
     let fault = &summary["faults"][0];
     let t_s = fault["t_s"].as_f64().unwrap();

@@ -5,10 +5,12 @@
 
 mod rig;
 
-use std::time::Duration;
-
 use ehs_ctl::{Request, Response};
-use rig::process::{Daemon, shipped_sim, timed};
+use rig::process::{Daemon, shipped_sim, status_when, timed};
+
+/// Control periods the joint runs on after the refused reload (0.5 s at 1 kHz): the
+/// wild gains would have made it chatter within 100.
+const RUN_ON_CYCLES: u64 = 500;
 
 /// The gains of the report: a valve chattering at its limits within 100 ms.
 const WILD: &str = "[controller.smc]\nlambda1 = 1e8\nlambda2 = 1e5\nK = 1e8\nphi = 0\n";
@@ -32,8 +34,8 @@ fn a_reload_of_destabilising_gains_while_running_is_refused_and_the_joint_runs_o
         ),
         other => panic!("destabilising gains accepted: {other:?}"),
     }
-    std::thread::sleep(Duration::from_millis(500));
-    let s = d.status();
+    let refused = d.status();
+    let s = status_when(&d.socket, |s| s.cycles >= refused.cycles + RUN_ON_CYCLES);
     assert_eq!(s.state, "running", "{s:?}");
     assert_eq!(s.fault, None, "{s:?}");
     assert_eq!(s.last_reload, None, "{s:?}");

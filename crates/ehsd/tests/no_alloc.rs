@@ -7,6 +7,7 @@
 mod rig;
 
 use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
 
 use ehs_alloc_count::allocations;
 use ehs_loop::core::{Command, Timing};
@@ -96,7 +97,8 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
     });
     assert_eq!(old.outcome, Some(Ok(())));
     back.push(*old);
-    std::thread::sleep(std::time::Duration::from_millis(200));
+    run_periods(lp, 200);
+    assert_eq!(lp.state(), StateCode::Running, "retuned");
     lp.command(Command::Stop);
     lp.wait_for(StateCode::Disabled);
     let sine: std::sync::Arc<dyn ehs_trajectory::Trajectory> =
@@ -125,6 +127,21 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
     lp.wait_for(StateCode::EStopped);
     lp.reset();
     back
+}
+
+/// Waits until the loop has run `periods` more periods by its own count (the heartbeat
+/// it increments every period), however slow the machine is; at most 30 s.
+fn run_periods(lp: &Loop, periods: u64) {
+    let from = lp.shared.heartbeat.load(Ordering::Acquire);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while lp.shared.heartbeat.load(Ordering::Acquire) < from + periods {
+        assert!(
+            Instant::now() < deadline,
+            "the loop did not run {periods} periods within 30 s (state {:?})",
+            lp.state()
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }
 
 fn assert_nothing_allocated(counts: ThreadCounts) {

@@ -15,11 +15,18 @@ use rig::process::{Daemon, WAIT, ehsd, shipped_sim, timed};
 /// `ehsd::supervisor::exit::SINK_LOST` and `REFUSED`.
 const SINK_LOST: i32 = 4;
 const REFUSED: i32 = 78;
+/// `--duration` of the runs, s, and `config/sim.toml`'s control period (the default).
+const RUN_S: f64 = 3.0;
+const PERIOD_S: f64 = 1e-3;
 
 /// The run completed despite the lost sink: its cycles, a clean stop, the error named.
 fn completed_without_the_sink(code: Option<i32>, s: &serde_json::Value, log: &str, error: &str) {
     assert_eq!(code, Some(SINK_LOST), "{s}\n{log}");
-    assert!(s["cycles"].as_u64().unwrap_or(0) >= 2500, "{s}");
+    // To the end of --duration on the loop's own schedule: the periods it ran plus the
+    // deadlines it skipped (a busy machine makes it skip some, a lost sink must not end
+    // it early).
+    let scheduled = s["cycles"].as_u64().unwrap_or(0) + s["missed_deadlines"].as_u64().unwrap_or(0);
+    assert!(scheduled as f64 >= RUN_S / PERIOD_S, "{s}");
     // Stopped by the ramp to zero at the end of the run, nothing latched.
     assert_eq!(s["final_state"], "disabled", "{s}");
     assert_eq!(s["faults"], serde_json::json!([]), "{s}");
@@ -34,7 +41,7 @@ fn completed_without_the_sink(code: Option<i32>, s: &serde_json::Value, log: &st
 fn a_full_disk_under_the_csv_does_not_end_the_run() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = shipped_sim(dir.path(), "/dev/full", "");
-    let (code, s, log) = timed(&cfg, 3.0);
+    let (code, s, log) = timed(&cfg, RUN_S);
     completed_without_the_sink(code, &s, &log, "No space left on device");
 }
 
@@ -51,7 +58,7 @@ fn a_pipe_whose_reader_goes_away_does_not_end_the_run() {
         f.read_exact(&mut buf).unwrap();
     });
     let cfg = shipped_sim(dir.path(), &fifo.display().to_string(), "");
-    let (code, s, log) = timed(&cfg, 3.0);
+    let (code, s, log) = timed(&cfg, RUN_S);
     reader.join().unwrap();
     completed_without_the_sink(code, &s, &log, "Broken pipe");
 }

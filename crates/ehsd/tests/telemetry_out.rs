@@ -206,7 +206,15 @@ fn the_live_stream_reaches_a_listener_once_per_slot_of_the_daemons_clock() {
     let report = &s["sinks"]["UDP stream"];
     assert_eq!(report["send_errors"], 0, "{s}");
     assert_eq!(report["sent"].as_u64(), Some(got.len() as u64), "{s}");
-    assert!(got.len() > 100, "{}", got.len());
+    // One per 10 ms slot of the run's own clock (one period of 1 ms per cycle), however
+    // many cycles the machine managed in the wall time of the run.
+    let cycles = s["cycles"].as_u64().unwrap();
+    assert_eq!(s["telemetry_dropped"], 0, "{s}");
+    assert!(
+        (got.len() as u64).abs_diff(cycles / 10) <= 2,
+        "{} datagrams in {cycles} cycles",
+        got.len()
+    );
     let mut slots = Vec::new();
     for d in &got {
         let o = d.as_object().unwrap();
@@ -321,7 +329,10 @@ fn a_running_csv_over_the_disk_cap_is_a_lost_sink_and_control_goes_on() {
         "{s}"
     );
     assert_eq!(s["final_state"], "disabled", "{s}");
-    assert!(s["cycles"].as_u64().unwrap() > 500, "{s}");
+    // Control went on to the end of the second: the periods the loop ran plus the
+    // deadlines it skipped (1 ms each).
+    let scheduled = s["cycles"].as_u64().unwrap() + s["missed_deadlines"].as_u64().unwrap();
+    assert!(scheduled >= 1000, "{s}");
     let csv = std::fs::metadata(dir.path().join("telemetry.csv")).unwrap();
     assert!(csv.len() <= 1_000, "{} bytes", csv.len());
 }

@@ -1,6 +1,7 @@
 //! Builds the VM's initramfs: busybox, the CAN modules, the test binaries,
 //! the extra binaries and tools with their shared libraries, and an init
-//! script that sets up vcan0/vcan1, runs the tests and powers off.
+//! script that sets up vcan0/vcan1, runs the test binary the kernel command
+//! line names ([`TEST_ENV`]) and powers off.
 
 use std::fmt::Write as _;
 use std::fs;
@@ -17,6 +18,13 @@ use crate::report::MARKER;
 
 /// Where the guest finds the extra binaries.
 const EXTRA_DIR: &str = "/usr/local/bin";
+
+/// The kernel command line's `EHS_VCAN_TEST=NAME` names the test binary a boot
+/// runs (the kernel hands such unknown parameters to init as its environment).
+pub const TEST_ENV: &str = "EHS_VCAN_TEST";
+/// The line, before `DONE`, that gives the guest's uptime in seconds: its own
+/// (virtual) time since the boot.
+pub const UPTIME_LINE: &str = "guest uptime s: ";
 
 /// A host tool copied into the guest at its host path, passed to the tests in `env`.
 pub struct Tool {
@@ -155,14 +163,19 @@ fn init_script(env: &[(&str, PathBuf)], tests: &[&str]) -> anyhow::Result<String
         script,
         "\"${SETUP_ENV}\" vcan0 vcan1 || fatal 'cannot create vcan0 and vcan1'"
     )?;
-    for test in tests {
-        writeln!(
-            script,
-            "echo '{MARKER} BEGIN {test}'\n\
-             /tests/{test} --test-threads=1 --color=never\n\
-             echo \"{MARKER} END {test} $?\""
-        )?;
-    }
+    writeln!(
+        script,
+        "case \"${TEST_ENV}\" in\n  {}) ;;\n  *) fatal \"no test binary '${TEST_ENV}' \
+         (kernel command line {TEST_ENV}=NAME)\";;\nesac\n\
+         echo \"{MARKER} BEGIN ${TEST_ENV}\"\n\
+         \"/tests/${TEST_ENV}\" --test-threads=1 --color=never\n\
+         echo \"{MARKER} END ${TEST_ENV} $?\"\n\
+         read -r uptime idle < /proc/uptime\n\
+         echo \"{UPTIME_LINE}$uptime\"\n\
+         echo \"guest CPU time, 10 ms units (user nice system idle iowait irq softirq): \
+         $(head -n 1 /proc/stat)\"",
+        tests.join("|")
+    )?;
     writeln!(script, "echo '{MARKER} DONE'\noff")?;
     Ok(script)
 }
@@ -253,7 +266,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn init_script_loads_modules_in_order_and_frames_each_test() {
+    fn init_script_loads_modules_in_order_and_frames_the_named_test() {
         let env = [
             (SETUP_ENV, PathBuf::from("/usr/local/bin/ehs-vcan-setup")),
             ("EHS_CANDUMP", PathBuf::from("/usr/bin/candump")),
@@ -272,11 +285,14 @@ mod tests {
         assert!(position("can-dev.ko ||") < position("insmod /lib/modules/vcan.ko"));
         assert!(position("vcan.ko ||") < position("\"$EHS_VCAN_SETUP_BIN\" vcan0 vcan1"));
         assert!(script.contains("export EHS_CANDUMP=/usr/bin/candump\n"));
+        assert!(script.contains("case \"$EHS_VCAN_TEST\" in\n  vcan|closed_loop) ;;\n"));
         assert!(script.contains(
-            "echo 'EHS-VCAN BEGIN vcan'\n/tests/vcan --test-threads=1 --color=never\necho \"EHS-VCAN END vcan $?\"\n"
+            "echo \"EHS-VCAN BEGIN $EHS_VCAN_TEST\"\n\"/tests/$EHS_VCAN_TEST\" --test-threads=1 \
+             --color=never\necho \"EHS-VCAN END $EHS_VCAN_TEST $?\"\n"
         ));
-        assert!(position("BEGIN vcan'") < position("BEGIN closed_loop'"));
-        assert!(position("BEGIN closed_loop'") < position("EHS-VCAN DONE"));
+        assert!(position("vcan.ko ||") < position("BEGIN $EHS_VCAN_TEST"));
+        assert!(position("END $EHS_VCAN_TEST") < position("guest uptime s: $uptime"));
+        assert!(position("guest uptime s: $uptime") < position("EHS-VCAN DONE"));
         assert!(script.trim_end().ends_with("off"));
     }
 

@@ -2,6 +2,7 @@
 //! a cache directory.
 
 use std::fs;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -20,6 +21,108 @@ pub struct Kernel {
     pub package: String,
     pub vmlinuz: PathBuf,
     pub modules: Vec<PathBuf>,
+}
+
+impl Kernel {
+    /// The image to boot: the uncompressed ELF inside `vmlinuz` (unpacked into
+    /// `vmlinux` beside it, once) if it has a PVH entry, which QEMU boots
+    /// directly, else `vmlinuz`. Under TCG with virtual time the guest's own
+    /// decompression of its kernel took about half the wall time of a boot.
+    pub fn image(&self) -> anyhow::Result<PathBuf> {
+        let vmlinux = self.vmlinuz.with_file_name("vmlinux");
+        if vmlinux.exists() {
+            return Ok(vmlinux);
+        }
+        let bz = fs::read(&self.vmlinuz)
+            .with_context(|| format!("cannot read {}", self.vmlinuz.display()))?;
+        let Some(elf) = unpack_bzimage(&bz)? else {
+            return Ok(self.vmlinuz.clone());
+        };
+        let partial = vmlinux.with_extension(format!("partial-{}", std::process::id()));
+        fs::write(&partial, elf).with_context(|| format!("cannot write {}", partial.display()))?;
+        fs::rename(&partial, &vmlinux)
+            .with_context(|| format!("cannot rename {}", partial.display()))?;
+        Ok(vmlinux)
+    }
+}
+
+/// The ELF kernel in a bzImage compressed with xz (Debian's) or gzip, if it has a
+/// PVH entry note; `None` otherwise.
+fn unpack_bzimage(bz: &[u8]) -> anyhow::Result<Option<Vec<u8>>> {
+    let formats: [(&[u8], &str, &[&str]); 2] = [
+        (b"\xfd7zXZ\x00", "xz", &["-dc", "--single-stream"]),
+        (b"\x1f\x8b\x08\x00", "gzip", &["-dc"]),
+    ];
+    for (magic, tool, args) in formats {
+        let Some(at) = bz.windows(magic.len()).position(|w| w == magic) else {
+            continue;
+        };
+        let mut child = Command::new(tool)
+            .args(args)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .with_context(|| format!("cannot run {tool}"))?;
+        let mut stdin = child.stdin.take().context("stdin")?;
+        let payload = bz[at..].to_vec();
+        // Written from a thread: the tool's output would fill its pipe first.
+        let writer = std::thread::spawn(move || stdin.write_all(&payload));
+        let output = child.wait_with_output()?;
+        // gzip exits 2 for the bzImage's trailing bytes ("trailing garbage ignored").
+        let _ = writer.join();
+        if has_pvh_note(&output.stdout) {
+            return Ok(Some(output.stdout));
+        }
+    }
+    Ok(None)
+}
+
+/// Whether `elf` is a 64-bit little-endian ELF with a Xen `PHYS32_ENTRY` note
+/// (type 18), the PVH entry point QEMU boots an uncompressed kernel through.
+fn has_pvh_note(elf: &[u8]) -> bool {
+    let u16_at = |at: usize| {
+        elf.get(at..at + 2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+    };
+    let u32_at = |at: usize| {
+        elf.get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let u64_at = |at: usize| {
+        elf.get(at..at + 8)
+            .and_then(|b| b.try_into().ok())
+            .map(u64::from_le_bytes)
+    };
+    if elf.get(..6) != Some(b"\x7fELF\x02\x01".as_slice()) {
+        return false;
+    }
+    let (Some(phoff), Some(phentsize), Some(phnum)) = (u64_at(0x20), u16_at(0x36), u16_at(0x38))
+    else {
+        return false;
+    };
+    (0..usize::from(phnum)).any(|i| {
+        let header = usize::try_from(phoff).unwrap_or(usize::MAX) + i * usize::from(phentsize);
+        // PT_NOTE: walk its notes (namesz, descsz, type, name, desc; 4-byte aligned).
+        let (Some(4), Some(offset), Some(size)) =
+            (u32_at(header), u64_at(header + 8), u64_at(header + 32))
+        else {
+            return false;
+        };
+        let (mut at, end) = (offset as usize, (offset + size) as usize);
+        while at + 12 <= end {
+            let (Some(namesz), Some(descsz), Some(kind)) =
+                (u32_at(at), u32_at(at + 4), u32_at(at + 8))
+            else {
+                return false;
+            };
+            if kind == 18 && elf.get(at + 12..at + 15) == Some(b"Xen".as_slice()) {
+                return true;
+            }
+            at += 12 + (namesz as usize).div_ceil(4) * 4 + (descsz as usize).div_ceil(4) * 4;
+        }
+        false
+    })
 }
 
 /// The cached kernel under `cache`, downloading and unpacking it first if needed.
@@ -224,6 +327,59 @@ mod tests {
             None
         );
         assert_eq!(parse_depends("  Depends: firmware-linux-free\n"), None);
+    }
+
+    /// A 64-bit ELF header, one PT_NOTE program header, and the notes (`kinds`,
+    /// each with the name "Xen" and four bytes of data).
+    fn elf_with_notes(kinds: &[u32]) -> Vec<u8> {
+        let mut notes = Vec::new();
+        for kind in kinds {
+            for word in [4u32, 4, *kind] {
+                notes.extend_from_slice(&word.to_le_bytes());
+            }
+            notes.extend_from_slice(b"Xen\0\x01\x02\x03\x04");
+        }
+        let mut elf = vec![0u8; 0x40 + 0x38];
+        elf[..6].copy_from_slice(b"\x7fELF\x02\x01");
+        elf[0x20..0x28].copy_from_slice(&0x40u64.to_le_bytes());
+        elf[0x36..0x38].copy_from_slice(&0x38u16.to_le_bytes());
+        elf[0x38..0x3a].copy_from_slice(&1u16.to_le_bytes());
+        elf[0x40..0x44].copy_from_slice(&4u32.to_le_bytes());
+        let notes_at = elf.len() as u64;
+        elf[0x48..0x50].copy_from_slice(&notes_at.to_le_bytes());
+        elf[0x60..0x68].copy_from_slice(&(notes.len() as u64).to_le_bytes());
+        elf.extend_from_slice(&notes);
+        elf
+    }
+
+    #[test]
+    fn only_an_elf_with_a_pvh_entry_note_counts() {
+        assert!(has_pvh_note(&elf_with_notes(&[6, 18])));
+        assert!(!has_pvh_note(&elf_with_notes(&[6, 4])));
+        assert!(!has_pvh_note(&elf_with_notes(&[18])[..0x50]));
+        assert!(!has_pvh_note(b"MZ not an ELF"));
+    }
+
+    #[test]
+    fn the_elf_is_unpacked_from_a_gzip_bzimage() {
+        let elf = elf_with_notes(&[18]);
+        let mut gzip = Command::new("gzip")
+            .arg("-c")
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("gzip available");
+        gzip.stdin
+            .take()
+            .expect("stdin")
+            .write_all(&elf)
+            .expect("write");
+        let compressed = gzip.wait_with_output().expect("gzip").stdout;
+        let mut bz = b"setup code and header".to_vec();
+        bz.extend_from_slice(&compressed);
+        bz.extend_from_slice(b"trailing bytes");
+        assert_eq!(unpack_bzimage(&bz).expect("unpack"), Some(elf));
+        assert_eq!(unpack_bzimage(b"no payload").expect("unpack"), None);
     }
 
     #[test]

@@ -186,13 +186,9 @@ fn ci(workspace: &Workspace, options: &vcan::Options) -> anyhow::Result<()> {
         bail!("ci: systemd/verify.sh failed ({status})");
     }
     println!("ci: cargo xtask vcan-test");
-    // The vcan tests run in a software-emulated VM on a kernel without CAN, whose
-    // speed varies from run to run (docs/performance.md): a failed run is repeated
-    // once, and both are reported.
-    if let Err(first) = vcan::run(workspace, options) {
-        println!("ci: vcan-test failed ({first:#}); once more (the emulated VM's speed varies)");
-        vcan::run(workspace, options).context("ci: vcan-test failed twice")?;
-    }
+    // Once: the guest runs on virtual time (docs/performance.md), so a failure is
+    // the tests' or the code's, never the host's speed.
+    vcan::run(workspace, options).context("ci: vcan-test failed")?;
     println!("ci: all steps passed");
     Ok(())
 }

@@ -200,6 +200,15 @@ impl Summary {
         }
     }
 
+    /// Adds the counts, problems and failed output of `other` (the run of another
+    /// VM boot).
+    pub fn merge(&mut self, other: Self) {
+        self.passed += other.passed;
+        self.failed += other.failed;
+        self.problems.extend(other.problems);
+        self.failed_output.extend(other.failed_output);
+    }
+
     /// True when every test passed and nothing else went wrong.
     pub fn success(&self) -> bool {
         self.failed == 0 && self.problems.is_empty()
@@ -282,6 +291,26 @@ EHS-VCAN DONE\r
                 .1
                 .contains(&"assertion failed".to_owned())
         );
+    }
+
+    #[test]
+    fn the_runs_of_several_boots_add_up_and_one_failure_fails_them_all() {
+        let (_, mut summary) = feed(PASSING);
+        let (_, failed) = feed(
+            "EHS-VCAN BEGIN daemon\n\
+             running 1 test\n\
+             test sigkill ... FAILED\n\
+             EHS-VCAN END daemon 101\n",
+        );
+        summary.merge(failed);
+        assert_eq!((summary.passed, summary.failed), (2, 1));
+        assert!(!summary.success());
+        // The second boot never said DONE: that is reported too.
+        assert_eq!(
+            summary.problems,
+            ["the run ended before all test binaries finished"]
+        );
+        assert_eq!(summary.failed_output[0].0, "daemon");
     }
 
     #[test]

@@ -23,10 +23,10 @@ pub struct Options {
     /// Use the VM even if the host kernel has vcan.
     #[arg(long)]
     pub vm: bool,
-    /// Seconds the whole test run (VM boot included) may take: a guard against a hung
-    /// guest, not a measurement. Under TCG the 19 tests took 36-72 s of VM time on an
-    /// idle 2-vCPU machine (docs/performance.md), more on a busy one, and up to 580 s
-    /// before the guest used the TSC.
+    /// Seconds the run of one test binary may take (in the VM: its boot included, one
+    /// boot per binary): a guard against a hung guest, not a measurement. The guest
+    /// runs on virtual time, so a busy host makes it slower in wall time, never late
+    /// (docs/performance.md has the times).
     #[arg(long, default_value_t = 600)]
     pub timeout: u64,
     /// Run only this test binary (`vcan`, `link`, `daemon`, `plant`); repeat for more.
@@ -110,7 +110,6 @@ fn run_on_host(
     let log_path = cache.join("host.log");
     let mut log = fs::File::create(&log_path)?;
     let mut report = Report::default();
-    let deadline = Instant::now() + timeout;
     for test in &built.tests {
         let mut feed = |line: &str| {
             // A failed log write must not hide test results.
@@ -123,8 +122,7 @@ fn run_on_host(
             .args(["--test-threads=1", "--color=never"])
             .env(CANDUMP_ENV, &candump)
             .envs(built.extras.iter().map(|(var, exe)| (var, &exe.path)));
-        let left = deadline.saturating_duration_since(Instant::now());
-        let end = lines::run(&mut command, left, |line| {
+        let end = lines::run(&mut command, timeout, |line| {
             feed(line);
             false
         })?;
@@ -167,67 +165,138 @@ fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(
     let initrd = initramfs::build(cache, &kernel, built, &tool("busybox")?, &[candump])?;
     let size = fs::metadata(&initrd)?.len();
     println!(
-        "vcan-test: booting VM ({}, TCG, initramfs {} MiB, timeout {} s) ...",
+        "vcan-test: {} ({}), initramfs {} MiB; one VM boot per test binary, {} s each at most",
+        qemu_version(&tool("qemu-system-x86_64")?),
         kernel.package,
         size.div_ceil(1 << 20),
         timeout.as_secs()
     );
-    let mut qemu = Command::new(tool("qemu-system-x86_64")?);
-    qemu.args([
-        "-accel",
-        "tcg",
-        "-smp",
-        "2",
-        "-m",
-        "1024",
-        "-nographic",
-        "-no-reboot",
-    ])
-    .args(["-nic", "none", "-kernel"])
-    .arg(&kernel.vmlinuz)
-    .arg("-initrd")
-    .arg(&initrd)
-    // The TSC as the guest's clock: the kernel picks the HPET under TCG, and
-    // then every clock read of the loops is a system call and an emulated
-    // device access under QEMU's global lock. With the TSC the vDSO reads
-    // it in user space; the vcan tests ran 3x faster (38 against 14 s).
-    .args([
-        "-append",
-        "console=ttyS0 quiet panic=-1 clocksource=tsc tsc=reliable",
-    ]);
-
     let log_path = cache.join("guest.log");
     let mut log = fs::File::create(&log_path)?;
-    let mut report = Report::default();
-    let booted = Instant::now();
-    let end = lines::run(&mut qemu, timeout, |line| {
-        // A failed log write must not hide test results.
-        let _ = writeln!(log, "{line}");
-        print_event(report.line(line));
-        report.is_done() || report.fatal().is_some()
-    });
-    let elapsed = booted.elapsed().as_secs_f64();
+    let image = kernel.image()?;
+    let mut summary = Summary::default();
+    let mut result = Ok(());
+    for test in &built.tests {
+        let mut qemu = Command::new(tool("qemu-system-x86_64")?);
+        qemu.args(QEMU_ARGS)
+            .arg("-kernel")
+            .arg(&image)
+            .arg("-initrd")
+            .arg(&initrd)
+            .arg("-append")
+            .arg(format!(
+                "{KERNEL_ARGS} {}={}",
+                initramfs::TEST_ENV,
+                test.name
+            ));
+        match boot(&mut qemu, &test.name, timeout, &mut log) {
+            Ok(one) => summary.merge(one),
+            Err(error) => {
+                result = Err(error);
+                break;
+            }
+        }
+    }
     // Remove the archive even if qemu could not run.
     let removed = fs::remove_file(&initrd);
-    let end = end?;
+    result?;
     removed.with_context(|| format!("cannot remove {}", initrd.display()))?;
+    Ok((summary, log_path))
+}
+
+/// QEMU's options besides the kernel, the initramfs and its command line.
+///
+/// Virtual time: `-icount shift=0,sleep=off` (which needs the single-threaded
+/// TCG) runs the guest's clocks on the instructions it executes, one per
+/// nanosecond, and jumps over the time the guest idles. A busy host slows the
+/// guest down in wall time but cannot make a guest deadline late: on the
+/// guest's clock every loop of the tests runs as on an idle machine. One CPU:
+/// QEMU 7.2 (Debian 12) hangs at "Booting SMP configuration" with two under
+/// `-icount`.
+const QEMU_ARGS: &[&str] = &[
+    "-accel",
+    "tcg,thread=single",
+    "-icount",
+    "shift=0,sleep=off",
+    "-smp",
+    "1",
+    "-m",
+    "1024",
+    "-nographic",
+    "-no-reboot",
+    "-nic",
+    "none",
+];
+
+/// The guest kernel's command line (the test binary to run is added).
+///
+/// The TSC as the guest's clock: the kernel picks the HPET under TCG, and then
+/// every clock read of the loops is a system call and an emulated device access
+/// under QEMU's global lock. With the TSC the vDSO reads it in user space; the
+/// vcan tests ran 3x faster (38 against 14 s). `preempt=full`: the stock
+/// kernel's default is voluntary preemption, under which a SCHED_FIFO loop
+/// waits for the running task to reach a preemption point in the kernel.
+/// `cryptomgr.notests`: the crypto self-tests took 0.74 s of the 1.7 s the
+/// guest took to boot.
+const KERNEL_ARGS: &str =
+    "console=ttyS0 quiet panic=-1 clocksource=tsc tsc=reliable preempt=full cryptomgr.notests";
+
+/// One VM boot that runs the test binary `name`: its summary. Every line goes
+/// to `log`; the guest's own time is printed with the wall time.
+fn boot(
+    qemu: &mut Command,
+    name: &str,
+    timeout: Duration,
+    log: &mut fs::File,
+) -> anyhow::Result<Summary> {
+    println!("vcan-test: booting a VM for {name} ...");
+    let mut report = Report::default();
+    let mut guest_s = None;
+    let booted = Instant::now();
+    let end = lines::run(qemu, timeout, |line| {
+        // A failed log write must not hide test results.
+        let _ = writeln!(log, "{line}");
+        if let Some(uptime) = line.trim_end().strip_prefix(initramfs::UPTIME_LINE) {
+            guest_s = uptime.trim().parse::<f64>().ok();
+        }
+        print_event(report.line(line));
+        report.is_done() || report.fatal().is_some()
+    })?;
+    let elapsed = booted.elapsed().as_secs_f64();
     let mut summary = report.finish();
+    let guest = guest_s.map_or_else(|| "?".into(), |s| format!("{s:.1}"));
     match end {
         End::Exited(status) if status.success() => {
-            println!("vcan-test: VM ran and powered off in {elapsed:.1} s");
+            println!(
+                "vcan-test: the VM for {name} ran and powered off in {elapsed:.1} s \
+                 ({guest} s of the guest's virtual time)"
+            );
         }
         End::Exited(status) => summary
             .problems
-            .insert(0, format!("qemu failed ({status})")),
+            .insert(0, format!("{name}: qemu failed ({status})")),
         End::TimedOut => summary.problems.insert(
             0,
             format!(
-                "the VM did not finish within {} s (killed)",
+                "{name}: the VM did not finish within {} s (killed)",
                 timeout.as_secs()
             ),
         ),
     }
-    Ok((summary, log_path))
+    Ok(summary)
+}
+
+/// `QEMU emulator version 7.2.22 (...)`, the first line of `--version`.
+fn qemu_version(qemu: &Path) -> String {
+    Command::new(qemu)
+        .arg("--version")
+        .output()
+        .ok()
+        .and_then(|out| {
+            let text = String::from_utf8_lossy(&out.stdout).into_owned();
+            text.lines().next().map(str::to_owned)
+        })
+        .unwrap_or_else(|| "QEMU (unknown version)".into())
 }
 
 fn print_event(event: Option<Event>) {

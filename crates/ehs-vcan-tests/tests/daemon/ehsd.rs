@@ -16,8 +16,11 @@ use serde_json::Value;
 
 use crate::setup::{Setup, utf8};
 
-/// How long a resumed or restarted ehsd is watched.
-pub(crate) const WATCH: Duration = Duration::from_millis(300);
+/// How long a resumed or restarted ehsd is watched: control periods by its
+/// own count (0.3 s at 1 kHz).
+pub(crate) const WATCH_CYCLES: u64 = 300;
+/// The longest wait for a daemon that runs to get somewhere.
+const WAIT: Duration = Duration::from_secs(20);
 
 /// ehsd on the socketcan backend, driven through its socket.
 pub(crate) struct Ehsd {
@@ -46,7 +49,7 @@ impl Ehsd {
             socket: setup.socket.clone(),
             request_ms: RefCell::new(Vec::new()),
         };
-        let deadline = Instant::now() + Duration::from_secs(20);
+        let deadline = Instant::now() + WAIT;
         loop {
             if let Some(status) = ehsd.proc.exited().expect("wait for ehsd") {
                 panic!(
@@ -59,7 +62,7 @@ impl Ehsd {
             }
             assert!(
                 Instant::now() < deadline,
-                "ehsd did not answer on {} within 20 s:\n{}",
+                "ehsd did not answer on {} within {WAIT:?}:\n{}",
                 ehsd.socket.display(),
                 ehsd.proc.log_tail()
             );
@@ -117,6 +120,27 @@ impl Ehsd {
         }
     }
 
+    /// Polls `status` until the control loop has run `periods` more than at
+    /// `from`, by its own count and in whatever state; panics after [`WAIT`].
+    pub(crate) fn run_cycles(&self, from: &Value, periods: u64) -> Value {
+        let target = cycles(from) + periods;
+        let deadline = Instant::now() + WAIT;
+        loop {
+            let status = self.status();
+            if cycles(&status) >= target {
+                return status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "ehsd's loop did not run {periods} periods within {WAIT:?}: {} cycles, {}\n{}",
+                cycles(&status),
+                describe(&status),
+                self.proc.log_tail()
+            );
+            std::thread::sleep(Duration::from_millis(25));
+        }
+    }
+
     /// `N, median M ms, max X ms` of the requests so far.
     pub(crate) fn request_times(&self) -> String {
         let mut ms = self.request_ms.borrow().clone();
@@ -134,7 +158,7 @@ impl Ehsd {
     /// SIGTERM, then the exit status.
     pub(crate) fn terminate(mut self) -> (ExitStatus, String) {
         self.proc.signal(Signal::SIGTERM).expect("signal ehsd");
-        let status = self.proc.wait(Duration::from_secs(20)).expect("ehsd exits");
+        let status = self.proc.wait(WAIT).expect("ehsd exits");
         (status, self.proc.log_tail())
     }
 }
@@ -145,6 +169,11 @@ pub(crate) fn state(status: &Value) -> &str {
 
 pub(crate) fn latched(status: &Value) -> bool {
     matches!(state(status), "faulted" | "e-stopped")
+}
+
+/// The control periods ehsd has run since it started.
+pub(crate) fn cycles(status: &Value) -> u64 {
+    status["cycles"].as_u64().unwrap_or(0)
 }
 
 pub(crate) fn current_ma(status: &Value) -> f64 {

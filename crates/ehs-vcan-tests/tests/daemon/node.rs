@@ -10,6 +10,7 @@ use ehs_link::{ControllerLink, controller_receive_ids};
 use ehs_node::clock::monotonic_now;
 use ehs_protocol::{Message, ProtocolConfig, Stream, ValveCommand, decode};
 use ehs_vcan_tests::candump::read_log;
+use ehs_vcan_tests::cpus::{NODE_PRIORITY, may_use_fifo};
 use ehs_vcan_tests::{Proc, TraceRow, VCAN0, read_trace, standard_id, tool};
 use nix::sys::signal::Signal;
 use serde_json::Value;
@@ -40,6 +41,8 @@ pub(crate) struct NodeView {
     pub(crate) stats: Value,
     /// The share of a CPU the node used.
     pub(crate) cpu: f64,
+    /// The node loop's SCHED_FIFO priority, if it had one.
+    pub(crate) priority: Option<i32>,
 }
 
 impl NodeView {
@@ -59,6 +62,7 @@ impl NodeView {
 /// The ehs-node process on vcan0 with its trace, record and stats.
 pub(crate) struct Plant {
     proc: Proc,
+    priority: Option<i32>,
     trace: PathBuf,
     record: PathBuf,
     stats: PathBuf,
@@ -77,8 +81,13 @@ impl Plant {
             .args(["--trace", utf8(&trace)])
             .args(["--record", utf8(&record)])
             .args(["--stats", utf8(&stats)]);
-        // The node's threads inherit this thread's CPU (NODE_CPU when
-        // pinned; ehsd runs on LOOP_CPU, see `setup.rs`).
+        // The node's loop at its real-time priority where permitted (see
+        // `ehs_vcan_tests::cpus`); its threads inherit this thread's CPU
+        // (NODE_CPU when pinned; ehsd runs on LOOP_CPU, see `setup.rs`).
+        let priority = may_use_fifo(NODE_PRIORITY).then_some(NODE_PRIORITY);
+        if let Some(priority) = priority {
+            command.args(["--rt-priority", &priority.to_string()]);
+        }
         let proc = Proc::spawn(
             format!("ehs-node {tag}"),
             &mut command,
@@ -87,6 +96,7 @@ impl Plant {
         .expect("ehs-node starts");
         let plant = Self {
             proc,
+            priority,
             trace,
             record,
             stats,
@@ -131,11 +141,12 @@ impl Plant {
             frames,
             stats,
             cpu,
+            priority: self.priority,
         }
     }
 
     /// Stops the node and summarises its timing and its last deadman trips
-    /// (for a spoiled attempt).
+    /// (for a run that faulted before the signal).
     pub(crate) fn diagnose(mut self, cfg: &ProtocolConfig) -> String {
         let cpu = self.proc.cpu_share();
         let status = self.terminate();
@@ -152,8 +163,9 @@ impl Plant {
             .map(|&i| trip_context(&node, i))
             .collect();
         format!(
-            "node: {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up delay \
-             {} us, {} trips, command receive counters {}; {}",
+            "node ({}): {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up \
+             delay {} us, {} trips, command receive counters {}; {}",
+            scheduling(self.priority),
             cpu * 100.0,
             s["timing"]["late_steps"],
             s["timing"]["steps"],
@@ -248,12 +260,19 @@ fn record_frames(path: &Path, rows: &[TraceRow], cfg: &ProtocolConfig) -> Vec<Lo
         .collect()
 }
 
-/// `node: 45 % of a CPU, 12 of 9000 steps late by more than a step, max
-/// wake-up delay 5000 us`.
+/// `SCHED_FIFO 70`, or `normal priority`.
+fn scheduling(priority: Option<i32>) -> String {
+    priority.map_or_else(|| "normal priority".into(), |p| format!("SCHED_FIFO {p}"))
+}
+
+/// `node (SCHED_FIFO 70): 45 % of a CPU, 12 of 9000 steps late by more than
+/// a step, max wake-up delay 5000 us`.
 pub(crate) fn node_load(node: &NodeView) -> String {
     let t = &node.stats["timing"];
     format!(
-        "node: {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up delay {} us",
+        "node ({}): {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up \
+         delay {} us",
+        scheduling(node.priority),
         node.cpu * 100.0,
         t["late_steps"],
         t["steps"],

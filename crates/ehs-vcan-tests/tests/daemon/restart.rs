@@ -7,20 +7,20 @@ use ehs_protocol::{ValveCommand, ValveMode};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
-use crate::attempts::{attempts, report};
 use crate::clock::{diff_ms, mono_ns};
-use crate::ehsd::{Ehsd, WATCH, current_ma, describe, state};
+use crate::ehsd::{Ehsd, WATCH_CYCLES, current_ma, cycles, describe, state};
 use crate::energise::{black_box, energise};
 use crate::node::node_load;
+use crate::report::{measure, report};
 use crate::setup::Setup;
 use crate::trips::{check_trip, deadman_trip};
 
 #[test]
 fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
     let setup = Setup::new("restart");
-    attempts("restart", |n| {
-        let tag = format!("attempt{n}");
-        let (plant, mut ehsd) = energise(&setup, &tag)?;
+    measure("restart", || {
+        let tag = "run";
+        let (plant, mut ehsd) = energise(&setup, tag)?;
         let killed_ns = mono_ns();
         ehsd.proc.signal(Signal::SIGKILL).expect("signal ehsd");
         ehsd.proc.wait(Duration::from_secs(10)).expect("ehsd exits");
@@ -31,8 +31,7 @@ fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
         let restarted = Ehsd::spawn(&setup, &format!("{tag}-restarted"));
         let first = restarted.status();
         let up_ns = mono_ns();
-        std::thread::sleep(WATCH);
-        let watched = restarted.status();
+        let watched = restarted.run_cycles(&first, WATCH_CYCLES);
         let watched_ns = mono_ns();
         let (exit, log) = restarted.terminate();
         let node = plant.stop(&setup.cfg);
@@ -46,10 +45,6 @@ fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
             assert_eq!(status["fault"], Value::Null, "restarted ehsd: {status}");
             assert_eq!(current_ma(status), 0.0, "restarted ehsd: {status}");
         }
-        assert!(
-            watched["cycles"].as_u64().unwrap_or(0) > first["cycles"].as_u64().unwrap_or(0),
-            "the restarted control loop does not run: {first} then {watched}"
-        );
         let after: Vec<(u64, ValveCommand)> =
             node.commands().filter(|(at, _)| *at > spawned_ns).collect();
         for (at, c) in &after {
@@ -59,35 +54,40 @@ fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
                 diff_ms(*at, up_ns)
             );
         }
+        // One command per period: the node received at least those of every
+        // period the restarted loop had run when it was last asked.
+        assert!(
+            after.len() as u64 >= cycles(&watched),
+            "the node received {} valve commands from the restarted ehsd, which had run {} \
+             periods: is it on the bus?",
+            after.len(),
+            cycles(&watched)
+        );
         let watched_commands = after
             .iter()
             .filter(|(at, _)| (up_ns..=watched_ns).contains(at))
             .count();
-        let watch_ms = diff_ms(watched_ns, up_ns);
-        assert!(
-            watched_commands as f64 >= 0.5 * watch_ms,
-            "only {watched_commands} valve commands in {watch_ms:.0} ms: is the restarted ehsd \
-             on the bus?"
-        );
         assert!(exit.success(), "ehsd on SIGTERM: {exit}\n{log}");
 
         // The kill itself, and the latch to the end.
         let trip = deadman_trip(&node, killed_ns, "SIGKILL")
             .map_err(|e| format!("{e} [{}]", black_box(&setup)))?;
         report(&format!(
-            "restart (attempt {n}; {}): the killed ehsd: {}; the restarted ehsd answered {:.3} ms \
-             after the kill: {}, {watch_ms:.0} ms later {} ({} cycles); the node received {} \
-             commands from it, {watched_commands} in those {watch_ms:.0} ms, all Disabled with \
-             0 A",
+            "restart ({}): the killed ehsd: {}; the restarted ehsd answered {:.3} ms after the \
+             kill: {}, {:.0} ms and {} periods later {} ({} cycles); the node received {} \
+             commands from it, {watched_commands} in those {:.0} ms, all Disabled with 0 A",
             node_load(&node),
             trip.summary(),
             diff_ms(up_ns, killed_ns),
             describe(&first),
+            diff_ms(watched_ns, up_ns),
+            cycles(&watched) - cycles(&first),
             describe(&watched),
-            watched["cycles"],
+            cycles(&watched),
             after.len(),
+            diff_ms(watched_ns, up_ns),
         ));
         check_trip(&trip, &node, &setup, "SIGKILL");
-        Ok(trip)
+        Ok(())
     });
 }

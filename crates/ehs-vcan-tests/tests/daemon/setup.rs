@@ -11,17 +11,12 @@ use ehs_vcan_tests::cpus::{LOOP_CPU, NODE_CPU, can_pin, pin_to};
 /// The deadman under test, us (the protocol default; ehsd sends it as TTL).
 pub(crate) const DEADMAN_US: u32 = 3_000;
 
-// ehsd (its control thread and its supervisor) runs on `LOOP_CPU`, the
-// node and this test on `NODE_CPU`, on a machine that has both. Under
-// the VM's emulation ehsd's control thread takes about 40 % of a CPU, its
-// supervisor as much again, and the node's loop about 50 %. With the node
-// next to ehsd's control thread the node (not SCHED_FIFO: as one it takes
-// all it can get when it runs behind) fell 15 ms behind while ehsd was
-// arming, which faulted E101 in every try of a CI run; with ehsd's
-// supervisor next to the node, the node ran 10-20 ms behind. A stall of the
-// node alone delays its sensor frames but never trips its deadman (it polls
-// the queued commands before it checks it). `Ehsd::spawn` starts ehsd on
-// `LOOP_CPU`.
+// On a machine with both CPUs (a host with vcan), ehsd (its control thread
+// and its supervisor) runs on `LOOP_CPU`, the node and this test on
+// `NODE_CPU`; `Ehsd::spawn` starts ehsd on `LOOP_CPU`. The VM of `cargo xtask
+// vcan-test` has one CPU: there the priorities order the loops (ehsd's
+// control thread at its SCHED_FIFO 80, the node's at
+// `ehs_vcan_tests::cpus::NODE_PRIORITY`, the rest at normal priority).
 
 /// A test's directory and the configuration both processes read.
 pub(crate) struct Setup {
@@ -53,16 +48,10 @@ impl Setup {
         // both use the same IDs, periods and 3 ms deadman). Everything not
         // set here is the shipped default.
         let text = format!(
-            r#"# The VM (software emulation on a shared host) stalls processes for 10 to
-# 100 ms and more at times. The settings marked VM only keep ehsd from
-# faulting on such a stall of the node (sensor frames late, the protocol's
-# maximum is 15 sensor periods; heartbeats late) or of its own loop, keep the
-# node from latching a lost controller heartbeat on a stall of ehsd, and let
-# ehsd arm on 5 frames in a row (each period without a fresh frame restarts
-# the count).
-# The valve deadman under test keeps its 3 ms (and ehsd its 3 ms command
-# TTL); a stall of ehsd of more than 2 ms still trips it (see
-# tests/daemon/).
+            r#"# Everything not set here is the shipped default: the protocol's timing
+# (sensor and heartbeat timeouts, the 3 ms valve deadman under test; ehsd's
+# 3 ms command TTL), arming on 100 valid frames, a deadline fault after 2
+# missed deadlines, ehsd's SCHED_FIFO 80.
 
 [bus]
 backend = "socketcan"
@@ -72,16 +61,12 @@ interface = "{VCAN0}"
 rated_current_a = 0.010
 
 [bus.protocol.timing]
-sensor_timeout_us = 15000 # VM only
-heartbeat_timeout_us = 300000 # VM only (15 heartbeat periods; 5 by default)
 valve_deadman_us = {DEADMAN_US}
 
 [safety]
-arm_valid_frames = 5 # VM only
 black_box_dir = "{blackbox}"
 
 [realtime]
-max_consecutive_overruns = 1000 # VM only
 {cpu}
 # The VM's kernel is not PREEMPT_RT: the start-up gate fails, arm anyway
 # (flagged degraded).
@@ -92,6 +77,10 @@ csv_path = ""
 
 [daemon]
 socket_path = "{socket}"
+# The SIGSTOP test stops all of ehsd for more than 100 ms: after SIGCONT its
+# supervisor may look at the control thread's heartbeat before that thread
+# ran again. 0.1 s by default; here more than the stop.
+control_stall_s = 0.5
 "#,
             blackbox = dir.join("blackbox").display(),
             socket = socket.display(),

@@ -7,26 +7,30 @@ use std::time::Duration;
 use ehs_protocol::{ValveCommand, ValveMode};
 use nix::sys::signal::Signal;
 
-use crate::attempts::{attempts, report};
 use crate::clock::{diff_ms, mono_ns};
-use crate::ehsd::{WATCH, current_ma, describe, latched};
+use crate::ehsd::{WATCH_CYCLES, current_ma, cycles, describe, latched};
 use crate::energise::{black_box, energise};
 use crate::node::node_load;
+use crate::report::{measure, report};
 use crate::setup::Setup;
 use crate::trips::{check_trip, deadman_trip};
+use crate::watch::Watch;
 
-/// How long the SIGSTOP lasts.
-const STOP_FOR: Duration = Duration::from_millis(100);
+/// How long the SIGSTOP lasts after the node tripped: sensor periods of the
+/// node's clock (100 ms at 1 kHz).
+const STOPPED_PERIODS: usize = 100;
 
 #[test]
 fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faulted() {
     let setup = Setup::new("sigstop");
-    attempts("SIGSTOP", |n| {
-        let tag = format!("attempt{n}");
-        let (plant, ehsd) = energise(&setup, &tag)?;
+    measure("SIGSTOP", || {
+        let (plant, ehsd) = energise(&setup, "run")?;
+        let mut watch = Watch::open(&setup.cfg);
         let stopped_ns = mono_ns();
         ehsd.proc.signal(Signal::SIGSTOP).expect("signal ehsd");
-        std::thread::sleep(STOP_FOR);
+        // Stopped until the node has tripped and run latched for
+        // STOPPED_PERIODS of its sensor periods.
+        watch.latched_sensor_frames(STOPPED_PERIODS, Duration::from_secs(10));
         let continued_ns = mono_ns();
         ehsd.proc.signal(Signal::SIGCONT).expect("signal ehsd");
         // ehsd finds the gap (the node reports its deadman latched; the
@@ -35,8 +39,7 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
         let resumed = ehsd
             .wait_for("faulted", Duration::from_secs(5), latched)
             .unwrap_or_else(|e| panic!("after SIGCONT: {e}\n{}", ehsd.proc.log_tail()));
-        std::thread::sleep(WATCH);
-        let watched = ehsd.status();
+        let watched = ehsd.run_cycles(&resumed, WATCH_CYCLES);
         let ctl = format!(
             "{}; ehsd {:.0} % of a CPU",
             ehsd.request_times(),
@@ -69,14 +72,14 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
             })
             .copied();
         report(&format!(
-            "SIGSTOP of ehsd for {:.3} ms (attempt {n}; requests took {ctl}; {}): {}; after \
-             SIGCONT ehsd {}, {:.0} ms later {}; the node received {} commands from the resumed \
-             ehsd, the first {:.3} ms after SIGCONT{}",
+            "SIGSTOP of ehsd for {:.3} ms (requests took {ctl}; {}): {}; after SIGCONT ehsd {}, \
+             {} periods later {}; the node received {} commands from the resumed ehsd, the first \
+             {:.3} ms after SIGCONT{}",
             diff_ms(continued_ns, stopped_ns),
             node_load(&node),
             trip.summary(),
             describe(&resumed),
-            WATCH.as_secs_f64() * 1e3,
+            cycles(&watched) - cycles(&resumed),
             describe(&watched),
             after.len(),
             after
@@ -111,9 +114,11 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
                 diff_ms(*at, continued_ns)
             );
         }
+        // One command per period: at least those of the watched periods.
+        let watched_periods = cycles(&watched) - cycles(&resumed);
         assert!(
-            after.len() > 50,
-            "only {} valve commands from the resumed ehsd",
+            after.len() as u64 >= watched_periods,
+            "only {} valve commands from the resumed ehsd in its {watched_periods} periods",
             after.len()
         );
         assert!(
@@ -128,6 +133,6 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
         assert_eq!(current_ma(&watched), 0.0, "{}", describe(&watched));
         // A clean stop of a daemon with a latched fault: its own exit status, 3.
         assert_eq!(exit.code(), Some(3), "ehsd on SIGTERM: {exit}\n{log}");
-        Ok(trip)
+        Ok(())
     });
 }

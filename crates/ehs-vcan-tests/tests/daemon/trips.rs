@@ -142,8 +142,8 @@ fn step_late_ms(rows: &[TraceRow], at_ns: u64, reported_ms: f64) -> f64 {
 }
 
 /// Finds the trip that followed `signal` sent at `signalled_ns`. An error
-/// (spoiled) if the node was not energised at that moment: its deadman had
-/// tripped already (a stall of ehsd), or ehsd did not drive it yet.
+/// (nothing to measure) if the node was not energised at that moment: its
+/// deadman had tripped already (a stall of ehsd), or ehsd did not drive it yet.
 pub(crate) fn deadman_trip(
     node: &NodeView,
     signalled_ns: u64,

@@ -44,10 +44,6 @@ const STATE_WAIT_S: f64 = 5.0;
 /// The supervisor's tick: rings drained, watchdog fed.
 const TICK: Duration = Duration::from_millis(10);
 
-/// The control thread's heartbeat standing still this long ends the daemon (the VM this
-/// was developed on stalls everything for up to ~30 ms at times).
-const HEARTBEAT_STALL: Duration = Duration::from_millis(500);
-
 /// Options from the command line.
 pub struct RunOptions {
     /// The configuration file (for reloads).
@@ -292,7 +288,7 @@ impl Daemon {
                 seen: Instant::now(),
             };
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
-        } else if self.heartbeat.seen.elapsed() > HEARTBEAT_STALL {
+        } else if self.heartbeat.seen.elapsed().as_secs_f64() > self.config.daemon.control_stall_s {
             // The valve node's deadman has zeroed the current long ago; end the process
             // (its CAN socket closes) so that systemd restarts it, disabled.
             bail!(
