@@ -266,16 +266,31 @@ fn scheduling(priority: Option<i32>) -> String {
 }
 
 /// `node (SCHED_FIFO 70): 45 % of a CPU, 12 of 9000 steps late by more than
-/// a step, max wake-up delay 5000 us`.
+/// a step, max wake-up delay 5000 us; sensor ticks more than a step late: 3,
+/// the latest 2.1 ms late at 152.0 ms into the trace`.
 pub(crate) fn node_load(node: &NodeView) -> String {
     let t = &node.stats["timing"];
+    let step_ms = NODE_STEP.as_secs_f64() * 1e3;
+    let start = node.rows.first().map_or(0, |r| r.at_ns);
+    let late: Vec<&TraceRow> = node.rows.iter().filter(|r| r.late_ms > step_ms).collect();
+    let worst = late
+        .iter()
+        .max_by(|a, b| a.late_ms.total_cmp(&b.late_ms))
+        .map_or(String::new(), |r| {
+            format!(
+                ", the latest {:.3} ms late at {:.1} ms into the trace",
+                r.late_ms,
+                ms(r.at_ns - start)
+            )
+        });
     format!(
         "node ({}): {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up \
-         delay {} us",
+         delay {} us; sensor ticks more than a step late: {}{worst}",
         scheduling(node.priority),
         node.cpu * 100.0,
         t["late_steps"],
         t["steps"],
-        t["max_late_us"]
+        t["max_late_us"],
+        late.len()
     )
 }

@@ -14,6 +14,10 @@ use crate::node::node_load;
 use crate::report::{measure, report};
 use crate::setup::Setup;
 use crate::trips::{check_trip, deadman_trip};
+use crate::watch::Watch;
+
+/// Sensor periods the node runs latched after the kill before ehsd restarts.
+const LATCHED_PERIODS: usize = 5;
 
 #[test]
 fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
@@ -21,10 +25,14 @@ fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
     measure("restart", || {
         let tag = "run";
         let (plant, mut ehsd) = energise(&setup, tag)?;
+        let mut watch = Watch::open(&setup.cfg);
         let killed_ns = mono_ns();
         ehsd.proc.signal(Signal::SIGKILL).expect("signal ehsd");
         ehsd.proc.wait(Duration::from_secs(10)).expect("ehsd exits");
         drop(ehsd);
+        // The restart comes after the node latched: the kill's trip is measured
+        // on its own, the restarted ehsd finds the latch.
+        watch.latched_sensor_frames(LATCHED_PERIODS, Duration::from_secs(10));
         // The same configuration, so the same bus and socket path (the
         // killed daemon left its socket file behind).
         let spawned_ns = mono_ns();
