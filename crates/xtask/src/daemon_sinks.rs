@@ -77,7 +77,13 @@ impl Sinks {
 
     /// Stops the listener; one line on what the sinks did in the run of `summary`.
     pub fn finish(self, summary: &serde_json::Value, duration_s: f64) -> String {
-        std::thread::sleep(Duration::from_millis(200));
+        // Until every datagram sent has arrived (loopback), or 2 s: what is missing
+        // then is reported, not waited for.
+        let sent = summary["sinks"]["UDP stream"]["sent"].as_u64().unwrap_or(0);
+        let deadline = std::time::Instant::now() + Duration::from_secs(2);
+        while self.received.load(Ordering::Relaxed) < sent && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
         self.stop.store(true, Ordering::Relaxed);
         let _ = self.listener.join();
         let received = self.received.load(Ordering::Relaxed);
