@@ -278,9 +278,10 @@ pub(crate) fn node_load(node: &NodeView) -> String {
         .max_by(|a, b| a.late_ms.total_cmp(&b.late_ms))
         .map_or(String::new(), |r| {
             format!(
-                ", the latest {:.3} ms late at {:.1} ms into the trace",
+                ", the latest {:.3} ms late at {:.1} ms into the trace (CLOCK_MONOTONIC {:.3} s)",
                 r.late_ms,
-                ms(r.at_ns - start)
+                ms(r.at_ns - start),
+                r.at_ns as f64 / 1e9
             )
         });
     format!(
