@@ -115,9 +115,9 @@ impl Report {
     }
 
     /// Marks the end of the output (the run is over) and returns the summary.
-    pub fn finish(mut self) -> Summary {
+    pub fn finish(mut self) -> VcanSummary {
         self.finish_current();
-        let mut summary = Summary::default();
+        let mut summary = VcanSummary::default();
         if let Some(reason) = &self.fatal {
             summary
                 .problems
@@ -139,7 +139,7 @@ impl Report {
 
 /// Counts and problems of a finished run.
 #[derive(Debug, Default)]
-pub struct Summary {
+pub struct VcanSummary {
     pub passed: usize,
     pub failed: usize,
     /// Everything wrong besides individual test failures.
@@ -148,7 +148,7 @@ pub struct Summary {
     pub failed_output: Vec<(String, Vec<String>)>,
 }
 
-impl Summary {
+impl VcanSummary {
     fn check_binary(&mut self, binary: &Binary) {
         let mut bad = false;
         for (name, outcome) in &binary.results {
@@ -231,7 +231,7 @@ fn parse_result_line(line: &str) -> Option<(&str, Outcome)> {
 mod tests {
     use super::*;
 
-    fn feed(lines: &str) -> (Vec<Event>, Summary) {
+    fn feed(lines: &str) -> (Vec<Event>, VcanSummary) {
         let mut report = Report::default();
         let events = lines.lines().filter_map(|line| report.line(line)).collect();
         (events, report.finish())

@@ -15,7 +15,7 @@ use crate::host::{ensure_tools, find_tool};
 use crate::initramfs::{self, Tool};
 use crate::kernel;
 use crate::lines::{self, End};
-use crate::report::{Event, MARKER, Outcome, Report, Summary};
+use crate::report::{Event, MARKER, Outcome, Report, VcanSummary};
 
 /// Options of `vcan-test`.
 #[derive(Debug, clap::Args)]
@@ -104,7 +104,7 @@ fn run_on_host(
     built: &Built,
     cache: &Path,
     timeout: Duration,
-) -> anyhow::Result<(Summary, PathBuf)> {
+) -> anyhow::Result<(VcanSummary, PathBuf)> {
     ensure_tools(&[("candump", "can-utils")])?;
     let candump = find_tool("candump").context("candump not found")?;
     let log_path = cache.join("host.log");
@@ -150,7 +150,7 @@ fn run_on_host(
     Ok((report.finish(), log_path))
 }
 
-fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(Summary, PathBuf)> {
+fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(VcanSummary, PathBuf)> {
     ensure_tools(&[
         ("qemu-system-x86_64", "qemu-system-x86"),
         ("busybox", "busybox-static"),
@@ -174,7 +174,7 @@ fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(
     let log_path = cache.join("guest.log");
     let mut log = fs::File::create(&log_path)?;
     let image = kernel.image()?;
-    let mut summary = Summary::default();
+    let mut summary = VcanSummary::default();
     let mut result = Ok(());
     for test in &built.tests {
         let mut qemu = Command::new(tool("qemu-system-x86_64")?);
@@ -248,7 +248,7 @@ fn boot(
     name: &str,
     timeout: Duration,
     log: &mut fs::File,
-) -> anyhow::Result<Summary> {
+) -> anyhow::Result<VcanSummary> {
     println!("vcan-test: booting a VM for {name} ...");
     let mut report = Report::default();
     let mut guest_s = None;
@@ -315,7 +315,7 @@ fn print_event(event: Option<Event>) {
 }
 
 /// Prints the failures and the summary line; fails unless everything passed.
-fn finish(summary: &Summary, log: &Path, start: Instant) -> anyhow::Result<()> {
+fn finish(summary: &VcanSummary, log: &Path, start: Instant) -> anyhow::Result<()> {
     for (binary, output) in &summary.failed_output {
         println!("vcan-test: ---- output of test binary {binary} ----");
         for line in output {
