@@ -32,32 +32,14 @@ impl RunPath {
     /// The path of the run that started at `start` (the template itself if it has no
     /// `{start}`).
     pub fn at(&self, start: SystemTime) -> PathBuf {
-        let stamp = utc_stamp(
-            start
-                .duration_since(SystemTime::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-        );
+        let stamp = utc_stamp(start);
         PathBuf::from(self.template.to_string_lossy().replace(Self::START, &stamp))
     }
 }
 
-/// `secs` since the Unix epoch as `YYYYMMDDTHHMMSSZ` (the proleptic Gregorian calendar).
-fn utc_stamp(secs: u64) -> String {
-    let (days, rem) = (secs / 86_400, secs % 86_400);
-    // Days to civil date (H. Hinnant's algorithm), for days >= 0.
-    let z = days + 719_468;
-    let era = z / 146_097;
-    let doe = z % 146_097;
-    let yoe = (doe - doe / 1_460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + u64::from(month <= 2);
-    format!(
-        "{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z",
-        rem / 3_600,
-        rem % 3_600 / 60,
-        rem % 60
-    )
+/// `start` as `YYYYMMDDTHHMMSSZ` in UTC: RFC 3339 to the second without its separators.
+fn utc_stamp(start: SystemTime) -> String {
+    humantime::format_rfc3339_seconds(start)
+        .to_string()
+        .replace(['-', ':'], "")
 }

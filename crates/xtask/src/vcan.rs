@@ -150,7 +150,11 @@ fn run_on_host(
     Ok((report.finish(), log_path))
 }
 
-fn run_in_vm(built: &Built, cache: &Path, timeout: Duration) -> anyhow::Result<(VcanSummary, PathBuf)> {
+fn run_in_vm(
+    built: &Built,
+    cache: &Path,
+    timeout: Duration,
+) -> anyhow::Result<(VcanSummary, PathBuf)> {
     ensure_tools(&[
         ("qemu-system-x86_64", "qemu-system-x86"),
         ("busybox", "busybox-static"),

@@ -1,8 +1,6 @@
 //! The `[bus.ids]` section: the CAN ID of every stream.
 
-use serde::{Deserialize, Serialize};
-
-use crate::stream::Stream;
+use super::PerStream;
 
 /// Largest standard (11-bit) CAN identifier.
 pub const MAX_STANDARD_ID: u16 = 0x7FF;
@@ -10,31 +8,11 @@ pub const MAX_STANDARD_ID: u16 = 0x7FF;
 /// Standard CAN IDs of the streams (`[bus.ids]`). Lower ID = higher priority.
 ///
 /// These are node id 1's; another joint's per-node streams are offset from
-/// them (`ProtocolConfig::for_node`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct MessageIds {
-    /// Default 0x010.
-    pub estop_button: u16,
-    /// Default 0x011.
-    pub estop_operator: u16,
-    /// Default 0x012.
-    pub estop_controller: u16,
-    /// Default 0x013.
-    pub estop_joint: u16,
-    /// Default 0x081.
-    pub emergency_controller: u16,
-    /// Default 0x082.
-    pub emergency_joint: u16,
-    /// Default 0x100.
-    pub valve_command: u16,
-    /// Default 0x101.
-    pub sensor: u16,
-    /// Default 0x701.
-    pub heartbeat_controller: u16,
-    /// Default 0x702.
-    pub heartbeat_joint: u16,
-}
+/// them (`ProtocolConfig::for_node`). Defaults: e-stops 0x010 (button), 0x011
+/// (operator), 0x012 (controller), 0x013 (joint); emergencies 0x081
+/// (controller), 0x082 (joint); valve command 0x100, sensor 0x101; heartbeats
+/// 0x701 (controller), 0x702 (joint).
+pub type MessageIds = PerStream<u16>;
 
 impl Default for MessageIds {
     fn default() -> Self {
@@ -49,24 +27,6 @@ impl Default for MessageIds {
             sensor: 0x101,
             heartbeat_controller: 0x701,
             heartbeat_joint: 0x702,
-        }
-    }
-}
-
-impl MessageIds {
-    /// The ID field of `stream`.
-    pub(super) fn get_mut(&mut self, stream: Stream) -> &mut u16 {
-        match stream {
-            Stream::EStopButton => &mut self.estop_button,
-            Stream::EStopOperator => &mut self.estop_operator,
-            Stream::EStopController => &mut self.estop_controller,
-            Stream::EStopJoint => &mut self.estop_joint,
-            Stream::EmergencyController => &mut self.emergency_controller,
-            Stream::EmergencyJoint => &mut self.emergency_joint,
-            Stream::ValveCommand => &mut self.valve_command,
-            Stream::Sensor => &mut self.sensor,
-            Stream::HeartbeatController => &mut self.heartbeat_controller,
-            Stream::HeartbeatJoint => &mut self.heartbeat_joint,
         }
     }
 }

@@ -9,6 +9,7 @@
 mod data_ids;
 mod ids;
 mod nodes;
+mod per_stream;
 mod rules;
 mod timing;
 mod validate;
@@ -25,6 +26,7 @@ use crate::stream::Stream;
 pub use data_ids::{DataIdList, DataIds};
 pub use ids::{MAX_STANDARD_ID, MessageIds};
 pub use nodes::{NODE_ID_STRIDE, NODE_IDS};
+pub use per_stream::PerStream;
 pub use timing::Timing;
 pub use validate::Invalid;
 
@@ -106,36 +108,12 @@ impl ProtocolConfig {
 
     /// CAN ID of a stream.
     pub fn id(&self, stream: Stream) -> u16 {
-        let ids = &self.ids;
-        match stream {
-            Stream::EStopButton => ids.estop_button,
-            Stream::EStopOperator => ids.estop_operator,
-            Stream::EStopController => ids.estop_controller,
-            Stream::EStopJoint => ids.estop_joint,
-            Stream::EmergencyController => ids.emergency_controller,
-            Stream::EmergencyJoint => ids.emergency_joint,
-            Stream::ValveCommand => ids.valve_command,
-            Stream::Sensor => ids.sensor,
-            Stream::HeartbeatController => ids.heartbeat_controller,
-            Stream::HeartbeatJoint => ids.heartbeat_joint,
-        }
+        *self.ids.get(stream)
     }
 
     /// Data ID list of a stream.
     pub fn data_ids(&self, stream: Stream) -> &DataIdList {
-        let d = &self.data_ids;
-        match stream {
-            Stream::EStopButton => &d.estop_button,
-            Stream::EStopOperator => &d.estop_operator,
-            Stream::EStopController => &d.estop_controller,
-            Stream::EStopJoint => &d.estop_joint,
-            Stream::EmergencyController => &d.emergency_controller,
-            Stream::EmergencyJoint => &d.emergency_joint,
-            Stream::ValveCommand => &d.valve_command,
-            Stream::Sensor => &d.sensor,
-            Stream::HeartbeatController => &d.heartbeat_controller,
-            Stream::HeartbeatJoint => &d.heartbeat_joint,
-        }
+        self.data_ids.get(stream)
     }
 
     /// The stream a standard CAN ID belongs to, if any.
