@@ -80,13 +80,43 @@ fn cannot_connect_when_no_daemon_runs() {
     let socket = dir.path().join("ehsd.sock");
     let output = ehsctl(&socket, &["status"]);
     assert_eq!(output.status.code(), Some(1));
-    assert_eq!(
-        stderr(&output),
-        format!(
-            "ehsctl: error: cannot connect to ehsd at {}: No such file or directory (is ehsd running?)\n",
+    let err = stderr(&output);
+    assert!(
+        err.starts_with(&format!(
+            "ehsctl: error: cannot connect to ehsd at {}: No such file or directory (is ehsd running?). This path came from --socket;",
             socket.display()
-        )
+        )),
+        "{err}"
     );
+    for way in [
+        "--socket PATH",
+        "--config FILE",
+        "$EHSD_SOCKET",
+        "/run/ehsd/ehsd.sock",
+    ] {
+        assert!(err.contains(way), "{err}");
+    }
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+#[test]
+fn the_socket_comes_from_the_configs_socket_path_relative_to_the_working_directory() {
+    let server = TestServer::start();
+    let dir = server.path.parent().unwrap();
+    let name = server.path.file_name().unwrap().to_string_lossy();
+    std::fs::write(
+        dir.join("sim.toml"),
+        format!("[bus]\nbackend = \"sim\"\n[daemon]\nsocket_path = \"{name}\"\n"),
+    )
+    .unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_ehsctl"))
+        .current_dir(dir)
+        .args(["--config", "sim.toml", "status"])
+        .env("EHSD_SOCKET", "/nonexistent/other.sock")
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(stdout(&output).contains("state:"), "{}", stdout(&output));
 }
 
 #[test]

@@ -22,9 +22,10 @@ use tracing::{error, info};
     about = "SMC-SP controller daemon of the hydraulic hip actuator"
 )]
 struct Cli {
-    /// Configuration file.
-    #[arg(long, default_value = "/etc/ehsd/ehsd.toml", global = true)]
-    config: PathBuf,
+    /// Configuration file (default /etc/ehsd/ehsd.toml; `selftest` without it uses the
+    /// default `[realtime]` settings).
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
     /// Run the configured trajectory this long (s, at most 86400), stop and exit.
     #[arg(long, value_parser = parse_duration, allow_hyphen_values = true)]
     duration: Option<f64>,
@@ -57,14 +58,19 @@ enum Sub {
     },
 }
 
-fn init_logging() {
+/// The log: to the journal under systemd, else to stderr, with colours only on a terminal
+/// and without `NO_COLOR` (<https://no-color.org>). Whether it goes to the journal.
+fn init_logging() -> bool {
     use tracing_subscriber::prelude::*;
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     let journald = std::env::var_os("JOURNAL_STREAM").and_then(|_| tracing_journald::layer().ok());
+    let to_journal = journald.is_some();
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
     let fmt = journald.is_none().then(|| {
         tracing_subscriber::fmt::layer()
             .with_writer(std::io::stderr)
+            .with_ansi(colour)
             .with_target(false)
     });
     tracing_subscriber::registry()
@@ -72,6 +78,7 @@ fn init_logging() {
         .with(journald)
         .with(fmt)
         .init();
+    to_journal
 }
 
 /// A `--duration`: a number of seconds in (0, 86400]; anything else is a usage error
@@ -89,12 +96,23 @@ fn parse_duration(text: &str) -> Result<f64, String> {
     Ok(d)
 }
 
+/// The installed daemon's configuration file.
+const DEFAULT_CONFIG: &str = "/etc/ehsd/ehsd.toml";
+
 /// Runs the command; the exit status of a run that ended (errors are returned).
 fn run(cli: Cli) -> Result<u8> {
-    let loaded = LoadedConfig::load(&cli.config).map_err(|e| exit::refused(e.into()))?;
-    let config = &loaded.config;
     if let Some(Sub::Selftest { duration, json }) = cli.command {
-        let result = ehs_rt::selftest(&config.realtime, Duration::from_secs_f64(duration))?;
+        // The real-time loop alone: a configuration only for its [realtime] settings.
+        let realtime = match &cli.config {
+            Some(path) => {
+                LoadedConfig::load(path)
+                    .map_err(|e| exit::refused(e.into()))?
+                    .config
+                    .realtime
+            }
+            None => ehs_rt::RtConfig::default(),
+        };
+        let result = ehs_rt::selftest(&realtime, Duration::from_secs_f64(duration))?;
         if json {
             println!("{}", serde_json::to_string_pretty(&result)?);
         } else {
@@ -102,13 +120,18 @@ fn run(cli: Cli) -> Result<u8> {
         }
         return Ok(if result.passed() { 0 } else { 2 });
     }
+    let config_path = cli
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_CONFIG));
+    let loaded = LoadedConfig::load(&config_path).map_err(|e| exit::refused(e.into()))?;
     let duration_s = cli.duration;
     let signals = signals::listen()?;
-    info!(config = %cli.config.display(), "starting");
+    info!(config = %config_path.display(), "starting");
     let mut daemon = Daemon::start(
         loaded,
         RunOptions {
-            config_path: cli.config.clone(),
+            config_path,
             duration_s,
             live: std::io::stderr().is_terminal(),
             plots: cli.plots.clone(),
@@ -129,7 +152,7 @@ fn run(cli: Cli) -> Result<u8> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging();
+    let to_journal = init_logging();
     match run(cli) {
         Ok(status) => ExitCode::from(status),
         Err(e) => {
@@ -138,8 +161,12 @@ fn main() -> ExitCode {
                 .map(ToString::to_string)
                 .collect::<Vec<_>>()
                 .join(": ");
-            error!("{line}");
-            eprintln!("ehsd: error: {line}");
+            // One line per fatal error: the journal's (with its priority), or stderr's.
+            if to_journal {
+                error!("{line}");
+            } else {
+                eprintln!("ehsd: error: {line}");
+            }
             ExitCode::from(exit::of_error(&e))
         }
     }

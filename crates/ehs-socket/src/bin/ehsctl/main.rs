@@ -2,6 +2,7 @@
 
 mod human;
 mod printable;
+mod socket;
 mod upload;
 
 use std::io::{self, Write};
@@ -9,9 +10,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{CommandFactory, Parser};
-use ehs_socket::{
-    Client, ClientError, DEFAULT_SOCKET, Request, Response, TelemetryLine, is_csv_path, send_estop,
-};
+use ehs_socket::{Client, ClientError, Request, Response, TelemetryLine, is_csv_path, send_estop};
 
 use printable::{printable, printable_json};
 
@@ -19,15 +18,14 @@ use printable::{printable, printable_json};
 #[derive(Debug, Parser)]
 #[command(name = "ehsctl", version)]
 struct Cli {
-    /// The daemon's control socket.
-    #[arg(
-        long,
-        global = true,
-        env = "EHSD_SOCKET",
-        default_value = DEFAULT_SOCKET,
-        value_name = "PATH"
-    )]
-    socket: PathBuf,
+    /// The daemon's control socket. Without it: `--config`'s `[daemon] socket_path`,
+    /// then `$EHSD_SOCKET`, then /run/ehsd/ehsd.sock.
+    #[arg(long, global = true, value_name = "PATH")]
+    socket: Option<PathBuf>,
+    /// The daemon's configuration file: only its `[daemon] socket_path` is read (relative
+    /// paths are the working directory's, as for ehsd).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Print the daemon's raw JSON responses instead of text.
     #[arg(long, global = true)]
     json: bool,
@@ -92,14 +90,21 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli, out: &mut impl Write) -> Result<(), Failure> {
+    let socket = socket::find(cli.socket.as_deref(), cli.config.as_deref())?;
     if cli.command == Request::Estop {
         // Its own socket, which nothing on the control socket can crowd out.
-        let (response, raw) = send_estop(&cli.socket)
-            .map_err(|e| Failure::Message(format!("{e}; the e-stop is not confirmed")))?;
+        let (response, raw) = send_estop(&socket.path).map_err(|e| {
+            Failure::Message(format!(
+                "{e}; the e-stop is not confirmed{}",
+                socket.hint_if_unreachable(&e.to_string())
+            ))
+        })?;
         return show(cli, out, response, &raw);
     }
     let requests = plan(&cli.command)?;
-    let mut client = Client::connect(&cli.socket)?;
+    let mut client = Client::connect(&socket.path).map_err(|e| {
+        Failure::Message(format!("{e}{}", socket.hint_if_unreachable(&e.to_string())))
+    })?;
     for request in &requests {
         let (response, raw) = client.request(request)?;
         let stream = matches!(request, Request::Telemetry { .. })
