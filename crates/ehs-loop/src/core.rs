@@ -1,16 +1,22 @@
-//! The control core: what the real-time thread does each period, allocation-free, one
-//! file per phase in the order of [`Core::cycle_checked`]: operator commands and updates
-//! (`commands`, taken by the loop before the period), the bus drain into the inbox
-//! (`inbox`), the input checks (`inputs`), the law and its checks (`law`, on the
-//! reference kept in `reference`), the safety machine's decision and the frames sent
-//! (`output`), the record (`record`). A mid-period [`Core::estop_check`] bounds the
-//! e-stop latency to half a period.
+//! The control core: what the real-time thread does each period for one joint,
+//! allocation-free, one file per phase in the order of [`Core::cycle_checked`]: operator
+//! commands and updates (`commands`, taken by the loop before the period), the bus drain
+//! into the inbox (`inbox`), the input checks (`inputs`), the law and its checks (`law`,
+//! on the reference kept in `reference`), the safety machine's decision and the frames
+//! sent (`output`), the record (`record`). A mid-period [`Core::estop_check`] bounds the
+//! e-stop latency to half a period. Several joints run their cores in one period through
+//! [`Joints`](crate::joints::Joints), phase by phase, with one stop for all: the one orchestration of the
+//! phases (`crate::joints`), which a single core's [`Core::cycle`] runs on itself.
 //!
 //! The period is a pipeline of values: each phase takes what the one before returned and
-//! returns its own (`Inputs` → `LawOutput` → `Decision` → [`CycleRecord`]). The first
-//! fault found in a period is the one kept (the input checks in their order, then the
-//! law's, which run only when the inputs found none) and takes effect in the same
-//! period's command. [`Core`] keeps only what a later period needs.
+//! returns its own (`Inputs` → `LawOutput` → `Decision` → [`CycleRecord`], carried by a
+//! `Step`). The first fault found in a period is the one kept (the input checks in their
+//! order, then the law's, which run only when the inputs found none) and takes effect in
+//! the same period's command. [`Core`] keeps only what a later period needs.
+//!
+//! The core works in joint coordinates (flexion positive): the sensor's raw angle is
+//! mapped by the joint's [`Mounting`] once, as the frame comes in; the load pressure and
+//! the valve current by its sign.
 //!
 //! Time is a [`Duration`] since the loop's first reading of its control clock (the
 //! crate's docs say why); seconds as `f64` only where a real number is consumed.
@@ -22,12 +28,12 @@ use std::time::Duration;
 use ehs_can::CanBus;
 use ehs_control::{Controller, ControllerParams, build};
 use ehs_link::ControllerLink;
-use ehs_model::PlantParams;
-use ehs_protocol::ValveMode;
+use ehs_model::{Mounting, PlantParams};
 use ehs_rt::SharedF64;
 use ehs_safety::{Fault, FaultKind, Limits, Machine, MachineParams, SafetyParams, State};
 use ehs_trajectory::{RefSample, Trajectory};
 
+use crate::joints;
 use crate::telemetry::CycleRecord;
 
 mod codes;
@@ -44,7 +50,9 @@ mod tests;
 pub use codes::wire_fault_code;
 pub use commands::{CoreRefusal, UpdateRefusal};
 use inbox::Inbox;
-use inputs::SensorState;
+use inputs::{Inputs, SensorState};
+use law::LawOutput;
+use output::Decision;
 use reference::Reference;
 
 /// A trajectory shared between the supervisor (which builds and finally frees it) and
@@ -92,6 +100,9 @@ pub struct CoreConfig {
     pub safety: SafetyParams,
     /// Smooth start from the measured angle, s.
     pub blend_s: f64,
+    /// How the joint's actuator is mounted: its sensor's raw angle to joint coordinates,
+    /// the valve current's and the load pressure's sign.
+    pub mounting: Mounting,
 }
 
 impl CoreConfig {
@@ -105,6 +116,7 @@ impl CoreConfig {
             limits: config.limits.si(),
             safety: config.safety.clone(),
             blend_s: config.reference.blend_s,
+            mounting: Mounting::default(),
         }
     }
 }
@@ -249,64 +261,84 @@ impl<B: CanBus> Core<B> {
         &mut self.link
     }
 
-    /// Runs one period.
+    /// Runs one period (as the only joint: [`Joints::cycle_checked`](joints::Joints::cycle_checked) on
+    /// this core alone).
     pub fn cycle(&mut self, timing: Timing) -> CycleRecord {
         self.cycle_checked(timing, || Duration::ZERO)
     }
 
-    /// Runs one period; `elapsed` (control time since this period read the bus) is asked
-    /// just before an energising command goes out. A command computed from data older
-    /// than the sensor timeout (the thread was preempted, or the process stopped, between
-    /// reading and sending) is stale: the period becomes a deadline fault (category 0)
-    /// and the valve gets zero instead. The phases in their order (docs/daemon.md):
+    /// Runs one period as the only joint: [`Joints::cycle_checked`](joints::Joints::cycle_checked)
+    /// on this core alone, whose docs give the phases; `elapsed` is the control time since the period read
+    /// the bus, asked just before an energising command goes out.
     pub fn cycle_checked(
         &mut self,
         timing: Timing,
         elapsed: impl FnOnce() -> Duration,
     ) -> CycleRecord {
-        self.cycle += 1;
-        // 1. The operator's e-stop flag (commands and updates came before the period).
-        if self.estop_requested.swap(false, Ordering::AcqRel) {
-            self.estop(FaultKind::EStopOperator);
-        }
-        // 2. Drain the bus.
-        let inbox = self.take_inbox(timing.now);
-        // 3. Input checks and the measurement.
-        let inputs = self.check_inputs(&inbox, &timing);
-        // 4. The law and the checks that need it.
-        let law = self.control(timing.now, &inputs);
-        // 5. What the safety machine lets the valve have.
-        let decision = self.decide(&law, &timing, elapsed);
-        // 6. Valve command, heartbeat, emergency frames.
-        self.send_outputs(&decision, timing.now);
-        // 7. The record.
-        self.record(&timing, &inputs, &decision)
+        let mut record = CycleRecord::default();
+        joints::period(
+            std::slice::from_mut(self),
+            &timing,
+            elapsed,
+            || 0,
+            |r| record = r,
+        );
+        record
     }
 
-    /// Phase 8, the mid-period check at `now` (control time): an operator e-stop request
-    /// or an engaged e-stop frame stops the valve now instead of at the next period.
-    /// Returns true if it stopped.
+    /// Phase 8 as the only joint ([`Joints::estop_check`](joints::Joints::estop_check) on this
+    /// core alone): an
+    /// operator e-stop request or an engaged e-stop frame stops the valve now instead of
+    /// at the next period. Returns true if it stopped.
     pub fn estop_check(&mut self, now: Duration) -> bool {
-        let requested = self.estop_requested.swap(false, Ordering::AcqRel);
-        let bus = self.take_estop_frame(now);
-        if !requested && !bus {
-            return false;
+        joints::estop_check(std::slice::from_mut(self), now)
+    }
+
+    /// Phases 2 to 4 of a period: the bus drained, the inputs checked, the law run.
+    pub(crate) fn sense(&mut self, timing: &Timing) -> Step {
+        self.cycle += 1;
+        let inbox = self.take_inbox(timing.now);
+        let inputs = self.check_inputs(&inbox, timing);
+        let law = self.control(timing.now, &inputs);
+        Step {
+            inputs,
+            law,
+            ..Step::default()
         }
-        let already = self.machine.state().latched().is_some();
-        self.estop(if requested {
-            FaultKind::EStopOperator
-        } else {
-            FaultKind::EStopBus
-        });
-        if !already {
-            self.send(0.0, ValveMode::Disabled);
-        }
-        true
+    }
+
+    /// Takes the operator's e-stop flag (set by other threads): whether it was set.
+    pub(crate) fn take_estop_request(&self) -> bool {
+        self.estop_requested.swap(false, Ordering::AcqRel)
+    }
+
+    /// Whether the safety machine has latched a fault or an e-stop.
+    pub(crate) fn latched(&self) -> bool {
+        self.machine.state().latched().is_some()
     }
 
     /// Latches an e-stop of `kind` (category 0).
-    fn estop(&mut self, kind: FaultKind) {
-        self.machine
-            .fault(Fault::new(kind, f64::NAN), self.applied_a);
+    pub(crate) fn estop(&mut self, kind: FaultKind) {
+        self.impose(Fault::new(kind, f64::NAN));
     }
+
+    /// Reports `fault` to the safety machine (as from the current last commanded);
+    /// whether it took effect.
+    pub(crate) fn impose(&mut self, fault: Fault) -> bool {
+        self.machine.fault(fault, self.applied_a)
+    }
+}
+
+/// One joint's period under way: what its phases found, for the phases after (the
+/// decision once [`Core::drive`] has made it).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Step {
+    /// Phase 3's measurement and fault.
+    inputs: Inputs,
+    /// Phase 4's current, fault and hold.
+    law: LawOutput,
+    /// Whether the command, as the machine stands after latching, would energise.
+    energise: bool,
+    /// What the valve gets.
+    decision: Decision,
 }

@@ -23,6 +23,7 @@
 
 pub mod core;
 pub mod estimates;
+pub mod joints;
 pub mod rt;
 pub mod session;
 pub mod telemetry;

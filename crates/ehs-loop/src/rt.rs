@@ -22,7 +22,8 @@ use rtrb::{Consumer, Producer, RingBuffer};
 
 use nix::errno::Errno;
 
-use crate::core::{Command, Core, CoreRefusal, SharedTrajectory, Timing, UpdateRefusal};
+use crate::core::{Command, CoreRefusal, SharedTrajectory, Timing, UpdateRefusal};
+use crate::joints::Joints;
 use crate::telemetry::CycleRecord;
 use ehs_can::CanBus;
 
@@ -34,12 +35,22 @@ use ehs_can::CanBus;
 pub static STALL: AtomicBool = AtomicBool::new(false);
 
 /// New settings for the control thread, applied whole at the start of a period or not at
-/// all (a reload is all or nothing). It comes back through the retired ring holding what
-/// it replaced, so that the old settings are freed off the control thread.
+/// all, on every joint or on none (a reload is all or nothing). It comes back through the
+/// retired ring holding what it replaced, so that the old settings are freed off the
+/// control thread.
 #[derive(Default)]
 pub struct Update {
     /// The sender's number for it, echoed with the outcome.
     pub seq: u64,
+    /// Each joint's new settings, in configuration order (one per joint the loop runs).
+    pub joints: Vec<JointUpdate>,
+    /// Set by the control thread: applied, or refused (nothing of it applied).
+    pub outcome: Option<Result<(), UpdateRefusal>>,
+}
+
+/// One joint's part of an [`Update`].
+#[derive(Default)]
+pub struct JointUpdate {
     /// New `[limits]` and `[safety]`: only while the joint is not active.
     pub safety: Option<SafetySettings>,
     /// New gains and predictor filter.
@@ -47,11 +58,9 @@ pub struct Update {
     /// A new trajectory for the next start with its blend time from the measured angle
     /// (`[reference] blend_s`), s: only while the joint does not move under control.
     pub trajectory: Option<(SharedTrajectory, f64)>,
-    /// Set by the control thread: applied, or refused (nothing of it applied).
-    pub outcome: Option<Result<(), UpdateRefusal>>,
 }
 
-/// Trip limits and monitoring bounds for [`Update::safety`].
+/// Trip limits and monitoring bounds for [`JointUpdate::safety`].
 #[derive(Debug)]
 pub struct SafetySettings {
     /// Trip limits, soft band, current limiter.
@@ -80,9 +89,10 @@ pub struct Shared {
     pub stop: AtomicBool,
     /// Set by the supervisor or the socket thread: e-stop now (checked twice a period).
     pub estop: Arc<AtomicBool>,
-    /// `StateCode` of the last period.
+    /// `StateCode` of the last period: the most severe joint's
+    /// ([`StateCode::severity`]).
     pub state: AtomicU8,
-    /// Latched fault code of the last period.
+    /// Latched fault code of the last period: that joint's.
     pub fault_code: AtomicU16,
     /// Telemetry records dropped because the ring was full.
     pub telemetry_dropped: AtomicU64,
@@ -98,7 +108,7 @@ pub struct Channels {
     pub updates: Consumer<Box<Update>>,
     /// Updates (holding what they replaced) out, to be freed by the supervisor.
     pub retired: Producer<Box<Update>>,
-    /// One record per period.
+    /// One record per joint per period.
     pub telemetry: Producer<CycleRecord>,
     /// One latency sample per period (histograms off the thread).
     pub samples: SampleSink,
@@ -114,7 +124,7 @@ pub struct Ends {
     pub updates: Producer<Box<Update>>,
     /// What the control thread hands back, to be freed here.
     pub retired: Consumer<Box<Update>>,
-    /// One record per period.
+    /// One record per joint per period.
     pub telemetry: Consumer<CycleRecord>,
     /// The latency samples, into histograms.
     pub samples: SampleRecorder,
@@ -179,23 +189,24 @@ pub struct Clocks<W, C> {
 pub struct Exit<B: CanBus> {
     /// Deadline counters.
     pub counters: CycleCounters,
-    /// The control core, with the bus.
-    pub core: Core<B>,
+    /// The joints' control cores, with their buses.
+    pub joints: Joints<B>,
     /// The loop's ends of the rings.
     pub channels: Channels,
     /// An update (holding what it replaced) the retired ring had no room for.
     pub unretired: Option<Box<Update>>,
 }
 
-/// Runs the loop until `shared.stop` is set. Call on the thread already prepared with
-/// `ehs_rt::apply_current_thread`.
+/// Runs the loop over `joints` (one core, or [`Joints`]) until `shared.stop` is set.
+/// Call on the thread already prepared with `ehs_rt::apply_current_thread`.
 pub fn run<B: CanBus, W: Clock, C: Clock>(
-    mut core: Core<B>,
+    joints: impl Into<Joints<B>>,
     clocks: Clocks<W, C>,
     rt: &RtConfig,
     mut ch: Channels,
     shared: &Shared,
 ) -> Result<Exit<B>, Errno> {
+    let mut joints = joints.into();
     let period_ns = rt.period_ns();
     let Clocks { wall, control } = clocks;
     // Read before the wall schedule starts: a control clock that is the wall clock has
@@ -219,8 +230,8 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
         control.sleep_until_ns(scheduled_ns)?;
         let start_ns = control.now_ns()?;
         let now = since_start(start_ns);
-        take_commands(&mut core, &mut ch, now);
-        retire_later = take_update(&mut core, &mut ch, retire_later);
+        take_commands(&mut joints, &mut ch, now);
+        retire_later = take_update(&mut joints, &mut ch, retire_later);
 
         // A command computed from data older than the sensor timeout is stale (the
         // thread was preempted, or the process stopped, after this period read the
@@ -233,17 +244,33 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
             consecutive_overruns: stats.counters().consecutive_missed,
             overruns: stats.counters().overruns,
         };
-        let record = core.cycle_checked(timing, || match control.now_ns() {
+        let elapsed = || match control.now_ns() {
             Ok(t) => Duration::from_nanos(t.saturating_sub(start_ns)),
             Err(_) => Duration::MAX,
+        };
+        let wall_ns = || timer.clock().now_ns().unwrap_or(0);
+        let mut worst: Option<CycleRecord> = None;
+        let skew_ns = joints.cycle_checked(&timing, elapsed, wall_ns, |record| {
+            if ch.telemetry.push(record).is_err() {
+                shared.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            if worst.is_none_or(|w| record.state.severity() > w.state.severity()) {
+                worst = Some(record);
+            }
         });
-        publish(shared, &mut ch, record);
+        if let Some(record) = worst {
+            shared.state.store(record.state.code(), Ordering::Release);
+            shared
+                .fault_code
+                .store(record.fault_code, Ordering::Release);
+        }
         exec_ns = timer.since_wake_ns()?;
         ch.samples.push(CycleSample {
-            cycle: record.cycle,
+            cycle: worst.map_or(0, |r| r.cycle),
             latency_ns: u32::try_from(wake.latency_ns).unwrap_or(u32::MAX),
             exec_ns: u32::try_from(exec_ns).unwrap_or(u32::MAX),
             missed_periods: wake.missed_periods,
+            command_skew_ns: u32::try_from(skew_ns).unwrap_or(u32::MAX),
         });
         shared.heartbeat.fetch_add(1, Ordering::Release);
 
@@ -252,20 +279,20 @@ pub fn run<B: CanBus, W: Clock, C: Clock>(
             .clock()
             .sleep_until_ns(wake.deadline_ns + period_ns / 2)?;
         control.sleep_until_ns(scheduled_ns + period_ns / 2)?;
-        core.estop_check(since_start(control.now_ns()?));
+        joints.estop_check(since_start(control.now_ns()?));
     }
     Ok(Exit {
         counters: stats.counters(),
-        core,
+        joints,
         channels: ch,
         unretired: retire_later,
     })
 }
 
-/// Applies the pending operator commands and replies to each.
-fn take_commands<B: CanBus>(core: &mut Core<B>, ch: &mut Channels, now: Duration) {
+/// Applies the pending operator commands (to every joint) and replies to each.
+fn take_commands<B: CanBus>(joints: &mut Joints<B>, ch: &mut Channels, now: Duration) {
     while let Ok((seq, command)) = ch.commands.pop() {
-        let result = core.command(command, now);
+        let result = joints.command(command, now);
         let _ = ch.replies.push(Reply {
             command,
             result,
@@ -278,7 +305,7 @@ fn take_commands<B: CanBus>(core: &mut Core<B>, ch: &mut Channels, now: Duration
 /// may be full), applies at most one update (whole or not at all) and retires it with
 /// what it replaced and its outcome. Returns what still waits.
 fn take_update<B: CanBus>(
-    core: &mut Core<B>,
+    joints: &mut Joints<B>,
     ch: &mut Channels,
     waiting: Option<Box<Update>>,
 ) -> Option<Box<Update>> {
@@ -290,18 +317,6 @@ fn take_update<B: CanBus>(
         return waiting;
     }
     let mut update = ch.updates.pop().ok()?;
-    update.outcome = Some(core.apply(&mut update));
+    update.outcome = Some(joints.apply(&mut update));
     retire(ch, update)
-}
-
-/// Publishes a period's record: state and fault code through atomics, the record
-/// through the telemetry ring (counted when the ring is full).
-fn publish(shared: &Shared, ch: &mut Channels, record: CycleRecord) {
-    shared.state.store(record.state.code(), Ordering::Release);
-    shared
-        .fault_code
-        .store(record.fault_code, Ordering::Release);
-    if ch.telemetry.push(record).is_err() {
-        shared.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
-    }
 }

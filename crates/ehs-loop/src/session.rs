@@ -236,6 +236,7 @@ mod tests {
             limits: LimitsParams::default().si(),
             safety: SafetyParams::default(),
             blend_s: 0.5,
+            mounting: ehs_model::Mounting::IDENTITY,
         };
         let core = Core::new(link, cfg, SharedTrajectory(sine), 2, Arc::default());
         let clock = SimulatedClock::new(0);

@@ -30,6 +30,8 @@ pub fn node_state(state: StateCode) -> NodeState {
 pub struct CycleRecord {
     /// Cycle number since start.
     pub cycle: u64,
+    /// The joint's index in the configuration's order (0 with one joint).
+    pub joint: u8,
     /// Time since the daemon started, s.
     pub t_s: f64,
     /// Safety state.

@@ -106,7 +106,7 @@ fn the_daemons_loop_tracks_the_sine_through_the_node() {
             "dead time {dead_time_s}: rms {rms}, peak {peak}"
         );
         assert!(samples > 2800, "{samples} samples");
-        let node = outcome.exit.core.link().bus().node();
+        let node = outcome.exit.joints.first().link().bus().node();
         assert_eq!(node.stats().deadman_trips, 0);
         assert!(!node.heartbeat_lost());
     }

@@ -141,7 +141,7 @@ fn the_closed_loop_with_recording_and_faults_does_not_allocate() {
         "allocations and frees in 3 s of closed loop"
     );
     assert_eq!(outcome.ending, Ending::Completed);
-    let bus = outcome.exit.core.link().bus();
+    let bus = outcome.exit.joints.first().link().bus();
     assert_eq!(bus.node_link().bus().lost(), 0);
     assert!(bus.node().fault_stats().delayed > 0);
     // 3000 commands, ~2970 sensor frames (1 % dropped), 2 x 150 heartbeats.

@@ -104,6 +104,9 @@ pub struct CycleSample {
     pub exec_ns: u32,
     /// Deadlines skipped before this wake-up.
     pub missed_periods: u32,
+    /// The spread of the cycle's valve commands: from the first joint's send to the
+    /// last's on the wall clock, ns (0 for one joint; saturated at `u32::MAX`).
+    pub command_skew_ns: u32,
 }
 
 impl CycleSample {
@@ -114,6 +117,7 @@ impl CycleSample {
             latency_ns: saturate(wake.latency_ns),
             exec_ns: saturate(wake.exec_ns),
             missed_periods: wake.missed_periods,
+            command_skew_ns: 0,
         }
     }
 }
@@ -144,7 +148,7 @@ pub fn sample_channel(capacity: usize) -> Result<(SampleSink, SampleRecorder), C
         Histogram::<u64>::new_with_bounds(1, u64::from(u32::MAX), 3)
             .map_err(|e| ChannelError::Histogram(format!("{e:?}")))
     };
-    let (latency, exec) = (histogram()?, histogram()?);
+    let (latency, exec, command_skew) = (histogram()?, histogram()?, histogram()?);
     let (producer, consumer) = RingBuffer::new(capacity);
     Ok((
         SampleSink {
@@ -155,6 +159,7 @@ pub fn sample_channel(capacity: usize) -> Result<(SampleSink, SampleRecorder), C
             consumer,
             latency,
             exec,
+            command_skew,
             received: 0,
             lost: 0,
             last_cycle: 0,
@@ -192,6 +197,7 @@ pub struct SampleRecorder {
     consumer: Consumer<CycleSample>,
     latency: Histogram<u64>,
     exec: Histogram<u64>,
+    command_skew: Histogram<u64>,
     received: u64,
     lost: u64,
     last_cycle: u64,
@@ -205,6 +211,8 @@ impl SampleRecorder {
         while let Ok(sample) = self.consumer.pop() {
             self.latency.saturating_record(u64::from(sample.latency_ns));
             self.exec.saturating_record(u64::from(sample.exec_ns));
+            self.command_skew
+                .saturating_record(u64::from(sample.command_skew_ns));
             self.lost += sample.cycle.saturating_sub(self.last_cycle + 1);
             self.last_cycle = sample.cycle;
             n += 1;
@@ -221,6 +229,11 @@ impl SampleRecorder {
     /// Percentiles of the execution times recorded so far.
     pub fn exec_time(&self) -> Percentiles {
         percentiles(&self.exec)
+    }
+
+    /// Percentiles of the command skews (first to last joint's send) recorded so far.
+    pub fn command_skew(&self) -> Percentiles {
+        percentiles(&self.command_skew)
     }
 
     /// Samples recorded so far.
@@ -324,7 +337,8 @@ mod tests {
                 cycle: 7,
                 latency_ns: u32::MAX,
                 exec_ns: 12,
-                missed_periods: 3
+                missed_periods: 3,
+                command_skew_ns: 0,
             }
         );
         assert_eq!(std::mem::size_of::<CycleSample>(), 24);
@@ -347,7 +361,28 @@ mod tests {
         assert!(close(l.max, 1000.0), "{l}");
         let e = rec.exec_time();
         assert!(close(e.p50, 50.0) && close(e.max, 50.0), "{e}");
+        assert_eq!(rec.command_skew().max, 0.0, "one joint: no skew");
         assert_eq!((rec.received(), rec.lost()), (1000, 0));
+    }
+
+    #[test]
+    fn the_command_skew_has_its_own_percentiles() {
+        let (mut sink, mut rec) = sample_channel(200).unwrap();
+        for i in 1..=100u64 {
+            let sample = CycleSample {
+                command_skew_ns: u32::try_from(i * 100).unwrap(),
+                ..CycleSample::new(i, &wake(1000, 2000, 0))
+            };
+            assert!(sink.push(sample));
+        }
+        rec.drain();
+        let s = rec.command_skew();
+        let close = |got: f64, want: f64| (got - want).abs() <= want * 2e-3;
+        assert!(
+            close(s.p50, 5.0) && close(s.p99, 9.9) && close(s.max, 10.0),
+            "{s}"
+        );
+        assert!(close(rec.latency().max, 1.0), "the latency is apart");
     }
 
     #[test]

@@ -53,6 +53,12 @@ pub enum FaultKind {
     EStopBus,
     /// The daemon is shutting down (SIGTERM/SIGINT): a controlled stop.
     Shutdown,
+    /// Another joint of the exoskeleton stopped in category 1 (its fault's value: that
+    /// joint's index in the configuration's order): this one stops under control too.
+    OtherJointControlledStop,
+    /// Another joint of the exoskeleton stopped in category 0, or was e-stopped (the
+    /// value: that joint's index): this one removes energy at once too.
+    OtherJointImmediateStop,
 }
 
 impl FaultKind {
@@ -76,6 +82,8 @@ impl FaultKind {
         Self::EStopOperator,
         Self::EStopBus,
         Self::Shutdown,
+        Self::OtherJointControlledStop,
+        Self::OtherJointImmediateStop,
     ];
 
     /// The kind whose [`code`](Self::code) is `code`, if any.
@@ -84,7 +92,8 @@ impl FaultKind {
     }
 
     /// The stable numeric code, as logged and reported (`E1xx` sensing and bus, `E2xx`
-    /// timing and model, `E3xx` limits, `E4xx` emergency stops and shutdown).
+    /// timing and model, `E3xx` limits, `E4xx` emergency stops and shutdown, `E5xx`
+    /// another joint's stop).
     pub const fn code(self) -> u16 {
         match self {
             Self::SensorTimeout => 101,
@@ -105,6 +114,8 @@ impl FaultKind {
             Self::EStopOperator => 401,
             Self::EStopBus => 402,
             Self::Shutdown => 403,
+            Self::OtherJointControlledStop => 501,
+            Self::OtherJointImmediateStop => 502,
         }
     }
 
@@ -123,20 +134,39 @@ impl FaultKind {
             | Self::Overrun
             | Self::EstimateImplausible
             | Self::EStopOperator
-            | Self::EStopBus => StopCategory::Cat0,
+            | Self::EStopBus
+            | Self::OtherJointImmediateStop => StopCategory::Cat0,
             Self::PredictorDivergence
             | Self::TrackingError
             | Self::AngleLimit
             | Self::VelocityLimit
             | Self::PressureLimit
             | Self::TorqueLimit
-            | Self::Shutdown => StopCategory::Cat1,
+            | Self::Shutdown
+            | Self::OtherJointControlledStop => StopCategory::Cat1,
         }
     }
 
     /// True for emergency stops (latched as e-stopped rather than faulted).
     pub const fn is_estop(self) -> bool {
         matches!(self, Self::EStopOperator | Self::EStopBus)
+    }
+
+    /// True for the stops one joint's fault imposes on the others (`E5xx`).
+    pub const fn is_other_joint(self) -> bool {
+        matches!(
+            self,
+            Self::OtherJointControlledStop | Self::OtherJointImmediateStop
+        )
+    }
+
+    /// The kind that stops the other joints when one stops in `category`: a controlled
+    /// stop, or an immediate one if the faulted joint's was (whichever is stricter).
+    pub const fn other_joint(category: StopCategory) -> Self {
+        match category {
+            StopCategory::Cat0 => Self::OtherJointImmediateStop,
+            StopCategory::Cat1 => Self::OtherJointControlledStop,
+        }
     }
 
     /// A one-line reason for logs and `ehsctl status`.
@@ -162,6 +192,12 @@ impl FaultKind {
             Self::EStopOperator => "emergency stop by the operator",
             Self::EStopBus => "emergency stop frame on the bus",
             Self::Shutdown => "daemon shutting down",
+            Self::OtherJointControlledStop => {
+                "another joint stopped under control (value: its index): every joint stops"
+            }
+            Self::OtherJointImmediateStop => {
+                "another joint stopped at once (value: its index): every joint stops"
+            }
         }
     }
 }
@@ -234,6 +270,23 @@ mod tests {
         assert_eq!(FaultKind::EstimateImplausible.code(), 204);
         assert_eq!(FaultKind::AngleLimit.category(), StopCategory::Cat1);
         assert_eq!(FaultKind::TorqueLimit.category(), StopCategory::Cat1);
+    }
+
+    #[test]
+    fn another_joints_stop_is_as_strict_as_its_own_and_never_weaker_than_category_1() {
+        for &k in FaultKind::ALL {
+            let imposed = FaultKind::other_joint(k.category());
+            assert!(imposed.is_other_joint());
+            assert_eq!(imposed.category(), k.category(), "{k:?}");
+            assert!(!imposed.is_estop());
+        }
+        assert_eq!(FaultKind::OtherJointControlledStop.code(), 501);
+        assert_eq!(FaultKind::OtherJointImmediateStop.code(), 502);
+        let s = Fault::new(FaultKind::OtherJointImmediateStop, 1.0).to_string();
+        assert!(
+            s.starts_with("E502 OtherJointImmediateStop (category 0)"),
+            "{s}"
+        );
     }
 
     #[test]

@@ -204,27 +204,49 @@ impl Machine {
         Ok(next)
     }
 
-    /// Reports a fault detected this cycle. E-stops latch in every state; other faults
-    /// only while the machine is active (a disabled joint cannot be stopped further).
-    /// A category-0 fault overrides a running ramp; a latched fault is never replaced.
-    pub fn fault(&mut self, fault: Fault, current_a: f64) {
+    /// Reports a fault detected this cycle; whether it took effect. E-stops latch in
+    /// every state; other faults only while the machine is active (a disabled joint
+    /// cannot be stopped further). A category-0 fault overrides a running ramp, and so
+    /// does a category-1 fault of the joint's own; another joint's controlled stop
+    /// (`E501`) keeps a running ramp (an operator stop's ramp takes it as its cause,
+    /// latched at the ramp's end; a fault's ramp keeps its own fault); a latched fault is
+    /// never replaced.
+    pub fn fault(&mut self, fault: Fault, current_a: f64) -> bool {
         if self.state.latched().is_some() {
-            return;
+            return false;
         }
         let estop = fault.kind.is_estop();
         if !estop && !self.state.is_active() {
-            return;
+            return false;
         }
-        let ramp_possible = matches!(self.state, State::Running | State::Holding);
-        self.state = match (fault.kind.category(), estop) {
-            (_, true) => State::EStopped(fault),
-            (StopCategory::Cat1, false) if ramp_possible => State::Stopping {
+        self.state = match (fault.kind.category(), estop, self.state) {
+            (_, true, _) => State::EStopped(fault),
+            (StopCategory::Cat1, false, State::Running | State::Holding) => State::Stopping {
                 from_a: current_a,
                 elapsed_s: 0.0,
                 cause: Some(fault),
             },
+            (StopCategory::Cat1, false, State::Stopping { cause: Some(_), .. })
+                if fault.kind.is_other_joint() =>
+            {
+                return false;
+            }
+            (
+                StopCategory::Cat1,
+                false,
+                State::Stopping {
+                    from_a,
+                    elapsed_s,
+                    cause: None,
+                },
+            ) if fault.kind.is_other_joint() => State::Stopping {
+                from_a,
+                elapsed_s,
+                cause: Some(fault),
+            },
             _ => State::Faulted(fault),
         };
+        true
     }
 
     /// Reports whether this cycle brought a valid sensor frame (counts towards arming;
@@ -376,6 +398,43 @@ mod tests {
     }
 
     #[test]
+    fn another_joints_controlled_stop_keeps_a_running_ramp() {
+        // An operator stop's ramp takes the fault as its cause, and latches it at its end.
+        let mut m = running();
+        m.request(Request::Stop, 0.008).unwrap();
+        assert!(matches!(m.tick(), Drive::Ramp(_)));
+        let f = Fault::new(FaultKind::OtherJointControlledStop, 1.0);
+        assert!(m.fault(f, 0.007));
+        let mut ticks = 1;
+        while let Drive::Ramp(_) = m.tick() {
+            ticks += 1;
+        }
+        assert_eq!(ticks, 19, "the ramp goes on as it was");
+        assert_eq!(m.state(), State::Faulted(f));
+        // A fault's ramp keeps its own fault.
+        let mut m = running();
+        let first = Fault::new(FaultKind::AngleLimit, 1.1);
+        assert!(m.fault(first, 0.008));
+        assert!(!m.fault(f, 0.008));
+        while m.tick() != Drive::Off {}
+        assert_eq!(m.state(), State::Faulted(first));
+        // The joint's own category-1 fault during a ramp latches at once, as before.
+        let mut m = running();
+        m.request(Request::Stop, 0.008).unwrap();
+        let own = Fault::new(FaultKind::TrackingError, 0.2);
+        assert!(m.fault(own, 0.007));
+        assert_eq!(m.state(), State::Faulted(own));
+    }
+
+    #[test]
+    fn a_fault_takes_effect_only_where_it_changes_the_state() {
+        let mut m = Machine::new(P);
+        assert!(!m.fault(Fault::new(FaultKind::SensorTimeout, 1.0), 0.0));
+        assert!(m.fault(Fault::new(FaultKind::EStopBus, f64::NAN), 0.0));
+        assert!(!m.fault(Fault::new(FaultKind::EStopOperator, f64::NAN), 0.0));
+    }
+
+    #[test]
     fn estop_latches_from_every_state_and_reset_never_energises() {
         for setup in [Machine::new(P), running()] {
             let mut m = setup;
@@ -453,7 +512,9 @@ mod tests {
                             };
                         }
                     }
-                    Event::Fault(i) => m.fault(Fault::new(FaultKind::ALL[i], 1.0), 0.005),
+                    Event::Fault(i) => {
+                        m.fault(Fault::new(FaultKind::ALL[i], 1.0), 0.005);
+                    }
                     Event::Frame(v) => m.sensor_frame(v),
                     Event::Hold => m.set_hold(true),
                 }

@@ -52,6 +52,12 @@ impl StateCode {
         self as u8
     }
 
+    /// How severe the state is, for the exoskeleton's state of several joints' (the most
+    /// severe joint's): the codes are numbered in that order, from disabled to e-stopped.
+    pub const fn severity(self) -> u8 {
+        self as u8
+    }
+
     /// The state of a numeric code; unknown codes read as `Faulted` (never as a benign
     /// state).
     pub fn from_code(code: u8) -> Self {

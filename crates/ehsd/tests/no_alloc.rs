@@ -69,14 +69,17 @@ fn a_period_allocates_nothing_in_any_state() {
 /// reset; the mid-period checks and every telemetry push on the way. Returns what came
 /// back from the loop, to be freed by the caller (off the control thread).
 fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
-    use ehs_loop::rt::SafetySettings;
+    use ehs_loop::rt::{JointUpdate, SafetySettings};
 
     let mut back = Vec::new();
     lp.drive();
     let mut gains = ehs_control::ControllerParams::default();
     gains.smc.lambda1 *= 1.1;
     let old = lp.exchange(Update {
-        controller: Some(gains),
+        joints: vec![JointUpdate {
+            controller: Some(gains),
+            ..JointUpdate::default()
+        }],
         ..Update::default()
     });
     assert_eq!(old.outcome, Some(Ok(())));
@@ -89,15 +92,17 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
         std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
     // A whole reload at once: trajectory, limits and safety bounds, gains.
     let old = lp.exchange(Update {
-        trajectory: Some((ehs_loop::core::SharedTrajectory(sine), 0.5)),
-        safety: Some(SafetySettings {
-            limits: ehs_safety::LimitsParams::default().si(),
-            safety: ehs_safety::SafetyParams {
-                arm_valid_frames: 7,
-                ..ehs_safety::SafetyParams::default()
-            },
-        }),
-        controller: Some(ehs_control::ControllerParams::default()),
+        joints: vec![JointUpdate {
+            trajectory: Some((ehs_loop::core::SharedTrajectory(sine), 0.5)),
+            safety: Some(SafetySettings {
+                limits: ehs_safety::LimitsParams::default().si(),
+                safety: ehs_safety::SafetyParams {
+                    arm_valid_frames: 7,
+                    ..ehs_safety::SafetyParams::default()
+                },
+            }),
+            controller: Some(ehs_control::ControllerParams::default()),
+        }],
         ..Update::default()
     });
     assert_eq!(old.outcome, Some(Ok(())));

@@ -24,7 +24,11 @@ pub fn wire_fault_code(kind: FaultKind) -> FaultCode {
         | FaultKind::PressureLimit
         | FaultKind::TorqueLimit => FaultCode::CTRL_LIMIT_TRIP,
         FaultKind::EStopOperator | FaultKind::EStopBus => FaultCode::CTRL_ESTOP,
-        FaultKind::JointFault | FaultKind::Shutdown => FaultCode::NONE,
+        // Nor for another joint's stop: the daemon's code (E501, E502) in the data.
+        FaultKind::JointFault
+        | FaultKind::Shutdown
+        | FaultKind::OtherJointControlledStop
+        | FaultKind::OtherJointImmediateStop => FaultCode::NONE,
     }
 }
 

@@ -47,7 +47,7 @@ impl<B: CanBus> Core<B> {
     }
 
     /// Drains the bus and takes only whether an engaged e-stop frame arrived.
-    pub(super) fn take_estop_frame(&mut self, now: Duration) -> bool {
+    pub(crate) fn take_estop_frame(&mut self, now: Duration) -> bool {
         self.drain_bus(now);
         std::mem::take(&mut self.inbox.estop_engaged)
     }

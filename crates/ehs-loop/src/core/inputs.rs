@@ -26,7 +26,7 @@ pub(super) struct SensorState {
 }
 
 /// What phase 3 found: the period's measurement and the first fault of its checks.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub(super) struct Inputs {
     /// The newest valid frame's angle (NaN before the first) and load pressure, and the
     /// current last commanded.
@@ -70,10 +70,16 @@ impl<B: CanBus> Core<B> {
         }
     }
 
-    /// The sensor frame: protocol class (done by the link), plausibility, joint status;
+    /// The sensor frame: protocol class (done by the link), its angle into joint
+    /// coordinates (the one place the raw angle is mapped), plausibility, joint status;
     /// a usable frame becomes the newest, stamped `now`.
     fn check_sensor(&mut self, inbox: &Inbox, now: Duration) -> SensorCheck {
-        let Some(s) = inbox.sensor else {
+        let mounting = self.cfg.mounting;
+        let joint_frame = |s: SensorFrame| SensorFrame {
+            angle_rad: s.angle_rad.map(|raw| mounting.joint_angle(raw)),
+            ..s
+        };
+        let Some(s) = inbox.sensor.map(joint_frame) else {
             return SensorCheck {
                 valid: false,
                 fault: self.count_rejected(inbox.rejected),

@@ -13,7 +13,7 @@ use super::Core;
 use super::inputs::Inputs;
 
 /// What phase 4 found.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub(super) struct LawOutput {
     /// The law's current, A (0 when it did not run).
     pub(super) desired_a: f64,
@@ -99,10 +99,11 @@ impl<B: CanBus> Core<B> {
         })
     }
 
-    /// The load pressure of a frame with both chamber pressures, Pa.
+    /// The load pressure of a frame with both chamber pressures (joint coordinates: by
+    /// the mounting's sign), Pa.
     pub(super) fn load_pressure(&self, s: &SensorFrame) -> Option<f64> {
         match (s.p1_pa, s.p2_pa) {
-            (Some(p1), Some(p2)) => Some(p1 - self.cfg.plant.eta * p2),
+            (Some(p1), Some(p2)) => Some(self.cfg.mounting.by_sign(p1 - self.cfg.plant.eta * p2)),
             _ => None,
         }
     }

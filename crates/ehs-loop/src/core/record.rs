@@ -2,24 +2,20 @@
 
 use ehs_can::CanBus;
 
-use super::inputs::Inputs;
-use super::output::Decision;
-use super::{Core, Timing};
+use super::{Core, Step, Timing};
 use crate::telemetry::CycleRecord;
 
 impl<B: CanBus> Core<B> {
-    /// The record of the period timed by `timing`, whose inputs were `inputs` and whose
-    /// command was `decision`.
-    pub(super) fn record(
-        &self,
-        timing: &Timing,
-        inputs: &Inputs,
-        decision: &Decision,
-    ) -> CycleRecord {
+    /// The record of the period timed by `timing`, whose inputs and command `step` holds
+    /// (joint coordinates; the joint's index is 0, [`crate::joints::Joints`] sets its
+    /// own).
+    pub(crate) fn record(&self, timing: &Timing, step: &Step) -> CycleRecord {
         let state = self.machine.state();
+        let (inputs, decision) = (&step.inputs, &step.decision);
         let y = &inputs.y;
         CycleRecord {
             cycle: self.cycle,
+            joint: 0,
             t_s: timing.now.as_secs_f64(),
             state: state.code(),
             fault_code: state.latched().map_or(0, |f| f.kind.code()),

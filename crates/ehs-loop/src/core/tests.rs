@@ -41,6 +41,7 @@ impl Bench {
             limits: LimitsParams::default().si(),
             safety: SafetyParams::default(),
             blend_s: 0.5,
+            mounting: ehs_model::Mounting::IDENTITY,
         };
         let sine: Arc<dyn Trajectory> = Arc::new(Sine::new(0.0, 0.1, 1.0).expect("valid sine"));
         let link = ControllerLink::new(a, &protocol).expect("valid protocol");

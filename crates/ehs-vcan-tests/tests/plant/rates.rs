@@ -70,7 +70,7 @@ fn candump_sees_every_frame_at_its_senders_rate() {
         assert!(decode(frame, &cfg).is_ok(), "invalid frame {frame}");
     }
     // Every frame on the bus is one its sender counted, and the other way round.
-    let controller = run.outcome.exit.core.link();
+    let controller = run.outcome.exit.joints.first().link();
     let mut total = 0;
     for stream in Stream::ALL {
         let sent = match controller.sent(stream) {

@@ -13,7 +13,7 @@ use tracing::info;
 
 use super::sinks::Note;
 use super::{Daemon, LoadedConfig, requests};
-use ehs_loop::rt::{SafetySettings, Update};
+use ehs_loop::rt::{JointUpdate, SafetySettings, Update};
 
 impl Daemon {
     /// [`Daemon::reload`], told to the sinks: the file as read when applied, why when
@@ -51,8 +51,9 @@ impl Daemon {
         let update = self
             .build_update(new)
             .context("reload refused, nothing applied")?;
-        let trajectory = update.trajectory.as_ref().map(|(t, _)| t.clone());
-        if update.safety.is_some() || update.controller.is_some() || trajectory.is_some() {
+        let joint = &update.joints[0];
+        let trajectory = joint.trajectory.as_ref().map(|(t, _)| t.clone());
+        if joint.safety.is_some() || joint.controller.is_some() || trajectory.is_some() {
             self.apply_update(update)
                 .context("reload refused, nothing applied")?;
         }
@@ -82,7 +83,7 @@ impl Daemon {
     /// pass the closed-loop check, the trajectory is built within the new `[limits]`.
     fn build_update(&self, new: &Config) -> Result<Update> {
         let old = &self.config;
-        let mut update = Update::default();
+        let mut update = JointUpdate::default();
         if new.controller != old.controller {
             let theta = self.record.last.theta_meas_rad;
             check_controller(new, if theta.is_finite() { theta } else { 0.0 })?;
@@ -105,7 +106,10 @@ impl Daemon {
             };
             update.trajectory = Some((t, new.reference.blend_s));
         }
-        Ok(update)
+        Ok(Update {
+            joints: vec![update],
+            ..Update::default()
+        })
     }
 }
 

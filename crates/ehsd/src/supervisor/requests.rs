@@ -12,7 +12,7 @@ use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 use super::sinks::Note;
 use super::{Daemon, STATE_WAIT_S};
 use ehs_loop::core::{Command, SharedTrajectory};
-use ehs_loop::rt::Update;
+use ehs_loop::rt::{JointUpdate, Update};
 use ehs_loop::telemetry::StateCode;
 
 /// The configured trajectory, refused if it or the blend that starts it from any angle
@@ -132,7 +132,10 @@ impl Daemon {
     fn use_trajectory(&mut self, t: SharedTrajectory) -> Result<()> {
         let blend_s = self.config.reference.blend_s;
         self.apply_update(Update {
-            trajectory: Some((t.clone(), blend_s)),
+            joints: vec![JointUpdate {
+                trajectory: Some((t.clone(), blend_s)),
+                ..JointUpdate::default()
+            }],
             ..Update::default()
         })?;
         self.trajectory = t;

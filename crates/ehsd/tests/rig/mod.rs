@@ -108,6 +108,7 @@ impl Rig {
             limits: limits.si(),
             safety,
             blend_s: 0.5,
+            mounting: ehs_model::Mounting::IDENTITY,
         };
         let estop = Arc::new(AtomicBool::new(false));
         let core = Core::new(link, cfg, sine(), 2, estop.clone());

@@ -56,6 +56,7 @@ pub fn core_config(plant: &PlantParams) -> CoreConfig {
             ..SafetyParams::default()
         },
         blend_s: 0.2,
+        mounting: ehs_model::Mounting::IDENTITY,
     }
 }
 

@@ -306,7 +306,8 @@ impl Stepped {
         self.script.drain();
         let records = self.script.records.take();
         let commands = exit
-            .core
+            .joints
+            .first()
             .link()
             .bus()
             .sent

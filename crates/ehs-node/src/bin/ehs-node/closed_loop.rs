@@ -127,7 +127,13 @@ pub(crate) fn memory(
         }
     };
     let mut outcome = outcome.context("the real-time loop failed")?;
-    outcome.exit.core.link_mut().bus_mut().close_outputs();
+    outcome
+        .exit
+        .joints
+        .first_mut()
+        .link_mut()
+        .bus_mut()
+        .close_outputs();
     let mut stats = json!({
         "mode": "memory",
         "simulated_time": args.fast,
@@ -135,7 +141,7 @@ pub(crate) fn memory(
         "controller": controller_json(&outcome),
         "tracking": tracking.json(),
     });
-    let bus = outcome.exit.core.link().bus();
+    let bus = outcome.exit.joints.first().link().bus();
     stats["node"] = report::node_json(bus.node(), bus.node_link());
     let lost = (bus.node_link().bus().lost(), bus.trace_lost());
     let finished = outputs::finish(outputs, lost.0, lost.1, &mut stats);
@@ -171,7 +177,7 @@ fn control_core(
 
 /// The controller's part of the stats: its state and fault, how the run ended, its link.
 fn controller_json(outcome: &Outcome<SimBus>) -> Value {
-    let core = &outcome.exit.core;
+    let core = outcome.exit.joints.first();
     let state = StateCode::from(&core.state());
     let fault = core.state().latched().map(|f| f.kind);
     let mut out = json!({
@@ -207,7 +213,7 @@ fn ending(ending: &Ending) -> String {
 
 /// An error unless the loop ran to its end (or a signal) with the node healthy.
 fn check(outcome: &Outcome<SimBus>) -> anyhow::Result<()> {
-    let node = outcome.exit.core.link().bus().node();
+    let node = outcome.exit.joints.first().link().bus().node();
     let ran = matches!(outcome.ending, Ending::Completed | Ending::Stopped);
     if !ran || node.deadman_latched() || node.heartbeat_lost() {
         bail!(
