@@ -112,6 +112,18 @@ pub(crate) fn in_range(key: &'static str, value: f64, min: f64, max: f64) -> Res
     }
 }
 
+/// `value` if finite and in `[0, 1)`: a fraction of a cycle.
+pub(crate) fn cycle_fraction(key: &'static str, value: f64) -> Result<f64, Invalid> {
+    if (0.0..1.0).contains(&finite(key, value)?) {
+        Ok(value)
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("must be in [0, 1) (a fraction of the cycle), got {value}"),
+        ))
+    }
+}
+
 /// Whether `|angle_rad|` is within the ±120 deg limit.
 pub(crate) fn angle_within_limit(angle_rad: f64) -> bool {
     angle_rad.abs() <= MAX_ANGLE_RAD

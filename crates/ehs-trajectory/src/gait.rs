@@ -3,7 +3,7 @@
 use std::f64::consts::TAU;
 
 use crate::demand::{Demand, scan};
-use crate::error::{at_least, in_open_closed};
+use crate::error::{at_least, cycle_fraction, in_open_closed};
 use crate::{MAX_FREQUENCY_HZ, PathLimits, RefSample, Trajectory, TrajectoryError, domain_time};
 
 /// Number of harmonics of the truncated Fourier series.
@@ -43,6 +43,8 @@ pub struct Gait {
     mean_rad: f64,
     cos_rad: [f64; HARMONICS],
     sin_rad: [f64; HARMONICS],
+    /// How far into its cycle the gait is at `t = 0`, s (in `[0, period_s)`).
+    phase_s: f64,
 }
 
 impl Gait {
@@ -72,6 +74,18 @@ impl Gait {
             mean_rad: mean_deg.to_radians(),
             cos_rad,
             sin_rad,
+            phase_s: 0.0,
+        })
+    }
+
+    /// This gait shifted by `phase` of a cycle, in `[0, 1)`: at `t` it is where the
+    /// unshifted one is at `t + phase * period` (0.5: the other leg of a bilateral gait,
+    /// which starts at 50 % of the cycle, near peak extension).
+    pub fn with_phase(self, phase: f64) -> Result<Self, TrajectoryError> {
+        let phase = cycle_fraction("phase", phase)?;
+        Ok(Self {
+            phase_s: phase * self.period_s,
+            ..self
         })
     }
 }
@@ -103,7 +117,7 @@ impl Gait {
 
 impl Trajectory for Gait {
     fn sample(&self, t_s: f64) -> RefSample {
-        let t_s = domain_time(t_s) % self.period_s;
+        let t_s = (domain_time(t_s) % self.period_s + self.phase_s) % self.period_s;
         let (s1, c1) = (self.omega_rad_s * t_s).sin_cos();
         let (mut s, mut c) = (s1, c1);
         let mut out = RefSample::at_rest(self.mean_rad);

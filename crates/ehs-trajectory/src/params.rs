@@ -3,7 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{
-    Invalid, angle_deg, angle_within_limit, at_least, in_open_closed, in_range, positive,
+    Invalid, angle_deg, angle_within_limit, at_least, cycle_fraction, in_open_closed, in_range,
+    positive,
 };
 use crate::{
     CsvOptions, Excitation, ExcitationSettings, MAX_ANGLE_DEG, MAX_FREQUENCY_HZ, MIN_TRANSITION_S,
@@ -55,6 +56,11 @@ pub struct ReferenceParams {
     pub csv_time_scale: bool,
     /// Smooth start from the current angle (daemon), see [`TrajectorySpec::build_blended`].
     pub blend_s: f64,
+    /// Where in its cycle the gait or the sine starts, a fraction of the cycle in `[0, 1)`:
+    /// the trajectory at `t` is the unshifted one at `t + phase_offset * period` (a
+    /// bilateral gait: left 0, right 0.5). Step, excitation and CSV paths have no cycle:
+    /// a nonzero value is refused with them.
+    pub phase_offset: f64,
 }
 
 impl Default for ReferenceParams {
@@ -62,7 +68,7 @@ impl Default for ReferenceParams {
     /// transitions; gait period 1 s at scale 1; excitation 12.5 ± 25 deg (the middle of
     /// the default soft band -20..45 deg, 7.5 deg from either soft limit), 0.2 to 6 Hz,
     /// 44 s with 2 s fades (eight periods at full amplitude); CSV smoothing 50 ms, no time
-    /// scaling; blend 1 s.
+    /// scaling; blend 1 s; no phase offset.
     fn default() -> Self {
         Self {
             trajectory: TrajectorySpec::Sine,
@@ -84,6 +90,7 @@ impl Default for ReferenceParams {
             csv_smoothing_s: 0.05,
             csv_time_scale: false,
             blend_s: 1.0,
+            phase_offset: 0.0,
         }
     }
 }
@@ -94,7 +101,8 @@ impl ReferenceParams {
     /// frequency in (0, 20] Hz, at least one step target, step interval > 0, transition in
     /// [1 ms, interval], gait period >= 0.05 s, gait scale in (0, 2], the excitation's
     /// ranges (and its demand when it is selected, see [`Excitation::new`]), CSV smoothing
-    /// in [1 ms, 1 s], blend >= 1 ms. Reports the first offending key.
+    /// in [1 ms, 1 s], blend >= 1 ms, phase offset in [0, 1) and 0 unless the gait or the
+    /// sine is selected. Reports the first offending key.
     pub fn validate(&self) -> Result<(), Invalid> {
         self.validate_sine()?;
         self.validate_steps()?;
@@ -108,6 +116,25 @@ impl ReferenceParams {
             1.0,
         )?;
         at_least("blend_s", self.blend_s, MIN_TRANSITION_S)?;
+        self.validate_phase_offset()
+    }
+
+    /// A fraction of a cycle, and only for a trajectory with a cycle: shifting a step
+    /// sequence, the excitation (it fades in and out) or a recorded path would be another
+    /// motion than the file's, so a nonzero value there is refused, not ignored.
+    fn validate_phase_offset(&self) -> Result<(), Invalid> {
+        let phase = cycle_fraction("phase_offset", self.phase_offset)?;
+        let cyclic = matches!(self.trajectory, TrajectorySpec::Gait | TrajectorySpec::Sine);
+        if phase != 0.0 && !cyclic {
+            return Err(Invalid::new(
+                "phase_offset",
+                format!(
+                    "only the gait and the sine have a cycle to shift; {} has none (set \
+                     phase_offset = 0, or shift the path itself), got {phase}",
+                    self.trajectory
+                ),
+            ));
+        }
         Ok(())
     }
 

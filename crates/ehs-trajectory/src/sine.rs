@@ -3,19 +3,23 @@
 use std::f64::consts::TAU;
 
 use crate::demand::Demand;
-use crate::error::{Invalid, angle_rad, angle_within_limit, finite, in_open_closed};
+use crate::error::{
+    Invalid, angle_rad, angle_within_limit, cycle_fraction, finite, in_open_closed,
+};
 use crate::limits::Peaks;
 use crate::{MAX_FREQUENCY_HZ, RefSample, Trajectory, TrajectoryError, domain_time};
 
-/// `theta(t) = offset + amplitude * sin(2 pi f t)` with analytic derivatives; `theta(0)` is
-/// the offset (the sine starts mid-swing, at full velocity; wrap it in [`crate::Blend`] to
-/// start from rest).
+/// `theta(t) = offset + amplitude * sin(2 pi f (t + phase / f))` with analytic derivatives;
+/// without a phase ([`Sine::with_phase`]) `theta(0)` is the offset (the sine starts
+/// mid-swing, at full velocity; wrap it in [`crate::Blend`] to start from rest).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sine {
     offset_rad: f64,
     amplitude_rad: f64,
     period_s: f64,
     omega_rad_s: f64,
+    /// How far into its cycle the sine is at `t = 0`, s (in `[0, period_s)`).
+    phase_s: f64,
 }
 
 impl Sine {
@@ -50,13 +54,30 @@ impl Sine {
             amplitude_rad,
             period_s: 1.0 / frequency_hz,
             omega_rad_s: TAU * frequency_hz,
+            phase_s: 0.0,
         })
+    }
+
+    /// This sine shifted by `phase` of a cycle, in `[0, 1)`: it is at `t` where the
+    /// unshifted one is at `t + phase / f` (0.5: half a cycle later, the opposite swing).
+    pub fn with_phase(self, phase: f64) -> Result<Self, TrajectoryError> {
+        let phase = cycle_fraction("phase", phase)?;
+        Ok(Self {
+            phase_s: phase * self.period_s,
+            ..self
+        })
+    }
+
+    /// The time in `[0, period_s)` at which the shifted sine is where the unshifted one is
+    /// at `unshifted_s`.
+    fn shifted(&self, unshifted_s: f64) -> f64 {
+        (unshifted_s - self.phase_s).rem_euclid(self.period_s)
     }
 }
 
 impl Sine {
-    /// Exactly: `offset ± amplitude`, peak speed `A w` (at 0), peak acceleration `A w^2`
-    /// (a quarter period in), and the k-th derivative `A w^k`.
+    /// Exactly: `offset ± amplitude`, peak speed `A w` (at phase 0), peak acceleration
+    /// `A w^2` (a quarter period later), and the k-th derivative `A w^k`.
     pub(crate) fn demand(&self) -> Demand {
         let (a, w) = (self.amplitude_rad, self.omega_rad_s);
         Demand {
@@ -64,9 +85,9 @@ impl Sine {
                 angle_min_rad: self.offset_rad - a,
                 angle_max_rad: self.offset_rad + a,
                 velocity_rad_s: a * w,
-                velocity_at_s: 0.0,
+                velocity_at_s: self.shifted(0.0),
                 acceleration_rad_s2: a * w * w,
-                acceleration_at_s: self.period_s / 4.0,
+                acceleration_at_s: self.shifted(self.period_s / 4.0),
             },
             derivatives: [1, 2, 3, 4].map(|k| a * w.powi(k)),
         }
@@ -76,7 +97,7 @@ impl Sine {
 impl Trajectory for Sine {
     fn sample(&self, t_s: f64) -> RefSample {
         // Reduce to one period first (fmod is exact) so the phase stays accurate for long runs.
-        let t_s = domain_time(t_s) % self.period_s;
+        let t_s = (domain_time(t_s) % self.period_s + self.phase_s) % self.period_s;
         let w = self.omega_rad_s;
         let a = self.amplitude_rad;
         let (s, c) = (w * t_s).sin_cos();

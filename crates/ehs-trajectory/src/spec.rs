@@ -163,7 +163,8 @@ impl TrajectorySpec {
                     params.sine_offset_deg.to_radians(),
                     params.sine_amplitude_deg.to_radians(),
                     params.sine_frequency_hz,
-                )?;
+                )?
+                .with_phase(params.phase_offset)?;
                 let demand = sine.demand();
                 boxed(sine, demand)
             }
@@ -179,7 +180,8 @@ impl TrajectorySpec {
                 boxed(steps, demand)
             }
             Self::Gait => {
-                let gait = Gait::new(params.gait_period_s, params.gait_scale)?;
+                let gait = Gait::new(params.gait_period_s, params.gait_scale)?
+                    .with_phase(params.phase_offset)?;
                 let demand = gait.demand(limits);
                 boxed(gait, demand)
             }

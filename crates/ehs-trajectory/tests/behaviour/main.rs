@@ -8,6 +8,7 @@ mod csv_range;
 mod excitation;
 mod finite;
 mod gait;
+mod phase;
 mod reference_params;
 mod sine;
 mod steps;

@@ -38,6 +38,7 @@ excitation_fade_s = 2.0
 csv_smoothing_s = 0.05
 csv_time_scale = false
 blend_s = 1.0
+phase_offset = 0.0
 "#;
 
 #[test]
