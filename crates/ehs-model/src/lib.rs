@@ -1,13 +1,16 @@
 //! Nonlinear model of the rotary electrohydraulic hip actuator of the SMC-SP paper, with
 //! the corrections of `docs/model.md`: states theta, omega, P_L (and optionally the spool
 //! opening), RK4 integration with a fixed substep, and the dead time on the measured
-//! output as a fixed ring buffer. SI units throughout.
+//! output as a fixed ring buffer; and how a joint's actuator is mounted ([`Mounting`]: the
+//! sensor's raw angle and the joint's). SI units throughout.
 
 mod dead_time;
+mod mounting;
 mod params;
 mod plant;
 
 pub use dead_time::{DeadTime, FractionalDeadTime, samples_for};
+pub use mounting::Mounting;
 pub use params::{Derived, Invalid, PlantParams, check_positive, check_range};
 pub use plant::{Plant, PlantState, StateVector, regularised_sqrt};
 
