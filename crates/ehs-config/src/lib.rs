@@ -18,11 +18,13 @@ use ehs_trajectory::{PathLimit, PathLimits, ReferenceParams};
 use serde::{Deserialize, Serialize};
 
 mod file;
+mod locate;
 pub mod reload;
 mod sections;
 mod sim;
 
 use file::read_config_file;
+use locate::{line_col, locate};
 pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
 pub use sim::SimParams;
 
@@ -214,35 +216,6 @@ impl Config {
             PathLimit::Acceleration => "the path acceleration cap",
         }
     }
-}
-
-/// 1-based line and column of byte offset `offset` in `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.len(), |nl| before.len() - nl - 1)
-        + 1;
-    (line, col)
-}
-
-/// Where `[section] key` (key possibly dotted, e.g. `smc.K`) is written in `text`: the
-/// value's position if present, else its table header's, else unknown.
-fn locate(text: &str, section: &str, key: &str) -> Option<(usize, usize)> {
-    let doc = toml_edit::Document::parse(text).ok()?;
-    let mut item = doc.as_table().get(section)?;
-    let mut best = item.span();
-    for part in key.split('.') {
-        match item.get(part) {
-            Some(next) => {
-                item = next;
-                best = item.span().or(best);
-            }
-            None => break,
-        }
-    }
-    best.map(|s| line_col(text, s.start))
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! The daemon's own sections: `[bus]`, `[telemetry]`, `[daemon]`.
+//! The daemon's own sections: `[bus]`, `[telemetry]`, `[daemon]`, common to every joint.
 
 use ehs_invalid::Invalid;
 use ehs_model::PlantParams;
@@ -17,14 +17,24 @@ pub enum Backend {
     Socketcan,
 }
 
-/// `[bus]`: backend and protocol.
+/// Lowest `[bus] bitrate` accepted, bit/s (the lowest common CAN bitrate).
+pub const MIN_BITRATE: u32 = 10_000;
+/// Highest `[bus] bitrate` accepted, bit/s (classic CAN).
+pub const MAX_BITRATE: u32 = 1_000_000;
+
+/// `[bus]`: backend, bitrate and protocol, common to every joint.
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BusParams {
     /// `sim` or `socketcan`.
     pub backend: Backend,
-    /// SocketCAN interface name, e.g. `can0` or `vcan0`.
+    /// SocketCAN interface name, e.g. `can0` or `vcan0`: every joint's unless its
+    /// `[[joint]]` table names another.
     pub interface: String,
+    /// Bitrate of every interface, bit/s (10000 to 1000000): sets the bus load the
+    /// configuration is checked against (`Config::bus_loads`), not the interface (which
+    /// is configured outside ehsd, e.g. `ip link set can0 type can bitrate 1000000`).
+    pub bitrate: u32,
     /// Protocol settings (`[bus.protocol]`); absent: the documented defaults with the
     /// rated current of `[plant]`.
     pub protocol: Option<ProtocolConfig>,
@@ -35,6 +45,7 @@ impl Default for BusParams {
         Self {
             backend: Backend::default(),
             interface: "can0".into(),
+            bitrate: MAX_BITRATE,
             protocol: None,
         }
     }
@@ -47,18 +58,19 @@ impl BusParams {
             .unwrap_or_else(|| ProtocolConfig::new(plant.rated_current))
     }
 
-    /// Checks the interface name and the protocol.
+    /// Checks the interface name, the bitrate and the protocol.
     pub fn validate(&self, plant: &PlantParams) -> Result<(), Invalid> {
         if self.backend == Backend::Socketcan {
-            let name = &self.interface;
-            if name.is_empty() || name.len() > 15 || name.contains(['/', ' ', '\0']) {
-                return Err(Invalid::new(
-                    "interface",
-                    format!(
-                        "'{name}' is not a valid interface name (1-15 characters, no '/' or spaces)"
-                    ),
-                ));
-            }
+            check_interface(&self.interface)?;
+        }
+        if !(MIN_BITRATE..=MAX_BITRATE).contains(&self.bitrate) {
+            return Err(Invalid::new(
+                "bitrate",
+                format!(
+                    "must be in {MIN_BITRATE}..={MAX_BITRATE} bit/s (classic CAN), got {}",
+                    self.bitrate
+                ),
+            ));
         }
         let protocol = self.protocol(plant);
         protocol.validate()?;
@@ -73,6 +85,17 @@ impl BusParams {
         }
         Ok(())
     }
+}
+
+/// Refuses a SocketCAN interface name the kernel would not have: reported as `interface`.
+pub(crate) fn check_interface(name: &str) -> Result<(), Invalid> {
+    if name.is_empty() || name.len() > 15 || name.contains(['/', ' ', '\0']) {
+        return Err(Invalid::new(
+            "interface",
+            format!("'{name}' is not a valid interface name (1-15 characters, no '/' or spaces)"),
+        ));
+    }
+    Ok(())
 }
 
 /// `[telemetry]`: where the drained telemetry goes.
