@@ -17,19 +17,25 @@ use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{PathLimit, PathLimits, ReferenceParams};
 use serde::{Deserialize, Serialize};
 
+mod bus_load;
 mod file;
+mod joint;
 mod locate;
 pub mod reload;
 mod sections;
 mod sim;
 
+pub use bus_load::{BITS_PER_FRAME, BusLoad, LOAD_MAX, LOAD_WARNING};
+pub use ehs_model::Mounting;
 use file::read_config_file;
-use locate::{line_col, locate};
-pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
+pub use joint::{IMPLICIT_JOINT, JointConfig, JointInvalid, MAX_JOINTS, MAX_NAME_LEN};
+use joint::JointTable;
+use locate::{line_col, locate, locate_joint};
+pub use sections::{Backend, BusParams, DaemonParams, MAX_BITRATE, MIN_BITRATE, TelemetryParams};
 pub use sim::SimParams;
 
 /// The whole configuration.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Nominal plant parameters (the predictor's model; the simulated plant's too).
@@ -52,6 +58,34 @@ pub struct Config {
     pub daemon: DaemonParams,
     /// The sim backend's joint: a plant file, valve faults.
     pub sim: SimParams,
+    /// The `[[joint]]` tables as written (none: one joint, [`IMPLICIT_JOINT`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    joint: Vec<JointTable>,
+    /// The joints, resolved when loaded ([`Config::joints`]).
+    #[serde(skip)]
+    joints: Vec<JointConfig>,
+}
+
+impl Default for Config {
+    /// The documented defaults: one joint, [`IMPLICIT_JOINT`].
+    fn default() -> Self {
+        let mut config = Self {
+            plant: PlantParams::default(),
+            controller: ControllerParams::default(),
+            reference: ReferenceParams::default(),
+            bus: BusParams::default(),
+            limits: LimitsParams::default(),
+            safety: SafetyParams::default(),
+            realtime: RtConfig::default(),
+            telemetry: TelemetryParams::default(),
+            daemon: DaemonParams::default(),
+            sim: SimParams::default(),
+            joint: Vec::new(),
+            joints: Vec::new(),
+        };
+        config.joints = vec![config.implicit_joint()];
+        config
+    }
 }
 
 /// A configuration that could not be loaded: where and why.
@@ -86,7 +120,7 @@ pub struct SectionInvalid {
 }
 
 /// Puts an [`Invalid`] of `section` in its section.
-fn in_section(section: &'static str) -> impl Fn(Invalid) -> SectionInvalid {
+pub(crate) fn in_section(section: &'static str) -> impl Fn(Invalid) -> SectionInvalid {
     move |invalid| SectionInvalid { section, invalid }
 }
 
@@ -108,20 +142,74 @@ impl Config {
         Ok((Self::parse(&text, path)?, text))
     }
 
-    /// Parses and validates `text`, and reads the `[sim] plant_file` it names (relative
-    /// to the working directory); `origin` names `text` in errors.
+    /// Parses and validates `text`, resolves its joints and reads the `[sim] plant_file`s
+    /// it names (relative to the working directory); `origin` names `text` in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let mut config = Self::parse_unresolved(text, origin)?;
-        let daemon_plant = config.plant.clone();
-        config
-            .sim
-            .load_plant(&daemon_plant)
-            .map_err(|reason| ConfigError {
-                path: origin.to_owned(),
-                location: locate(text, "sim", "plant_file"),
-                reason: format!("[sim] plant_file: {reason}"),
-            })?;
+        config.resolve_in(text, origin)?;
         Ok(config)
+    }
+
+    /// Resolves [`Config::joints`] anew from the sections and the `[[joint]]` tables as
+    /// they are now (after a section was changed in code, e.g. by a test), reading the
+    /// plant files named, and checks them as loading does (errors without a location).
+    pub fn resolve(&mut self) -> Result<(), ConfigError> {
+        self.resolve_in("", Path::new("<config>"))
+    }
+
+    /// [`Config::resolve`], with the errors located in `text`.
+    fn resolve_in(&mut self, text: &str, origin: &Path) -> Result<(), ConfigError> {
+        let error = |location, reason| ConfigError {
+            path: origin.to_owned(),
+            location,
+            reason,
+        };
+        let daemon_plant = self.plant.clone();
+        self.sim.load_plant(&daemon_plant).map_err(|reason| {
+            let at = locate(text, "sim", "plant_file");
+            error(at, format!("[sim] plant_file: {reason}"))
+        })?;
+        let mut joints = self.resolve_tables().map_err(|e| {
+            let at = locate_joint(text, e.index, e.section.unwrap_or("joint"), &e.key);
+            error(at, e.to_string())
+        })?;
+        for (index, joint) in joints.iter_mut().enumerate() {
+            if joint.sim.plant_file == self.sim.plant_file {
+                joint.sim.plant.clone_from(&self.sim.plant);
+                continue;
+            }
+            joint.sim.load_plant(&joint.plant).map_err(|reason| {
+                let at = locate_joint(text, index, "sim", "plant_file");
+                error(at, format!("[joint \"{}\"] [sim] plant_file: {reason}", joint.name))
+            })?;
+        }
+        self.joints = joints;
+        self.check_buses(text).map_err(|(location, reason)| error(location, reason))
+    }
+
+    /// Checks the joints of every interface together: their CAN IDs and data IDs
+    /// ([`ProtocolConfig::validate_nodes`]) and the bus load ([`LOAD_MAX`]).
+    fn check_buses(&self, text: &str) -> Result<(), (Option<(usize, usize)>, String)> {
+        let protocol = self.protocol();
+        for load in self.bus_loads() {
+            let on_it = |name: &String| self.joints.iter().position(|j| &j.name == name);
+            let indices: Vec<usize> = load.joints.iter().filter_map(on_it).collect();
+            let nodes: Vec<u8> = indices.iter().map(|&i| self.joints[i].node_id).collect();
+            let last = indices.last().copied().unwrap_or(0);
+            if let Err(invalid) = protocol.validate_nodes(&nodes) {
+                let at = locate(text, "bus", invalid.key)
+                    .filter(|_| invalid.key.starts_with("bus."))
+                    .or_else(|| locate_joint(text, last, "joint", "node_id"));
+                let on = load.describe();
+                return Err((at, format!("[bus] {invalid} (the joints of {on})")));
+            }
+            if let Some(reason) = load.refusal() {
+                let at = locate_joint(text, last, "joint", "interface")
+                    .or_else(|| locate(text, "bus", "bitrate"));
+                return Err((at, reason));
+            }
+        }
+        Ok(())
     }
 
     /// Parses and validates `text` without reading the files it names (a plant file's
@@ -160,32 +248,26 @@ impl Config {
                 ),
             )));
         }
-        if self.limits.current_max_a > self.plant.current_limit {
-            return Err(in_section("limits")(Invalid::new(
-                "current_max_a",
-                format!(
-                    "must not exceed [plant] current_limit ({} A), got {} A",
-                    self.plant.current_limit, self.limits.current_max_a
-                ),
-            )));
-        }
+        check_current_max(&self.limits, &self.plant)?;
         self.telemetry.validate().map_err(in_section("telemetry"))?;
         self.daemon.validate().map_err(in_section("daemon"))?;
         self.sim
             .validate(self.bus.backend)
             .map_err(in_section("sim"))?;
-        let adaptation = &self.controller.adaptation;
-        if adaptation.enabled && self.safety.dead_time_band_s >= adaptation.dead_time_search_s {
-            return Err(in_section("safety")(Invalid::new(
-                "dead_time_band_s",
-                format!(
-                    "must be below [controller.adaptation] dead_time_search_s ({} s: the \
-                     estimate never leaves a band as wide as its search), got {} s",
-                    adaptation.dead_time_search_s, self.safety.dead_time_band_s
-                ),
-            )));
-        }
-        Ok(())
+        check_dead_time_band(&self.controller, &self.safety)
+    }
+
+    /// The joints, in configuration order (never empty once loaded): the `[[joint]]`
+    /// tables resolved against the top-level sections, or one joint [`IMPLICIT_JOINT`].
+    pub fn joints(&self) -> &[JointConfig] {
+        &self.joints
+    }
+
+    /// The protocol settings of `joint`'s link: [`Config::protocol`] for its node id
+    /// ([`ProtocolConfig::for_node`]); fails only for a joint not checked by loading
+    /// (a node id outside 1..=4, or CAN IDs beyond 11 bits).
+    pub fn protocol_for(&self, joint: &JointConfig) -> Result<ProtocolConfig, Invalid> {
+        self.protocol().for_node(joint.node_id)
     }
 
     /// The protocol settings: `[bus.protocol]`, or the defaults with the rated current
@@ -216,6 +298,42 @@ impl Config {
             PathLimit::Acceleration => "the path acceleration cap",
         }
     }
+}
+
+/// `[limits] current_max_a` within `[plant] current_limit`.
+pub(crate) fn check_current_max(
+    limits: &LimitsParams,
+    plant: &PlantParams,
+) -> Result<(), SectionInvalid> {
+    if limits.current_max_a > plant.current_limit {
+        return Err(in_section("limits")(Invalid::new(
+            "current_max_a",
+            format!(
+                "must not exceed [plant] current_limit ({} A), got {} A",
+                plant.current_limit, limits.current_max_a
+            ),
+        )));
+    }
+    Ok(())
+}
+
+/// `[safety] dead_time_band_s` below the adaptation's dead time search span.
+pub(crate) fn check_dead_time_band(
+    controller: &ControllerParams,
+    safety: &SafetyParams,
+) -> Result<(), SectionInvalid> {
+    let adaptation = &controller.adaptation;
+    if adaptation.enabled && safety.dead_time_band_s >= adaptation.dead_time_search_s {
+        return Err(in_section("safety")(Invalid::new(
+            "dead_time_band_s",
+            format!(
+                "must be below [controller.adaptation] dead_time_search_s ({} s: the \
+                 estimate never leaves a band as wide as its search), got {} s",
+                adaptation.dead_time_search_s, safety.dead_time_band_s
+            ),
+        )));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,130 @@
+//! The load the joints put on each CAN interface: every cyclic stream of every joint on
+//! it (sensor, valve command, both heartbeats), in frames per second, times the bits of a
+//! worst-case classic CAN frame, over `[bus] bitrate`.
+
+use std::fmt::Write as _;
+
+use ehs_protocol::{ProtocolConfig, Stream};
+
+use crate::{Config, JointConfig};
+
+/// Bits on the wire of one frame, worst case: an 8-byte classic CAN frame with an 11-bit
+/// ID (98 bits under bit stuffing, up to 24 stuff bits, 13 bits after the CRC).
+pub const BITS_PER_FRAME: f64 = 135.0;
+/// Above this load (a fraction of the bitrate) an interface gets a warning.
+pub const LOAD_WARNING: f64 = 0.50;
+/// Above this load (a fraction of the bitrate) the configuration is refused: the bus
+/// needs room for retransmissions, e-stops and emergency frames, which are not counted.
+pub const LOAD_MAX: f64 = 0.80;
+
+/// The cyclic traffic of the joints on one interface.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BusLoad {
+    /// The SocketCAN interface.
+    pub interface: String,
+    /// The joints on it, in configuration order.
+    pub joints: Vec<String>,
+    /// Their frames per second, all streams together.
+    pub frames_per_s: f64,
+    /// `frames_per_s` × [`BITS_PER_FRAME`] / `bitrate`: a fraction (1.0 = the bus full).
+    pub load: f64,
+    /// `[bus] bitrate`, bit/s.
+    pub bitrate: u32,
+}
+
+impl BusLoad {
+    /// What the load is, e.g. `can0 (joints "left", "right"): 4200 frames/s, 57 % of
+    /// 1000000 bit/s`.
+    pub fn describe(&self) -> String {
+        let mut names = String::new();
+        for (i, name) in self.joints.iter().enumerate() {
+            let sep = if i == 0 { "" } else { ", " };
+            let _ = write!(names, "{sep}\"{name}\"");
+        }
+        let plural = if self.joints.len() == 1 { "" } else { "s" };
+        format!(
+            "{} (joint{plural} {names}): {:.0} frames/s, {:.0} % of {} bit/s",
+            self.interface,
+            self.frames_per_s,
+            self.load * 100.0,
+            self.bitrate
+        )
+    }
+
+    /// A warning for the log at start if the load is above [`LOAD_WARNING`] (at most
+    /// [`LOAD_MAX`]: a configuration above that is not loaded).
+    pub fn warning(&self) -> Option<String> {
+        (self.load > LOAD_WARNING).then(|| {
+            format!(
+                "CAN bus load {} is above {:.0} %: little room left for retransmissions \
+                 and e-stops ({})",
+                self.describe(),
+                LOAD_WARNING * 100.0,
+                REMEDY
+            )
+        })
+    }
+
+    /// Why the configuration is refused, if the load is above [`LOAD_MAX`].
+    pub(crate) fn refusal(&self) -> Option<String> {
+        (self.load > LOAD_MAX).then(|| {
+            format!(
+                "[bus] bitrate: CAN bus load {} is above the {:.0} % allowed ({})",
+                self.describe(),
+                LOAD_MAX * 100.0,
+                REMEDY
+            )
+        })
+    }
+}
+
+/// What lowers a bus load.
+const REMEDY: &str = "put a joint on a second bus with its [[joint]] interface, raise \
+                      [bus] bitrate, or use CAN FD";
+
+/// Frames per second of one joint: every per-node cyclic stream at its protocol period,
+/// the valve command at least once per control period (the loop sends one every period).
+fn joint_frames_per_s(protocol: &ProtocolConfig, joint: &JointConfig) -> f64 {
+    Stream::ALL
+        .into_iter()
+        .filter(|s| s.is_per_node())
+        .filter_map(|s| {
+            let hz = 1.0 / protocol.period(s)?.as_secs_f64();
+            Some(if s == Stream::ValveCommand {
+                hz.max(1.0 / joint.controller.period_s)
+            } else {
+                hz
+            })
+        })
+        .sum()
+}
+
+impl Config {
+    /// The load of every interface the joints use, in order of first use.
+    pub fn bus_loads(&self) -> Vec<BusLoad> {
+        let protocol = self.protocol();
+        let bitrate = self.bus.bitrate;
+        let mut loads: Vec<BusLoad> = Vec::new();
+        for joint in self.joints() {
+            let frames = joint_frames_per_s(&protocol, joint);
+            let load = match loads.iter_mut().find(|l| l.interface == joint.interface) {
+                Some(load) => load,
+                None => {
+                    loads.push(BusLoad {
+                        interface: joint.interface.clone(),
+                        joints: Vec::new(),
+                        frames_per_s: 0.0,
+                        load: 0.0,
+                        bitrate,
+                    });
+                    let last = loads.len() - 1;
+                    &mut loads[last]
+                }
+            };
+            load.joints.push(joint.name.clone());
+            load.frames_per_s += frames;
+            load.load = load.frames_per_s * BITS_PER_FRAME / f64::from(bitrate);
+        }
+        loads
+    }
+}
