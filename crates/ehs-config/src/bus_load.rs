@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use ehs_protocol::{ProtocolConfig, Stream};
 
+use crate::locate::{locate, locate_joint};
 use crate::{Config, JointConfig};
 
 /// Bits on the wire of one frame, worst case: an 8-byte classic CAN frame with an 11-bit
@@ -36,19 +37,25 @@ impl BusLoad {
     /// What the load is, e.g. `can0 (joints "left", "right"): 4200 frames/s, 57 % of
     /// 1000000 bit/s`.
     pub fn describe(&self) -> String {
+        format!(
+            "{} ({}): {:.0} frames/s, {:.0} % of {} bit/s",
+            self.interface,
+            self.joint_list(),
+            self.frames_per_s,
+            self.load * 100.0,
+            self.bitrate
+        )
+    }
+
+    /// `joint "hip"`, `joints "left", "right"`.
+    fn joint_list(&self) -> String {
         let mut names = String::new();
         for (i, name) in self.joints.iter().enumerate() {
             let sep = if i == 0 { "" } else { ", " };
             let _ = write!(names, "{sep}\"{name}\"");
         }
         let plural = if self.joints.len() == 1 { "" } else { "s" };
-        format!(
-            "{} (joint{plural} {names}): {:.0} frames/s, {:.0} % of {} bit/s",
-            self.interface,
-            self.frames_per_s,
-            self.load * 100.0,
-            self.bitrate
-        )
+        format!("joint{plural} {names}")
     }
 
     /// A warning for the log at start if the load is above [`LOAD_WARNING`] (at most
@@ -100,6 +107,31 @@ fn joint_frames_per_s(protocol: &ProtocolConfig, joint: &JointConfig) -> f64 {
 }
 
 impl Config {
+    /// Checks the joints of every interface together: their CAN IDs and data IDs
+    /// ([`ProtocolConfig::validate_nodes`]) and the bus load ([`LOAD_MAX`]).
+    pub(crate) fn check_buses(&self, text: &str) -> Result<(), (Option<(usize, usize)>, String)> {
+        let protocol = self.protocol();
+        for load in self.bus_loads() {
+            let on_it = |name: &String| self.joints.iter().position(|j| &j.name == name);
+            let indices: Vec<usize> = load.joints.iter().filter_map(on_it).collect();
+            let nodes: Vec<u8> = indices.iter().map(|&i| self.joints[i].node_id).collect();
+            let last = indices.last().copied().unwrap_or(0);
+            if let Err(invalid) = protocol.validate_nodes(&nodes) {
+                let at = locate(text, "bus", invalid.key)
+                    .filter(|_| invalid.key.starts_with("bus."))
+                    .or_else(|| locate_joint(text, last, "joint", "node_id"));
+                let on = format!("on {}: {}", load.interface, load.joint_list());
+                return Err((at, format!("[bus] {invalid} ({on})")));
+            }
+            if let Some(reason) = load.refusal() {
+                let at = locate_joint(text, last, "joint", "interface")
+                    .or_else(|| locate(text, "bus", "bitrate"));
+                return Err((at, reason));
+            }
+        }
+        Ok(())
+    }
+
     /// The load of every interface the joints use, in order of first use.
     pub fn bus_loads(&self) -> Vec<BusLoad> {
         let protocol = self.protocol();

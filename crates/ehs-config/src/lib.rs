@@ -28,9 +28,9 @@ mod sim;
 pub use bus_load::{BITS_PER_FRAME, BusLoad, LOAD_MAX, LOAD_WARNING};
 pub use ehs_model::Mounting;
 use file::read_config_file;
-pub use joint::{IMPLICIT_JOINT, JointConfig, JointInvalid, MAX_JOINTS, MAX_NAME_LEN};
 use joint::JointTable;
-use locate::{line_col, locate, locate_joint};
+pub use joint::{IMPLICIT_JOINT, JointConfig, JointInvalid, MAX_JOINTS, MAX_NAME_LEN};
+use locate::{joint_at, line_col, locate};
 pub use sections::{Backend, BusParams, DaemonParams, MAX_BITRATE, MIN_BITRATE, TelemetryParams};
 pub use sim::SimParams;
 
@@ -150,75 +150,21 @@ impl Config {
         Ok(config)
     }
 
-    /// Resolves [`Config::joints`] anew from the sections and the `[[joint]]` tables as
-    /// they are now (after a section was changed in code, e.g. by a test), reading the
-    /// plant files named, and checks them as loading does (errors without a location).
-    pub fn resolve(&mut self) -> Result<(), ConfigError> {
-        self.resolve_in("", Path::new("<config>"))
-    }
-
-    /// [`Config::resolve`], with the errors located in `text`.
-    fn resolve_in(&mut self, text: &str, origin: &Path) -> Result<(), ConfigError> {
-        let error = |location, reason| ConfigError {
-            path: origin.to_owned(),
-            location,
-            reason,
-        };
-        let daemon_plant = self.plant.clone();
-        self.sim.load_plant(&daemon_plant).map_err(|reason| {
-            let at = locate(text, "sim", "plant_file");
-            error(at, format!("[sim] plant_file: {reason}"))
-        })?;
-        let mut joints = self.resolve_tables().map_err(|e| {
-            let at = locate_joint(text, e.index, e.section.unwrap_or("joint"), &e.key);
-            error(at, e.to_string())
-        })?;
-        for (index, joint) in joints.iter_mut().enumerate() {
-            if joint.sim.plant_file == self.sim.plant_file {
-                joint.sim.plant.clone_from(&self.sim.plant);
-                continue;
-            }
-            joint.sim.load_plant(&joint.plant).map_err(|reason| {
-                let at = locate_joint(text, index, "sim", "plant_file");
-                error(at, format!("[joint \"{}\"] [sim] plant_file: {reason}", joint.name))
-            })?;
-        }
-        self.joints = joints;
-        self.check_buses(text).map_err(|(location, reason)| error(location, reason))
-    }
-
-    /// Checks the joints of every interface together: their CAN IDs and data IDs
-    /// ([`ProtocolConfig::validate_nodes`]) and the bus load ([`LOAD_MAX`]).
-    fn check_buses(&self, text: &str) -> Result<(), (Option<(usize, usize)>, String)> {
-        let protocol = self.protocol();
-        for load in self.bus_loads() {
-            let on_it = |name: &String| self.joints.iter().position(|j| &j.name == name);
-            let indices: Vec<usize> = load.joints.iter().filter_map(on_it).collect();
-            let nodes: Vec<u8> = indices.iter().map(|&i| self.joints[i].node_id).collect();
-            let last = indices.last().copied().unwrap_or(0);
-            if let Err(invalid) = protocol.validate_nodes(&nodes) {
-                let at = locate(text, "bus", invalid.key)
-                    .filter(|_| invalid.key.starts_with("bus."))
-                    .or_else(|| locate_joint(text, last, "joint", "node_id"));
-                let on = load.describe();
-                return Err((at, format!("[bus] {invalid} (the joints of {on})")));
-            }
-            if let Some(reason) = load.refusal() {
-                let at = locate_joint(text, last, "joint", "interface")
-                    .or_else(|| locate(text, "bus", "bitrate"));
-                return Err((at, reason));
-            }
-        }
-        Ok(())
-    }
-
     /// Parses and validates `text` without reading the files it names (a plant file's
     /// own `[sim] plant_file` is not followed).
     fn parse_unresolved(text: &str, origin: &Path) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError {
-            path: origin.to_owned(),
-            location: e.span().map(|s| line_col(text, s.start)),
-            reason: e.message().trim().to_owned(),
+        let config: Config = toml::from_str(text).map_err(|e| {
+            let start = e.span().map(|s| s.start);
+            let message = e.message().trim();
+            let joint = start.and_then(|s| joint_at(text, s));
+            ConfigError {
+                path: origin.to_owned(),
+                location: start.map(|s| line_col(text, s)),
+                reason: joint.map_or_else(
+                    || message.to_owned(),
+                    |name| format!("[joint \"{name}\"] {message}"),
+                ),
+            }
         })?;
         config.validate().map_err(|e| ConfigError {
             path: origin.to_owned(),

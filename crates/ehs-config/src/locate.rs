@@ -38,7 +38,11 @@ pub(crate) fn locate_joint(
     key: &str,
 ) -> Option<(usize, usize)> {
     let doc = Document::parse(text).ok()?;
-    let joint = doc.as_table().get("joint")?.as_array_of_tables()?.get(index)?;
+    let joint = doc
+        .as_table()
+        .get("joint")?
+        .as_array_of_tables()?
+        .get(index)?;
     let header = joint.span().map(|s| s.start);
     let found = if section == "joint" {
         key.split('.')
@@ -49,6 +53,34 @@ pub(crate) fn locate_joint(
         joint.get(section).and_then(|item| descend(item, key))
     };
     found.or(header).map(|offset| line_col(text, offset))
+}
+
+/// The name of the `[[joint]]` table (or one of its `[joint.*]` tables) that byte
+/// `offset` of `text` is in, if any (`#n` for a table without a string `name`).
+pub(crate) fn joint_at(text: &str, offset: usize) -> Option<String> {
+    let doc = Document::parse(text).ok()?;
+    // The header before `offset` nearest to it decides: a joint's, or another table's.
+    let mut nearest: Option<(usize, Option<String>)> = None;
+    let mut consider = |start: Option<usize>, joint: Option<String>| {
+        if let Some(start) = start.filter(|&s| s <= offset)
+            && nearest.as_ref().is_none_or(|(best, _)| start > *best)
+        {
+            nearest = Some((start, joint));
+        }
+    };
+    for (key, item) in doc.as_table().iter() {
+        match item.as_array_of_tables().filter(|_| key == "joint") {
+            Some(joints) => {
+                for (i, joint) in joints.iter().enumerate() {
+                    let name = joint.get("name").and_then(|n| n.as_str());
+                    let name = name.map_or_else(|| format!("#{}", i + 1), str::to_owned);
+                    consider(joint.span().map(|s| s.start), Some(name));
+                }
+            }
+            None => consider(item.span().map(|s| s.start), None),
+        }
+    }
+    nearest.and_then(|(_, joint)| joint)
 }
 
 /// The offset of the dotted `key` inside `item` (empty: `item` itself), or of the
@@ -106,5 +138,19 @@ mod tests {
             Some(16)
         );
         assert_eq!(locate_joint(TEXT, 2, "joint", "name"), None);
+    }
+
+    #[test]
+    fn an_offset_inside_a_joints_tables_names_the_joint() {
+        let at = |line: &str| joint_at(TEXT, TEXT.find(line).unwrap());
+        assert_eq!(at("J = 1.0"), None);
+        assert_eq!(at("sensor = 0x110"), None);
+        assert_eq!(at("name = \"left\""), Some("left".into()));
+        assert_eq!(at("K = 3.0"), Some("right".into()));
+        assert_eq!(at("plant_file"), Some("right".into()));
+        let after = format!("{TEXT}[plant]\nB = 2.0\n");
+        assert_eq!(joint_at(&after, after.find("B = 2.0").unwrap()), None);
+        let unnamed = "[[joint]]\nnode_id = 1\n";
+        assert_eq!(joint_at(unnamed, 12), Some("#1".into()));
     }
 }

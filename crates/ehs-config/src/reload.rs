@@ -2,10 +2,16 @@
 //! reload of the running daemon or needs a restart ([`on_reload`]), and [`changes`] lists
 //! the keys whose values differ between two configurations, each with its class. A
 //! reload that changes a key of the second kind is refused whole.
+//!
+//! A joint's keys are `joint.<name>.<section>.<key>` (its resolved sections) and
+//! `joint.<name>.<key>` (its own: name, node id, interface, mounting); `joint` alone is
+//! the number of joints.
 
 use std::collections::BTreeMap;
 
-use crate::Config;
+use serde::Serialize;
+
+use crate::{Config, JointConfig};
 
 /// What a reload does with a changed key.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,7 +31,19 @@ pub enum OnReload {
 /// - a restart: everything else: `[plant]`, `[bus]`, `[realtime]`, `[sim]`, `[daemon]`
 ///   (the socket, its groups and limits), `[telemetry]` (the sinks), and the control law,
 ///   period, pressure use, estimator and adaptation of `[controller]`.
+///
+/// A joint's section key (`joint.right.limits.current_max_a`) has the class of the
+/// section's key (`limits.current_max_a`); the joints' number and a joint's own keys
+/// (`name`, `node_id`, `interface`, `angle_sign`, `angle_offset_rad`) need a restart.
 pub fn on_reload(key: &str) -> OnReload {
+    if let Some(rest) = key.strip_prefix("joint.") {
+        let section_key = rest.split_once('.').map_or("", |(_, k)| k);
+        return if section_key.contains('.') {
+            on_reload(section_key)
+        } else {
+            OnReload::NeedsRestart
+        };
+    }
     let (section, rest) = key.split_once('.').unwrap_or((key, ""));
     let first = rest.split('.').next().unwrap_or("");
     let applied = match section {
@@ -55,8 +73,22 @@ pub struct Change {
 }
 
 impl Change {
-    /// The key as the file writes it: `[daemon] operator_group`, `[controller.smc] K`.
+    /// The key as the file writes it: `[daemon] operator_group`, `[controller.smc] K`,
+    /// `[joint "right"] [limits] current_max_a`, `[joint "right"] node_id`, `[[joint]]`.
     pub fn display_key(&self) -> String {
+        if self.key == "joint" {
+            return "[[joint]]".into();
+        }
+        if let Some((name, rest)) = self
+            .key
+            .strip_prefix("joint.")
+            .and_then(|r| r.split_once('.'))
+        {
+            return match rest.rsplit_once('.') {
+                Some((table, key)) => format!("[joint \"{name}\"] [{table}] {key}"),
+                None => format!("[joint \"{name}\"] {rest}"),
+            };
+        }
         match self.key.rsplit_once('.') {
             Some((table, key)) => format!("[{table}] {key}"),
             None => self.key.clone(),
@@ -66,7 +98,8 @@ impl Change {
 
 /// The keys whose values differ from `old` to `new`, in key order (a key set in one
 /// and defaulted in the other counts only if the values differ). The simulated joint's
-/// plant read from `[sim] plant_file` counts as that key.
+/// plant read from `[sim] plant_file` counts as that key. Then the joints' changes
+/// ([`joint_changes`]).
 pub fn changes(old: &Config, new: &Config) -> Vec<Change> {
     let (a, b) = (flatten(old), flatten(new));
     let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
@@ -86,7 +119,75 @@ pub fn changes(old: &Config, new: &Config) -> Vec<Change> {
             on_reload: on_reload("sim.plant_file"),
         });
     }
+    let joints = joint_changes(old.joints(), new.joints(), &changed);
+    changed.extend(joints);
     changed
+}
+
+/// The joints' changes: their number (`joint`), a joint's own keys, and the keys of its
+/// resolved sections that differ where the top-level key (in `top`) did not change, so
+/// that a top-level change is listed once (the joints' sections follow its class).
+fn joint_changes(old: &[JointConfig], new: &[JointConfig], top: &[Change]) -> Vec<Change> {
+    let change = |key: String| Change {
+        on_reload: on_reload(&key),
+        key,
+    };
+    if old.len() != new.len() {
+        return vec![change("joint".into())];
+    }
+    let mut out = Vec::new();
+    for (o, n) in old.iter().zip(new) {
+        let own = [
+            ("name", o.name != n.name),
+            ("node_id", o.node_id != n.node_id),
+            ("interface", o.interface != n.interface),
+            ("angle_sign", o.mounting.angle_sign != n.mounting.angle_sign),
+            (
+                "angle_offset_rad",
+                o.mounting.angle_offset_rad != n.mounting.angle_offset_rad,
+            ),
+        ];
+        let name = &o.name;
+        out.extend(
+            own.iter()
+                .filter(|(_, differ)| *differ)
+                .map(|(key, _)| change(format!("joint.{name}.{key}"))),
+        );
+        let (a, b) = (joint_sections(o), joint_sections(n));
+        let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        for key in keys.into_iter().filter(|k| a.get(*k) != b.get(*k)) {
+            if !top.iter().any(|c| &c.key == key) {
+                out.push(change(format!("joint.{name}.{key}")));
+            }
+        }
+        let plant_file = "sim.plant_file";
+        let listed =
+            |c: &Change| c.key == plant_file || c.key == format!("joint.{name}.{plant_file}");
+        if o.sim.plant != n.sim.plant && !top.iter().chain(&out).any(listed) {
+            out.push(change(format!("joint.{name}.{plant_file}")));
+        }
+    }
+    out
+}
+
+/// Every leaf value of a joint's sections by its dotted key (`limits.current_max_a`).
+fn joint_sections(joint: &JointConfig) -> BTreeMap<String, toml::Value> {
+    let mut out = BTreeMap::new();
+    walk_value("plant", &joint.plant, &mut out);
+    walk_value("limits", &joint.limits, &mut out);
+    walk_value("controller", &joint.controller, &mut out);
+    walk_value("reference", &joint.reference, &mut out);
+    walk_value("sim", &joint.sim, &mut out);
+    out
+}
+
+/// The leaves of `section` (a serialisable section) under `prefix`.
+fn walk_value<T: Serialize>(prefix: &str, section: &T, out: &mut BTreeMap<String, toml::Value>) {
+    if let Ok(toml::Value::Table(table)) = toml::Value::try_from(section) {
+        walk(prefix, &table, out);
+    }
 }
 
 /// Every leaf value of `config` by its dotted key (arrays are one value).
@@ -94,7 +195,9 @@ fn flatten(config: &Config) -> BTreeMap<String, toml::Value> {
     let mut out = BTreeMap::new();
     // A `Config` always serialises: its fields are numbers, strings, booleans, arrays
     // and tables (an error would leave the map empty and every key "changed").
-    if let Ok(toml::Value::Table(table)) = toml::Value::try_from(config) {
+    if let Ok(toml::Value::Table(mut table)) = toml::Value::try_from(config) {
+        // The joints are compared resolved ([`joint_changes`]), not as written.
+        table.remove("joint");
         walk("", &table, &mut out);
     }
     out

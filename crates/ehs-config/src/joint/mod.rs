@@ -18,8 +18,11 @@ use ehs_trajectory::ReferenceParams;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
+use crate::locate::{locate, locate_joint};
 use crate::sections::check_interface;
-use crate::{Backend, Config, SectionInvalid, SimParams};
+use crate::{Backend, Config, ConfigError, SectionInvalid, SimParams};
 
 #[cfg(test)]
 mod tests;
@@ -165,6 +168,53 @@ impl JointTable {
 }
 
 impl Config {
+    /// Resolves [`Config::joints`] anew from the sections and the `[[joint]]` tables as
+    /// they are now (after a section was changed in code, e.g. by a test), reading the
+    /// plant files named, and checks them as loading does (errors without a location).
+    pub fn resolve(&mut self) -> Result<(), ConfigError> {
+        let origin = Path::new("<config>");
+        self.validate().map_err(|e| ConfigError {
+            path: origin.to_owned(),
+            location: None,
+            reason: e.to_string(),
+        })?;
+        self.resolve_in("", origin)
+    }
+
+    /// [`Config::resolve`], with the errors located in `text`.
+    pub(crate) fn resolve_in(&mut self, text: &str, origin: &Path) -> Result<(), ConfigError> {
+        let error = |location, reason| ConfigError {
+            path: origin.to_owned(),
+            location,
+            reason,
+        };
+        let daemon_plant = self.plant.clone();
+        self.sim.load_plant(&daemon_plant).map_err(|reason| {
+            let at = locate(text, "sim", "plant_file");
+            error(at, format!("[sim] plant_file: {reason}"))
+        })?;
+        let mut joints = self.resolve_tables().map_err(|e| {
+            let at = locate_joint(text, e.index, e.section.unwrap_or("joint"), &e.key);
+            error(at, e.to_string())
+        })?;
+        for (index, joint) in joints.iter_mut().enumerate() {
+            if joint.sim.plant_file == self.sim.plant_file {
+                joint.sim.plant.clone_from(&self.sim.plant);
+                continue;
+            }
+            joint.sim.load_plant(&joint.plant).map_err(|reason| {
+                let at = locate_joint(text, index, "sim", "plant_file");
+                error(
+                    at,
+                    format!("[joint \"{}\"] [sim] plant_file: {reason}", joint.name),
+                )
+            })?;
+        }
+        self.joints = joints;
+        self.check_buses(text)
+            .map_err(|(location, reason)| error(location, reason))
+    }
+
     /// The one joint of a configuration without `[[joint]]`: `hip` on node 1 and
     /// `[bus] interface`, mounted as the identity, with the top-level sections.
     pub(crate) fn implicit_joint(&self) -> JointConfig {
@@ -210,9 +260,15 @@ impl Config {
                 key: key.to_owned(),
                 reason,
             };
-            let joint = self.resolve_table(table).map_err(|(s, k, r)| fail(s, &k, r))?;
+            let joint = self
+                .resolve_table(table)
+                .map_err(|(s, k, r)| fail(s, &k, r))?;
             if let Some(other) = joints.iter().find(|j| j.name == joint.name) {
-                return Err(fail(None, "name", format!("'{}' names two joints", other.name)));
+                return Err(fail(
+                    None,
+                    "name",
+                    format!("'{}' names two joints", other.name),
+                ));
             }
             if let Some(other) = joints.iter().find(|j| j.node_id == joint.node_id) {
                 return Err(fail(
@@ -239,7 +295,10 @@ impl Config {
         if !ehs_protocol::NODE_IDS.contains(&table.node_id) {
             return Err(own(
                 "node_id",
-                format!("must be 1 to 4 (the joint node's id), got {}", table.node_id),
+                format!(
+                    "must be 1 to 4 (the joint node's id), got {}",
+                    table.node_id
+                ),
             ));
         }
         let interface = table.interface.as_ref().unwrap_or(&self.bus.interface);
@@ -259,9 +318,16 @@ impl Config {
             ));
         }
         for (section, key, why) in COMMON_KEYS {
-            if table.overrides(section).is_some_and(|t| t.contains_key(key)) {
+            if table
+                .overrides(section)
+                .is_some_and(|t| t.contains_key(key))
+            {
                 let s = section_name(section);
-                return Err((Some(s), key.into(), format!("cannot differ per joint ({why})")));
+                return Err((
+                    Some(s),
+                    key.into(),
+                    format!("cannot differ per joint ({why})"),
+                ));
             }
         }
         let joint = JointConfig {
@@ -289,7 +355,10 @@ impl Config {
             .controller
             .validate()
             .map_err(in_section("controller"))?;
-        joint.reference.validate().map_err(in_section("reference"))?;
+        joint
+            .reference
+            .validate()
+            .map_err(in_section("reference"))?;
         joint.limits.validate().map_err(in_section("limits"))?;
         crate::check_current_max(&joint.limits, &joint.plant)?;
         joint
@@ -343,7 +412,11 @@ fn merged<T: Serialize + DeserializeOwned + Clone>(
     merge(&mut value, over);
     toml::Value::Table(value).try_into::<T>().map_err(|e| {
         let message = e.message().trim().to_owned();
-        (Some(s), unknown_field(&message).unwrap_or_default(), message)
+        (
+            Some(s),
+            unknown_field(&message).unwrap_or_default(),
+            message,
+        )
     })
 }
 
