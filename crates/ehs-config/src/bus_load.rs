@@ -160,3 +160,123 @@ impl Config {
         loads
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+    use crate::ConfigError;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        Config::parse(text, Path::new("b.toml"))
+    }
+
+    /// `n` joints, joint `i` on `interface(i)`, after `head`.
+    fn joints(head: &str, n: u8, interface: impl Fn(u8) -> &'static str) -> String {
+        let mut text = format!("[bus]\nbackend = \"sim\"\n{head}\n");
+        for i in 1..=n {
+            text += &format!(
+                "[[joint]]\nname = \"j{i}\"\nnode_id = {i}\ninterface = \"{}\"\n",
+                interface(i)
+            );
+        }
+        text
+    }
+
+    #[test]
+    fn one_joint_at_1_khz_is_2100_frames_a_second_28_percent_of_1_mbit() {
+        let c = parse("").unwrap();
+        let [load] = &c.bus_loads()[..] else {
+            panic!("{:?}", c.bus_loads())
+        };
+        assert_eq!(load.interface, "can0");
+        assert_eq!(load.joints, ["hip"]);
+        // Sensor and valve command at 1 kHz, both heartbeats at 50 Hz.
+        assert!((load.frames_per_s - 2100.0).abs() < 1e-6, "{load:?}");
+        assert!((load.load - 0.2835).abs() < 1e-9, "{load:?}");
+        assert_eq!(load.warning(), None);
+        assert_eq!(
+            load.describe(),
+            "can0 (joint \"hip\"): 2100 frames/s, 28 % of 1000000 bit/s"
+        );
+    }
+
+    #[test]
+    fn two_joints_on_one_bus_are_57_percent_and_warned_about() {
+        let c = parse(&joints("", 2, |_| "can0")).unwrap();
+        let [load] = &c.bus_loads()[..] else {
+            panic!("{:?}", c.bus_loads())
+        };
+        assert_eq!(load.joints, ["j1", "j2"]);
+        assert!((load.frames_per_s - 4200.0).abs() < 1e-6, "{load:?}");
+        assert!((load.load - 0.567).abs() < 1e-9, "{load:?}");
+        let warning = load.warning().unwrap();
+        assert!(
+            warning.starts_with(
+                "CAN bus load can0 (joints \"j1\", \"j2\"): 4200 frames/s, 57 % of 1000000 \
+                 bit/s is above 50 %"
+            ),
+            "{warning}"
+        );
+        assert!(warning.contains("second bus"), "{warning}");
+    }
+
+    #[test]
+    fn four_joints_on_one_bus_are_refused_with_the_figure_and_the_remedy() {
+        let e = parse(&joints("", 4, |_| "can0")).unwrap_err();
+        assert!(
+            e.reason.starts_with(
+                "[bus] bitrate: CAN bus load can0 (joints \"j1\", \"j2\", \"j3\", \"j4\"): \
+                 8400 frames/s, 113 % of 1000000 bit/s is above the 80 % allowed"
+            ),
+            "{e}"
+        );
+        for remedy in ["[[joint]] interface", "[bus] bitrate", "CAN FD"] {
+            assert!(e.reason.contains(remedy), "{remedy}: {e}");
+        }
+        // At the interface of the last joint on that bus.
+        assert_eq!(e.location.map(|l| l.0), Some(19), "{e}");
+        // A lower bitrate refuses even two.
+        let e = parse(&joints("bitrate = 500000", 2, |_| "can0")).unwrap_err();
+        assert!(
+            e.reason.contains("4200 frames/s, 113 % of 500000 bit/s"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn four_joints_on_two_buses_are_two_loads_in_order_of_first_use() {
+        let c = parse(&joints("", 4, |i| if i % 2 == 1 { "can0" } else { "can1" })).unwrap();
+        let loads = c.bus_loads();
+        let got: Vec<(&str, Vec<&str>)> = loads
+            .iter()
+            .map(|l| {
+                (
+                    l.interface.as_str(),
+                    l.joints.iter().map(String::as_str).collect(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [("can0", vec!["j1", "j3"]), ("can1", vec!["j2", "j4"])]
+        );
+        for load in &loads {
+            assert!((load.load - 0.567).abs() < 1e-9, "{load:?}");
+        }
+        // One joint each on four buses: no warning.
+        let c = parse(&joints("", 4, |i| {
+            ["can0", "can1", "can2", "can3"][usize::from(i) - 1]
+        }));
+        assert!(c.unwrap().bus_loads().iter().all(|l| l.warning().is_none()));
+    }
+
+    #[test]
+    fn the_load_follows_the_protocol_timing_and_the_control_period() {
+        let c = parse("[bus.protocol]\nrated_current_a = 0.01\n[bus.protocol.timing]\nheartbeat_period_us = 10000\n").unwrap();
+        assert!((c.bus_loads()[0].frames_per_s - 2200.0).abs() < 1e-6);
+        let c = parse("[controller]\nperiod_s = 0.0005\n[realtime]\nperiod_s = 0.0005\n");
+        assert!((c.unwrap().bus_loads()[0].frames_per_s - 3100.0).abs() < 1e-6);
+    }
+}

@@ -301,4 +301,108 @@ mod tests {
             assert_eq!(on_reload(key), OnReload::Applied, "{key}");
         }
     }
+    /// Two joints on the sim backend, `right` (node 2) with `extra` in its table.
+    fn two(top: &str, extra: &str) -> Config {
+        parse(&format!(
+            "[bus]\nbackend = \"sim\"\n{top}\n[[joint]]\nname = \"left\"\nnode_id = 1\n\
+             [[joint]]\nname = \"right\"\nnode_id = 2\n{extra}\n"
+        ))
+    }
+
+    fn classes(old: &Config, new: &Config) -> Vec<(String, OnReload)> {
+        changes(old, new)
+            .into_iter()
+            .map(|c| (c.display_key(), c.on_reload))
+            .collect()
+    }
+
+    #[test]
+    fn a_joints_overrides_follow_the_class_of_their_section() {
+        use OnReload::{Applied, NeedsRestart};
+        let old = two("", "");
+        let new = two(
+            "",
+            "[joint.limits]\ncurrent_max_a = 0.008\n[joint.controller.smc]\nK = 2.0\n\
+             [joint.controller.estimator]\njerk_psd = 2.0\n[joint.plant]\nJ = 1.1\n\
+             [joint.reference]\nphase_offset = 0.5\n[joint.sim]\nstuck_valve_after_s = 2.0",
+        );
+        assert_eq!(
+            classes(&old, &new),
+            [
+                (
+                    "[joint \"right\"] [controller.estimator] jerk_psd".to_owned(),
+                    NeedsRestart
+                ),
+                ("[joint \"right\"] [controller.smc] K".to_owned(), Applied),
+                (
+                    "[joint \"right\"] [limits] current_max_a".to_owned(),
+                    Applied
+                ),
+                ("[joint \"right\"] [plant] J".to_owned(), NeedsRestart),
+                (
+                    "[joint \"right\"] [reference] phase_offset".to_owned(),
+                    Applied
+                ),
+                (
+                    "[joint \"right\"] [sim] stuck_valve_after_s".to_owned(),
+                    NeedsRestart
+                ),
+            ]
+        );
+        // A top-level change is listed once, not again for every joint it reaches.
+        let top = two("[limits]\nvelocity_max_rad_s = 4.0", "");
+        assert_eq!(
+            classes(&old, &top),
+            [("[limits] velocity_max_rad_s".to_owned(), Applied)]
+        );
+        // An override equal to the value it overrides changes nothing.
+        let same = two("", "[joint.limits]\nangle_soft_min_deg = -20.0");
+        assert!(changes(&old, &same).is_empty());
+    }
+
+    #[test]
+    fn a_joints_identity_mounting_and_the_number_of_joints_need_a_restart() {
+        use OnReload::NeedsRestart;
+        let old = two("", "");
+        for (extra, key) in [
+            ("interface = \"can1\"", "[joint \"right\"] interface"),
+            ("angle_sign = -1", "[joint \"right\"] angle_sign"),
+            (
+                "angle_offset_rad = 0.1",
+                "[joint \"right\"] angle_offset_rad",
+            ),
+        ] {
+            assert_eq!(
+                classes(&old, &two("", extra)),
+                [(key.to_owned(), NeedsRestart)]
+            );
+        }
+        let moved = parse(
+            "[bus]\nbackend = \"sim\"\n[[joint]]\nname = \"left\"\nnode_id = 1\n\
+             [[joint]]\nname = \"right\"\nnode_id = 3\n",
+        );
+        assert_eq!(
+            classes(&old, &moved),
+            [("[joint \"right\"] node_id".to_owned(), NeedsRestart)]
+        );
+        let renamed = parse(
+            "[bus]\nbackend = \"sim\"\n[[joint]]\nname = \"left\"\nnode_id = 1\n\
+             [[joint]]\nname = \"r\"\nnode_id = 2\n",
+        );
+        assert_eq!(
+            classes(&old, &renamed),
+            [("[joint \"right\"] name".to_owned(), NeedsRestart)]
+        );
+        let one = parse("[bus]\nbackend = \"sim\"\n");
+        assert_eq!(
+            classes(&old, &one),
+            [("[[joint]]".to_owned(), NeedsRestart)]
+        );
+        assert_eq!(on_reload("joint.right.node_id"), NeedsRestart);
+        assert_eq!(
+            on_reload("joint.right.limits.current_max_a"),
+            OnReload::Applied
+        );
+        assert_eq!(on_reload("joint"), NeedsRestart);
+    }
 }
