@@ -224,7 +224,7 @@ impl Config {
             interface: self.bus.interface.clone(),
             mounting: Mounting::IDENTITY,
             plant: self.plant.clone(),
-            limits: self.limits.clone(),
+            limits: self.limits,
             controller: self.controller.clone(),
             reference: self.reference.clone(),
             sim: self.sim.clone(),

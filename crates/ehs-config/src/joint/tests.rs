@@ -351,3 +351,21 @@ fn the_bilateral_sim_config_loads_left_then_right_mirrored_half_a_cycle_apart() 
     };
     assert!(load.warning().is_some(), "{load:?}");
 }
+
+#[test]
+fn the_shipped_configs_commented_joints_load_as_written() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/ehsd.toml");
+    let shipped = std::fs::read_to_string(path).unwrap();
+    let start = shipped.find("# [[joint]]").unwrap();
+    let example: String = shipped[start..]
+        .lines()
+        .map(|l| format!("{}\n", l.trim_start_matches('#').trim_start()))
+        .collect();
+    let c = parse(&format!("{}{example}", &shipped[..start])).unwrap();
+    let names: Vec<&str> = c.joints().iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["left", "right"]);
+    let right = &c.joints()[1];
+    assert_eq!(right.reference.phase_offset, 0.5);
+    assert_eq!(right.limits.angle_soft_max_deg, 40.0);
+    assert_eq!(right.mounting.angle_sign, -1.0);
+}
