@@ -29,7 +29,7 @@ pub use bus_load::{BITS_PER_FRAME, BusLoad, LOAD_MAX, LOAD_WARNING};
 pub use ehs_model::Mounting;
 use file::read_config_file;
 use joint::JointTable;
-pub use joint::{IMPLICIT_JOINT, JointConfig, JointInvalid, MAX_JOINTS, MAX_NAME_LEN};
+pub use joint::{IMPLICIT_JOINT, JointConfig, MAX_JOINTS, MAX_NAME_LEN};
 use locate::{joint_at, line_col, locate};
 pub use sections::{Backend, BusParams, DaemonParams, MAX_BITRATE, MIN_BITRATE, TelemetryParams};
 pub use sim::SimParams;

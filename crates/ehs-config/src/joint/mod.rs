@@ -102,7 +102,7 @@ fn plus_one() -> f64 {
 /// angle_soft_min_deg: reason` (no section for the table's own keys, no key for a whole
 /// section).
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub struct JointInvalid {
+pub(crate) struct JointInvalid {
     /// The joint's 0-based index in file order.
     pub index: usize,
     /// The joint's name as written.
@@ -140,18 +140,26 @@ const COMMON_KEYS: [(&str, &str, &str); 3] = [
 ];
 
 impl JointTable {
-    /// The common sections written in this table.
-    fn common_sections(&self) -> impl Iterator<Item = &'static str> + '_ {
+    /// The common sections written in this table, each with why it is common.
+    fn common_sections(&self) -> impl Iterator<Item = (&'static str, &'static str)> + '_ {
         [
-            ("bus", &self.bus),
-            ("realtime", &self.realtime),
-            ("safety", &self.safety),
-            ("telemetry", &self.telemetry),
-            ("daemon", &self.daemon),
+            (
+                "bus",
+                &self.bus,
+                "one bus setup; a joint's own interface is its interface key",
+            ),
+            ("realtime", &self.realtime, "one control thread"),
+            (
+                "safety",
+                &self.safety,
+                "one arming rule and one stop for every joint, one black box",
+            ),
+            ("telemetry", &self.telemetry, "one telemetry of every joint"),
+            ("daemon", &self.daemon, "one daemon"),
         ]
         .into_iter()
-        .filter(|(_, v)| v.is_some())
-        .map(|(s, _)| s)
+        .filter(|(_, v, _)| v.is_some())
+        .map(|(s, _, why)| (s, why))
     }
 
     /// The override table of `section`, if written.
@@ -310,12 +318,9 @@ impl Config {
             angle_offset_rad: table.angle_offset_rad,
         };
         mounting.validate().map_err(|e| own(e.key, e.reason))?;
-        if let Some(section) = table.common_sections().next() {
-            return Err((
-                Some(section),
-                String::new(),
-                "cannot differ per joint (one section for every joint)".into(),
-            ));
+        if let Some((section, why)) = table.common_sections().next() {
+            let reason = format!("cannot differ per joint ({why})");
+            return Err((Some(section), String::new(), reason));
         }
         for (section, key, why) in COMMON_KEYS {
             if table
@@ -405,19 +410,49 @@ fn merged<T: Serialize + DeserializeOwned + Clone>(
     };
     let s = section_name(section);
     let serialised = toml::Value::try_from(base);
-    let Ok(toml::Value::Table(mut value)) = serialised else {
+    let Ok(toml::Value::Table(value)) = serialised else {
         let why = "the top-level section does not serialise as a table";
         return Err((Some(s), String::new(), why.into()));
     };
-    merge(&mut value, over);
-    toml::Value::Table(value).try_into::<T>().map_err(|e| {
+    let mut all = value.clone();
+    merge(&mut all, over);
+    toml::Value::Table(all).try_into::<T>().map_err(|e| {
         let message = e.message().trim().to_owned();
-        (
-            Some(s),
-            unknown_field(&message).unwrap_or_default(),
-            message,
-        )
+        let key = unknown_field(&message).or_else(|| {
+            // Which key: the first whose value alone does not deserialise.
+            leaves("", over).into_iter().find_map(|(key, single)| {
+                let mut one = value.clone();
+                merge(&mut one, &single);
+                toml::Value::Table(one)
+                    .try_into::<T>()
+                    .is_err()
+                    .then_some(key)
+            })
+        });
+        (Some(s), key.unwrap_or_default(), message)
     })
+}
+
+/// Every leaf of `table` as its dotted key (under `prefix`) and a table holding it alone.
+fn leaves(prefix: &str, table: &toml::Table) -> Vec<(String, toml::Table)> {
+    let mut out = Vec::new();
+    for (key, value) in table {
+        let dotted = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        let alone = |inner: toml::Value| toml::Table::from_iter([(key.clone(), inner)]);
+        match value {
+            toml::Value::Table(sub) => out.extend(
+                leaves(&dotted, sub)
+                    .into_iter()
+                    .map(|(k, t)| (k, alone(t.into()))),
+            ),
+            leaf => out.push((dotted, alone(leaf.clone()))),
+        }
+    }
+    out
 }
 
 /// `over` merged into `base`: tables key by key, any other value replaced.

@@ -114,7 +114,8 @@ fn keys_common_to_every_joint_are_refused_naming_the_joint_and_the_key() {
         ),
         (
             "[joint.bus]\nbitrate = 500000",
-            "[joint \"right\"] [bus]: cannot differ per joint",
+            "[joint \"right\"] [bus]: cannot differ per joint (one bus setup; a joint's own \
+             interface is its interface key)",
             11,
         ),
         (
@@ -158,8 +159,13 @@ fn bad_overrides_are_refused_with_the_joint_the_section_and_the_key() {
         ("[joint.controller.smc]\nK = nan", "[controller] smc.K", 12),
         (
             "[joint.plant]\nJ = \"heavy\"",
-            "[joint \"right\"] [plant]",
-            11,
+            "[joint \"right\"] [plant] J: invalid type: string \"heavy\"",
+            12,
+        ),
+        (
+            "[joint.controller.smc]\nK = 2.0\nphi = [1]",
+            "[joint \"right\"] [controller] smc.phi: invalid type",
+            13,
         ),
         (
             "[joint.reference]\nphase_offset = 1.0",
