@@ -279,4 +279,19 @@ mod tests {
         let c = parse("[controller]\nperiod_s = 0.0005\n[realtime]\nperiod_s = 0.0005\n");
         assert!((c.unwrap().bus_loads()[0].frames_per_s - 3100.0).abs() < 1e-6);
     }
+
+    #[test]
+    fn the_bitrate_is_classic_cans() {
+        assert_eq!(parse("").unwrap().bus.bitrate, 1_000_000);
+        for bad in ["9999", "2000000"] {
+            let e = parse(&format!("[bus]\nbitrate = {bad}\n")).unwrap_err();
+            assert_eq!(
+                e.reason,
+                format!("[bus] bitrate: must be in 10000..=1000000 bit/s (classic CAN), got {bad}")
+            );
+            assert_eq!(e.location.map(|l| l.0), Some(2), "{e}");
+        }
+        let c = parse("[bus]\nbitrate = 500000\n").unwrap();
+        assert!(c.bus_loads()[0].warning().is_some());
+    }
 }
