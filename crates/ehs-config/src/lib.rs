@@ -17,17 +17,25 @@ use ehs_safety::{LimitsParams, SafetyParams};
 use ehs_trajectory::{PathLimit, PathLimits, ReferenceParams};
 use serde::{Deserialize, Serialize};
 
+mod bus_load;
 mod file;
+mod joint;
+mod locate;
 pub mod reload;
 mod sections;
 mod sim;
 
+pub use bus_load::{BITS_PER_FRAME, BusLoad, LOAD_MAX, LOAD_WARNING};
+pub use ehs_model::Mounting;
 use file::read_config_file;
-pub use sections::{Backend, BusParams, DaemonParams, TelemetryParams};
+use joint::JointTable;
+pub use joint::{IMPLICIT_JOINT, JointConfig, MAX_JOINTS, MAX_NAME_LEN};
+use locate::{joint_at, line_col, locate};
+pub use sections::{Backend, BusParams, DaemonParams, MAX_BITRATE, MIN_BITRATE, TelemetryParams};
 pub use sim::SimParams;
 
 /// The whole configuration.
-#[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// Nominal plant parameters (the predictor's model; the simulated plant's too).
@@ -50,6 +58,34 @@ pub struct Config {
     pub daemon: DaemonParams,
     /// The sim backend's joint: a plant file, valve faults.
     pub sim: SimParams,
+    /// The `[[joint]]` tables as written (none: one joint, [`IMPLICIT_JOINT`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    joint: Vec<JointTable>,
+    /// The joints, resolved when loaded ([`Config::joints`]).
+    #[serde(skip)]
+    joints: Vec<JointConfig>,
+}
+
+impl Default for Config {
+    /// The documented defaults: one joint, [`IMPLICIT_JOINT`].
+    fn default() -> Self {
+        let mut config = Self {
+            plant: PlantParams::default(),
+            controller: ControllerParams::default(),
+            reference: ReferenceParams::default(),
+            bus: BusParams::default(),
+            limits: LimitsParams::default(),
+            safety: SafetyParams::default(),
+            realtime: RtConfig::default(),
+            telemetry: TelemetryParams::default(),
+            daemon: DaemonParams::default(),
+            sim: SimParams::default(),
+            joint: Vec::new(),
+            joints: Vec::new(),
+        };
+        config.joints = vec![config.implicit_joint()];
+        config
+    }
 }
 
 /// A configuration that could not be loaded: where and why.
@@ -84,7 +120,7 @@ pub struct SectionInvalid {
 }
 
 /// Puts an [`Invalid`] of `section` in its section.
-fn in_section(section: &'static str) -> impl Fn(Invalid) -> SectionInvalid {
+pub(crate) fn in_section(section: &'static str) -> impl Fn(Invalid) -> SectionInvalid {
     move |invalid| SectionInvalid { section, invalid }
 }
 
@@ -106,29 +142,29 @@ impl Config {
         Ok((Self::parse(&text, path)?, text))
     }
 
-    /// Parses and validates `text`, and reads the `[sim] plant_file` it names (relative
-    /// to the working directory); `origin` names `text` in errors.
+    /// Parses and validates `text`, resolves its joints and reads the `[sim] plant_file`s
+    /// it names (relative to the working directory); `origin` names `text` in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let mut config = Self::parse_unresolved(text, origin)?;
-        let daemon_plant = config.plant.clone();
-        config
-            .sim
-            .load_plant(&daemon_plant)
-            .map_err(|reason| ConfigError {
-                path: origin.to_owned(),
-                location: locate(text, "sim", "plant_file"),
-                reason: format!("[sim] plant_file: {reason}"),
-            })?;
+        config.resolve_in(text, origin)?;
         Ok(config)
     }
 
     /// Parses and validates `text` without reading the files it names (a plant file's
     /// own `[sim] plant_file` is not followed).
     fn parse_unresolved(text: &str, origin: &Path) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError {
-            path: origin.to_owned(),
-            location: e.span().map(|s| line_col(text, s.start)),
-            reason: e.message().trim().to_owned(),
+        let config: Config = toml::from_str(text).map_err(|e| {
+            let start = e.span().map(|s| s.start);
+            let message = e.message().trim();
+            let joint = start.and_then(|s| joint_at(text, s));
+            ConfigError {
+                path: origin.to_owned(),
+                location: start.map(|s| line_col(text, s)),
+                reason: joint.map_or_else(
+                    || message.to_owned(),
+                    |name| format!("[joint \"{name}\"] {message}"),
+                ),
+            }
         })?;
         config.validate().map_err(|e| ConfigError {
             path: origin.to_owned(),
@@ -158,32 +194,26 @@ impl Config {
                 ),
             )));
         }
-        if self.limits.current_max_a > self.plant.current_limit {
-            return Err(in_section("limits")(Invalid::new(
-                "current_max_a",
-                format!(
-                    "must not exceed [plant] current_limit ({} A), got {} A",
-                    self.plant.current_limit, self.limits.current_max_a
-                ),
-            )));
-        }
+        check_current_max(&self.limits, &self.plant)?;
         self.telemetry.validate().map_err(in_section("telemetry"))?;
         self.daemon.validate().map_err(in_section("daemon"))?;
         self.sim
             .validate(self.bus.backend)
             .map_err(in_section("sim"))?;
-        let adaptation = &self.controller.adaptation;
-        if adaptation.enabled && self.safety.dead_time_band_s >= adaptation.dead_time_search_s {
-            return Err(in_section("safety")(Invalid::new(
-                "dead_time_band_s",
-                format!(
-                    "must be below [controller.adaptation] dead_time_search_s ({} s: the \
-                     estimate never leaves a band as wide as its search), got {} s",
-                    adaptation.dead_time_search_s, self.safety.dead_time_band_s
-                ),
-            )));
-        }
-        Ok(())
+        check_dead_time_band(&self.controller, &self.safety)
+    }
+
+    /// The joints, in configuration order (never empty once loaded): the `[[joint]]`
+    /// tables resolved against the top-level sections, or one joint [`IMPLICIT_JOINT`].
+    pub fn joints(&self) -> &[JointConfig] {
+        &self.joints
+    }
+
+    /// The protocol settings of `joint`'s link: [`Config::protocol`] for its node id
+    /// ([`ProtocolConfig::for_node`]); fails only for a joint not checked by loading
+    /// (a node id outside 1..=4, or CAN IDs beyond 11 bits).
+    pub fn protocol_for(&self, joint: &JointConfig) -> Result<ProtocolConfig, Invalid> {
+        self.protocol().for_node(joint.node_id)
     }
 
     /// The protocol settings: `[bus.protocol]`, or the defaults with the rated current
@@ -216,33 +246,40 @@ impl Config {
     }
 }
 
-/// 1-based line and column of byte offset `offset` in `text`.
-fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let before = &text[..offset.min(text.len())];
-    let line = before.matches('\n').count() + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.len(), |nl| before.len() - nl - 1)
-        + 1;
-    (line, col)
+/// `[limits] current_max_a` within `[plant] current_limit`.
+pub(crate) fn check_current_max(
+    limits: &LimitsParams,
+    plant: &PlantParams,
+) -> Result<(), SectionInvalid> {
+    if limits.current_max_a > plant.current_limit {
+        return Err(in_section("limits")(Invalid::new(
+            "current_max_a",
+            format!(
+                "must not exceed [plant] current_limit ({} A), got {} A",
+                plant.current_limit, limits.current_max_a
+            ),
+        )));
+    }
+    Ok(())
 }
 
-/// Where `[section] key` (key possibly dotted, e.g. `smc.K`) is written in `text`: the
-/// value's position if present, else its table header's, else unknown.
-fn locate(text: &str, section: &str, key: &str) -> Option<(usize, usize)> {
-    let doc = toml_edit::Document::parse(text).ok()?;
-    let mut item = doc.as_table().get(section)?;
-    let mut best = item.span();
-    for part in key.split('.') {
-        match item.get(part) {
-            Some(next) => {
-                item = next;
-                best = item.span().or(best);
-            }
-            None => break,
-        }
+/// `[safety] dead_time_band_s` below the adaptation's dead time search span.
+pub(crate) fn check_dead_time_band(
+    controller: &ControllerParams,
+    safety: &SafetyParams,
+) -> Result<(), SectionInvalid> {
+    let adaptation = &controller.adaptation;
+    if adaptation.enabled && safety.dead_time_band_s >= adaptation.dead_time_search_s {
+        return Err(in_section("safety")(Invalid::new(
+            "dead_time_band_s",
+            format!(
+                "must be below [controller.adaptation] dead_time_search_s ({} s: the \
+                 estimate never leaves a band as wide as its search), got {} s",
+                adaptation.dead_time_search_s, safety.dead_time_band_s
+            ),
+        )));
     }
-    best.map(|s| line_col(text, s.start))
+    Ok(())
 }
 
 #[cfg(test)]
