@@ -209,6 +209,23 @@ impl Config {
         &self.joints
     }
 
+    /// The configuration as `joint` sees it: `[plant]`, `[limits]`, `[controller]`,
+    /// `[reference]` and `[sim]` are the joint's resolved sections, and it is the only
+    /// joint of [`joints`](Self::joints). Whatever takes one joint's sections (building
+    /// and checking its trajectory, the gains check, its record, its sinks' rows) reads
+    /// this view; the common sections are the same.
+    pub fn joint_view(&self, joint: &JointConfig) -> Config {
+        Config {
+            plant: joint.plant.clone(),
+            limits: joint.limits,
+            controller: joint.controller.clone(),
+            reference: joint.reference.clone(),
+            sim: joint.sim.clone(),
+            joints: vec![joint.clone()],
+            ..self.clone()
+        }
+    }
+
     /// The protocol settings of `joint`'s link: [`Config::protocol`] for its node id
     /// ([`ProtocolConfig::for_node`]); fails only for a joint not checked by loading
     /// (a node id outside 1..=4, or CAN IDs beyond 11 bits).

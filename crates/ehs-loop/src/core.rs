@@ -119,6 +119,20 @@ impl CoreConfig {
             mounting: Mounting::default(),
         }
     }
+
+    /// The core's settings for `joint` of the daemon's configuration: its own model,
+    /// gains, limits, blend and mounting; the period and `[safety]` common to all.
+    pub fn for_joint(config: &ehs_config::Config, joint: &ehs_config::JointConfig) -> Self {
+        Self {
+            period_s: config.controller.period_s,
+            plant: joint.plant.clone(),
+            controller: joint.controller.clone(),
+            limits: joint.limits.si(),
+            safety: config.safety.clone(),
+            blend_s: joint.reference.blend_s,
+            mounting: joint.mounting,
+        }
+    }
 }
 
 /// The safety machine's settings: `safety`'s arming count and ramp at the control period

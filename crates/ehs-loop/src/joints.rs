@@ -256,3 +256,6 @@ fn one_stop<B: CanBus>(cores: &mut [Core<B>]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;

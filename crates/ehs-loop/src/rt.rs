@@ -197,16 +197,16 @@ pub struct Exit<B: CanBus> {
     pub unretired: Option<Box<Update>>,
 }
 
-/// Runs the loop over `joints` (one core, or [`Joints`]) until `shared.stop` is set.
-/// Call on the thread already prepared with `ehs_rt::apply_current_thread`.
+/// Runs the loop over `joints` (built before: `Joints::from(core)` for one) until
+/// `shared.stop` is set. Call on the thread already prepared with
+/// `ehs_rt::apply_current_thread`.
 pub fn run<B: CanBus, W: Clock, C: Clock>(
-    joints: impl Into<Joints<B>>,
+    mut joints: Joints<B>,
     clocks: Clocks<W, C>,
     rt: &RtConfig,
     mut ch: Channels,
     shared: &Shared,
 ) -> Result<Exit<B>, Errno> {
-    let mut joints = joints.into();
     let period_ns = rt.period_ns();
     let Clocks { wall, control } = clocks;
     // Read before the wall schedule starts: a control clock that is the wall clock has

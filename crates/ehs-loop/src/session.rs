@@ -16,7 +16,8 @@ use ehs_can::CanBus;
 use ehs_rt::{Clock, RtConfig};
 use nix::errno::Errno;
 
-use crate::core::{Command, Core, CoreRefusal};
+use crate::core::{Command, CoreRefusal};
+use crate::joints::Joints;
 use crate::rt::{self, Clocks, Ends, Exit, Shared};
 use crate::telemetry::{CycleRecord, StateCode};
 
@@ -157,12 +158,12 @@ impl<W: Clock, F: FnMut(&CycleRecord)> Clock for &Session<'_, W, F> {
     }
 }
 
-/// Runs `core` on `clocks` (as [`rt::run`]) for `duration_s` of loop time, arming and
+/// Runs `joints` (one core, or several) on `clocks` (as [`rt::run`]) for `duration_s` of loop time, arming and
 /// starting it on the way; every period's record goes to `on_record` (on the loop's
 /// thread: it must not allocate). Ends early at a trip, a refused command, or when `stop`
 /// is set. The loop's last period is the one whose record ends the session.
 pub fn run<B, W, C>(
-    core: Core<B>,
+    joints: impl Into<Joints<B>>,
     clocks: Clocks<W, C>,
     rt: &RtConfig,
     duration_s: f64,
@@ -174,6 +175,7 @@ where
     W: Clock,
     C: Clock,
 {
+    let joints = joints.into();
     let (channels, ends) = rt::rings(COMMAND_RING, 1, TELEMETRY_RING).map_err(|_| Errno::EINVAL)?;
     let shared = Shared::default();
     let period_s = rt.period_ns() as f64 * 1e-9;
@@ -195,7 +197,7 @@ where
         wall: &session,
         control: clocks.control,
     };
-    let exit = rt::run(core, looped, rt, channels, &shared)?;
+    let exit = rt::run(joints, looped, rt, channels, &shared)?;
     let mut supervisor = session.supervisor.into_inner();
     // The records of the last period, published after the last sleep.
     supervisor.consult();
@@ -220,6 +222,7 @@ mod tests {
     use ehs_trajectory::{Sine, Trajectory};
 
     use super::*;
+    use crate::core::Core;
     use crate::core::{CoreConfig, SharedTrajectory};
 
     /// A session over a bus with nobody on the other end, on simulated time.

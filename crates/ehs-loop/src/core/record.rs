@@ -21,7 +21,10 @@ impl<B: CanBus> Core<B> {
             fault_code: state.latched().map_or(0, |f| f.kind.code()),
             fault_value: state.latched().map_or(f64::NAN, |f| f.value),
             theta_meas_rad: y.theta_rad,
-            theta_true_rad: self.truth.as_ref().map_or(f64::NAN, |t| t.load()),
+            theta_true_rad: self
+                .truth
+                .as_ref()
+                .map_or(f64::NAN, |t| self.cfg.mounting.joint_angle(t.load())),
             theta_used_rad: self.controller.state_used().theta_rad,
             ref_rad: self.reference.last.pos_rad,
             current_a: decision.current_a,

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Result, bail};
 use crossbeam_channel::{never, select, tick};
 use ehs_config::Config;
-use tracing::{error, info};
+use tracing::{error, info, warn};
 
 use ehs_loop::core::{Command, SharedTrajectory, UpdateRefusal};
 use ehs_loop::rt::{self, Ends, Shared};
@@ -67,6 +67,48 @@ struct Heartbeat {
     seen: Instant,
 }
 
+/// One joint as the supervisor keeps it.
+struct JointRun {
+    /// The configuration as the joint sees it (`Config::joint_view`).
+    view: Config,
+    /// Its trajectory for the next start.
+    trajectory: SharedTrajectory,
+    /// What its records showed.
+    record: RunRecord,
+}
+
+impl JointRun {
+    /// The joint's name.
+    fn name(&self) -> &str {
+        &self.view.joints()[0].name
+    }
+}
+
+/// The joints of `config`, each with its view and its trajectory (built and checked
+/// within its own `[limits]`).
+fn joint_runs(config: &Config) -> Result<Vec<JointRun>> {
+    let several = config.joints().len() > 1;
+    config
+        .joints()
+        .iter()
+        .map(|joint| {
+            let view = config.joint_view(joint);
+            let trajectory = requests::build_trajectory(&view).map_err(|e| {
+                if several {
+                    e.context(format!("joint \"{}\"", joint.name))
+                } else {
+                    e
+                }
+            })?;
+            Ok(JointRun {
+                view,
+                trajectory,
+                record: RunRecord::default(),
+            })
+        })
+        .collect()
+}
+
 /// The running daemon, seen from the supervisor.
 pub struct Daemon {
     _lock: InstanceLock,
@@ -76,9 +118,9 @@ pub struct Daemon {
     rings: Ends,
     control: Option<ControlThread>,
     socket: SocketThread,
-    trajectory: SharedTrajectory,
+    /// Every joint, in configuration order (the records' `joint` index).
+    joints: Vec<JointRun>,
     seq: u64,
-    record: RunRecord,
     sinks: Sinks,
     degraded: bool,
     heartbeat: Heartbeat,
@@ -155,8 +197,16 @@ impl Daemon {
         };
         dirs::create(&dirs::needed(&config, files)).map_err(exit::refused)?;
         let lock = take_lock(&config, &options).map_err(exit::refused)?;
-        reload::check_controller(&config, 0.0).map_err(exit::refused)?;
-        let trajectory = requests::build_trajectory(&config).map_err(exit::refused)?;
+        for joint in config.joints() {
+            reload::check_controller(&config.joint_view(joint), 0.0).map_err(exit::refused)?;
+        }
+        let joints = joint_runs(&config).map_err(exit::refused)?;
+        for load in config.bus_loads() {
+            match load.warning() {
+                Some(warning) => warn!("{warning}"),
+                None => info!("{}", load.describe()),
+            }
+        }
         let outputs = sinks::Outputs {
             config_path: &options.config_path,
             plots: options.plots.as_deref(),
@@ -165,7 +215,9 @@ impl Daemon {
         let sinks = Sinks::open(&config, outputs).map_err(exit::refused)?;
         let shared = Arc::new(Shared::default());
         let (channels, rings) = rt::rings(64, 8, config.telemetry.ring_capacity)?;
-        let (control, degraded) = backend::start(&config, &trajectory, channels, &shared)?;
+        let trajectories: Vec<SharedTrajectory> =
+            joints.iter().map(|j| j.trajectory.clone()).collect();
+        let (control, degraded) = backend::start(&config, &trajectories, channels, &shared)?;
         let socket = threads::serve_socket(&config, &shared)?;
         Ok(Self {
             _lock: lock,
@@ -175,9 +227,8 @@ impl Daemon {
             rings,
             control: Some(control),
             socket,
-            trajectory,
+            joints,
             seq: 0,
-            record: RunRecord::default(),
             sinks,
             degraded,
             heartbeat: Heartbeat {
@@ -207,8 +258,10 @@ impl Daemon {
         let end_s = match self.options.duration_s {
             Some(duration_s) => {
                 self.start_timed_run(duration_s)?;
-                let end_s = self.record.last.t_s + duration_s;
-                self.record.tracking_until_s = Some(end_s);
+                let end_s = self.last().t_s + duration_s;
+                for joint in &mut self.joints {
+                    joint.record.tracking_until_s = Some(end_s);
+                }
                 Some(end_s)
             }
             None => None,
@@ -235,7 +288,7 @@ impl Daemon {
                         last_status = Instant::now();
                         self.show_status();
                     }
-                    if end_s.is_some_and(|end_s| self.record.last.t_s >= end_s) {
+                    if end_s.is_some_and(|end_s| self.last().t_s >= end_s) {
                         break;
                     }
                 }
@@ -278,9 +331,17 @@ impl Daemon {
     /// Every record waiting in the telemetry ring, into the run's record and the sinks.
     fn drain_telemetry(&mut self) {
         while let Ok(r) = self.rings.telemetry.pop() {
-            self.record.add(&r, &self.config);
-            self.sinks.take(&r, &self.config);
+            let Some(joint) = self.joints.get_mut(usize::from(r.joint)) else {
+                continue;
+            };
+            joint.record.add(&r, &joint.view);
+            self.sinks.take(&r, &joint.view);
         }
+    }
+
+    /// The newest record of the first joint (every joint's has the same cycle and time).
+    fn last(&self) -> &ehs_loop::telemetry::CycleRecord {
+        &self.joints[0].record.last
     }
 
     /// Feeds the systemd watchdog while the control thread's heartbeat advances; a
@@ -360,8 +421,13 @@ impl Daemon {
 
     fn wait_for_sensor(&mut self) -> Result<()> {
         let fresh = |d: &mut Self| {
-            let r = &d.record.last;
-            (r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01).then_some(())
+            d.joints
+                .iter()
+                .all(|j| {
+                    let r = &j.record.last;
+                    r.cycle > 0 && r.theta_meas_rad.is_finite() && r.sensor_age_s < 0.01
+                })
+                .then_some(())
         };
         if self.pump_until(STATE_WAIT_S, fresh)?.is_none() {
             bail!("no sensor frames from the joint within {STATE_WAIT_S} s");

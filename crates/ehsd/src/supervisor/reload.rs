@@ -12,7 +12,8 @@ use ehs_config::reload::{Change, OnReload, changes};
 use tracing::info;
 
 use super::sinks::Note;
-use super::{Daemon, LoadedConfig, requests};
+use super::{Daemon, JointRun, LoadedConfig, requests};
+use ehs_loop::core::SharedTrajectory;
 use ehs_loop::rt::{JointUpdate, SafetySettings, Update};
 
 impl Daemon {
@@ -48,20 +49,28 @@ impl Daemon {
                 if restart.len() == 1 { "s" } else { "" }
             );
         }
-        let update = self
+        let (update, trajectories) = self
             .build_update(new)
             .context("reload refused, nothing applied")?;
-        let joint = &update.joints[0];
-        let trajectory = joint.trajectory.as_ref().map(|(t, _)| t.clone());
-        if joint.safety.is_some() || joint.controller.is_some() || trajectory.is_some() {
+        if update.joints.iter().any(|j| {
+            j.safety.is_some() || j.controller.is_some() || j.trajectory.is_some()
+        }) {
             self.apply_update(update)
                 .context("reload refused, nothing applied")?;
         }
-        if let Some(t) = trajectory {
-            self.trajectory = t;
-            if new.reference != self.config.reference {
-                self.uploaded = None;
+        for (joint, (new_joint, t)) in self
+            .joints
+            .iter_mut()
+            .zip(new.joints().iter().zip(trajectories))
+        {
+            let view = new.joint_view(new_joint);
+            if let Some(t) = t {
+                joint.trajectory = t;
+                if view.reference != joint.view.reference {
+                    self.uploaded = None;
+                }
             }
+            joint.view = view;
         }
         let keys: Vec<String> = changed.iter().map(Change::display_key).collect();
         info!(
@@ -79,13 +88,39 @@ impl Daemon {
         Ok(loaded.text)
     }
 
-    /// Everything `new` changes for the control thread, built and checked: new gains
-    /// pass the closed-loop check, the trajectory is built within the new `[limits]`.
-    fn build_update(&self, new: &Config) -> Result<Update> {
-        let old = &self.config;
+    /// Everything `new` changes for the control thread, every joint's, built and
+    /// checked: new gains pass the closed-loop check, each trajectory is built within its
+    /// joint's new `[limits]`. With each joint's new trajectory, if it has one.
+    #[allow(clippy::type_complexity)]
+    fn build_update(&self, new: &Config) -> Result<(Update, Vec<Option<SharedTrajectory>>)> {
+        let several = self.joints.len() > 1;
+        let mut update = Update::default();
+        let mut trajectories = Vec::new();
+        for (run, joint) in self.joints.iter().zip(new.joints()) {
+            let view = new.joint_view(joint);
+            let (part, t) = self.build_joint_update(run, &view).with_context(|| {
+                if several {
+                    format!("joint \"{}\"", joint.name)
+                } else {
+                    String::new()
+                }
+            })?;
+            update.joints.push(part);
+            trajectories.push(t);
+        }
+        Ok((update, trajectories))
+    }
+
+    /// What the new view `new` of the joint `run` changes for it.
+    fn build_joint_update(
+        &self,
+        run: &JointRun,
+        new: &Config,
+    ) -> Result<(JointUpdate, Option<SharedTrajectory>)> {
+        let old = &run.view;
         let mut update = JointUpdate::default();
         if new.controller != old.controller {
-            let theta = self.record.last.theta_meas_rad;
+            let theta = run.record.last.theta_meas_rad;
             check_controller(new, if theta.is_finite() { theta } else { 0.0 })?;
             update.controller = Some(new.controller.clone());
         }
@@ -97,6 +132,7 @@ impl Daemon {
         }
         // New limits re-check the trajectory in force, even when `[reference]` is the
         // same: a trajectory is never left running outside the band it must keep.
+        let mut trajectory = None;
         if new.reference != old.reference || update.safety.is_some() {
             let t = match &self.uploaded {
                 Some(upload) if new.reference == old.reference => upload
@@ -104,12 +140,10 @@ impl Daemon {
                     .with_context(|| format!("the uploaded trajectory '{}'", upload.name))?,
                 _ => requests::build_trajectory(new)?,
             };
-            update.trajectory = Some((t, new.reference.blend_s));
+            update.trajectory = Some((t.clone(), new.reference.blend_s));
+            trajectory = Some(t);
         }
-        Ok(Update {
-            joints: vec![update],
-            ..Update::default()
-        })
+        Ok((update, trajectory))
     }
 }
 

@@ -10,7 +10,7 @@ use ehs_socket::{Request, Response};
 use ehs_trajectory::{CsvPath, Trajectory, TrajectoryError, TrajectorySpec};
 
 use super::sinks::Note;
-use super::{Daemon, STATE_WAIT_S};
+use super::{Daemon, JointRun, STATE_WAIT_S};
 use ehs_loop::core::{Command, SharedTrajectory};
 use ehs_loop::rt::{JointUpdate, Update};
 use ehs_loop::telemetry::StateCode;
@@ -96,49 +96,77 @@ impl Daemon {
         Ok(())
     }
 
-    /// Selects the built-in trajectory `name` for the next start. A file name is
-    /// refused: the daemon opens no file a client names (uploads carry the samples).
+    /// Selects the built-in trajectory `name` for the next start, on every joint (each
+    /// within its own `[limits]`, at its own `phase_offset`). A file name is refused: the
+    /// daemon opens no file a client names (uploads carry the samples).
     fn select_trajectory(&mut self, name: &str) -> Result<()> {
         self.may_change_trajectory()?;
-        let mut config = self.config.clone();
-        config.reference.trajectory = name
+        let spec: TrajectorySpec = name
             .parse()
             .with_context(|| format!("trajectory '{name}'"))?;
-        if let TrajectorySpec::Csv(_) = config.reference.trajectory {
+        if let TrajectorySpec::Csv(_) = spec {
             bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
         }
-        let t = build_trajectory(&config)?;
-        self.use_trajectory(t)?;
-        self.config = config;
+        let mut views = Vec::new();
+        for joint in &self.joints {
+            let mut view = joint.view.clone();
+            view.reference.trajectory = spec.clone();
+            let t = build_trajectory(&view)
+                .with_context(|| format!("joint \"{}\"", joint.name()))?;
+            views.push((view, t));
+        }
+        self.use_trajectories(views.iter().map(|(_, t)| t.clone()).collect())?;
+        for (joint, (view, _)) in self.joints.iter_mut().zip(views) {
+            joint.view = view;
+        }
+        self.config.reference.trajectory = spec;
         self.uploaded = None;
         Ok(())
     }
 
     /// Selects the trajectory through the uploaded CSV text `csv` for the next start,
-    /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys).
+    /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys). With
+    /// several joints it is refused, naming them: an upload is one joint's path.
     fn upload_trajectory(&mut self, name: &str, csv: &str) -> Result<()> {
         self.may_change_trajectory()?;
+        if self.joints.len() > 1 {
+            let names: Vec<&str> = self.joints.iter().map(JointRun::name).collect();
+            bail!(
+                "an uploaded trajectory is one joint's path, and this daemon drives {} joints \
+                 ({}): uploads to one joint are not supported yet",
+                names.len(),
+                names.join(", ")
+            );
+        }
         let upload = Upload {
             name: name.to_owned(),
             csv: csv.to_owned(),
         };
-        let t = upload.build(&self.config)?;
-        self.use_trajectory(t)?;
+        let t = upload.build(&self.joints[0].view)?;
+        self.use_trajectories(vec![t])?;
         self.uploaded = Some(upload);
         Ok(())
     }
 
-    /// Hands `t` to the control thread for the next start (with the configured blend).
-    fn use_trajectory(&mut self, t: SharedTrajectory) -> Result<()> {
-        let blend_s = self.config.reference.blend_s;
-        self.apply_update(Update {
-            joints: vec![JointUpdate {
-                trajectory: Some((t.clone(), blend_s)),
+    /// Hands each joint its trajectory of `trajectories` (in order) for the next start
+    /// (with its configured blend), all at once.
+    fn use_trajectories(&mut self, trajectories: Vec<SharedTrajectory>) -> Result<()> {
+        let joints = self
+            .joints
+            .iter()
+            .zip(&trajectories)
+            .map(|(joint, t)| JointUpdate {
+                trajectory: Some((t.clone(), joint.view.reference.blend_s)),
                 ..JointUpdate::default()
-            }],
+            })
+            .collect();
+        self.apply_update(Update {
+            joints,
             ..Update::default()
         })?;
-        self.trajectory = t;
+        for (joint, t) in self.joints.iter_mut().zip(trajectories) {
+            joint.trajectory = t;
+        }
         Ok(())
     }
 

@@ -39,20 +39,23 @@ impl RunRecord {
             self.divergence_peak_rad = Some(peak.max(r.divergence_rad.abs()));
         }
         if r.state != self.last.state {
+            let joint = config.joints().first().map_or("", |j| j.name.as_str());
             if r.state.latched() {
                 error!(
+                    joint,
                     code = r.fault_code,
                     state = r.state.name(),
                     "{}",
                     fault_line(r)
                 );
                 self.faults.push(FaultEntry {
+                    joint: joint.to_owned(),
                     t_s: r.t_s,
                     code: r.fault_code,
                     state: r.state,
                 });
             } else {
-                info!(state = r.state.name(), "state");
+                info!(joint, state = r.state.name(), "state");
             }
             self.running_since_s = (r.state == StateCode::Running).then_some(r.t_s);
         }

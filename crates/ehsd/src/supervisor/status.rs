@@ -8,27 +8,64 @@ use super::Daemon;
 use ehs_loop::telemetry::CycleRecord;
 
 impl Daemon {
-    /// A one-line status for the terminal and the systemd status.
+    /// A one-line status for the terminal and the systemd status (with several joints,
+    /// each joint's state, angle, reference and current, by name).
     pub(super) fn status_line(&self) -> String {
-        let r = &self.record.last;
+        let r = self.last();
+        let degraded = if self.degraded { "  DEGRADED" } else { "" };
+        if let [joint] = self.joints.as_slice() {
+            let r = &joint.record.last;
+            return format!(
+                "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{degraded}",
+                r.state.name(),
+                r.t_s,
+                r.theta_meas_rad.to_degrees(),
+                r.ref_rad.to_degrees(),
+                r.current_a * 1e3,
+                r.latency_s * 1e6,
+            );
+        }
+        let joints: Vec<String> = self
+            .joints
+            .iter()
+            .map(|j| {
+                let r = &j.record.last;
+                format!(
+                    "{} {} angle {:.2} deg ref {:.2} deg current {:.2} mA",
+                    j.name(),
+                    r.state.name(),
+                    r.theta_meas_rad.to_degrees(),
+                    r.ref_rad.to_degrees(),
+                    r.current_a * 1e3,
+                )
+            })
+            .collect();
         format!(
-            "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{}",
-            r.state.name(),
+            "{:<9} t {:7.2} s  {}  latency {:5.1} us{degraded}",
+            self.state().name(),
             r.t_s,
-            r.theta_meas_rad.to_degrees(),
-            r.ref_rad.to_degrees(),
-            r.current_a * 1e3,
+            joints.join(" | "),
             r.latency_s * 1e6,
-            if self.degraded { "  DEGRADED" } else { "" }
         )
+    }
+
+    /// The most severe joint's newest record (the first joint's among equals).
+    fn worst(&self) -> &CycleRecord {
+        let mut worst = self.last();
+        for joint in &self.joints {
+            if joint.record.last.state.severity() > worst.state.severity() {
+                worst = &joint.record.last;
+            }
+        }
+        worst
     }
 
     /// The answer to `status`.
     pub(super) fn status(&self) -> Status {
-        let r = &self.record.last;
+        let r = self.last();
         Status {
-            state: r.state,
-            fault: fault_info(r),
+            state: self.worst().state,
+            fault: fault_info(self.worst()),
             degraded: self.degraded,
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
@@ -46,16 +83,15 @@ impl Daemon {
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
             estimates: r.estimates,
-            warnings: self.record.warnings(),
-            limits: Some(self.config.limits),
+            warnings: self.joints.iter().flat_map(|j| j.record.warnings()).collect(),
+            limits: Some(self.joints[0].view.limits),
             config_sha256: self.config_sha256.clone(),
         }
     }
 
     /// The newest record as a streamed telemetry line.
     pub(super) fn telemetry_line(&self) -> TelemetryLine {
-        let r = &self.record.last;
-        r.line()
+        self.last().line()
     }
 }
 

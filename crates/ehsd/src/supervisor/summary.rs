@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::sync::atomic::Ordering;
 
-use ehs_rt::CycleCounters;
+use ehs_rt::{CycleCounters, Percentiles};
 use ehs_telemetry::{Estimates, LatencyStats};
 use serde::Serialize;
 
@@ -14,6 +14,8 @@ use ehs_loop::telemetry::StateCode;
 /// One fault as the summary lists it.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FaultEntry {
+    /// The joint it came from (its `name`; `hip` without `[[joint]]` tables).
+    pub joint: String,
     /// Time since start, s.
     pub t_s: f64,
     /// Fault code.
@@ -37,36 +39,59 @@ pub struct WarningEntry {
 
 /// The version of the `--summary` document (`schema_version`). 3: `estimates` is the
 /// one estimates type (`supply_pa` in Pa, `implausible` as `{"estimate", "ratio"}`).
-pub const SUMMARY_SCHEMA_VERSION: u32 = 3;
+/// 4: `joints` (one entry per joint), `command_skew_us`, a `joint` in every fault.
+pub const SUMMARY_SCHEMA_VERSION: u32 = 4;
+
+/// One joint in the summary.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct JointSummary {
+    /// The joint's name.
+    pub name: String,
+    /// Its tracking error, RMS, deg (as the top-level `rmse_deg`).
+    pub rmse_deg: Option<f64>,
+    /// Its peak |error|, deg.
+    pub max_abs_err_deg: Option<f64>,
+    /// Its own faults (another joint's stop included).
+    pub faults: Vec<FaultEntry>,
+    /// Its state when the daemon stopped.
+    pub final_state: StateCode,
+    /// Its controller's online estimates when the daemon stopped.
+    pub estimates: Estimates,
+}
 
 /// The `--summary` document.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct RunSummary {
     /// [`SUMMARY_SCHEMA_VERSION`].
     pub schema_version: u32,
+    /// Every joint, in configuration order.
+    pub joints: Vec<JointSummary>,
     /// RMS of (true angle - reference) while running after the blend and the first
-    /// second of the trajectory, deg (`null` without a true angle, i.e. on a real joint:
+    /// second of the trajectory, deg, of the worst joint (`null` without a true angle, i.e. on a real joint:
     /// then the measured angle against the reference one dead time earlier).
     pub rmse_deg: Option<f64>,
-    /// Peak |error| over the same window, deg.
+    /// Peak |error| over the same window, deg, of the worst joint.
     pub max_abs_err_deg: Option<f64>,
+    /// The spread of each period's valve commands, from the first joint's send to the
+    /// last's (CLOCK_MONOTONIC), µs: `p50`, `p99`, `p999`, `max` (0 for one joint).
+    pub command_skew_us: Percentiles,
     /// The run's timing: `cycles`, `overruns`, `missed_deadlines`, `wakeup_latency_us`,
     /// `exec_time_us` (µs), as the recording's `/latency`.
     #[serde(flatten)]
     pub latency: LatencyStats,
     /// The longest run of consecutive missed deadlines.
     pub worst_consecutive_missed: u32,
-    /// The configured dead time the predictor compensates, s.
+    /// The configured dead time the predictor compensates (the first joint's), s.
     pub dead_time_s: f64,
-    /// Faults latched during the run.
+    /// Faults latched during the run, every joint's, in time order.
     pub faults: Vec<FaultEntry>,
     /// Largest |Smith predictor divergence| while running or holding, deg.
     pub max_abs_divergence_deg: Option<f64>,
-    /// The controller's online estimates when the daemon stopped.
+    /// The first joint's controller's online estimates when the daemon stopped.
     pub estimates: Estimates,
     /// Warnings raised during the run.
     pub warnings: Vec<WarningEntry>,
-    /// State when the daemon stopped.
+    /// State when the daemon stopped: the most severe joint's.
     pub final_state: StateCode,
     /// The start-up gate failed and the run was flagged degraded.
     pub degraded: bool,
@@ -99,18 +124,45 @@ impl RunSummary {
 impl Daemon {
     /// The summary of the run that ended in `final_state` with the deadline `counters`.
     pub(super) fn summary(&self, counters: &CycleCounters, final_state: StateCode) -> RunSummary {
-        let r = &self.record;
+        let joints: Vec<JointSummary> = self
+            .joints
+            .iter()
+            .map(|j| JointSummary {
+                name: j.name().to_owned(),
+                rmse_deg: j.record.tracking().rms_deg(),
+                max_abs_err_deg: j.record.tracking().peak_deg(),
+                faults: j.record.faults().to_vec(),
+                final_state: j.record.last.state,
+                estimates: j.record.last.estimates,
+            })
+            .collect();
+        let worst = |f: fn(&JointSummary) -> Option<f64>| {
+            joints.iter().filter_map(f).reduce(f64::max)
+        };
+        let mut faults: Vec<FaultEntry> = joints.iter().flat_map(|j| j.faults.clone()).collect();
+        faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let first = &self.joints[0];
         RunSummary {
             schema_version: SUMMARY_SCHEMA_VERSION,
-            rmse_deg: r.tracking().rms_deg(),
-            max_abs_err_deg: r.tracking().peak_deg(),
+            rmse_deg: worst(|j| j.rmse_deg),
+            max_abs_err_deg: worst(|j| j.max_abs_err_deg),
+            command_skew_us: self.rings.samples.command_skew(),
             latency: latency_stats(counters, &self.rings.samples),
             worst_consecutive_missed: counters.worst_consecutive_missed,
-            dead_time_s: self.config.plant.dead_time_s,
-            faults: r.faults().to_vec(),
-            max_abs_divergence_deg: r.divergence_peak_deg(),
-            estimates: r.last.estimates,
-            warnings: r.raised().to_vec(),
+            dead_time_s: first.view.plant.dead_time_s,
+            faults,
+            max_abs_divergence_deg: self
+                .joints
+                .iter()
+                .filter_map(|j| j.record.divergence_peak_deg())
+                .reduce(f64::max),
+            estimates: first.record.last.estimates,
+            warnings: self
+                .joints
+                .iter()
+                .flat_map(|j| j.record.raised().to_vec())
+                .collect(),
+            joints,
             final_state,
             degraded: self.degraded,
             telemetry_dropped: self.shared.telemetry_dropped.load(Ordering::Relaxed),

@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use crossbeam_channel::Receiver;
 use ehs_can::CanBus;
-use ehs_config::Config;
+use ehs_config::{Config, JointConfig};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
 use ehs_socket::{Access, Server, SocketLimits, TelemetryLine};
@@ -17,7 +17,9 @@ use tracing::{error, info, warn};
 
 use crate::control_socket::{Pending, SocketHandler};
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
+use ehs_loop::joints::Joints;
 use ehs_loop::rt::{self, Channels, Clocks, Shared};
+use ehs_protocol::ProtocolConfig;
 
 /// What the control thread hands back when its loop ends.
 pub(crate) struct ControlExit {
@@ -43,18 +45,21 @@ pub(crate) struct SocketThread {
     pub thread: Option<JoinHandle<()>>,
 }
 
-/// The control core over `bus` (a backend's).
+/// The control core of `joint` over `bus` (a backend's), speaking `protocol` (the
+/// joint's node's).
 pub(crate) fn control_core<B: CanBus>(
     config: &Config,
+    joint: &JointConfig,
+    protocol: &ProtocolConfig,
     trajectory: &SharedTrajectory,
     shared: &Shared,
     bus: B,
 ) -> Result<Core<B>> {
-    let link = ControllerLink::new(bus, &config.protocol())
-        .map_err(|e| anyhow::anyhow!("[bus] protocol: {e}"))?;
+    let link = ControllerLink::new(bus, protocol)
+        .map_err(|e| anyhow::anyhow!("[bus] protocol of joint '{}': {e}", joint.name))?;
     Ok(Core::new(
         link,
-        CoreConfig::from_config(config),
+        CoreConfig::for_joint(config, joint),
         trajectory.clone(),
         config.realtime.max_consecutive_overruns,
         shared.estop.clone(),
@@ -65,7 +70,7 @@ pub(crate) fn control_core<B: CanBus>(
 /// `core`, paced by the monotonic clock and acting on `control_clock`, and waits for its
 /// report; whether the run is degraded. Instantiated once per backend.
 pub(crate) fn spawn_control<B, C>(
-    core: Core<B>,
+    joints: Joints<B>,
     control_clock: C,
     config: &Config,
     channels: Channels,
@@ -82,16 +87,18 @@ where
         .name("ehsd-control".into())
         .stack_size(4 << 20)
         .spawn(move || {
-            let mut core = core;
+            let mut joints = joints;
             let report = StartupReport::collect(ehs_rt::apply_current_thread(&rt_config));
             let decision = report.gate().decision(rt_config.on_gate_failure);
-            core.set_arm_allowed(decision != ArmDecision::Refuse);
+            for core in joints.cores_mut() {
+                core.set_arm_allowed(decision != ArmDecision::Refuse);
+            }
             let _ = report_tx.send((report, decision));
             let clocks = Clocks {
                 wall: MonotonicClock,
                 control: control_clock,
             };
-            let exit = rt::run(core, clocks, &rt_config, channels, &thread_shared)
+            let exit = rt::run(joints, clocks, &rt_config, channels, &thread_shared)
                 .map_err(|e| e.to_string())?;
             Ok(ControlExit {
                 counters: exit.counters,

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_loop::core::{Command, Core};
+use ehs_loop::joints::Joints;
 use ehs_loop::rt::{Clocks, Shared, Update, run};
 use ehs_loop::telemetry::StateCode;
 use ehs_node::sim::SimBus;
@@ -166,6 +167,7 @@ impl Loop {
         C: Clock + Send + 'static,
     {
         let (channels, ends) = setup::rings(16);
+        let joints = Joints::from(core);
         let thread_shared = shared.clone();
         let thread = thread::Builder::new()
             .name("test-rt".into())
@@ -180,7 +182,7 @@ impl Loop {
                     ehs_alloc_count::allocations(),
                     ehs_alloc_count::deallocations(),
                 );
-                let out = run(core, clocks, &rt, channels, &thread_shared);
+                let out = run(joints, clocks, &rt, channels, &thread_shared);
                 let counts = ThreadCounts {
                     allocations: ehs_alloc_count::allocations() - a0,
                     deallocations: ehs_alloc_count::deallocations() - d0,

@@ -15,6 +15,7 @@ use std::sync::atomic::Ordering;
 
 use ehs_can::{BusError, BusState, CanBus, Frame};
 use ehs_loop::core::Command;
+use ehs_loop::joints::Joints;
 use ehs_loop::rt::{Clocks, Reply, Shared, Update, run};
 use ehs_loop::telemetry::{CycleRecord, StateCode};
 use ehs_node::sim::{SimBus, SimJoint};
@@ -302,7 +303,7 @@ impl Stepped {
             control: self.control.clone(),
         };
         let shared = self.script.shared.clone();
-        let exit = run(self.core, clocks, &rt, self.channels, &shared).expect("loop");
+        let exit = run(Joints::from(self.core), clocks, &rt, self.channels, &shared).expect("loop");
         self.script.drain();
         let records = self.script.records.take();
         let commands = exit
