@@ -16,12 +16,17 @@ use tracing::info;
 use super::Sink;
 use super::disk_cap::Ledger;
 use super::row::RowWriter;
+use ehs_loop::joints::MAX_JOINTS;
 use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The black box of a run.
 pub struct BlackBox {
+    /// The last periods' records, every joint's.
     last: VecDeque<CycleRecord>,
-    state: StateCode,
+    /// Each joint's state in its newest record.
+    states: [StateCode; MAX_JOINTS],
+    /// The joints' names.
+    joints: Vec<String>,
     /// Seconds since the epoch when the run started: the names of this run's files.
     run_s: u64,
     ledger: Ledger,
@@ -42,8 +47,11 @@ impl BlackBox {
             .duration_since(UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
         Ok(Self {
-            last: VecDeque::with_capacity(config.safety.black_box_cycles as usize),
-            state: StateCode::Disabled,
+            last: VecDeque::with_capacity(
+                config.safety.black_box_cycles as usize * config.joints().len(),
+            ),
+            states: [StateCode::Disabled; MAX_JOINTS],
+            joints: super::joint_names(config),
             run_s,
             ledger,
         })
@@ -57,7 +65,7 @@ impl BlackBox {
             self.run_s, trigger.t_s, trigger.fault_code
         );
         let (file, path) = create_new(dir, &stem)?;
-        let mut csv = RowWriter::new(file);
+        let mut csv = RowWriter::new(file, self.joints.clone());
         for r in &self.last {
             csv.write(r)
                 .with_context(|| format!("cannot write {}", path.display()))?;
@@ -74,18 +82,28 @@ impl Sink for BlackBox {
     }
 
     fn take(&mut self, record: &CycleRecord, config: &Config) -> Result<()> {
-        // The last `black_box_cycles` records (a reload may change the count).
-        let keep = (config.safety.black_box_cycles as usize).max(1);
+        // The last `black_box_cycles` periods of every joint (a reload may change the
+        // count).
+        let keep = (config.safety.black_box_cycles as usize).max(1) * self.joints.len().max(1);
         while self.last.len() >= keep {
             self.last.pop_front();
         }
         self.last.push_back(*record);
-        if record.state.latched() && record.state != self.state {
+        let state = &mut self.states[usize::from(record.joint).min(MAX_JOINTS - 1)];
+        let latched_now = record.state.latched() && record.state != *state;
+        *state = record.state;
+        // One file per stop: when the first joint latches (the others' latching in the
+        // same stop is in its rows).
+        let others_latched = self
+            .states
+            .iter()
+            .enumerate()
+            .any(|(i, s)| i != usize::from(record.joint) && s.latched());
+        if latched_now && !others_latched {
             let path = self.write(record, Path::new(&config.safety.black_box_dir))?;
             info!(path = %path.display(), "black box written");
             self.ledger.fault(&path, record.t_s);
         }
-        self.state = record.state;
         Ok(())
     }
 

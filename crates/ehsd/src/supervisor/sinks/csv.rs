@@ -66,7 +66,7 @@ impl TelemetryCsv {
             ledger: ledger.clone(),
         };
         Ok(Some(Self {
-            csv: RowWriter::new(capped),
+            csv: RowWriter::new(capped, super::joint_names(config)),
             path: path.to_path_buf(),
             ledger,
         }))

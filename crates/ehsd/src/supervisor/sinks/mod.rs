@@ -93,6 +93,11 @@ pub struct Sinks {
     last_t_s: f64,
 }
 
+/// The names of `config`'s joints, in order (the rows' `joint` column).
+pub(crate) fn joint_names(config: &Config) -> Vec<String> {
+    config.joints().iter().map(|j| j.name.clone()).collect()
+}
+
 impl Sinks {
     /// The configured sinks: the disk cap (`[telemetry] disk_cap_mb`, swept here first),
     /// the black box (`[safety] black_box_dir`, checked writable here), the telemetry CSV

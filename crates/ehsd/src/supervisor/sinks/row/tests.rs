@@ -144,7 +144,7 @@ fn records() -> Vec<CycleRecord> {
 }
 
 fn csv_of(records: &[CycleRecord]) -> String {
-    let mut w = RowWriter::new(Vec::new());
+    let mut w = RowWriter::new(Vec::new(), vec!["hip".into()]);
     for r in records {
         w.write(r).unwrap();
     }
@@ -153,12 +153,18 @@ fn csv_of(records: &[CycleRecord]) -> String {
 }
 
 #[test]
-fn rows_are_byte_for_byte_those_of_the_row_before_the_table() {
+fn rows_are_byte_for_byte_those_of_the_row_before_the_table_then_the_joint() {
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in &records() {
         w.serialize(before(r)).unwrap();
     }
-    let expected = String::from_utf8(w.into_inner().unwrap()).unwrap();
+    let before_joints = String::from_utf8(w.into_inner().unwrap()).unwrap();
+    // Then the joint's name, last.
+    let expected: String = before_joints
+        .lines()
+        .enumerate()
+        .map(|(i, line)| format!("{line},{}\n", if i == 0 { "joint" } else { "hip" }))
+        .collect();
     assert_eq!(csv_of(&records()), expected);
     assert!(expected.contains(",running,0,0.1234568,"), "{expected}");
 }
@@ -170,7 +176,7 @@ fn a_csv_without_rows_has_no_header_and_the_header_comes_once() {
     let mut lines = text.lines();
     let header = lines.next().unwrap();
     assert!(header.starts_with("cycle,t_s,state,fault_code,theta_meas_rad,"));
-    assert!(header.ends_with(",dead_time_at_limit,implausible,implausible_ratio"));
+    assert!(header.ends_with(",dead_time_at_limit,implausible,implausible_ratio,joint"));
     assert_eq!(text.matches("cycle,").count(), 1);
     for row in lines {
         assert_eq!(row.split(',').count(), header.split(',').count(), "{row}");
