@@ -153,11 +153,18 @@ impl Stream {
     /// Offers the record `message` of time `t_s` (s, on the run's clock): sends it if the
     /// decimation keeps it. Never blocks.
     pub fn offer<T: Serialize>(&mut self, t_s: f64, message: &T) -> Outcome {
+        self.offer_joints(t_s, &[("", message)])
+    }
+
+    /// Offers one period's records of several joints, each `(name, message)`, as one
+    /// datagram whose keys are prefixed `name.` (an empty name: no prefix; `timestamp`
+    /// stays bare). Never blocks.
+    pub fn offer_joints<T: Serialize>(&mut self, t_s: f64, joints: &[(&str, T)]) -> Outcome {
         if !self.decimator.take(t_s) {
             return Outcome::Skipped;
         }
         self.buf.clear();
-        let sent = match datagram_into(&mut self.buf, t_s, message) {
+        let sent = match datagram_into(&mut self.buf, t_s, joints) {
             Ok(()) => self.socket.send(&self.buf).map(|_| ()),
             Err(e) => Err(io::Error::new(io::ErrorKind::InvalidData, e)),
         };
@@ -184,29 +191,37 @@ impl Stream {
 /// nested objects left out).
 pub fn datagram<T: Serialize>(t_s: f64, message: &T) -> Result<Vec<u8>, serde_json::Error> {
     let mut buf = Vec::new();
-    datagram_into(&mut buf, t_s, message)?;
+    datagram_into(&mut buf, t_s, &[("", message)])?;
     Ok(buf)
 }
 
+/// The datagram of several joints' messages at `t_s` (see [`Stream::offer_joints`]).
 fn datagram_into<T: Serialize>(
     buf: &mut Vec<u8>,
     t_s: f64,
-    message: &T,
+    joints: &[(&str, T)],
 ) -> Result<(), serde_json::Error> {
-    let fields = match serde_json::to_value(message)? {
-        Value::Object(fields) => fields,
-        _ => Map::new(),
-    };
     let mut out = Map::new();
     out.insert("timestamp".into(), t_s.into());
-    for (key, value) in fields {
-        let number = match value {
-            Value::Number(n) => Value::Number(n),
-            Value::Bool(b) => Value::from(u8::from(b)),
-            _ => continue,
+    for (name, message) in joints {
+        let fields = match serde_json::to_value(message)? {
+            Value::Object(fields) => fields,
+            _ => Map::new(),
         };
-        if key != "timestamp" {
-            out.insert(key, number);
+        for (key, value) in fields {
+            let number = match value {
+                Value::Number(n) => Value::Number(n),
+                Value::Bool(b) => Value::from(u8::from(b)),
+                _ => continue,
+            };
+            if key == "timestamp" {
+                continue;
+            }
+            if name.is_empty() {
+                out.insert(key, number);
+            } else {
+                out.insert(format!("{name}.{key}"), number);
+            }
         }
     }
     serde_json::to_writer(buf, &out)

@@ -133,7 +133,7 @@ impl Sinks {
             live.push(Box::new(stream::LiveStream::open(config)?));
         }
         if let Some(dir) = outputs.plots {
-            live.push(Box::new(plots::Plots::new(dir)));
+            live.push(Box::new(plots::Plots::new(dir, joint_names(config))));
         }
         Ok(Self::with(live))
     }

@@ -13,17 +13,20 @@ use tracing::info;
 use super::Sink;
 use ehs_loop::telemetry::{CycleRecord, StateCode};
 
-/// The plots sink: the history of the run, plotted into `DIR/ehsd-run.{png,svg}` at its end.
+/// The plots sink: the history of the run, plotted into `DIR/ehsd-run.{png,svg}` at its
+/// end; with several joints, one panel set per joint, titled with its name, into
+/// `DIR/ehsd-run-NAME.{png,svg}`.
 pub struct Plots {
-    history: History,
+    /// Each joint's name and history, in configuration order.
+    joints: Vec<(String, History)>,
     dir: PathBuf,
 }
 
 impl Plots {
-    /// Plots into `dir` (created at the end if need be).
-    pub fn new(dir: &Path) -> Self {
+    /// Plots the joints named `joints` into `dir` (created at the end if need be).
+    pub fn new(dir: &Path, joints: Vec<String>) -> Self {
         Self {
-            history: History::new(),
+            joints: joints.into_iter().map(|name| (name, History::new())).collect(),
             dir: dir.to_path_buf(),
         }
     }
@@ -35,13 +38,22 @@ impl Sink for Plots {
     }
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
-        self.history.push(record);
+        if let Some((_, history)) = self.joints.get_mut(usize::from(record.joint)) {
+            history.push(record);
+        }
         Ok(())
     }
 
     fn finish(&mut self) -> Result<()> {
-        let png = self.history.render(&self.dir)?;
-        info!(path = %png.display(), "plots written");
+        let several = self.joints.len() > 1;
+        for (name, history) in &self.joints {
+            let png = if several {
+                history.render(&self.dir, &format!("ehsd-run-{name}"), Some(name))?
+            } else {
+                history.render(&self.dir, "ehsd-run", None)?
+            };
+            info!(path = %png.display(), "plots written");
+        }
         Ok(())
     }
 }
@@ -134,8 +146,18 @@ impl History {
         self.stride *= 2;
     }
 
-    /// Writes `DIR/ehsd-run.png` and `.svg`; returns the PNG's path.
-    pub fn render(&self, dir: &Path) -> Result<PathBuf> {
+    /// Writes `DIR/STEM.png` and `.svg`, the panels titled with `joint`'s name if given;
+    /// returns the PNG's path.
+    pub fn render(&self, dir: &Path, stem: &str, joint: Option<&str>) -> Result<PathBuf> {
+        let titles: Vec<String> = [
+            "joint angle",
+            "tracking error (true - reference)",
+            "valve current command",
+            "control thread wake-up latency",
+        ]
+        .iter()
+        .map(|t| joint.map_or_else(|| (*t).to_owned(), |j| format!("{j}: {t}")))
+        .collect();
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let mut angle = vec![
             Series {
@@ -166,10 +188,10 @@ impl History {
             y_label,
             series,
         };
-        let mut panels = vec![panel("joint angle", "angle [deg]", angle)];
+        let mut panels = vec![panel(&titles[0], "angle [deg]", angle)];
         if has_truth {
             panels.push(panel(
-                "tracking error (true - reference)",
+                &titles[1],
                 "error [deg]",
                 vec![Series {
                     label: "",
@@ -179,7 +201,7 @@ impl History {
             ));
         }
         panels.push(panel(
-            "valve current command",
+            &titles[2],
             "current [mA]",
             vec![Series {
                 label: "",
@@ -188,7 +210,7 @@ impl History {
             }],
         ));
         panels.push(panel(
-            "control thread wake-up latency",
+            &titles[3],
             "latency [us]",
             vec![Series {
                 label: "",
@@ -196,7 +218,7 @@ impl History {
                 y: &self.latency_us,
             }],
         ));
-        let stem = dir.join("ehsd-run");
+        let stem = dir.join(stem);
         render(&panels, &stem, SIZE_PX).context("cannot plot the run")?;
         Ok(stem.with_extension("png"))
     }
@@ -237,7 +259,7 @@ mod tests {
         for i in 0..2000 {
             h.push(&record(i));
         }
-        let png = h.render(dir.path()).unwrap();
+        let png = h.render(dir.path(), "ehsd-run", None).unwrap();
         assert!(std::fs::metadata(&png).unwrap().len() > 1000);
         assert!(dir.path().join("ehsd-run.svg").exists());
     }

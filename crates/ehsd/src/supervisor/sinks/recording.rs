@@ -1,7 +1,9 @@
 //! The MCAP recording (`--mcap FILE` or `[telemetry] mcap_path`): every period on
 //! `/telemetry`, the state changes, faults, operator commands, reloads and sink failures
 //! on `/events`, the latency statistics on `/latency` at the end; the configuration file
-//! attached as read at the start and after every reload (`ehs-mcap`).
+//! attached as read at the start and after every reload (`ehs-mcap`). With several
+//! joints each joint's periods go on `/joint/NAME/telemetry` (and `/telemetry` stays
+//! empty), its events on the common `/events` with the joint's name first.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -10,13 +12,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use ehs_config::Config;
 use ehs_mcap::{Channel, Options, Recorder, RunChannels, config_record, log_time_ns, run_metadata};
-use ehs_telemetry::{Event, EventKind};
+use ehs_telemetry::{Event, EventKind, Telemetry};
 use serde::Serialize;
 
 use super::disk_cap::Ledger;
 use super::{Note, Sink};
 use crate::supervisor::run_record::fault_line;
-use ehs_loop::telemetry::CycleRecord;
+use ehs_loop::joints::MAX_JOINTS;
+use ehs_loop::telemetry::{CycleRecord, StateCode};
 
 /// The recording being written.
 pub struct Recording {
@@ -24,6 +27,10 @@ pub struct Recording {
     config_path: String,
     recorder: Option<Recorder<BufWriter<File>>>,
     channels: RunChannels,
+    /// With several joints, each joint's name and telemetry channel; empty for one.
+    joints: Vec<(String, Channel<Telemetry>)>,
+    /// Each joint's newest state and fault code, for its events.
+    states: [Option<(StateCode, u16)>; MAX_JOINTS],
     last: Option<CycleRecord>,
     messages: u64,
     ledger: Ledger,
@@ -55,11 +62,23 @@ impl Recording {
         .with_context(context)?;
         config_record(&mut r, &config_name, &content, 0, "start").with_context(context)?;
         let channels = RunChannels::add(&mut r, "").with_context(context)?;
+        let names = super::joint_names(config);
+        let mut joints = Vec::new();
+        if names.len() > 1 {
+            for name in names {
+                let channel = r
+                    .channel(&format!("/joint/{name}/telemetry"))
+                    .with_context(context)?;
+                joints.push((name, channel));
+            }
+        }
         Ok(Self {
             path: path.to_path_buf(),
             config_path: config_name,
             recorder: Some(r),
             channels,
+            joints,
+            states: [None; MAX_JOINTS],
             last: None,
             messages: 0,
             ledger,
@@ -73,7 +92,11 @@ impl Recording {
 
     /// Writes an event of `kind` at the newest record's time and state.
     fn event(&mut self, kind: EventKind, text: String) -> Result<()> {
-        let last = self.last.unwrap_or_default();
+        self.event_of(self.last.unwrap_or_default(), kind, text)
+    }
+
+    /// Writes an event of `kind` at `last`'s time and state.
+    fn event_of(&mut self, last: CycleRecord, kind: EventKind, text: String) -> Result<()> {
         let event = Event {
             t_s: last.t_s,
             kind,
@@ -105,22 +128,24 @@ impl Sink for Recording {
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
         let message = record.message();
-        put(
-            &mut self.recorder,
-            &self.channels.telemetry,
-            record.t_s,
-            &message,
-        )?;
+        let joint = usize::from(record.joint);
+        let (name, channel) = match self.joints.get(joint) {
+            Some((name, channel)) => (format!("{name}: "), channel),
+            None => (String::new(), &self.channels.telemetry),
+        };
+        put(&mut self.recorder, channel, record.t_s, &message)?;
         self.messages += 1;
-        let changed = self
-            .last
-            .is_none_or(|l| (l.state, l.fault_code) != (record.state, record.fault_code));
+        let now = Some((record.state, record.fault_code));
+        let state = &mut self.states[joint.min(MAX_JOINTS - 1)];
+        let changed = *state != now;
+        *state = now;
         self.last = Some(*record);
         if changed {
             if record.state.latched() {
-                self.event(EventKind::Fault, fault_line(record))?;
+                self.event_of(*record, EventKind::Fault, format!("{name}{}", fault_line(record)))?;
             } else {
-                self.event(EventKind::State, format!("state {}", record.state))?;
+                let text = format!("{name}state {}", record.state);
+                self.event_of(*record, EventKind::State, text)?;
             }
         }
         Ok(())

@@ -1,11 +1,13 @@
 //! The live stream to PlotJuggler (`[telemetry] stream_udp`, `stream_hz`): the telemetry
 //! message of every kept period as one UDP datagram (`ehs-stream`). A send that fails
 //! (nobody listening) is counted and the first one logged; the stream never fails the
-//! run.
+//! run. With several joints a period's records go as one datagram, each joint's keys
+//! prefixed `NAME.` (`timestamp` bare); one joint keeps the bare keys.
 
 use anyhow::{Context, Result};
 use ehs_config::Config;
 use ehs_stream::Outcome;
+use ehs_telemetry::Telemetry;
 use tracing::{info, warn};
 
 use super::Sink;
@@ -15,6 +17,9 @@ use ehs_loop::telemetry::CycleRecord;
 pub struct LiveStream {
     stream: ehs_stream::Stream,
     warned: bool,
+    /// The joints' names (empty for one joint: no prefix) and their messages of the
+    /// period under way.
+    joints: Vec<(String, Option<Telemetry>)>,
 }
 
 impl LiveStream {
@@ -30,9 +35,15 @@ impl LiveStream {
             "live telemetry stream to {}: unauthenticated, it carries the joint's movement in clear",
             stream.target()
         );
+        let names = super::joint_names(config);
+        let several = names.len() > 1;
         Ok(Self {
             stream,
             warned: false,
+            joints: names
+                .into_iter()
+                .map(|n| (if several { n } else { String::new() }, None))
+                .collect(),
         })
     }
 }
@@ -43,7 +54,21 @@ impl Sink for LiveStream {
     }
 
     fn take(&mut self, record: &CycleRecord, _: &Config) -> Result<()> {
-        if let Outcome::Failed(e) = self.stream.offer(record.t_s, &record.message())
+        let joint = usize::from(record.joint);
+        let Some(slot) = self.joints.get_mut(joint) else {
+            return Ok(());
+        };
+        slot.1 = Some(record.message());
+        // The period's last joint sends them all.
+        if joint + 1 < self.joints.len() {
+            return Ok(());
+        }
+        let messages: Vec<(&str, Telemetry)> = self
+            .joints
+            .iter_mut()
+            .filter_map(|(name, m)| m.take().map(|m| (name.as_str(), m)))
+            .collect();
+        if let Outcome::Failed(e) = self.stream.offer_joints(record.t_s, &messages)
             && !self.warned
         {
             self.warned = true;
