@@ -60,7 +60,7 @@ pub use server::{
     ESTOP_GRACE, Handler, MAX_CONNECTIONS, MAX_TELEMETRY_STREAMS, MAX_TELEMETRY_STREAMS_PER_UID,
     OperatorGroup, Peer, QUIET_GRACE, Server, SocketLimits, SystemClock,
 };
-pub use status::{FaultInfo, Percentiles, Status, TelemetryLine, WarningInfo};
+pub use status::{FaultInfo, JointStatus, Percentiles, Status, TelemetryLine, WarningInfo};
 
 /// Where ehsd listens unless configured otherwise (`ehsctl --socket`, `EHSD_SOCKET`).
 pub const DEFAULT_SOCKET: &str = "/run/ehsd/ehsd.sock";

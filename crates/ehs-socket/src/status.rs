@@ -86,6 +86,36 @@ pub struct Status {
     /// last reload that was applied), hex; empty from a daemon that does not report it.
     #[serde(default)]
     pub config_sha256: String,
+    /// Every joint, in configuration order (the top-level angle, reference, current and
+    /// estimates are the first joint's; `state` and `fault` the most severe joint's).
+    #[serde(default)]
+    pub joints: Vec<JointStatus>,
+}
+
+/// One joint in a status response (NaN, JSON `null`, where not measured yet).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointStatus {
+    /// The joint's name (`[[joint]] name`; `hip` without joint tables).
+    pub name: String,
+    /// Its safety state.
+    pub state: StateCode,
+    /// Its latched fault.
+    pub fault: Option<FaultInfo>,
+    /// Its measured angle, degrees.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub theta_deg: f64,
+    /// Its reference angle, degrees.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub ref_deg: f64,
+    /// Measured minus reference, degrees.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub error_deg: f64,
+    /// Its commanded valve current, mA.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub current_ma: f64,
+    /// Its controller's online estimates.
+    #[serde(default)]
+    pub estimates: Estimates,
 }
 
 /// A warning in force: something to look at that does not stop the joint.

@@ -68,7 +68,7 @@ fn a_period_allocates_nothing_in_any_state() {
 /// reset, and (where the bus can inject frames) an e-stop frame from the bus and a
 /// reset; the mid-period checks and every telemetry push on the way. Returns what came
 /// back from the loop, to be freed by the caller (off the control thread).
-fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
+fn exercise(lp: &mut Loop, joints: usize, mut bus_estop: impl FnMut()) -> Vec<Update> {
     use ehs_loop::rt::{JointUpdate, SafetySettings};
 
     let mut back = Vec::new();
@@ -76,10 +76,12 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
     let mut gains = ehs_control::ControllerParams::default();
     gains.smc.lambda1 *= 1.1;
     let old = lp.exchange(Update {
-        joints: vec![JointUpdate {
-            controller: Some(gains),
-            ..JointUpdate::default()
-        }],
+        joints: (0..joints)
+            .map(|_| JointUpdate {
+                controller: Some(gains.clone()),
+                ..JointUpdate::default()
+            })
+            .collect(),
         ..Update::default()
     });
     assert_eq!(old.outcome, Some(Ok(())));
@@ -92,17 +94,19 @@ fn exercise(lp: &mut Loop, mut bus_estop: impl FnMut()) -> Vec<Update> {
         std::sync::Arc::new(ehs_trajectory::Sine::new(0.0, 1f64.to_radians(), 0.5).expect("sine"));
     // A whole reload at once: trajectory, limits and safety bounds, gains.
     let old = lp.exchange(Update {
-        joints: vec![JointUpdate {
-            trajectory: Some((ehs_loop::core::SharedTrajectory(sine), 0.5)),
-            safety: Some(SafetySettings {
-                limits: ehs_safety::LimitsParams::default().si(),
-                safety: ehs_safety::SafetyParams {
-                    arm_valid_frames: 7,
-                    ..ehs_safety::SafetyParams::default()
-                },
-            }),
-            controller: Some(ehs_control::ControllerParams::default()),
-        }],
+        joints: (0..joints)
+            .map(|_| JointUpdate {
+                trajectory: Some((ehs_loop::core::SharedTrajectory(sine.clone()), 0.5)),
+                safety: Some(SafetySettings {
+                    limits: ehs_safety::LimitsParams::default().si(),
+                    safety: ehs_safety::SafetyParams {
+                        arm_valid_frames: 7,
+                        ..ehs_safety::SafetyParams::default()
+                    },
+                }),
+                controller: Some(ehs_control::ControllerParams::default()),
+            })
+            .collect(),
         ..Update::default()
     });
     assert_eq!(old.outcome, Some(Ok(())));
@@ -150,7 +154,18 @@ fn the_control_thread_of_the_sim_backend_allocates_and_frees_nothing_after_start
     // injection); the generic bus below takes a frame.
     let mut lp = Loop::daemon_sim();
     let estop = lp.shared.estop.clone();
-    let back = exercise(&mut lp, || estop.store(true, Ordering::Release));
+    let back = exercise(&mut lp, 1, || estop.store(true, Ordering::Release));
+    let counts = lp.finish();
+    drop(back);
+    assert_nothing_allocated(counts);
+}
+
+#[test]
+fn the_control_thread_of_four_simulated_joints_allocates_and_frees_nothing_after_start_up() {
+    // Four joints in one loop: every phase, the one stop and the commands for all.
+    let mut lp = Loop::daemon_sim_joints(4);
+    let estop = lp.shared.estop.clone();
+    let back = exercise(&mut lp, 4, || estop.store(true, Ordering::Release));
     let counts = lp.finish();
     drop(back);
     assert_nothing_allocated(counts);
@@ -160,7 +175,7 @@ fn the_control_thread_of_the_sim_backend_allocates_and_frees_nothing_after_start
 fn the_control_thread_on_a_generic_bus_allocates_and_frees_nothing_after_start_up() {
     let (mut lp, mut recorder) = Loop::recording(ehs_rt::MonotonicClock);
     let frame = estop_frame(&recorder.protocol);
-    let back = exercise(&mut lp, || recorder.inject.push(frame).expect("inject"));
+    let back = exercise(&mut lp, 1, || recorder.inject.push(frame).expect("inject"));
     let counts = lp.finish();
     drop(back);
     assert_nothing_allocated(counts);

@@ -96,10 +96,16 @@ impl Bench {
         bench.step();
         bench.joints.command(Command::Arm, bench.now).expect("arm");
         bench.until("armed", |r| r.iter().all(|r| r.state == StateCode::Armed));
-        bench.joints.command(Command::Start, bench.now).expect("start");
+        bench
+            .joints
+            .command(Command::Start, bench.now)
+            .expect("start");
         for _ in 0..200 {
             let records = bench.step();
-            assert!(records.iter().all(|r| r.state == StateCode::Running), "{records:?}");
+            assert!(
+                records.iter().all(|r| r.state == StateCode::Running),
+                "{records:?}"
+            );
         }
         bench
     }
@@ -237,7 +243,11 @@ fn a_fault_on_any_joint_stops_every_joint_in_the_same_period() {
                 let what = format!("{source:?} ({cause}) on joint {k} of {n}");
                 assert!(!cause.kind.is_other_joint(), "{what}");
                 for (j, record) in records.iter().enumerate() {
-                    assert_ne!(record.state, StateCode::Running, "{what}: joint {j} runs on");
+                    assert_ne!(
+                        record.state,
+                        StateCode::Running,
+                        "{what}: joint {j} runs on"
+                    );
                     assert_eq!(usize::from(record.joint), j);
                     if j == k {
                         continue;
@@ -276,7 +286,10 @@ fn an_operator_estop_stops_every_joint_in_the_period_or_at_mid_period() {
     let mut bench = Bench::running(3);
     bench.estop.store(true, Ordering::Release);
     let records = bench.step();
-    assert!(records.iter().all(|r| r.state == StateCode::EStopped), "{records:?}");
+    assert!(
+        records.iter().all(|r| r.state == StateCode::EStopped),
+        "{records:?}"
+    );
 
     let mut bench = Bench::running(3);
     bench.estop.store(true, Ordering::Release);
@@ -285,7 +298,11 @@ fn an_operator_estop_stops_every_joint_in_the_period_or_at_mid_period() {
     for node in &mut bench.nodes {
         node.link.poll(bench.now);
     }
-    assert_eq!(bench.valve_currents(), vec![0.0; 3], "zero at once, every valve");
+    assert_eq!(
+        bench.valve_currents(),
+        vec![0.0; 3],
+        "zero at once, every valve"
+    );
 }
 
 #[test]
@@ -303,9 +320,15 @@ fn commands_act_on_every_joint_or_on_none() {
     }
     // Both latched: a start is refused whole, a reset clears both.
     assert!(bench.joints.command(Command::Start, bench.now).is_err());
-    bench.joints.command(Command::Reset, bench.now).expect("reset");
+    bench
+        .joints
+        .command(Command::Reset, bench.now)
+        .expect("reset");
     let records = bench.step();
-    assert!(records.iter().all(|r| r.state == StateCode::Disabled), "{records:?}");
+    assert!(
+        records.iter().all(|r| r.state == StateCode::Disabled),
+        "{records:?}"
+    );
     // One joint refusing (its angle outside the soft band) refuses the start for both.
     bench.joints.command(Command::Arm, bench.now).expect("arm");
     bench.until("armed", |r| r.iter().all(|r| r.state == StateCode::Armed));
@@ -317,7 +340,10 @@ fn commands_act_on_every_joint_or_on_none() {
     bench.step();
     let refused = bench.joints.command(Command::Start, bench.now);
     assert!(
-        matches!(refused, Err(CoreRefusal::NotAtAValidPosition) | Err(CoreRefusal::Safety(_))),
+        matches!(
+            refused,
+            Err(CoreRefusal::NotAtAValidPosition) | Err(CoreRefusal::Safety(_))
+        ),
         "{refused:?}"
     );
     let records = bench.step();

@@ -5,8 +5,9 @@ use serde_json::Value;
 /// The version of the socket protocol this crate speaks. 1 was the protocol before it
 /// carried a version (its lines have no `schema_version`); 2 added the version, the
 /// trajectory upload and operator permissions; 3 reports the online estimates as the
-/// one estimates type (`supply_pa` in Pa, `implausible` as `{"estimate", "ratio"}`).
-pub const SCHEMA_VERSION: u32 = 3;
+/// one estimates type (`supply_pa` in Pa, `implausible` as `{"estimate", "ratio"}`); 4
+/// lists every joint in `status` (`joints`) and acts on the exoskeleton as a whole.
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// The field that carries the version.
 pub(crate) const FIELD: &str = "schema_version";

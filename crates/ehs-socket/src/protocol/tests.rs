@@ -47,6 +47,7 @@ fn status(fault: Option<FaultInfo>) -> Status {
         }],
         limits: Some(ehs_safety::LimitsParams::default()),
         config_sha256: "0123abcd".into(),
+        joints: Vec::new(),
     }
 }
 

@@ -150,6 +150,7 @@ pub fn status() -> Status {
         warnings: Vec::new(),
         limits: None,
         config_sha256: String::new(),
+        joints: Vec::new(),
     }
 }
 

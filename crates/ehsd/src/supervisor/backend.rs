@@ -47,9 +47,7 @@ pub(crate) fn start(
                     config.controller.period_s,
                     clock.clone(),
                 )
-                .map_err(|e| {
-                    anyhow!("cannot start the simulated joint '{}': {e}", joint.name)
-                })?;
+                .map_err(|e| anyhow!("cannot start the simulated joint '{}': {e}", joint.name))?;
                 let truth = bus.truth();
                 let mut core =
                     threads::control_core(config, joint, &protocol, trajectory, shared, bus)?;
@@ -68,7 +66,13 @@ pub(crate) fn start(
                     config, joint, &protocol, trajectory, shared, bus,
                 )?);
             }
-            threads::spawn_control(Joints::new(cores)?, MonotonicClock, config, channels, shared)
+            threads::spawn_control(
+                Joints::new(cores)?,
+                MonotonicClock,
+                config,
+                channels,
+                shared,
+            )
         }
     }
 }

@@ -52,9 +52,11 @@ impl Daemon {
         let (update, trajectories) = self
             .build_update(new)
             .context("reload refused, nothing applied")?;
-        if update.joints.iter().any(|j| {
-            j.safety.is_some() || j.controller.is_some() || j.trajectory.is_some()
-        }) {
+        if update
+            .joints
+            .iter()
+            .any(|j| j.safety.is_some() || j.controller.is_some() || j.trajectory.is_some())
+        {
             self.apply_update(update)
                 .context("reload refused, nothing applied")?;
         }

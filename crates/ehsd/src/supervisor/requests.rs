@@ -111,8 +111,8 @@ impl Daemon {
         for joint in &self.joints {
             let mut view = joint.view.clone();
             view.reference.trajectory = spec.clone();
-            let t = build_trajectory(&view)
-                .with_context(|| format!("joint \"{}\"", joint.name()))?;
+            let t =
+                build_trajectory(&view).with_context(|| format!("joint \"{}\"", joint.name()))?;
             views.push((view, t));
         }
         self.use_trajectories(views.iter().map(|(_, t)| t.clone()).collect())?;

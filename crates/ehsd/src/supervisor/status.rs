@@ -2,7 +2,7 @@
 //! streamed telemetry line.
 
 use ehs_safety::{FaultKind, StopCategory};
-use ehs_socket::{FaultInfo, Status, TelemetryLine};
+use ehs_socket::{FaultInfo, JointStatus, Status, TelemetryLine};
 
 use super::Daemon;
 use ehs_loop::telemetry::CycleRecord;
@@ -83,9 +83,30 @@ impl Daemon {
             current_ma: r.current_a * 1e3,
             divergence_deg: r.divergence_rad.to_degrees(),
             estimates: r.estimates,
-            warnings: self.joints.iter().flat_map(|j| j.record.warnings()).collect(),
+            warnings: self
+                .joints
+                .iter()
+                .flat_map(|j| j.record.warnings())
+                .collect(),
             limits: Some(self.joints[0].view.limits),
             config_sha256: self.config_sha256.clone(),
+            joints: self
+                .joints
+                .iter()
+                .map(|j| {
+                    let r = &j.record.last;
+                    JointStatus {
+                        name: j.name().to_owned(),
+                        state: r.state,
+                        fault: fault_info(r),
+                        theta_deg: r.theta_meas_rad.to_degrees(),
+                        ref_deg: r.ref_rad.to_degrees(),
+                        error_deg: (r.theta_meas_rad - r.ref_rad).to_degrees(),
+                        current_ma: r.current_a * 1e3,
+                        estimates: r.estimates,
+                    }
+                })
+                .collect(),
         }
     }
 

@@ -136,9 +136,8 @@ impl Daemon {
                 estimates: j.record.last.estimates,
             })
             .collect();
-        let worst = |f: fn(&JointSummary) -> Option<f64>| {
-            joints.iter().filter_map(f).reduce(f64::max)
-        };
+        let worst =
+            |f: fn(&JointSummary) -> Option<f64>| joints.iter().filter_map(f).reduce(f64::max);
         let mut faults: Vec<FaultEntry> = joints.iter().flat_map(|j| j.faults.clone()).collect();
         faults.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
         let first = &self.joints[0];

@@ -128,7 +128,39 @@ impl Loop {
             wall: MonotonicClock,
             control: clock,
         };
-        Self::spawn(core, clocks, shared)
+        Self::spawn(Joints::from(core), clocks, shared)
+    }
+
+    /// As [`daemon_sim`](Self::daemon_sim) with `n` joints (node ids 1 to `n`), each its
+    /// own simulated joint on its own bus, all on one simulated clock.
+    pub fn daemon_sim_joints(n: u8) -> Self {
+        let plant = setup::plant();
+        let clock = ehs_rt::SimulatedClock::new(0);
+        let shared = Arc::new(Shared::default());
+        let cores = (1..=n)
+            .map(|id| {
+                let protocol = setup::protocol(&plant).for_node(id).expect("node id");
+                let joint = ehs_node::sim::SimJoint::new(&plant);
+                let bus =
+                    SimBus::new(&joint, &protocol, setup::PERIOD_S, clock.clone()).expect("joint");
+                let truth = bus.truth();
+                let link = ehs_link::ControllerLink::new(bus, &protocol).expect("protocol");
+                let mut core = Core::new(
+                    link,
+                    setup::core_config(&plant),
+                    setup::gentle_sine(),
+                    u32::MAX,
+                    shared.estop.clone(),
+                );
+                core.set_truth(truth);
+                core
+            })
+            .collect();
+        let clocks = Clocks {
+            wall: MonotonicClock,
+            control: clock,
+        };
+        Self::spawn(Joints::new(cores).expect("1 to 4 joints"), clocks, shared)
     }
 
     /// The loop over a generic bus, a [`RecordingBus`] around the simulated joint, paced
@@ -156,18 +188,17 @@ impl Loop {
             events,
             protocol: setup::protocol(&plant),
         };
-        (Self::spawn(core, clocks, shared), recorder)
+        (Self::spawn(Joints::from(core), clocks, shared), recorder)
     }
 
     /// Starts `rt::run` on its own thread and waits until sensor frames flow.
-    fn spawn<B, W, C>(core: Core<B>, clocks: Clocks<W, C>, shared: Arc<Shared>) -> Self
+    fn spawn<B, W, C>(joints: Joints<B>, clocks: Clocks<W, C>, shared: Arc<Shared>) -> Self
     where
         B: CanBus + Send + 'static,
         W: Clock + Send + 'static,
         C: Clock + Send + 'static,
     {
         let (channels, ends) = setup::rings(16);
-        let joints = Joints::from(core);
         let thread_shared = shared.clone();
         let thread = thread::Builder::new()
             .name("test-rt".into())

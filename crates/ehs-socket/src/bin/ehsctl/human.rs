@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use ehs_safety::LimitsParams;
-use ehs_socket::{FaultInfo, Percentiles, Status, TelemetryLine, WarningInfo};
+use ehs_socket::{FaultInfo, JointStatus, Percentiles, Status, TelemetryLine, WarningInfo};
 use ehs_telemetry::{Estimates, LINE_COLUMNS, LINE_LEN, LineValue};
 
 use crate::printable::printable;
@@ -87,8 +87,15 @@ pub fn status(s: &Status) -> String {
         ("current", measure(s.current_ma, 2, "mA")),
         ("divergence", measure(s.divergence_deg, 4, "deg")),
     ];
+    let several = s.joints.len() > 1;
+    let joint_rows = s
+        .joints
+        .iter()
+        .filter(|_| several)
+        .map(|j| ("joint", joint(j)));
     let rows = rows
         .into_iter()
+        .chain(joint_rows)
         .chain(estimate_rows(&s.estimates))
         .chain([("warnings", warnings(&s.warnings))]);
     let rows: Vec<(&str, String)> = rows.collect();
@@ -99,6 +106,23 @@ pub fn status(s: &Status) -> String {
         let _ = writeln!(text, "{:<width$} {}", format!("{key}:"), printable(&value));
     }
     text
+}
+
+/// One joint on one line: name, state (and fault), angle, reference, error, current.
+fn joint(j: &JointStatus) -> String {
+    let fault = j
+        .fault
+        .as_ref()
+        .map_or_else(String::new, |f| format!(" ({})", fault(f)));
+    format!(
+        "{} {}{fault}  angle {}  reference {}  error {}  current {}",
+        j.name,
+        j.state.name(),
+        measure(j.theta_deg, 2, "deg"),
+        measure(j.ref_deg, 2, "deg"),
+        measure(j.error_deg, 4, "deg"),
+        measure(j.current_ma, 2, "mA"),
+    )
 }
 
 /// The online estimates, one row each.
@@ -248,6 +272,7 @@ mod tests {
             }],
             limits: Some(ehs_safety::LimitsParams::default()),
             config_sha256: "ab12".into(),
+            joints: Vec::new(),
         }
     }
 

@@ -26,7 +26,10 @@ impl Plots {
     /// Plots the joints named `joints` into `dir` (created at the end if need be).
     pub fn new(dir: &Path, joints: Vec<String>) -> Self {
         Self {
-            joints: joints.into_iter().map(|name| (name, History::new())).collect(),
+            joints: joints
+                .into_iter()
+                .map(|name| (name, History::new()))
+                .collect(),
             dir: dir.to_path_buf(),
         }
     }

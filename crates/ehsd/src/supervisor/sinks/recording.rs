@@ -142,7 +142,11 @@ impl Sink for Recording {
         self.last = Some(*record);
         if changed {
             if record.state.latched() {
-                self.event_of(*record, EventKind::Fault, format!("{name}{}", fault_line(record)))?;
+                self.event_of(
+                    *record,
+                    EventKind::Fault,
+                    format!("{name}{}", fault_line(record)),
+                )?;
             } else {
                 let text = format!("{name}state {}", record.state);
                 self.event_of(*record, EventKind::State, text)?;

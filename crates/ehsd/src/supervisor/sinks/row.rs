@@ -49,7 +49,10 @@ impl<W: io::Write> RowWriter<W> {
             }
         });
         result?;
-        let joint = self.joints.get(usize::from(r.joint)).map_or("", String::as_str);
+        let joint = self
+            .joints
+            .get(usize::from(r.joint))
+            .map_or("", String::as_str);
         self.csv.write_field(joint)?;
         self.csv.write_record(None::<&[u8]>)
     }
