@@ -99,7 +99,7 @@ proptest! {
         let path = dir.path().join("log.csv");
         std::fs::write(&path, &text).unwrap();
         let bounds = Bounds::of(&ehs_config::Config::default());
-        match log::read(&path, &bounds) {
+        match log::read(&path, &bounds, None) {
             Ok(log) => check_accepted(&log, &bounds),
             Err(e) => {
                 let message = format!("{e:#}");

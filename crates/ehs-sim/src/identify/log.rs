@@ -117,6 +117,8 @@ struct Columns {
     theta_rad: usize,
     pl_pa: usize,
     state: Option<usize>,
+    /// ehsd's `joint` column (the row's joint's name).
+    joint: Option<usize>,
 }
 
 /// Telemetry states in which the joint is driven in closed loop.
@@ -151,6 +153,7 @@ fn columns(path: &Path, header: &csv::StringRecord) -> Result<Columns> {
         theta_rad: need("theta_meas_rad")?,
         pl_pa: need("pl_pa")?,
         state: find("state"),
+        joint: find("joint"),
     })
 }
 
@@ -227,8 +230,10 @@ fn row(at: &At, cols: &Columns, record: &csv::StringRecord) -> Result<(f64, Opti
 /// Reads `path`: every row checked (numbers, finite, time within `bounds` and
 /// increasing), ehsd rows kept only where the joint was driven (`running`, `holding`) and
 /// measured (no NaN); every value kept within `bounds`; the kept rows split into segments
-/// at gaps. Errors name the file, the line and the reason.
-pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
+/// at gaps. Of a telemetry CSV of several joints (its `joint` column), only the rows of
+/// `joint` are read; without `joint` such a log is refused, naming its joints. Errors
+/// name the file, the line and the reason.
+pub fn read(path: &Path, bounds: &Bounds, joint: Option<&str>) -> Result<Log> {
     let bytes = read_bytes(path)?;
     let mut lines = Lines::new(&bytes);
     let mut reader = csv::ReaderBuilder::new()
@@ -243,6 +248,7 @@ pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
     let mut last_t: Option<f64> = None;
     let mut record = csv::StringRecord::new();
     let mut last_line = 1;
+    let mut joints = Joints::default();
     loop {
         let more = reader.read_record(&mut record).map_err(|e| {
             let byte = e
@@ -266,6 +272,12 @@ pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
                 path.display()
             );
         }
+        if let Some(i) = cols.joint {
+            let name = record.get(i).unwrap_or("").trim();
+            if !joints.take(path, line, name, joint)? {
+                continue;
+            }
+        }
         let at = At { path, line, bounds };
         let (t, r) = row(&at, &cols, &record)?;
         if let Some(prev) = last_t
@@ -279,7 +291,62 @@ pub fn read(path: &Path, bounds: &Bounds) -> Result<Log> {
         last_t = Some(t);
         kept.push(r);
     }
+    joints.finish(path, joint)?;
     segment(path, cols.format, bounds, &kept, last_line)
+}
+
+/// The joints' names a telemetry CSV's rows name, in their order.
+#[derive(Default)]
+struct Joints {
+    names: Vec<String>,
+}
+
+impl Joints {
+    /// Whether the row at `line` of the joint `name` is read: refuses a second joint
+    /// without `wanted` (once the first period has named every joint).
+    fn take(&mut self, path: &Path, line: u64, name: &str, wanted: Option<&str>) -> Result<bool> {
+        let known = self.names.iter().any(|n| n == name);
+        if !known {
+            self.names.push(name.to_owned());
+        }
+        match wanted {
+            Some(w) => Ok(w == name),
+            None if self.names.len() == 1 => Ok(true),
+            // The first period names every joint; its second row is refused then.
+            None if known => bail!(
+                "{}:{line}: rows of several joints ({}): give --joint NAME",
+                path.display(),
+                self.list()
+            ),
+            None => Ok(false),
+        }
+    }
+
+    /// Refuses a `wanted` joint the log has no row of, and a log of several joints read
+    /// without one.
+    fn finish(&self, path: &Path, wanted: Option<&str>) -> Result<()> {
+        match wanted {
+            Some(w) if !self.names.iter().any(|n| n == w) => bail!(
+                "{}: no row of joint '{w}' (its joints: {})",
+                path.display(),
+                if self.names.is_empty() {
+                    "none".to_owned()
+                } else {
+                    self.list()
+                }
+            ),
+            None if self.names.len() > 1 => bail!(
+                "{}: rows of several joints ({}): give --joint NAME",
+                path.display(),
+                self.list()
+            ),
+            _ => Ok(()),
+        }
+    }
+
+    fn list(&self) -> String {
+        self.names.join(", ")
+    }
 }
 
 /// What is wrong with a row the csv crate refuses (without its own line count).
@@ -455,7 +522,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("log.csv");
         std::fs::write(&path, text).unwrap();
-        read(&path, &Bounds::of(&ehs_config::Config::default()))
+        read(&path, &Bounds::of(&ehs_config::Config::default()), None)
     }
 
     #[test]
@@ -485,6 +552,32 @@ mod tests {
         assert_eq!(lens, vec![5, 3, 2]);
         assert_eq!(log.skipped_rows, 2);
         assert_eq!(log.segments[1].first_line, 8);
+    }
+
+    #[test]
+    fn a_log_of_several_joints_is_read_one_joint_at_a_time() {
+        let mut text = String::from("cycle,t_s,state,theta_meas_rad,current_a,pl_pa,joint\n");
+        for k in 0..6 {
+            let t = f64::from(k) * 1e-3;
+            text += &format!("{k},{t},running,0.1,0.001,1e5,left\n");
+            text += &format!("{k},{t},running,-0.3,0.002,1e5,right\n");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.csv");
+        std::fs::write(&path, &text).unwrap();
+        let bounds = Bounds::of(&ehs_config::Config::default());
+        let right = read(&path, &bounds, Some("right")).unwrap();
+        assert_eq!(right.segments[0].theta_rad, vec![-0.3; 6]);
+        let e = read(&path, &bounds, None).unwrap_err().to_string();
+        assert!(
+            e.ends_with("log.csv:4: rows of several joints (left, right): give --joint NAME"),
+            "{e}"
+        );
+        let e = read(&path, &bounds, Some("knee")).unwrap_err().to_string();
+        assert!(
+            e.ends_with("no row of joint 'knee' (its joints: left, right)"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -62,6 +62,11 @@ pub struct IdentifyArgs {
     /// config (by default that is an error and nothing is written).
     #[arg(long)]
     pub accept_worse: bool,
+    /// The joint whose rows of an ehsd telemetry CSV of several joints are read (its
+    /// `joint` column). The model started from, and written with the identified keys,
+    /// is --config's top-level `[plant]`.
+    #[arg(long, value_name = "NAME")]
+    pub joint: Option<String>,
 }
 
 /// The whole-sample dead times to scan.
@@ -101,7 +106,7 @@ fn read_log(args: &IdentifyArgs, config: &Config, progress: &Progress) -> Result
         "reading {} (every value checked against the config's bounds)",
         args.input.display()
     ));
-    let log = log::read(&args.input, &Bounds::of(config))?;
+    let log = log::read(&args.input, &Bounds::of(config), args.joint.as_deref())?;
     let range = scan_range(args, config, log.period_s)?;
     let period_s = config.controller.period_s;
     if (log.period_s / period_s - 1.0).abs() > 0.01 {

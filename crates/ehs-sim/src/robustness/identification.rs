@@ -78,6 +78,7 @@ pub fn run(config: &Config, dir: &Path) -> Result<Identification> {
         .with_context(|| format!("cannot write {}", base.display()))?;
     let out = dir.join("identified.toml");
     identify::run(&IdentifyArgs {
+        joint: None,
         input: log_path,
         config: Some(base),
         out: out.clone(),
