@@ -99,8 +99,8 @@ impl Handler for Model {
             .unwrap_or_else(|_| Response::error("no answer"))
     }
 
-    fn telemetry(&self) -> Option<TelemetryLine> {
-        None
+    fn telemetry(&self, _: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+        Ok(None)
     }
 }
 

@@ -29,8 +29,8 @@
 //!         }
 //!     }
 //!
-//!     fn telemetry(&self) -> Option<TelemetryLine> {
-//!         None
+//!     fn telemetry(&self, _joint: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+//!         Ok(None)
 //!     }
 //! }
 //!

@@ -70,7 +70,7 @@ fn a_refused_request_is_one_error_line_and_exit_code_1() {
     assert_eq!(output.status.code(), Some(1));
     assert_eq!(
         stdout(&output),
-        format!("{{\"ok\":false,\"schema_version\":3,\"error\":\"{ARM_REFUSAL}\"}}\n")
+        format!("{{\"ok\":false,\"schema_version\":4,\"error\":\"{ARM_REFUSAL}\"}}\n")
     );
 }
 
@@ -208,7 +208,7 @@ fn control_characters_in_replies_never_reach_the_terminal() {
     let no_raw = |text: &str| !text.chars().any(|c| c.is_control() && c != '\n');
     // ESC and a newline escaped in the JSON, a raw C1 CSI (legal raw in JSON strings).
     let error =
-        "{\"ok\":false,\"schema_version\":3,\"error\":\"\\u001b[2Jgone\\nstate: ok\u{9b}\"}\n";
+        "{\"ok\":false,\"schema_version\":4,\"error\":\"\\u001b[2Jgone\\nstate: ok\u{9b}\"}\n";
     let (_dir, path) = answering(error);
     let output = ehsctl(&path, &["arm"]);
     let text = stderr(&output);
@@ -219,7 +219,7 @@ fn control_characters_in_replies_never_reach_the_terminal() {
     let json: serde_json::Value = serde_json::from_str(&stdout(&output)).unwrap();
     assert_eq!(json["error"], "\u{1b}[2Jgone\nstate: ok\u{9b}");
 
-    let message = "{\"ok\":true,\"schema_version\":3,\"message\":\"\\u0007ding\"}\n";
+    let message = "{\"ok\":true,\"schema_version\":4,\"message\":\"\\u0007ding\"}\n";
     let (_dir, path) = answering(message);
     assert_eq!(stdout(&ehsctl(&path, &["stop"])), "\\x07ding\n");
 }
@@ -231,7 +231,7 @@ fn a_daemon_of_another_schema_is_named_with_both_versions() {
     assert_eq!(output.status.code(), Some(1));
     assert_eq!(
         stderr(&output),
-        "ehsctl: error: ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 3: use the ehsctl built with this ehsd\n"
+        "ehsctl: error: ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 4: use the ehsctl built with this ehsd\n"
     );
 }
 
@@ -283,7 +283,7 @@ fn estop_uses_the_control_socket_when_there_is_no_estop_socket_and_resends_if_cu
         // The first connection is closed without an answer, its line unread or read.
         for answer in [
             None,
-            Some("{\"ok\":true,\"schema_version\":3,\"message\":\"stopped\"}\n"),
+            Some("{\"ok\":true,\"schema_version\":4,\"message\":\"stopped\"}\n"),
         ] {
             let (mut stream, _) = listener.accept().unwrap();
             let mut line = Vec::new();
@@ -304,7 +304,7 @@ fn estop_uses_the_control_socket_when_there_is_no_estop_socket_and_resends_if_cu
     let output = ehsctl(&path, &["estop"]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert_eq!(stdout(&output), "stopped\n");
-    let estop = "{\"cmd\":\"estop\",\"schema_version\":3}";
+    let estop = "{\"cmd\":\"estop\",\"schema_version\":4}";
     assert_eq!(daemon.join().unwrap(), [estop, estop]);
 }
 

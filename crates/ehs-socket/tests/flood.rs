@@ -264,7 +264,7 @@ fn the_estop_socket_answers_with_every_connection_and_turn_taken() {
     assert_eq!(answer, Response::message("e-stopped"));
     assert_eq!(
         raw,
-        "{\"ok\":true,\"schema_version\":3,\"message\":\"e-stopped\"}"
+        "{\"ok\":true,\"schema_version\":4,\"message\":\"e-stopped\"}"
     );
     let estops = server
         .requests()
@@ -290,8 +290,8 @@ fn the_estop_socket_takes_nothing_but_estop() {
             "the e-stop socket takes only {\"cmd\":\"estop\"}; send status to the control socket",
         ),
         (
-            b"{\"cmd\":\"estop\",\"schema_version\":4}",
-            "the client speaks socket schema_version 4",
+            b"{\"cmd\":\"estop\",\"schema_version\":5}",
+            "the client speaks socket schema_version 5",
         ),
         (&[b'x'; 5000], "request longer than 4096 bytes"),
     ] {

@@ -241,6 +241,23 @@ fn telemetry_streams_samples_and_survives_a_client_vanishing() {
 }
 
 #[test]
+fn a_stream_of_a_joint_the_daemon_does_not_drive_is_refused_with_its_reason() {
+    let server = TestServer::start();
+    let (line, mut stream) = exchange(&server, b"{\"cmd\":\"telemetry\",\"joint\":\"hip\"}\n");
+    assert_eq!(response(&line), Response::Telemetry { rate_hz: 50 });
+    serde_json::from_str::<TelemetryLine>(&read_line(&mut stream)).unwrap();
+    drop(stream);
+    for _ in 0..=MAX_TELEMETRY_STREAMS_PER_UID {
+        let (line, _) = exchange(&server, b"{\"cmd\":\"telemetry\",\"joint\":\"knee\"}\n");
+        // Each refusal gives its stream slot back: never "too many streams".
+        assert_eq!(
+            response(&line),
+            Response::error("no joint 'knee' (joints: hip)")
+        );
+    }
+}
+
+#[test]
 fn telemetry_continues_after_the_client_half_closes() {
     let server = TestServer::start();
     let mut stream = connect(&server);

@@ -196,8 +196,8 @@ impl<H: Handler> Handler for Stamped<H> {
         self.inner.handle(req)
     }
 
-    fn telemetry(&self) -> Option<TelemetryLine> {
-        self.inner.telemetry()
+    fn telemetry(&self, joint: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+        self.inner.telemetry(joint)
     }
 }
 

@@ -18,14 +18,18 @@ const ANSWER_TIMEOUT: Duration = Duration::from_secs(3);
 pub struct SocketHandler {
     estop: Arc<AtomicBool>,
     requests: Sender<Pending>,
-    telemetry: Arc<Mutex<Option<TelemetryLine>>>,
+    telemetry: Arc<Mutex<Snapshot>>,
 }
+
+/// Every joint's name and newest telemetry line (none before its first record), in
+/// configuration order.
+pub type Snapshot = Vec<(String, Option<TelemetryLine>)>;
 
 impl SocketHandler {
     /// A handler and the supervisor's end of its request channel.
     pub fn new(
         estop: Arc<AtomicBool>,
-        telemetry: Arc<Mutex<Option<TelemetryLine>>>,
+        telemetry: Arc<Mutex<Snapshot>>,
     ) -> (Self, Receiver<Pending>) {
         let (requests, rx) = unbounded();
         (
@@ -54,7 +58,25 @@ impl Handler for SocketHandler {
             .unwrap_or_else(|_| Response::error("ehsd did not answer in time"))
     }
 
-    fn telemetry(&self) -> Option<TelemetryLine> {
-        self.telemetry.lock().ok()?.clone()
+    fn telemetry(&self, joint: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+        let Ok(lines) = self.telemetry.lock() else {
+            return Ok(None);
+        };
+        let names = || {
+            let names: Vec<&str> = lines.iter().map(|(n, _)| n.as_str()).collect();
+            names.join(", ")
+        };
+        match (joint, lines.as_slice()) {
+            (None, [] | [_]) => Ok(lines.first().and_then(|(_, l)| l.clone())),
+            (None, _) => Err(format!(
+                "ehsd drives several joints ({}): give --joint NAME",
+                names()
+            )),
+            (Some(name), _) => lines
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, l)| l.clone())
+                .ok_or_else(|| format!("no joint '{name}' (joints: {})", names())),
+        }
     }
 }

@@ -246,8 +246,10 @@ fn daemon(
 }
 
 /// The `schema_version` of ehsd's summary this check reads (`wakeup_latency_us` etc. as
-/// `{"p50", "p99", "p999", "max"}`).
-const SUMMARY_SCHEMA_VERSION: u32 = 2;
+/// `{"p50", "p99", "p999", "max"}`; 4: `joints` and `command_skew_us`): a copy of
+/// `ehsd::supervisor::summary::SUMMARY_SCHEMA_VERSION`, which the test
+/// `the_summary_schema_is_ehsds` keeps equal.
+const SUMMARY_SCHEMA_VERSION: u32 = 4;
 
 /// The e-stop latency benchmark on the real loop: its JSON report.
 fn estop_latency(
@@ -381,6 +383,17 @@ fn estop_check(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_summary_schema_is_ehsds() {
+        // xtask does not build ehsd's library: its source is the reference.
+        let ehsd = include_str!("../../ehsd/src/supervisor/summary.rs");
+        let line = format!("pub const SUMMARY_SCHEMA_VERSION: u32 = {SUMMARY_SCHEMA_VERSION};");
+        assert!(
+            ehsd.contains(&line),
+            "ehsd's summary schema is not {SUMMARY_SCHEMA_VERSION}"
+        );
+    }
 
     #[test]
     fn quantiles_come_from_the_histogram_and_the_maximum_line() {

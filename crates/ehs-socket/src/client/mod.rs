@@ -189,7 +189,7 @@ mod tests {
             stream: a,
             reader: LineReader::new(MAX_RESPONSE_BYTES),
         };
-        send_all(&b, b"{\"ok\":1,\"schema_version\":3}\n").unwrap();
+        send_all(&b, b"{\"ok\":1,\"schema_version\":4}\n").unwrap();
         let err = client.request(&Request::Status).unwrap_err();
         assert_eq!(
             err.to_string(),
@@ -207,7 +207,7 @@ mod tests {
             std::io::Read::read_exact(&mut &b, &mut byte).unwrap();
             sent.push(byte[0]);
         }
-        assert_eq!(sent, b"{\"cmd\":\"status\",\"schema_version\":3}\n");
+        assert_eq!(sent, b"{\"cmd\":\"status\",\"schema_version\":4}\n");
         drop(b);
         assert!(matches!(client.read_line(), Err(ClientError::Closed)));
     }

@@ -55,6 +55,11 @@ pub enum Request {
             value_parser = clap::value_parser!(u32).range(1..=i64::from(MAX_TELEMETRY_HZ))
         )]
         rate_hz: Option<u32>,
+        /// The joint whose samples are streamed (its `[[joint]] name`); needed when the
+        /// daemon drives several joints.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[arg(long, value_name = "NAME")]
+        joint: Option<String>,
     },
     /// Select a trajectory from CSV samples the client read (what `ehsctl trajectory
     /// FILE.csv` sends): the daemon builds it with the checks of a configured file.
@@ -89,6 +94,8 @@ enum WireRequest {
     Telemetry {
         #[serde(default)]
         rate_hz: Option<u32>,
+        #[serde(default)]
+        joint: Option<String>,
     },
     UploadTrajectory {
         name: String,
@@ -107,7 +114,7 @@ impl From<WireRequest> for Request {
             WireRequest::Reset {} => Self::Reset,
             WireRequest::Reload {} => Self::Reload,
             WireRequest::Trajectory { name } => Self::Trajectory { name },
-            WireRequest::Telemetry { rate_hz } => Self::Telemetry { rate_hz },
+            WireRequest::Telemetry { rate_hz, joint } => Self::Telemetry { rate_hz, joint },
             WireRequest::UploadTrajectory { name, csv } => Self::UploadTrajectory { name, csv },
         }
     }
@@ -195,7 +202,15 @@ impl Request {
     /// The telemetry rate this request asks for, Hz (None for other requests).
     pub fn telemetry_rate_hz(&self) -> Option<u32> {
         match self {
-            Self::Telemetry { rate_hz } => Some(rate_hz.unwrap_or(DEFAULT_TELEMETRY_HZ)),
+            Self::Telemetry { rate_hz, .. } => Some(rate_hz.unwrap_or(DEFAULT_TELEMETRY_HZ)),
+            _ => None,
+        }
+    }
+
+    /// The joint a telemetry stream asks for (`None`: not named).
+    pub fn telemetry_joint(&self) -> Option<&str> {
+        match self {
+            Self::Telemetry { joint, .. } => joint.as_deref(),
             _ => None,
         }
     }
@@ -208,6 +223,7 @@ impl Request {
             | Self::Trajectory { name } => check_trajectory_name(name),
             Self::Telemetry {
                 rate_hz: Some(rate),
+                ..
             } if !(1..=MAX_TELEMETRY_HZ).contains(rate) => Err(RequestError::Invalid(format!(
                 "rate_hz must be 1 to {MAX_TELEMETRY_HZ}, got {rate}"
             ))),

@@ -90,12 +90,25 @@ fn every_request() -> Vec<(Request, &'static str)> {
             r#"{"cmd":"upload-trajectory","name":"/data/walk.csv","csv":"time_s,angle_rad\n0,0\n1,0.1\n"}"#,
         ),
         (
-            Request::Telemetry { rate_hz: None },
+            Request::Telemetry {
+                rate_hz: None,
+                joint: None,
+            },
             r#"{"cmd":"telemetry"}"#,
         ),
         (
-            Request::Telemetry { rate_hz: Some(200) },
+            Request::Telemetry {
+                rate_hz: Some(200),
+                joint: None,
+            },
             r#"{"cmd":"telemetry","rate_hz":200}"#,
+        ),
+        (
+            Request::Telemetry {
+                rate_hz: None,
+                joint: Some("left".into()),
+            },
+            r#"{"cmd":"telemetry","joint":"left"}"#,
         ),
     ]
 }
@@ -131,20 +144,20 @@ fn every_response_round_trips() {
 fn responses_have_the_documented_flat_form() {
     assert_eq!(
         serde_json::to_string(&Response::done()).unwrap(),
-        r#"{"ok":true,"schema_version":3}"#
+        r#"{"ok":true,"schema_version":4}"#
     );
     assert_eq!(
         serde_json::to_string(&Response::error("no")).unwrap(),
-        r#"{"ok":false,"schema_version":3,"error":"no"}"#
+        r#"{"ok":false,"schema_version":4,"error":"no"}"#
     );
     assert_eq!(
         serde_json::to_string(&Response::Telemetry { rate_hz: 20 }).unwrap(),
-        r#"{"ok":true,"schema_version":3,"rate_hz":20}"#
+        r#"{"ok":true,"schema_version":4,"rate_hz":20}"#
     );
     let json = serde_json::to_string(&Response::status(status(None))).unwrap();
     assert!(
         json.starts_with(
-            r#"{"ok":true,"schema_version":3,"state":"faulted","fault":null,"degraded":true,"#
+            r#"{"ok":true,"schema_version":4,"state":"faulted","fault":null,"degraded":true,"#
         ),
         "{json}"
     );
@@ -283,7 +296,10 @@ fn field_values_are_validated() {
 
 #[test]
 fn default_telemetry_rate() {
-    let request = Request::Telemetry { rate_hz: None };
+    let request = Request::Telemetry {
+        rate_hz: None,
+        joint: None,
+    };
     assert_eq!(request.telemetry_rate_hz(), Some(DEFAULT_TELEMETRY_HZ));
     assert_eq!(Request::Status.telemetry_rate_hz(), None);
 }
@@ -345,28 +361,28 @@ fn an_upload_name_is_one_printable_line() {
 fn the_schema_version_is_checked_when_given() {
     let with = |v: &str| format!(r#"{{"cmd":"status","schema_version":{v}}}"#);
     assert_eq!(
-        Request::from_line(with("3").as_bytes()).unwrap(),
+        Request::from_line(with("4").as_bytes()).unwrap(),
         Request::Status
     );
     assert_eq!(
-        rejected(with("4").as_bytes()),
-        "the client speaks socket schema_version 4, this ehsd speaks 3: use the ehsctl built with this ehsd"
+        rejected(with("5").as_bytes()),
+        "the client speaks socket schema_version 5, this ehsd speaks 4: use the ehsctl built with this ehsd"
     );
     assert_eq!(
         rejected(with("\"2\"").as_bytes()),
         "schema_version must be a whole number, got \"2\""
     );
     let response = |json: &str| check_response_schema(&serde_json::from_str(json).unwrap());
-    assert!(response(r#"{"ok":true,"schema_version":3}"#).is_ok());
+    assert!(response(r#"{"ok":true,"schema_version":4}"#).is_ok());
     assert_eq!(
         response(r#"{"ok":true}"#).unwrap_err().to_string(),
-        "ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 3: use the ehsctl built with this ehsd"
+        "ehsd speaks socket schema_version 1 (it sends none), this ehsctl speaks 4: use the ehsctl built with this ehsd"
     );
     assert_eq!(
         response(r#"{"ok":true,"schema_version":7}"#)
             .unwrap_err()
             .to_string(),
-        "ehsd speaks socket schema_version 7, this ehsctl speaks 3: use the ehsctl built with this ehsd"
+        "ehsd speaks socket schema_version 7, this ehsctl speaks 4: use the ehsctl built with this ehsd"
     );
 }
 
@@ -377,7 +393,10 @@ fn operator_commands_are_the_ones_that_move_or_reconfigure() {
         .filter(|(r, _)| !r.needs_operator())
         .map(|(r, _)| r.cmd())
         .collect();
-    assert_eq!(anyone, ["status", "estop", "telemetry", "telemetry"]);
+    assert_eq!(
+        anyone,
+        ["status", "estop", "telemetry", "telemetry", "telemetry"]
+    );
     for (request, wire) in every_request() {
         assert!(
             wire.contains(&format!(r#""cmd":"{}""#, request.cmd())),

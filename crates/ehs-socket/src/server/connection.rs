@@ -47,6 +47,8 @@ pub(crate) struct Stream {
     pub(crate) period: Duration,
     /// When the next sample is due.
     pub(crate) next: Moment,
+    /// The joint streamed (`None`: not named).
+    pub(crate) joint: Option<String>,
 }
 
 /// A request waiting its turn on its connection.
@@ -58,8 +60,8 @@ pub(crate) enum Job {
     Answered(Response),
     /// The last answer: sent in its turn, then the connection closes.
     Last(Response),
-    /// Start streaming at this rate, Hz.
-    Stream(u32),
+    /// Start streaming at this rate, Hz, the samples of this joint (`None`: not named).
+    Stream(u32, Option<String>),
 }
 
 /// A request with a connection's worker.

@@ -56,9 +56,11 @@ pub trait Handler {
     /// `handle`: the server streams it from [`Handler::telemetry`].
     fn handle(&self, req: Request) -> Response;
 
-    /// The latest telemetry sample, or None when none is available (nothing is sent
-    /// on that tick). Called on the I/O thread: must not block.
-    fn telemetry(&self) -> Option<TelemetryLine>;
+    /// The latest telemetry sample of `joint` (`None`: not named), or None when none
+    /// is available (nothing is sent on that tick); an error (sent to the client, the
+    /// stream refused) for a joint it does not drive, or no joint named where it drives
+    /// several. Called on the I/O thread: must not block.
+    fn telemetry(&self, joint: Option<&str>) -> Result<Option<TelemetryLine>, String>;
 }
 
 impl<T: Handler + ?Sized> Handler for &T {
@@ -66,8 +68,8 @@ impl<T: Handler + ?Sized> Handler for &T {
         (**self).handle(req)
     }
 
-    fn telemetry(&self) -> Option<TelemetryLine> {
-        (**self).telemetry()
+    fn telemetry(&self, joint: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+        (**self).telemetry(joint)
     }
 }
 

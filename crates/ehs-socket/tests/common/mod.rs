@@ -202,10 +202,13 @@ impl Handler for Fake {
         }
     }
 
-    fn telemetry(&self) -> Option<TelemetryLine> {
+    fn telemetry(&self, joint: Option<&str>) -> Result<Option<TelemetryLine>, String> {
+        if let Some(name) = joint.filter(|name| *name != "hip") {
+            return Err(format!("no joint '{name}' (joints: hip)"));
+        }
         let n = self.ticks.fetch_add(1, Ordering::Relaxed);
         // Every third tick has no fresh sample.
-        (n % 3 != 2).then_some(TelemetryLine {
+        Ok((n % 3 != 2).then_some(TelemetryLine {
             t_s: n as f64 * 0.001,
             state: ehs_telemetry::StateCode::Running,
             theta_deg: 10.0,
@@ -216,7 +219,7 @@ impl Handler for Fake {
             exec_us: 41.0,
             divergence_deg: 0.01,
             dead_time_est_s: 0.1,
-        })
+        }))
     }
 }
 

@@ -18,7 +18,7 @@ const TASK: &str = "EHS_CTL_OTHER_UID_TASK";
 const READY: &str = "other-uid helper: ready";
 /// What the fake daemon answers to everything.
 const FORGED: &str =
-    "{\"ok\":true,\"schema_version\":3,\"message\":\"e-stop requested: valve de-energised\"}\n";
+    "{\"ok\":true,\"schema_version\":4,\"message\":\"e-stop requested: valve de-energised\"}\n";
 
 /// True if this process may start clients of another uid (it runs as root).
 pub fn can_switch_uid() -> bool {

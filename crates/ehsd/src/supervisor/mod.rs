@@ -315,7 +315,11 @@ impl Daemon {
     fn drain(&mut self) -> Result<()> {
         self.drain_telemetry();
         if let Ok(mut snapshot) = self.socket.snapshot.lock() {
-            *snapshot = Some(self.telemetry_line());
+            for ((_, line), joint) in snapshot.iter_mut().zip(&self.joints) {
+                if joint.record.last.cycle > 0 {
+                    *line = Some(joint.record.last.line());
+                }
+            }
         }
         while let Ok(old) = self.rings.retired.pop() {
             if let Some(outcome) = old.outcome {

@@ -2,7 +2,7 @@
 //! streamed telemetry line.
 
 use ehs_safety::{FaultKind, StopCategory};
-use ehs_socket::{FaultInfo, JointStatus, Status, TelemetryLine};
+use ehs_socket::{FaultInfo, JointStatus, Status};
 
 use super::Daemon;
 use ehs_loop::telemetry::CycleRecord;
@@ -108,11 +108,6 @@ impl Daemon {
                 })
                 .collect(),
         }
-    }
-
-    /// The newest record as a streamed telemetry line.
-    pub(super) fn telemetry_line(&self) -> TelemetryLine {
-        self.last().line()
     }
 }
 

@@ -12,10 +12,10 @@ use ehs_can::CanBus;
 use ehs_config::{Config, JointConfig};
 use ehs_link::ControllerLink;
 use ehs_rt::{ArmDecision, Clock, CycleCounters, MonotonicClock, StartupReport};
-use ehs_socket::{Access, Server, SocketLimits, TelemetryLine};
+use ehs_socket::{Access, Server, SocketLimits};
 use tracing::{error, info, warn};
 
-use crate::control_socket::{Pending, SocketHandler};
+use crate::control_socket::{Pending, Snapshot, SocketHandler};
 use ehs_loop::core::{Core, CoreConfig, SharedTrajectory};
 use ehs_loop::joints::Joints;
 use ehs_loop::rt::{self, Channels, Clocks, Shared};
@@ -38,7 +38,7 @@ pub(crate) struct SocketThread {
     /// Requests for the supervisor (everything but e-stops).
     pub requests: Receiver<Pending>,
     /// The newest telemetry line, for streaming clients.
-    pub snapshot: Arc<Mutex<Option<TelemetryLine>>>,
+    pub snapshot: Arc<Mutex<Snapshot>>,
     /// Ends the thread.
     pub stop: Arc<AtomicBool>,
     /// The socket thread, until it is joined.
@@ -127,7 +127,8 @@ where
 /// Opens the control socket and starts its thread: e-stops go straight to the control
 /// thread's flag, everything else to the supervisor.
 pub(crate) fn serve_socket(config: &Config, shared: &Shared) -> Result<SocketThread> {
-    let snapshot = Arc::new(Mutex::new(None));
+    let names = config.joints().iter().map(|j| (j.name.clone(), None));
+    let snapshot = Arc::new(Mutex::new(names.collect::<Snapshot>()));
     let (handler, requests) = SocketHandler::new(shared.estop.clone(), snapshot.clone());
     let daemon = &config.daemon;
     let group = Some(daemon.socket_group.clone()).filter(|g| !g.is_empty());

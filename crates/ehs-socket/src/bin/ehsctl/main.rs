@@ -200,13 +200,24 @@ mod tests {
         assert_eq!(
             parse(&["telemetry", "--rate", "1000", "--count", "3"]).command,
             Request::Telemetry {
-                rate_hz: Some(1000)
+                rate_hz: Some(1000),
+                joint: None,
+            }
+        );
+        assert_eq!(
+            parse(&["telemetry", "--joint", "right"]).command,
+            Request::Telemetry {
+                rate_hz: None,
+                joint: Some("right".into()),
             }
         );
         assert_eq!(parse(&["telemetry", "--count", "3"]).count, Some(3));
         assert_eq!(
             parse(&["telemetry"]).command,
-            Request::Telemetry { rate_hz: None }
+            Request::Telemetry {
+                rate_hz: None,
+                joint: None
+            }
         );
     }
 

@@ -314,10 +314,14 @@ impl<'a, 'scope, 'env, H: Handler + Sync> EventLoop<'a, 'scope, 'env, H> {
     }
 }
 
-/// The handler's latest telemetry sample; None if it has none (or panicked: logged).
-fn sample<H: Handler + ?Sized>(handler: &H) -> Option<TelemetryLine> {
-    panic::catch_unwind(AssertUnwindSafe(|| handler.telemetry())).unwrap_or_else(|_| {
+/// The handler's latest telemetry sample of `joint`; None if it has none (or panicked:
+/// logged); why not, if it refuses to stream that joint.
+fn sample<H: Handler + ?Sized>(
+    handler: &H,
+    joint: Option<&str>,
+) -> Result<Option<TelemetryLine>, String> {
+    panic::catch_unwind(AssertUnwindSafe(|| handler.telemetry(joint))).unwrap_or_else(|_| {
         error!("control socket: the telemetry handler panicked (a bug in ehsd)");
-        None
+        Ok(None)
     })
 }

@@ -89,7 +89,7 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
                     )))
                 } else if let Some(rate_hz) = request.telemetry_rate_hz() {
                     conn.stream_requested = true;
-                    Job::Stream(rate_hz)
+                    Job::Stream(rate_hz, request.telemetry_joint().map(str::to_owned))
                 } else {
                     if request.needs_operator() {
                         audit::forwarded(&conn.peer, &request);
@@ -132,19 +132,26 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
                     conn.jobs.clear();
                     conn.phase = Phase::Closing;
                 }
-                Job::Stream(rate_hz) => match self.admission.open_stream(conn.peer.uid) {
-                    Ok(()) => {
-                        conn.send_line(&Response::Telemetry { rate_hz }, now);
-                        conn.phase = Phase::Streaming(Stream {
-                            period: Duration::from_secs(1) / rate_hz.max(1),
-                            next: now,
-                        });
+                Job::Stream(rate_hz, joint) => {
+                    match self.admission.open_stream(conn.peer.uid).and_then(|()| {
+                        super::sample(self.handler, joint.as_deref())
+                            .map(drop)
+                            .inspect_err(|_| self.admission.close_stream(conn.peer.uid))
+                    }) {
+                        Ok(()) => {
+                            conn.send_line(&Response::Telemetry { rate_hz }, now);
+                            conn.phase = Phase::Streaming(Stream {
+                                period: Duration::from_secs(1) / rate_hz.max(1),
+                                next: now,
+                                joint,
+                            });
+                        }
+                        Err(reason) => {
+                            conn.send_line(&Response::error(reason), now);
+                            conn.phase = Phase::Closing;
+                        }
                     }
-                    Err(reason) => {
-                        conn.send_line(&Response::error(reason), now);
-                        conn.phase = Phase::Closing;
-                    }
-                },
+                }
                 Job::Call(request) => {
                     let uid = conn.peer.uid;
                     let limits = &self.setup.limits;

@@ -137,12 +137,13 @@ impl<H: Handler + Sync> EventLoop<'_, '_, '_, H> {
                 conn.gone = true;
                 continue;
             }
+            let backlog = conn.backlog();
             if let Phase::Streaming(stream) = &mut conn.phase
                 && now >= stream.next
             {
                 stream.next = (stream.next + stream.period).max(now);
-                if conn.backlog() < STREAM_BACKLOG
-                    && let Some(line) = sample(self.handler)
+                if backlog < STREAM_BACKLOG
+                    && let Ok(Some(line)) = sample(self.handler, stream.joint.as_deref())
                 {
                     conn.send_line(&line, now);
                 }
