@@ -97,6 +97,9 @@ pub struct Status {
 pub struct JointStatus {
     /// The joint's name (`[[joint]] name`; `hip` without joint tables).
     pub name: String,
+    /// Its trajectory for the next start (as the top-level `trajectory`).
+    #[serde(default)]
+    pub trajectory: String,
     /// Its safety state.
     pub state: StateCode,
     /// Its latched fault.

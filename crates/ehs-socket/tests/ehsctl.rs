@@ -154,6 +154,7 @@ fn a_csv_file_is_read_by_ehsctl_and_uploaded() {
     let upload = |p: &str| Request::UploadTrajectory {
         name: absolute(p),
         csv: csv.into(),
+        joint: None,
     };
     assert_eq!(
         server.requests(),

@@ -43,10 +43,12 @@ fn every_command_is_answered_in_order_on_one_connection() {
         Request::Reset,
         Request::Trajectory {
             name: "excitation".into(),
+            joint: None,
         },
         Request::UploadTrajectory {
             name: "/data/walk.csv".into(),
             csv: "time_s,angle_rad\n0,0\n1,0.1\n".into(),
+            joint: None,
         },
     ];
     let mut stream = connect(&server);
@@ -340,6 +342,7 @@ fn only_an_operator_may_send_a_long_upload() {
     let upload = Request::UploadTrajectory {
         name: "/data/long.csv".into(),
         csv,
+        joint: None,
     };
     let mut line = serde_json::to_vec(&upload).unwrap();
     line.push(b'\n');

@@ -7,7 +7,8 @@ mod rig;
 
 use std::path::{Path, PathBuf};
 
-use rig::process::{shipped, timed};
+use ehs_socket::{Request, Response};
+use rig::process::{Daemon, shipped, timed};
 
 /// `config/sim-bilateral.toml` as shipped, its files in `dir`, with `left_sim` lines in
 /// the left joint's `[joint.sim]`; written to `dir/ehsd.toml`.
@@ -155,4 +156,47 @@ fn four_joints_on_one_bus_are_refused_with_the_load() {
     let (code, _, log) = timed(&path, 1.0);
     assert_eq!(code, Some(78), "{log}");
     assert!(log.contains("113 %") && log.contains("interface"), "{log}");
+}
+
+#[test]
+fn an_upload_is_one_joints_path_and_names_its_joint() {
+    let dir = tempfile::tempdir().unwrap();
+    let daemon = Daemon::start(&bilateral(dir.path(), ""), dir.path().join("ehsd.sock"));
+    let upload = |joint: Option<&str>| Request::UploadTrajectory {
+        name: "swing.csv".into(),
+        csv: "time_s,angle_rad\n0,0\n1,0.05\n2,0\n".into(),
+        joint: joint.map(str::to_owned),
+    };
+    let refused = |r: Response| match r {
+        Response::Error(e) => e,
+        other => panic!("accepted: {other:?}"),
+    };
+    assert_eq!(
+        refused(daemon.request(upload(None))),
+        "an uploaded trajectory is one joint's path and ehsd drives 2 joints (left, right): \
+         give --joint NAME"
+    );
+    assert_eq!(
+        refused(daemon.request(upload(Some("knee")))),
+        "no joint 'knee' (joints: left, right)"
+    );
+    daemon.ok(upload(Some("right")));
+    let status = daemon.status();
+    let trajectories: Vec<(&str, &str)> = status
+        .joints
+        .iter()
+        .map(|j| (j.name.as_str(), j.trajectory.as_str()))
+        .collect();
+    assert_eq!(trajectories, [("left", "gait"), ("right", "swing.csv")]);
+    // A built-in trajectory without a joint is every joint's.
+    daemon.ok(Request::Trajectory {
+        name: "sine".into(),
+        joint: None,
+    });
+    let status = daemon.status();
+    assert!(
+        status.joints.iter().all(|j| j.trajectory == "sine"),
+        "{status:?}"
+    );
+    assert!(daemon.terminate().success());
 }

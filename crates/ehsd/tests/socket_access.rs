@@ -117,6 +117,7 @@ fn an_uploaded_trajectory_is_checked_like_a_file_and_selected() {
             &Request::UploadTrajectory {
                 name: name.into(),
                 csv: csv.into(),
+                joint: None,
             },
         )
     };
@@ -142,6 +143,7 @@ fn an_uploaded_trajectory_is_checked_like_a_file_and_selected() {
         dir.path(),
         &Request::Trajectory {
             name: "excitation".into(),
+            joint: None,
         },
     );
     assert!(back.is_ok(), "{back:?}");

@@ -44,6 +44,12 @@ pub enum Request {
         /// it).
         #[arg(value_name = "NAME|FILE")]
         name: String,
+        /// The joint it is for (its `[[joint]] name`): needed for a CSV file when the
+        /// daemon drives several joints; a built-in trajectory without it is every
+        /// joint's (each at its own `phase_offset`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[arg(long, value_name = "NAME")]
+        joint: Option<String>,
     },
     /// Stream telemetry samples until interrupted (or --count lines).
     Telemetry {
@@ -69,6 +75,9 @@ pub enum Request {
         name: String,
         /// The file's text: a `time_s,angle_rad` header and rows.
         csv: String,
+        /// The joint it is for (needed when the daemon drives several joints).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        joint: Option<String>,
     },
 }
 
@@ -90,6 +99,8 @@ enum WireRequest {
     Reload {},
     Trajectory {
         name: String,
+        #[serde(default)]
+        joint: Option<String>,
     },
     Telemetry {
         #[serde(default)]
@@ -100,6 +111,8 @@ enum WireRequest {
     UploadTrajectory {
         name: String,
         csv: String,
+        #[serde(default)]
+        joint: Option<String>,
     },
 }
 
@@ -113,9 +126,11 @@ impl From<WireRequest> for Request {
             WireRequest::Estop {} => Self::Estop,
             WireRequest::Reset {} => Self::Reset,
             WireRequest::Reload {} => Self::Reload,
-            WireRequest::Trajectory { name } => Self::Trajectory { name },
+            WireRequest::Trajectory { name, joint } => Self::Trajectory { name, joint },
             WireRequest::Telemetry { rate_hz, joint } => Self::Telemetry { rate_hz, joint },
-            WireRequest::UploadTrajectory { name, csv } => Self::UploadTrajectory { name, csv },
+            WireRequest::UploadTrajectory { name, csv, joint } => {
+                Self::UploadTrajectory { name, csv, joint }
+            }
         }
     }
 }
@@ -220,7 +235,7 @@ impl Request {
             Self::Start {
                 trajectory: Some(name),
             }
-            | Self::Trajectory { name } => check_trajectory_name(name),
+            | Self::Trajectory { name, .. } => check_trajectory_name(name),
             Self::Telemetry {
                 rate_hz: Some(rate),
                 ..

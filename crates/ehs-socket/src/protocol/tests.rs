@@ -79,6 +79,7 @@ fn every_request() -> Vec<(Request, &'static str)> {
         (
             Request::Trajectory {
                 name: "excitation".into(),
+                joint: None,
             },
             r#"{"cmd":"trajectory","name":"excitation"}"#,
         ),
@@ -86,6 +87,7 @@ fn every_request() -> Vec<(Request, &'static str)> {
             Request::UploadTrajectory {
                 name: "/data/walk.csv".into(),
                 csv: "time_s,angle_rad\n0,0\n1,0.1\n".into(),
+                joint: None,
             },
             r#"{"cmd":"upload-trajectory","name":"/data/walk.csv","csv":"time_s,angle_rad\n0,0\n1,0.1\n"}"#,
         ),
@@ -329,6 +331,7 @@ fn only_an_upload_may_be_longer_than_4096_bytes() {
     let upload = Request::UploadTrajectory {
         name: "/data/long.csv".into(),
         csv: csv.clone(),
+        joint: None,
     };
     let line = serde_json::to_vec(&upload).unwrap();
     assert!(line.len() > MAX_REQUEST_BYTES);
@@ -341,6 +344,7 @@ fn only_an_upload_may_be_longer_than_4096_bytes() {
     let huge = Request::UploadTrajectory {
         name: "big.csv".into(),
         csv: "x".repeat(MAX_UPLOAD_BYTES),
+        joint: None,
     };
     let line = serde_json::to_vec(&huge).unwrap();
     assert_eq!(Request::from_line(&line), Err(RequestError::TooLong));

@@ -41,7 +41,7 @@ pub(crate) fn not_an_operator(peer: &Peer, request: &Request) {
 pub(crate) fn forwarded(peer: &Peer, request: &Request) {
     let Peer { uid, pid, .. } = *peer;
     let cmd = request.cmd();
-    if let Request::UploadTrajectory { name, csv } = request {
+    if let Request::UploadTrajectory { name, csv, .. } = request {
         let bytes = csv.len();
         info!(target: "audit", uid, pid, cmd, bytes, "audit: trajectory upload {name:?} received");
     }

@@ -189,8 +189,8 @@ impl Handler for Fake {
             Request::Arm => Response::error(ARM_REFUSAL),
             Request::Estop => Response::message("e-stopped"),
             Request::Reload => panic!("simulated handler bug"),
-            Request::Trajectory { name } => Response::message(format!("trajectory {name}")),
-            Request::UploadTrajectory { name, csv } => {
+            Request::Trajectory { name, .. } => Response::message(format!("trajectory {name}")),
+            Request::UploadTrajectory { name, csv, .. } => {
                 Response::message(format!("uploaded {name}: {} bytes", csv.len()))
             }
             Request::Telemetry { .. } => panic!("telemetry must not reach the handler"),

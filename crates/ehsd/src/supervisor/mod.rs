@@ -75,12 +75,22 @@ struct JointRun {
     trajectory: SharedTrajectory,
     /// What its records showed.
     record: RunRecord,
+    /// The uploaded trajectory it uses (status shows its name).
+    uploaded: Option<requests::Upload>,
 }
 
 impl JointRun {
     /// The joint's name.
     fn name(&self) -> &str {
         &self.view.joints()[0].name
+    }
+
+    /// Its trajectory's name: the uploaded file's, or the configured one's.
+    fn trajectory_name(&self) -> String {
+        self.uploaded.as_ref().map_or_else(
+            || self.view.reference.trajectory.to_string(),
+            |u| u.name.clone(),
+        )
     }
 }
 
@@ -104,6 +114,7 @@ fn joint_runs(config: &Config) -> Result<Vec<JointRun>> {
                 view,
                 trajectory,
                 record: RunRecord::default(),
+                uploaded: None,
             })
         })
         .collect()
@@ -128,8 +139,6 @@ pub struct Daemon {
     last_reload: Option<String>,
     /// SHA-256 of the configuration file's text in force (status shows it).
     config_sha256: String,
-    /// The uploaded trajectory in use (status shows its name).
-    uploaded: Option<requests::Upload>,
     /// The outcome of the newest update the control thread handed back, by its number.
     update_outcome: Option<(u64, Result<(), UpdateRefusal>)>,
 }
@@ -238,7 +247,6 @@ impl Daemon {
             started: Instant::now(),
             last_reload: None,
             config_sha256: sha256,
-            uploaded: None,
             update_outcome: None,
         })
     }

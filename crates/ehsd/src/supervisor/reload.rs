@@ -69,7 +69,7 @@ impl Daemon {
             if let Some(t) = t {
                 joint.trajectory = t;
                 if view.reference != joint.view.reference {
-                    self.uploaded = None;
+                    joint.uploaded = None;
                 }
             }
             joint.view = view;
@@ -136,7 +136,7 @@ impl Daemon {
         // same: a trajectory is never left running outside the band it must keep.
         let mut trajectory = None;
         if new.reference != old.reference || update.safety.is_some() {
-            let t = match &self.uploaded {
+            let t = match &run.uploaded {
                 Some(upload) if new.reference == old.reference => upload
                     .build(new)
                     .with_context(|| format!("the uploaded trajectory '{}'", upload.name))?,

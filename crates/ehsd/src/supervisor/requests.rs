@@ -64,18 +64,18 @@ impl Daemon {
             }
             Request::Start { trajectory } => {
                 if let Some(name) = trajectory
-                    && let Err(e) = self.select_trajectory(&name)
+                    && let Err(e) = self.select_trajectory(&name, None)
                 {
                     return Response::error(format!("{e:#}"));
                 }
                 done(self.command(Command::Start), "running")
             }
-            Request::Trajectory { name } => {
-                let r = self.select_trajectory(&name);
+            Request::Trajectory { name, joint } => {
+                let r = self.select_trajectory(&name, joint.as_deref());
                 done(r, "trajectory selected for the next start")
             }
-            Request::UploadTrajectory { name, csv } => {
-                let r = self.upload_trajectory(&name, &csv);
+            Request::UploadTrajectory { name, csv, joint } => {
+                let r = self.upload_trajectory(&name, &csv, joint.as_deref());
                 done(r, "trajectory uploaded: selected for the next start")
             }
             Request::Telemetry { .. } => Response::error("telemetry is streamed by the server"),
@@ -96,67 +96,92 @@ impl Daemon {
         Ok(())
     }
 
-    /// Selects the built-in trajectory `name` for the next start, on every joint (each
-    /// within its own `[limits]`, at its own `phase_offset`). A file name is refused: the
-    /// daemon opens no file a client names (uploads carry the samples).
-    fn select_trajectory(&mut self, name: &str) -> Result<()> {
+    /// The joints a trajectory request is for: `joint`'s index, or every joint's if
+    /// none is named (`every`), else refused with the joints' names.
+    fn joints_for(&self, joint: Option<&str>, every: bool) -> Result<Vec<usize>> {
+        let names = || {
+            self.joints
+                .iter()
+                .map(JointRun::name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        match joint {
+            Some(name) => match self.joints.iter().position(|j| j.name() == name) {
+                Some(i) => Ok(vec![i]),
+                None => bail!("no joint '{name}' (joints: {})", names()),
+            },
+            None if every || self.joints.len() == 1 => Ok((0..self.joints.len()).collect()),
+            None => bail!(
+                "an uploaded trajectory is one joint's path and ehsd drives {} joints ({}): \
+                 give --joint NAME",
+                self.joints.len(),
+                names()
+            ),
+        }
+    }
+
+    /// Selects the built-in trajectory `name` for the next start, on `joint` or, if none
+    /// is named, on every joint (each within its own `[limits]`, at its own
+    /// `phase_offset`). A file name is refused: the daemon opens no file a client names
+    /// (uploads carry the samples).
+    fn select_trajectory(&mut self, name: &str, joint: Option<&str>) -> Result<()> {
         self.may_change_trajectory()?;
+        let chosen = self.joints_for(joint, true)?;
         let spec: TrajectorySpec = name
             .parse()
             .with_context(|| format!("trajectory '{name}'"))?;
         if let TrajectorySpec::Csv(_) = spec {
             bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
         }
-        let mut views = Vec::new();
-        for joint in &self.joints {
+        let mut built = Vec::new();
+        for &i in &chosen {
+            let joint = &self.joints[i];
             let mut view = joint.view.clone();
             view.reference.trajectory = spec.clone();
             let t =
                 build_trajectory(&view).with_context(|| format!("joint \"{}\"", joint.name()))?;
-            views.push((view, t));
+            built.push((i, view, t));
         }
-        self.use_trajectories(views.iter().map(|(_, t)| t.clone()).collect())?;
-        for (joint, (view, _)) in self.joints.iter_mut().zip(views) {
-            joint.view = view;
+        self.use_trajectories(built.iter().map(|(i, _, t)| (*i, t.clone())).collect())?;
+        for (i, view, _) in built {
+            self.joints[i].view = view;
+            self.joints[i].uploaded = None;
         }
-        self.config.reference.trajectory = spec;
-        self.uploaded = None;
+        if joint.is_none() {
+            self.config.reference.trajectory = spec;
+        }
         Ok(())
     }
 
-    /// Selects the trajectory through the uploaded CSV text `csv` for the next start,
-    /// with the checks of a configured CSV file (`[limits]`, the `csv_*` keys). With
-    /// several joints it is refused, naming them: an upload is one joint's path.
-    fn upload_trajectory(&mut self, name: &str, csv: &str) -> Result<()> {
+    /// Selects the trajectory through the uploaded CSV text `csv` for the next start of
+    /// `joint` (needed with several joints), with the checks of a configured CSV file
+    /// (its `[limits]`, the `csv_*` keys).
+    fn upload_trajectory(&mut self, name: &str, csv: &str, joint: Option<&str>) -> Result<()> {
         self.may_change_trajectory()?;
-        if self.joints.len() > 1 {
-            let names: Vec<&str> = self.joints.iter().map(JointRun::name).collect();
-            bail!(
-                "an uploaded trajectory is one joint's path, and this daemon drives {} joints \
-                 ({}): uploads to one joint are not supported yet",
-                names.len(),
-                names.join(", ")
-            );
-        }
+        let i = self.joints_for(joint, false)?[0];
         let upload = Upload {
             name: name.to_owned(),
             csv: csv.to_owned(),
         };
-        let t = upload.build(&self.joints[0].view)?;
-        self.use_trajectories(vec![t])?;
-        self.uploaded = Some(upload);
+        let t = upload.build(&self.joints[i].view)?;
+        self.use_trajectories(vec![(i, t)])?;
+        self.joints[i].uploaded = Some(upload);
         Ok(())
     }
 
-    /// Hands each joint its trajectory of `trajectories` (in order) for the next start
-    /// (with its configured blend), all at once.
-    fn use_trajectories(&mut self, trajectories: Vec<SharedTrajectory>) -> Result<()> {
+    /// Hands each joint of `trajectories` (by index) its trajectory for the next start
+    /// (with its configured blend), all at once; the other joints keep theirs.
+    fn use_trajectories(&mut self, trajectories: Vec<(usize, SharedTrajectory)>) -> Result<()> {
         let joints = self
             .joints
             .iter()
-            .zip(&trajectories)
-            .map(|(joint, t)| JointUpdate {
-                trajectory: Some((t.clone(), joint.view.reference.blend_s)),
+            .enumerate()
+            .map(|(i, joint)| JointUpdate {
+                trajectory: trajectories
+                    .iter()
+                    .find(|(j, _)| *j == i)
+                    .map(|(_, t)| (t.clone(), joint.view.reference.blend_s)),
                 ..JointUpdate::default()
             })
             .collect();
@@ -164,8 +189,8 @@ impl Daemon {
             joints,
             ..Update::default()
         })?;
-        for (joint, t) in self.joints.iter_mut().zip(trajectories) {
-            joint.trajectory = t;
+        for (i, t) in trajectories {
+            self.joints[i].trajectory = t;
         }
         Ok(())
     }

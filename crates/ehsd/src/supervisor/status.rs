@@ -70,10 +70,7 @@ impl Daemon {
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
             overruns: r.overruns,
-            trajectory: self.uploaded.as_ref().map_or_else(
-                || self.config.reference.trajectory.to_string(),
-                |u| u.name.clone(),
-            ),
+            trajectory: self.joints[0].trajectory_name(),
             config_path: self.options.config_path.display().to_string(),
             last_reload: self.last_reload.clone(),
             wakeup_latency_us: self.rings.samples.latency(),
@@ -97,6 +94,7 @@ impl Daemon {
                     let r = &j.record.last;
                     JointStatus {
                         name: j.name().to_owned(),
+                        trajectory: j.trajectory_name(),
                         state: r.state,
                         fault: fault_info(r),
                         theta_deg: r.theta_meas_rad.to_degrees(),

@@ -115,9 +115,10 @@ fn joint(j: &JointStatus) -> String {
         .as_ref()
         .map_or_else(String::new, |f| format!(" ({})", fault(f)));
     format!(
-        "{} {}{fault}  angle {}  reference {}  error {}  current {}",
+        "{} {}{fault}  trajectory {}  angle {}  reference {}  error {}  current {}",
         j.name,
         j.state.name(),
+        j.trajectory,
         measure(j.theta_deg, 2, "deg"),
         measure(j.ref_deg, 2, "deg"),
         measure(j.error_deg, 4, "deg"),

@@ -144,8 +144,13 @@ fn plan(command: &Request) -> Result<Vec<Request>, String> {
     Ok(match command {
         Request::Start {
             trajectory: Some(file),
-        } if is_csv_path(file) => vec![upload::request(file)?, Request::Start { trajectory: None }],
-        Request::Trajectory { name } if is_csv_path(name) => vec![upload::request(name)?],
+        } if is_csv_path(file) => vec![
+            upload::request(file, None)?,
+            Request::Start { trajectory: None },
+        ],
+        Request::Trajectory { name, joint } if is_csv_path(name) => {
+            vec![upload::request(name, joint.clone())?]
+        }
         other => vec![other.clone()],
     })
 }
@@ -233,10 +238,15 @@ mod tests {
         .unwrap();
         assert!(matches!(&start[0], Request::UploadTrajectory { name, .. } if *name == file));
         assert_eq!(start[1], Request::Start { trajectory: None });
-        let select = plan(&Request::Trajectory { name: file }).unwrap();
+        let select = plan(&Request::Trajectory {
+            name: file,
+            joint: None,
+        })
+        .unwrap();
         assert!(matches!(select[..], [Request::UploadTrajectory { .. }]));
         let gait = Request::Trajectory {
             name: "gait".into(),
+            joint: None,
         };
         assert_eq!(plan(&gait).unwrap(), [gait]);
     }

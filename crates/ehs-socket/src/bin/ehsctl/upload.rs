@@ -11,7 +11,7 @@ use crate::printable::printable;
 
 /// The upload of the CSV file at `path`: a regular file of at most
 /// [`MAX_UPLOAD_BYTES`], UTF-8, whose request fits that limit too.
-pub fn request(path: &str) -> Result<Request, String> {
+pub fn request(path: &str, joint: Option<String>) -> Result<Request, String> {
     let shown = printable(path).into_owned();
     let absolute = std::path::absolute(path).map_err(|e| format!("{shown}: {e}"))?;
     // Nonblocking, so that a FIFO cannot hang the open; reads of a file are unaffected.
@@ -43,6 +43,7 @@ pub fn request(path: &str) -> Result<Request, String> {
     let request = Request::UploadTrajectory {
         name: printable(&absolute.to_string_lossy()).into_owned(),
         csv,
+        joint,
     };
     let line = serde_json::to_vec(&request).map_err(|e| e.to_string())?;
     // With its schema_version the line is a few bytes longer still.
@@ -69,7 +70,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("walk.csv");
         std::fs::write(&path, "time_s,angle_rad\n0,0\n1,0.1\n").unwrap();
-        let Request::UploadTrajectory { name, csv } = request(path.to_str().unwrap()).unwrap()
+        let Request::UploadTrajectory { name, csv, .. } =
+            request(path.to_str().unwrap(), None).unwrap()
         else {
             panic!("not an upload");
         };
@@ -82,13 +84,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let fifo = dir.path().join("fifo.csv");
         nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::S_IRWXU).unwrap();
-        let err = request(fifo.to_str().unwrap()).unwrap_err();
+        let err = request(fifo.to_str().unwrap(), None).unwrap_err();
         assert!(err.ends_with("is not a regular file"), "{err}");
 
         let big = dir.path().join("big.csv");
         std::fs::write(&big, vec![b'0'; MAX_UPLOAD_BYTES + 1]).unwrap();
         assert!(
-            request(big.to_str().unwrap())
+            request(big.to_str().unwrap(), None)
                 .unwrap_err()
                 .contains("over the 1048576")
         );
@@ -96,12 +98,12 @@ mod tests {
         let binary = dir.path().join("bin.csv");
         std::fs::write(&binary, b"\xff\xfe").unwrap();
         assert!(
-            request(binary.to_str().unwrap())
+            request(binary.to_str().unwrap(), None)
                 .unwrap_err()
                 .ends_with("is not UTF-8 text")
         );
 
-        let err = request("/nonexistent/walk.csv").unwrap_err();
+        let err = request("/nonexistent/walk.csv", None).unwrap_err();
         assert_eq!(
             err,
             "cannot open the trajectory file /nonexistent/walk.csv: No such file or directory"
