@@ -74,6 +74,23 @@ fn a_datagram_is_one_flat_object_of_numbers_with_the_timestamp() {
 }
 
 #[test]
+fn several_joints_share_a_datagram_with_their_keys_prefixed() {
+    let joint = |angle_rad: f64| serde_json::json!({"angle_rad": angle_rad, "timestamp": 9.0});
+    let mut buf = Vec::new();
+    datagram_into(
+        &mut buf,
+        0.5,
+        &[("left", joint(0.1)), ("right", joint(-0.2))],
+    )
+    .unwrap();
+    let v: Value = serde_json::from_slice(&buf).unwrap();
+    assert_eq!(
+        v,
+        serde_json::json!({"timestamp": 0.5, "left.angle_rad": 0.1, "right.angle_rad": -0.2})
+    );
+}
+
+#[test]
 fn bad_targets_and_rates_are_errors() {
     for target in [
         "",

@@ -62,3 +62,27 @@ fn every_curve_of_the_layouts_is_a_telemetry_field() {
     let expected: Vec<String> = live.iter().map(|c| format!("/telemetry{c}")).collect();
     assert_eq!(mcap, expected);
 }
+
+const LIVE_BILATERAL: &str = include_str!("../../../docs/plotjuggler/ehsd-live-bilateral.xml");
+const MCAP_BILATERAL: &str = include_str!("../../../docs/plotjuggler/ehsd-mcap-bilateral.xml");
+
+#[test]
+fn the_bilateral_layouts_plot_every_one_joint_curve_of_each_joint() {
+    // config/sim-bilateral.toml's joints; the stream prefixes each joint's keys with its
+    // name, the recording has a channel per joint (docs/joints.md).
+    let one = curves(LIVE);
+    let per_joint = |f: &dyn Fn(&str, &str) -> String| -> Vec<String> {
+        ["left", "right"]
+            .iter()
+            .flat_map(|j| one.iter().map(move |c| f(j, &c[1..])))
+            .collect()
+    };
+    assert_eq!(
+        curves(LIVE_BILATERAL),
+        per_joint(&|j, c| format!("/{j}.{c}"))
+    );
+    assert_eq!(
+        curves(MCAP_BILATERAL),
+        per_joint(&|j, c| format!("/joint/{j}/telemetry/{c}"))
+    );
+}
