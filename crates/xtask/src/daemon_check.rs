@@ -11,7 +11,10 @@
 //! scheduled check against cyclictest's wake-up latency (p99 at most 1.2x plus the
 //! daemon's exec p99). It fails if one fails. It is a measurement, not a test: timing on
 //! a shared machine varies run to run. With `--sinks` the daemon's run has the MCAP
-//! recording and the live UDP stream on (`daemon_sinks.rs`).
+//! recording and the live UDP stream on (`daemon_sinks.rs`). With `--joints 2` the
+//! daemon drives both hips of `config/sim-bilateral.toml` in its one loop: each joint's
+//! RMS error is compared with the offline simulation's, and the command skew (first to
+//! last joint's send) is checked (p99 at most 50 µs).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -24,9 +27,13 @@ use crate::{Workspace, host};
 /// Options of `cargo xtask daemon-check`.
 #[derive(Debug, clap::Args)]
 pub struct Options {
-    /// The daemon configuration (a `sim` backend).
-    #[arg(long, default_value = "config/sim.toml")]
-    config: PathBuf,
+    /// The daemon configuration (a `sim` backend; default `config/sim.toml`, with
+    /// `--joints 2` `config/sim-bilateral.toml`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Joints the daemon drives: 1, or 2 (both hips in one loop).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    joints: u8,
     /// Seconds of each run.
     #[arg(long, default_value_t = 10)]
     duration: u32,
@@ -112,7 +119,15 @@ fn number(v: &serde_json::Value, what: &str) -> anyhow::Result<f64> {
 /// Runs the check.
 pub fn run(workspace: &Workspace, options: &Options) -> anyhow::Result<()> {
     host::ensure_tools(&[("cyclictest", "rt-tests")])?;
-    let config = workspace.root.join(&options.config);
+    let config = workspace
+        .root
+        .join(options.config.clone().unwrap_or_else(|| {
+            PathBuf::from(if options.joints == 2 {
+                "config/sim-bilateral.toml"
+            } else {
+                "config/sim.toml"
+            })
+        }));
     let out = workspace.root.join(&options.out);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     build(workspace)?;
@@ -242,6 +257,14 @@ fn daemon(
             summary["schema_version"]
         );
     }
+    let joints = summary["joints"].as_array().map_or(0, Vec::len);
+    if joints != usize::from(options.joints) {
+        bail!(
+            "{} drives {joints} joints, --joints asks for {}",
+            config.display(),
+            options.joints
+        );
+    }
     Ok(summary)
 }
 
@@ -319,7 +342,8 @@ fn daemon_checks(
     let overruns = number(&summary["overruns"], "overruns")?;
     let p99 = number(&summary["wakeup_latency_us"]["p99"], "wake-up p99")?;
     let max = number(&summary["wakeup_latency_us"]["max"], "wake-up max")?;
-    Ok(vec![
+    let mut checks = joint_checks(summary, offline_rmse)?;
+    checks.extend([
         (
             "rmse vs offline",
             format!(
@@ -348,7 +372,43 @@ fn daemon_checks(
             ),
             p99 <= 1.2 * cyclic.p99,
         ),
-    ])
+    ]);
+    Ok(checks)
+}
+
+/// With several joints: each joint's RMS error against the offline simulation's, and
+/// the command skew (p99 at most 50 µs).
+fn joint_checks(summary: &serde_json::Value, offline_rmse: f64) -> anyhow::Result<Vec<Check>> {
+    let joints = summary["joints"].as_array().cloned().unwrap_or_default();
+    if joints.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let mut checks = Vec::new();
+    for joint in &joints {
+        let name = joint["name"].as_str().unwrap_or("?");
+        let rmse = number(&joint["rmse_deg"], &format!("joint {name}'s rmse_deg"))?;
+        checks.push((
+            "rmse of a joint",
+            format!(
+                "{name}: {rmse:.4} deg vs {offline_rmse:.4} deg ({:.2}x, <= 1.5x)",
+                rmse / offline_rmse
+            ),
+            rmse <= 1.5 * offline_rmse,
+        ));
+    }
+    let skew = &summary["command_skew_us"];
+    let p99 = number(&skew["p99"], "command skew p99")?;
+    checks.push((
+        "command skew",
+        format!(
+            "p50 {:.1} / p99 {p99:.1} / max {:.1} us from the first joint's send to the last \
+             (p99 <= 50 us)",
+            number(&skew["p50"], "command skew p50")?,
+            number(&skew["max"], "command skew max")?
+        ),
+        p99 <= 50.0,
+    ));
+    Ok(checks)
 }
 
 /// One e-stop path: the part of the reaction beyond the loop's scheduled check is its
