@@ -136,6 +136,7 @@ fn a_stuck_valve_on_one_hip_stops_both_in_the_same_period() {
         .count();
     assert_eq!(energised, 0, "both valves at zero within the ramp");
     assert!(log.contains("joint=\"right\""), "{log}");
+    assert!(log.contains(": joint \"left\" stopped"), "E502 names the faulted joint: {log}");
     // One black box for the stop, with both joints' rows.
     let boxes: Vec<_> = std::fs::read_dir(dir.path().join("blackbox"))
         .unwrap()

@@ -131,6 +131,8 @@ pub struct Daemon {
     socket: SocketThread,
     /// Every joint, in configuration order (the records' `joint` index).
     joints: Vec<JointRun>,
+    /// Their names, in the same order.
+    names: Vec<String>,
     seq: u64,
     sinks: Sinks,
     degraded: bool,
@@ -236,6 +238,7 @@ impl Daemon {
             rings,
             control: Some(control),
             socket,
+            names: joints.iter().map(|j| j.name().to_owned()).collect(),
             joints,
             seq: 0,
             sinks,
@@ -346,7 +349,7 @@ impl Daemon {
             let Some(joint) = self.joints.get_mut(usize::from(r.joint)) else {
                 continue;
             };
-            joint.record.add(&r, &joint.view);
+            joint.record.add(&r, &joint.view, &self.names);
             self.sinks.take(&r, &joint.view);
         }
     }

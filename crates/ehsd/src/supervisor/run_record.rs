@@ -30,7 +30,7 @@ pub struct RunRecord {
 impl RunRecord {
     /// Takes one record: state changes (logged), the dead-time warnings, the divergence
     /// peak and the tracking error.
-    pub fn add(&mut self, r: &CycleRecord, config: &Config) {
+    pub fn add(&mut self, r: &CycleRecord, config: &Config, joints: &[String]) {
         self.watch_dead_time(r, config);
         if matches!(r.state, StateCode::Running | StateCode::Holding)
             && r.divergence_rad.is_finite()
@@ -46,7 +46,7 @@ impl RunRecord {
                     code = r.fault_code,
                     state = r.state.name(),
                     "{}",
-                    fault_line(r)
+                    fault_line(r, joints)
                 );
                 self.faults.push(FaultEntry {
                     joint: joint.to_owned(),
@@ -126,8 +126,9 @@ impl RunRecord {
 }
 
 /// `E204 <reason> [value 1.51]: supply pressure 1.510 of the model's`: code, reason,
-/// the value that tripped it, and for an implausible estimate which one.
-pub(super) fn fault_line(r: &CycleRecord) -> String {
+/// the value that tripped it, for an implausible estimate which one, and for another
+/// joint's stop that joint's name (of `joints`, the names in configuration order).
+pub(super) fn fault_line(r: &CycleRecord, joints: &[String]) -> String {
     let kind = FaultKind::from_code(r.fault_code);
     let mut line = format!(
         "E{} {}",
@@ -142,5 +143,17 @@ pub(super) fn fault_line(r: &CycleRecord) -> String {
     {
         line.push_str(&format!(": {i}"));
     }
+    if kind.is_some_and(FaultKind::is_other_joint)
+        && let Some(name) = joint_at(joints, r.fault_value)
+    {
+        line.push_str(&format!(": joint \"{name}\" stopped"));
+    }
     line
+}
+
+/// The name at the index `value` (a fault's value) of `joints`.
+fn joint_at(joints: &[String], value: f64) -> Option<&str> {
+    let index = (value.is_finite() && value >= 0.0).then_some(value)?;
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // checked above
+    joints.get(index as usize).map(String::as_str)
 }

@@ -27,6 +27,8 @@ pub struct Recording {
     config_path: String,
     recorder: Option<Recorder<BufWriter<File>>>,
     channels: RunChannels,
+    /// The joints' names, in configuration order.
+    names: Vec<String>,
     /// With several joints, each joint's name and telemetry channel; empty for one.
     joints: Vec<(String, Channel<Telemetry>)>,
     /// Each joint's newest state and fault code, for its events.
@@ -65,7 +67,7 @@ impl Recording {
         let names = super::joint_names(config);
         let mut joints = Vec::new();
         if names.len() > 1 {
-            for name in names {
+            for name in names.clone() {
                 let channel = r
                     .channel(&format!("/joint/{name}/telemetry"))
                     .with_context(context)?;
@@ -77,6 +79,7 @@ impl Recording {
             config_path: config_name,
             recorder: Some(r),
             channels,
+            names,
             joints,
             states: [None; MAX_JOINTS],
             last: None,
@@ -145,7 +148,7 @@ impl Sink for Recording {
                 self.event_of(
                     *record,
                     EventKind::Fault,
-                    format!("{name}{}", fault_line(record)),
+                    format!("{name}{}", fault_line(record, &self.names)),
                 )?;
             } else {
                 let text = format!("{name}state {}", record.state);
