@@ -18,8 +18,8 @@ pub const LOAD_WARNING: f64 = 0.50;
 /// needs room for retransmissions, e-stops and emergency frames, which are not counted.
 pub const LOAD_MAX: f64 = 0.80;
 
-/// The cyclic traffic of the joints on one interface.
-#[derive(Clone, Debug, PartialEq)]
+/// The cyclic traffic of the joints on one interface (as `ehsctl status` reports it).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BusLoad {
     /// The SocketCAN interface.
     pub interface: String,

@@ -10,6 +10,9 @@ pub use ehs_telemetry::TelemetryLine;
 /// A latched fault as reported by `status`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FaultInfo {
+    /// The joint it latched on (its name; empty from a daemon before schema 4).
+    #[serde(default)]
+    pub joint: String,
     /// The stable fault code, e.g. 302 (shown as `E302`).
     pub code: u16,
     /// The fault kind's name, e.g. `VelocityLimit`.
@@ -90,6 +93,9 @@ pub struct Status {
     /// estimates are the first joint's; `state` and `fault` the most severe joint's).
     #[serde(default)]
     pub joints: Vec<JointStatus>,
+    /// Each CAN interface's worst-case load by the joints on it (docs/joints.md).
+    #[serde(default)]
+    pub buses: Vec<ehs_config::BusLoad>,
 }
 
 /// One joint in a status response (NaN, JSON `null`, where not measured yet).

@@ -136,7 +136,10 @@ fn a_stuck_valve_on_one_hip_stops_both_in_the_same_period() {
         .count();
     assert_eq!(energised, 0, "both valves at zero within the ramp");
     assert!(log.contains("joint=\"right\""), "{log}");
-    assert!(log.contains(": joint \"left\" stopped"), "E502 names the faulted joint: {log}");
+    assert!(
+        log.contains(": joint \"left\" stopped"),
+        "E502 names the faulted joint: {log}"
+    );
     // One black box for the stop, with both joints' rows.
     let boxes: Vec<_> = std::fs::read_dir(dir.path().join("blackbox"))
         .unwrap()
@@ -189,6 +192,10 @@ fn an_upload_is_one_joints_path_and_names_its_joint() {
         .map(|j| (j.name.as_str(), j.trajectory.as_str()))
         .collect();
     assert_eq!(trajectories, [("left", "gait"), ("right", "swing.csv")]);
+    // The bus load of the two joints on their one bus, as the start-up log gave it.
+    assert_eq!(status.buses.len(), 1, "{:?}", status.buses);
+    assert_eq!(status.buses[0].joints, ["left", "right"]);
+    assert!((status.buses[0].load - 4200.0 * 135.0 / 1e6).abs() < 1e-9);
     // A built-in trajectory without a joint is every joint's.
     daemon.ok(Request::Trajectory {
         name: "sine".into(),

@@ -48,11 +48,13 @@ fn status(fault: Option<FaultInfo>) -> Status {
         limits: Some(ehs_safety::LimitsParams::default()),
         config_sha256: "0123abcd".into(),
         joints: Vec::new(),
+        buses: Vec::new(),
     }
 }
 
 fn velocity_fault(value: Option<f64>) -> FaultInfo {
     FaultInfo {
+        joint: "hip".into(),
         code: 302,
         kind: "VelocityLimit".into(),
         category: 1,

@@ -151,11 +151,13 @@ pub fn status() -> Status {
         limits: None,
         config_sha256: String::new(),
         joints: Vec::new(),
+        buses: Vec::new(),
     }
 }
 
 pub fn velocity_fault() -> FaultInfo {
     FaultInfo {
+        joint: "hip".into(),
         code: 302,
         kind: "VelocityLimit".into(),
         category: 1,

@@ -65,7 +65,12 @@ impl Daemon {
         let r = self.last();
         Status {
             state: self.worst().state,
-            fault: fault_info(self.worst()),
+            fault: fault_info(
+                self.worst(),
+                self.names
+                    .get(usize::from(self.worst().joint))
+                    .map_or("", String::as_str),
+            ),
             degraded: self.degraded,
             uptime_s: self.started.elapsed().as_secs_f64(),
             cycles: r.cycle,
@@ -96,7 +101,7 @@ impl Daemon {
                         name: j.name().to_owned(),
                         trajectory: j.trajectory_name(),
                         state: r.state,
-                        fault: fault_info(r),
+                        fault: fault_info(r, j.name()),
                         theta_deg: r.theta_meas_rad.to_degrees(),
                         ref_deg: r.ref_rad.to_degrees(),
                         error_deg: (r.theta_meas_rad - r.ref_rad).to_degrees(),
@@ -105,14 +110,17 @@ impl Daemon {
                     }
                 })
                 .collect(),
+            buses: self.config.bus_loads(),
         }
     }
 }
 
-/// The latched fault of `r`, with the value that tripped it.
-fn fault_info(r: &CycleRecord) -> Option<FaultInfo> {
+/// The latched fault of `r` (a record of the joint `joint`), with the value that tripped
+/// it.
+fn fault_info(r: &CycleRecord, joint: &str) -> Option<FaultInfo> {
     let kind = FaultKind::from_code(r.fault_code)?;
     Some(FaultInfo {
+        joint: joint.to_owned(),
         code: kind.code(),
         kind: format!("{kind:?}"),
         category: match kind.category() {

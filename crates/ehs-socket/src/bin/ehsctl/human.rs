@@ -93,9 +93,11 @@ pub fn status(s: &Status) -> String {
         .iter()
         .filter(|_| several)
         .map(|j| ("joint", joint(j)));
+    let bus_rows = s.buses.iter().map(|b| ("bus", b.describe()));
     let rows = rows
         .into_iter()
         .chain(joint_rows)
+        .chain(bus_rows)
         .chain(estimate_rows(&s.estimates))
         .chain([("warnings", warnings(&s.warnings))]);
     let rows: Vec<(&str, String)> = rows.collect();
@@ -236,6 +238,7 @@ mod tests {
         Status {
             state: ehs_telemetry::StateCode::Faulted,
             fault: Some(FaultInfo {
+                joint: "hip".into(),
                 code: 302,
                 kind: "VelocityLimit".into(),
                 category: 1,
@@ -274,6 +277,7 @@ mod tests {
             limits: Some(ehs_safety::LimitsParams::default()),
             config_sha256: "ab12".into(),
             joints: Vec::new(),
+            buses: Vec::new(),
         }
     }
 
