@@ -244,12 +244,15 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
         .local_addr()
         .unwrap()
         .port();
-    // Three older recordings of 600 kB of this daemon's (on its list, as its earlier runs
-    // left them); the cap is 1 MB. Older still, a user's files: one named like a recording.
+    // Three older recordings of 3 MB of this daemon's (on its list, as its earlier runs
+    // left them); the cap is 5 MB: the two oldest go, and this run's files (its CSV and
+    // its recording) have 2 MB, more than the longest wait for the arming can fill (the
+    // cycles before the trajectory starts depend on the machine's speed). Older still, a
+    // user's files: one named like a recording.
     let recordings = dir.path().join("rec");
     std::fs::create_dir_all(&recordings).unwrap();
     let aged = |path: &Path, age_s: u64| {
-        std::fs::write(path, vec![0u8; 600_000]).unwrap();
+        std::fs::write(path, vec![0u8; 3_000_000]).unwrap();
         std::fs::File::options()
             .write(true)
             .open(path)
@@ -283,7 +286,7 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
     let cfg = config(
         dir.path(),
         &format!(
-            "mcap_path = \"{}\"\nstream_udp = \"127.0.0.1:{port}\"\ndisk_cap_mb = 1",
+            "mcap_path = \"{}\"\nstream_udp = \"127.0.0.1:{port}\"\ndisk_cap_mb = 5",
             template.display()
         ),
     );
@@ -295,7 +298,7 @@ fn nobody_listening_and_the_disk_cap_never_end_the_run() {
         "{s}"
     );
     assert_eq!(log.matches("live stream: send failed").count(), 1, "{log}");
-    // 1.8 MB of old recordings: the two oldest go at start-up; this run's stays.
+    // 9 MB of old recordings: the two oldest go at start-up; this run's stays.
     assert!(
         !old[0].exists() && !old[1].exists() && old[2].exists(),
         "{log}"
