@@ -1,5 +1,6 @@
-//! The node's own step loop on a bus (`ehs-node --iface`), and what every loop that
-//! steps the node shares: one step with its record and trace ([`step_traced`]).
+//! The nodes' own step loop on their buses (`ehs-node --iface`, one or several node ids
+//! in one loop, [`run_nodes`]), and what every loop that steps a node shares: one step
+//! with its record and trace ([`step_traced`]).
 //!
 //! The loop runs on `ehs_rt::PeriodicTimer`, one node step per deadline. After a late
 //! wake-up the timer has skipped the deadlines that passed: the node integrates the
@@ -90,24 +91,39 @@ pub fn step_traced<B: CanBus>(
     }
 }
 
-/// Runs the node on its bus, one step per deadline of `timer` (whose period must be the
-/// node's step), until `until`; after a late wake-up the missed steps are coasted over.
-/// A step's time is the clock's reading at its wake-up: the node's deadman and the
-/// controller's heartbeat run on the node's own clock. Returns the timer's counters
-/// (missed deadlines are the steps coasted over).
-pub fn run_node<B: CanBus, C: Clock>(
-    node: &mut JointNode,
-    link: &mut JointNodeLink<RecordingBus<B>>,
+/// One node of a loop: the node, its link on its own bus, and its trace.
+pub struct Served<B: CanBus> {
+    /// The node (plant, deadman, faults).
+    pub node: JointNode,
+    /// Its link, on its own bus (opened with its node id's receive IDs).
+    pub link: JointNodeLink<RecordingBus<B>>,
+    /// Where its trace rows go.
+    pub trace: TraceSink,
+}
+
+/// Runs every node of `nodes` on its bus, all on one step per deadline of `timer`
+/// (whose period must be the nodes' step), until `until` counts that many steps; after a
+/// late wake-up the missed steps are coasted over by every node. A step's time is the
+/// clock's reading at its wake-up, the same for every node: each node's deadman and the
+/// controller's heartbeat run on the node's own clock. One node is a slice of one.
+/// Returns the timer's counters (missed deadlines are the steps coasted over).
+/// Allocation-free.
+pub fn run_nodes<B: CanBus, C: Clock>(
+    nodes: &mut [Served<B>],
     timer: &mut PeriodicTimer<C>,
     until: Until<'_>,
-    trace: &mut TraceSink,
 ) -> Result<CycleCounters, Errno> {
     let mut stats = CycleStats::new(u32::MAX);
-    while !until.reached(node.stats().steps) {
+    let mut steps = 0u64;
+    while !until.reached(steps) {
         let wake = timer.wait()?;
         stats.record(&wake);
-        node.coast(u64::from(wake.missed_periods));
-        step_traced(node, link, Duration::from_nanos(wake.woke_ns), trace);
+        let now = Duration::from_nanos(wake.woke_ns);
+        for served in nodes.iter_mut() {
+            served.node.coast(u64::from(wake.missed_periods));
+            step_traced(&mut served.node, &mut served.link, now, &mut served.trace);
+        }
+        steps += 1 + u64::from(wake.missed_periods);
     }
     Ok(stats.counters())
 }

@@ -352,3 +352,66 @@ fn usage_and_config_errors_are_one_clear_line() {
     ]);
     assert_clear_error(&missing, &["/nonexistent/ehsd.toml: cannot read"]);
 }
+
+#[test]
+fn node_id_errors_are_one_clear_line() {
+    let iface = ["--iface", "vcan0", "--duration", "0.1"];
+    let with = |more: &[&str]| plant(&[&iface[..], more].concat());
+    for bad in ["0", "5"] {
+        assert_clear_error(
+            &with(&["--node-id", "1", "--node-id", bad]),
+            &[&format!("--node-id {bad}: a node id is 1..=4")],
+        );
+    }
+    assert_clear_error(
+        &with(&["--node-id", "2", "--node-id", "1", "--node-id", "2"]),
+        &["--node-id 2 is given twice"],
+    );
+    assert_clear_error(
+        &with(&["--node-id", "1", "--node-id", "2", "--fault-node", "3"]),
+        &["--fault-node 3 is not a node id served (--node-id: 1, 2)"],
+    );
+    // Without --node-id the node id is 1.
+    assert_clear_error(
+        &with(&["--fault-node", "2", "--stuck-valve-after", "1"]),
+        &["--fault-node 2 is not a node id served (--node-id: 1)"],
+    );
+    assert_clear_error(
+        &plant(&["--bus", "memory", "--duration", "1", "--node-id", "1"]),
+        &["--node-id is for --iface: --bus memory runs one joint"],
+    );
+    // The fault flags are checked on the node they are injected into.
+    assert_clear_error(
+        &with(&["--node-id", "2", "--fault-node", "2", "--jitter-us", "1000"]),
+        &["--jitter-us: must be at most the sensor period less one node step"],
+    );
+}
+
+#[test]
+fn several_node_ids_of_a_joints_config_get_as_far_as_the_interface() {
+    // Two joints, the second with its own plant: both nodes are built (their settings
+    // checked) before the interface is opened, which names itself in its error.
+    let config = tmp("two-joints.toml");
+    std::fs::write(
+        &config,
+        "[[joint]]\nname = \"left\"\nnode_id = 1\n\n[[joint]]\nname = \"right\"\nnode_id = 2\n\n\
+         [joint.plant]\nJ = 0.2\n",
+    )
+    .expect("write");
+    let config = config.to_str().expect("utf-8");
+    let out = plant(&[
+        "--iface",
+        "nosuchcan7",
+        "--config",
+        config,
+        "--node-id",
+        "1",
+        "--node-id",
+        "2",
+        "--fault-node",
+        "1",
+        "--stuck-valve-after",
+        "1",
+    ]);
+    assert_clear_error(&out, &["nosuchcan7"]);
+}

@@ -13,7 +13,7 @@ use ehs_link::{ControllerLink, JointNodeLink};
 use ehs_model::PlantParams;
 use ehs_node::node::{JointNode, NodeOptions, STEP};
 use ehs_node::record::RecordingBus;
-use ehs_node::run::{TraceRow, TraceSink, Until, run_node};
+use ehs_node::run::{Served, TraceRow, TraceSink, Until, run_nodes};
 use ehs_protocol::{FaultCode, Message, NodeState, ProtocolConfig, Stream, ValveMode, decode};
 use ehs_rt::PeriodicTimer;
 
@@ -118,19 +118,21 @@ fn the_deadman_acts_on_the_nodes_own_clock_at_the_first_step_after_a_stall() {
 
 #[test]
 fn the_step_loop_skips_missed_deadlines_and_never_bursts() {
-    let (mut node, mut link, mut controller) = node(&PlantParams::default());
+    let (node, link, mut controller) = node(&PlantParams::default());
     // A stall of 1.25 ms (twelve and a half steps, more than a sensor period) at every
     // 7th sleep.
     let clock = StallingClock::new(7, 1_250_000);
     let mut timer = PeriodicTimer::with_clock(&clock, 100_000).expect("timer");
     let (rows_tx, mut rows) = rtrb::RingBuffer::<TraceRow>::new(1 << 12);
-    let mut trace = TraceSink::new(Some(rows_tx));
+    let trace = TraceSink::new(Some(rows_tx));
     let stop = AtomicBool::new(false);
     let until = Until {
         steps: Some(10_000),
         stop: &stop,
     };
-    let counters = run_node(&mut node, &mut link, &mut timer, until, &mut trace).expect("loop");
+    let mut served = [Served { node, link, trace }];
+    let counters = run_nodes(&mut served, &mut timer, until).expect("loop");
+    let [Served { node, link, .. }] = served;
     let s = node.stats();
     assert!(counters.overruns > 500, "{counters:?}");
     assert_eq!(s.missed_steps, counters.missed_deadlines);
@@ -151,4 +153,57 @@ fn the_step_loop_skips_missed_deadlines_and_never_bursts() {
     assert_eq!(rows.len() as u64, sensors);
     assert!(rows.windows(2).all(|w| w[1].at > w[0].at));
     assert_eq!(messages(&mut controller).len() as u64, sensors + heartbeats);
+}
+
+#[test]
+fn one_loop_steps_several_nodes_on_one_schedule_each_on_its_own_ids() {
+    let plant = PlantParams::default();
+    let base = ProtocolConfig::new(plant.rated_current);
+    let mut served = Vec::new();
+    let mut ends = Vec::new();
+    for node_id in [1, 2] {
+        let cfg = base.for_node(node_id).expect("node id");
+        let node = JointNode::new(&plant, &cfg, &NodeOptions::new(&cfg, 0.1)).expect("node");
+        let (a, b) = MemoryBus::pair(4096);
+        let link = JointNodeLink::new(RecordingBus::new(b, None), &cfg).expect("link");
+        let (rows_tx, rows) = rtrb::RingBuffer::<TraceRow>::new(1 << 10);
+        let trace = TraceSink::new(Some(rows_tx));
+        served.push(Served { node, link, trace });
+        ends.push((ControllerLink::new(a, &cfg).expect("link"), rows, cfg));
+    }
+    let clock = StallingClock::new(7, 1_250_000);
+    let mut timer = PeriodicTimer::with_clock(&clock, 100_000).expect("timer");
+    let stop = AtomicBool::new(false);
+    let until = Until {
+        steps: Some(2_000),
+        stop: &stop,
+    };
+    let counters = run_nodes(&mut served, &mut timer, until).expect("loop");
+    assert!(counters.missed_deadlines > 0, "{counters:?}");
+    let mut times = Vec::new();
+    for (s, (controller, rows, cfg)) in served.iter().zip(&mut ends) {
+        // Every node ran every step of the one schedule, coasted over the same misses.
+        assert_eq!(
+            s.node.stats().steps,
+            counters.cycles + counters.missed_deadlines
+        );
+        assert_eq!(s.node.stats().missed_steps, counters.missed_deadlines);
+        let at: Vec<Duration> = std::iter::from_fn(|| rows.pop().ok())
+            .map(|r| r.at)
+            .collect();
+        assert!(at.len() > 100, "{} rows", at.len());
+        times.push(at);
+        // Its frames are on its own node id's IDs: the controller of that node id decodes
+        // every one of them as a sensor frame or a heartbeat.
+        let frames: Vec<_> =
+            std::iter::from_fn(|| controller.bus_mut().try_recv().expect("bus")).collect();
+        let sensors = frames
+            .iter()
+            .filter(|&f| matches!(decode(f, cfg), Ok((Message::Sensor(_), _))))
+            .count() as u64;
+        assert_eq!(sensors, s.link.sent(Stream::Sensor).expect("sent"));
+        assert!(sensors > 100);
+    }
+    // Both nodes' steps are the same wake-ups: their sensor ticks carry the same times.
+    assert_eq!(times[0], times[1]);
 }

@@ -17,7 +17,7 @@ use ehs_loop::session::{self, Ending};
 use ehs_node::faults::FaultConfig;
 use ehs_node::node::{JointNode, NodeOptions, STEP};
 use ehs_node::record::{Logged, RecordingBus};
-use ehs_node::run::{TraceRow, TraceSink, Until, run_node};
+use ehs_node::run::{Served, TraceRow, TraceSink, Until, run_nodes};
 use ehs_node::sim::{SimBus, SimJoint, SimOutputs};
 use ehs_node::valve_fault::ValveFaults;
 use ehs_protocol::ProtocolConfig;
@@ -55,12 +55,12 @@ fn the_step_loop_with_late_wake_ups_recording_and_faults_does_not_allocate() {
         },
         ..NodeOptions::new(&cfg, 0.1745)
     };
-    let mut node = JointNode::new(&config.plant, &cfg, &options).expect("valid");
+    let node = JointNode::new(&config.plant, &cfg, &options).expect("valid");
     let (controller, b) = MemoryBus::pair(1 << 14);
     let (frames, mut frame_ring) = rtrb::RingBuffer::<Logged>::new(1 << 14);
     let (rows, mut row_ring) = rtrb::RingBuffer::<TraceRow>::new(1 << 12);
-    let mut link = JointNodeLink::new(RecordingBus::new(b, Some(frames)), &cfg).expect("valid");
-    let mut trace = TraceSink::new(Some(rows));
+    let link = JointNodeLink::new(RecordingBus::new(b, Some(frames)), &cfg).expect("valid");
+    let trace = TraceSink::new(Some(rows));
     let clock = StallingClock::new(5, 1_230_000);
     let mut timer = PeriodicTimer::with_clock(&clock, 100_000).expect("timer");
     let stop = AtomicBool::new(false);
@@ -68,9 +68,11 @@ fn the_step_loop_with_late_wake_ups_recording_and_faults_does_not_allocate() {
         steps: Some(10_000),
         stop: &stop,
     };
+    let mut served = [Served { node, link, trace }];
     let before = ehs_alloc_count::allocations();
-    let counters = run_node(&mut node, &mut link, &mut timer, until, &mut trace).expect("sim");
+    let counters = run_nodes(&mut served, &mut timer, until).expect("sim");
     let allocations = ehs_alloc_count::allocations() - before;
+    let [Served { node, link, .. }] = served;
     assert_eq!(allocations, 0, "allocations in 1 s of node steps");
     // Every path ran: late wake-ups coasted over, frames merged, delayed, dropped, the
     // valve faults in force.

@@ -17,6 +17,12 @@ pub(crate) struct Args {
     /// SocketCAN interface to serve as the joint node, e.g. vcan0.
     #[arg(long, value_name = "IFACE")]
     pub(crate) iface: Option<String>,
+    /// Node id (1..=4) to serve on --iface: its CAN IDs and data IDs, and its
+    /// `[[joint]]`'s plant and reference if the --config has one with this
+    /// node id. Repeat to serve several joints in this one process, each its
+    /// own node on one step loop (default: node id 1).
+    #[arg(long = "node-id", value_name = "N")]
+    pub(crate) node_ids: Vec<u8>,
     /// `memory`: run the node on the in-memory bus, closed around ehsd's own
     /// control loop in this process (needs --duration).
     #[arg(long, value_enum, default_value_t = BusKind::Socketcan)]
@@ -33,6 +39,8 @@ pub(crate) struct Args {
     #[arg(long)]
     pub(crate) fast: bool,
     /// Write every frame the node receives and sends to FILE (candump log).
+    /// With several --node-id, one file per node: FILE with `-nodeN` before
+    /// its extension (so for --trace and --stats too).
     #[arg(long, value_name = "FILE")]
     pub(crate) record: Option<PathBuf>,
     /// Write the true plant state at every sensor tick to FILE (CSV).
@@ -71,6 +79,10 @@ pub(crate) enum BusKind {
 #[derive(Debug, clap::Args)]
 #[command(next_help_heading = "Fault injection (on the Sensor stream unless stated)")]
 pub(crate) struct FaultArgs {
+    /// Inject the faults below into node N only (one of the --node-id's;
+    /// default: into every node served).
+    #[arg(long, value_name = "N")]
+    pub(crate) fault_node: Option<u8>,
     /// Drop every Nth sensor frame.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub(crate) drop_every: u32,

@@ -85,7 +85,11 @@ pub(crate) fn memory(
         false => monotonic_now().context("CLOCK_MONOTONIC")?,
     };
     let control = SimulatedClock::new(u64::try_from(start.as_nanos()).context("clock")?);
-    let (frames, trace, outputs) = outputs::start(args, MEMORY_IFACE, WallClock::anchored(start))?;
+    let (frames, trace, outputs) = outputs::start(
+        &outputs::Paths::of(args, None),
+        MEMORY_IFACE,
+        WallClock::anchored(start),
+    )?;
     let bus = SimBus::with_outputs(
         joint,
         proto,
@@ -145,7 +149,7 @@ pub(crate) fn memory(
     stats["node"] = report::node_json(bus.node(), bus.node_link());
     let lost = (bus.node_link().bus().lost(), bus.trace_lost());
     let finished = outputs::finish(outputs, lost.0, lost.1, &mut stats);
-    outputs::write_stats(args.stats.as_deref(), &stats)?;
+    outputs::write_stats(args.stats.as_deref(), "", &stats)?;
     finished?;
     check(&outcome)
 }

@@ -1,5 +1,5 @@
 //! The files a run writes: the candump record and the trace, through writer threads
-//! started before the loop, and the stats at the end.
+//! started before the loop, and the stats at the end; one set per node served.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -16,6 +16,40 @@ use crate::args::Args;
 const TRACE_HEADER: &str =
     "mono_ns,theta_rad,omega_rad_s,pl_pa,current_a,peak_current_a,node_state,late_us";
 
+/// Where one node's outputs go: the paths given, or with several nodes each with
+/// `-nodeN` before its extension.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Paths {
+    pub(crate) record: Option<PathBuf>,
+    pub(crate) trace: Option<PathBuf>,
+    pub(crate) stats: Option<PathBuf>,
+}
+
+impl Paths {
+    /// The paths of `args` for node `node_id` (`None`: the only node, as given).
+    pub(crate) fn of(args: &Args, node_id: Option<u8>) -> Self {
+        let each = |path: &Option<PathBuf>| match node_id {
+            Some(n) => path.as_deref().map(|p| per_node(p, n)),
+            None => path.clone(),
+        };
+        Self {
+            record: each(&args.record),
+            trace: each(&args.trace),
+            stats: each(&args.stats),
+        }
+    }
+}
+
+/// `path` with `-nodeN` before its extension: `run/trace.csv` to `run/trace-node2.csv`.
+fn per_node(path: &Path, node_id: u8) -> PathBuf {
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}-node{node_id}.{}", ext.to_string_lossy()),
+        None => format!("{stem}-node{node_id}"),
+    };
+    path.with_file_name(name)
+}
+
 /// The outputs a run may write, started before the loop.
 pub(crate) struct Outputs {
     record: Option<(Writer, PathBuf)>,
@@ -25,15 +59,15 @@ pub(crate) struct Outputs {
 /// The loop's ends of the outputs: the record's ring (if recording), the trace sink.
 pub(crate) type Spawned = (Option<rtrb::Producer<Logged>>, TraceSink, Outputs);
 
-/// Starts the writers of `--record` (frames stamped by `clock`, on `iface`) and
-/// `--trace`.
-pub(crate) fn start(args: &Args, iface: &str, clock: WallClock) -> anyhow::Result<Spawned> {
+/// Starts the writers of the record (frames stamped by `clock`, on `iface`) and the
+/// trace of `paths`.
+pub(crate) fn start(paths: &Paths, iface: &str, clock: WallClock) -> anyhow::Result<Spawned> {
     let mut outputs = Outputs {
         record: None,
         trace: None,
     };
     let mut frames = None;
-    if let Some(path) = &args.record {
+    if let Some(path) = &paths.record {
         let iface = iface.to_owned();
         let (producer, writer) = Writer::spawn(path, None, move |out, e: &Logged| {
             candump_line(out, clock.wall(e.at), &iface, &e.frame)
@@ -42,7 +76,7 @@ pub(crate) fn start(args: &Args, iface: &str, clock: WallClock) -> anyhow::Resul
         outputs.record = Some((writer, path.clone()));
     }
     let mut trace = TraceSink::default();
-    if let Some(path) = &args.trace {
+    if let Some(path) = &paths.trace {
         let (producer, writer) = Writer::spawn(path, Some(TRACE_HEADER), |out, r: &TraceRow| {
             let s = &r.truth.state;
             writeln!(
@@ -96,10 +130,10 @@ pub(crate) fn finish(
     }
 }
 
-/// Prints the summary and writes `--stats`.
-pub(crate) fn write_stats(path: Option<&Path>, stats: &Value) -> anyhow::Result<()> {
+/// Prints the summary (each line after `prefix`) and writes the stats to `path`.
+pub(crate) fn write_stats(path: Option<&Path>, prefix: &str, stats: &Value) -> anyhow::Result<()> {
     for line in report::summary_lines(stats) {
-        println!("ehs-node: {line}");
+        println!("ehs-node: {prefix}{line}");
     }
     if let Some(path) = path {
         let text = serde_json::to_string_pretty(stats)?;
@@ -107,4 +141,22 @@ pub(crate) fn write_stats(path: Option<&Path>, stats: &Value) -> anyhow::Result<
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_node_has_its_own_file_before_the_extension() {
+        assert_eq!(
+            per_node(Path::new("run/trace.csv"), 2),
+            Path::new("run/trace-node2.csv")
+        );
+        assert_eq!(
+            per_node(Path::new("/tmp/a.b.log"), 1),
+            Path::new("/tmp/a.b-node1.log")
+        );
+        assert_eq!(per_node(Path::new("stats"), 4), Path::new("stats-node4"));
+    }
 }
