@@ -36,7 +36,16 @@ const WAIT: Duration = Duration::from_secs(10);
 /// node at the signal is checked on the node's trace
 /// ([`deadman_trip`](crate::trips::deadman_trip)).
 pub(crate) fn energise(setup: &Setup, tag: &str) -> Result<(Plant, Ehsd), String> {
-    let plant = Plant::spawn(setup, tag);
+    energise_with(setup, tag, Plant::spawn(setup, tag))
+}
+
+/// As [`energise`], with a node process already started (serving several
+/// node ids, or with faults to inject).
+pub(crate) fn energise_with(
+    setup: &Setup,
+    tag: &str,
+    plant: Plant,
+) -> Result<(Plant, Ehsd), String> {
     let ehsd = Ehsd::spawn(setup, tag);
     let fresh = ehsd.status();
     assert_eq!(state(&fresh), "disabled", "a freshly started ehsd: {fresh}");
@@ -48,7 +57,7 @@ pub(crate) fn energise(setup: &Setup, tag: &str) -> Result<(Plant, Ehsd), String
             drop(ehsd);
             Err(format!(
                 "{fault} [{black_box}]; requests: {ctl}; {}",
-                plant.diagnose(&setup.cfg)
+                plant.diagnose()
             ))
         }
     }

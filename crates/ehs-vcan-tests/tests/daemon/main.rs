@@ -53,7 +53,10 @@
 //! `energise.rs` (driving ehsd to running), `watch.rs` (the node's frames
 //! live, to wait on), `trips.rs` (finding and checking the deadman trip),
 //! `report.rs` (one measurement per test, printed); one test per file:
-//! `sigkill.rs`, `sigstop.rs`, `restart.rs`.
+//! `sigkill.rs`, `sigstop.rs`, `restart.rs`; and both hips, `bilateral.rs`
+//! (two joints, one ehs-node process serving node ids 1 and 2: a SIGKILL,
+//! each node's deadman measured on its own trace as above; a stuck valve on
+//! node id 1 only, ehsd stops both joints).
 
 mod clock;
 mod ehsd;
@@ -64,6 +67,7 @@ mod setup;
 mod trips;
 mod watch;
 
+mod bilateral;
 mod restart;
 mod sigkill;
 mod sigstop;

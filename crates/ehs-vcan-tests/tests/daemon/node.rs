@@ -59,17 +59,34 @@ impl NodeView {
     }
 }
 
-/// The ehs-node process on vcan0 with its trace, record and stats.
-pub(crate) struct Plant {
-    proc: Proc,
-    priority: Option<i32>,
+/// One node the ehs-node process serves: its protocol and its outputs.
+struct NodeFiles {
+    cfg: ProtocolConfig,
     trace: PathBuf,
     record: PathBuf,
     stats: PathBuf,
 }
 
+/// The ehs-node process on vcan0, serving one node or several, with each
+/// node's trace, record and stats.
+pub(crate) struct Plant {
+    proc: Proc,
+    priority: Option<i32>,
+    nodes: Vec<NodeFiles>,
+}
+
 impl Plant {
+    /// The node of node id 1 (the binary's default), as the configuration
+    /// has it.
     pub(crate) fn spawn(setup: &Setup, tag: &str) -> Self {
+        Self::spawn_nodes(setup, tag, &[], &[])
+    }
+
+    /// One ehs-node process serving `node_ids` (`--node-id` each; none: the
+    /// default, node id 1), with `extra` arguments (fault injection). With
+    /// several node ids each node writes its own files (`-nodeN` before the
+    /// extension, docs/ehs-node.md).
+    pub(crate) fn spawn_nodes(setup: &Setup, tag: &str, node_ids: &[u8], extra: &[&str]) -> Self {
         let trace = setup.path(&format!("{tag}-trace.csv"));
         let record = setup.path(&format!("{tag}-record.log"));
         let stats = setup.path(&format!("{tag}-stats.json"));
@@ -81,6 +98,10 @@ impl Plant {
             .args(["--trace", utf8(&trace)])
             .args(["--record", utf8(&record)])
             .args(["--stats", utf8(&stats)]);
+        for id in node_ids {
+            command.args(["--node-id", &id.to_string()]);
+        }
+        command.args(extra);
         // The node's loop at its real-time priority where permitted (see
         // `ehs_vcan_tests::cpus`); its threads inherit this thread's CPU
         // (NODE_CPU when pinned; ehsd runs on LOOP_CPU, see `setup.rs`).
@@ -94,14 +115,37 @@ impl Plant {
             setup.path(&format!("{tag}-plant.log")),
         )
         .expect("ehs-node starts");
+        let nodes = match node_ids {
+            [] => vec![NodeFiles {
+                cfg: setup.cfg,
+                trace,
+                record,
+                stats,
+            }],
+            [id] => vec![NodeFiles {
+                cfg: setup.node_cfg(*id),
+                trace,
+                record,
+                stats,
+            }],
+            ids => ids
+                .iter()
+                .map(|&id| NodeFiles {
+                    cfg: setup.node_cfg(id),
+                    trace: per_node(&trace, id),
+                    record: per_node(&record, id),
+                    stats: per_node(&stats, id),
+                })
+                .collect(),
+        };
         let plant = Self {
             proc,
             priority,
-            trace,
-            record,
-            stats,
+            nodes,
         };
-        plant.wait_for_sensor_frames(&setup.cfg);
+        for node in &plant.nodes {
+            plant.wait_for_sensor_frames(&node.cfg);
+        }
         plant
     }
 
@@ -115,7 +159,8 @@ impl Plant {
         while link.latest_sensor().is_none() {
             assert!(
                 Instant::now() < deadline,
-                "no sensor frame from ehs-node within 10 s:\n{}",
+                "no sensor frame from ehs-node (node id {}) within 10 s:\n{}",
+                cfg.node_id(),
                 self.proc.log_tail()
             );
             std::thread::sleep(Duration::from_millis(1));
@@ -131,54 +176,67 @@ impl Plant {
             .expect("ehs-node exits")
     }
 
-    /// The node's outputs, read after it exited.
-    fn outputs(&self, cfg: &ProtocolConfig, cpu: f64) -> NodeView {
-        let stats: Value = serde_json::from_str(&read(&self.stats)).expect("stats JSON");
-        let rows = trace_rows(&self.trace);
-        let frames = record_frames(&self.record, &rows, cfg);
-        NodeView {
-            rows,
-            frames,
-            stats,
-            cpu,
-            priority: self.priority,
-        }
+    /// Each node's outputs, read after the process exited.
+    fn outputs(&self, cpu: f64) -> Vec<NodeView> {
+        self.nodes
+            .iter()
+            .map(|n| {
+                let stats: Value = serde_json::from_str(&read(&n.stats)).expect("stats JSON");
+                let rows = trace_rows(&n.trace);
+                let frames = record_frames(&n.record, &rows, &n.cfg);
+                NodeView {
+                    rows,
+                    frames,
+                    stats,
+                    cpu,
+                    priority: self.priority,
+                }
+            })
+            .collect()
     }
 
-    /// Stops the node and summarises its timing and its last deadman trips
-    /// (for a run that faulted before the signal).
-    pub(crate) fn diagnose(mut self, cfg: &ProtocolConfig) -> String {
+    /// Stops the node and summarises each node's timing and its last deadman
+    /// trips (for a run that faulted before the signal).
+    pub(crate) fn diagnose(mut self) -> String {
         let cpu = self.proc.cpu_share();
         let status = self.terminate();
         if !status.success() {
             return format!("ehs-node failed ({status}):\n{}", self.proc.log_tail());
         }
-        let node = self.outputs(cfg, f64::NAN);
-        let s = &node.stats;
-        let trips: Vec<usize> = (1..node.rows.len())
-            .filter(|&i| node.rows[i].fault && !node.rows[i - 1].fault)
-            .collect();
-        let last: Vec<String> = trips[trips.len().saturating_sub(2)..]
-            .iter()
-            .map(|&i| trip_context(&node, i))
-            .collect();
-        format!(
-            "node ({}): {:.0} % of a CPU, {} of {} steps late by more than a step, max wake-up \
-             delay {} us, {} trips, command receive counters {}; {}",
-            scheduling(self.priority),
-            cpu * 100.0,
-            s["timing"]["late_steps"],
-            s["timing"]["steps"],
-            s["timing"]["max_late_us"],
-            trips.len(),
-            s["node"]["rx"]["ValveCommand"],
-            last.join("; ")
-        )
+        let views = self.outputs(f64::NAN);
+        let several = views.len() > 1;
+        let each = views.iter().zip(&self.nodes).map(|(node, files)| {
+            let s = &node.stats;
+            let trips: Vec<usize> = (1..node.rows.len())
+                .filter(|&i| node.rows[i].fault && !node.rows[i - 1].fault)
+                .collect();
+            let last: Vec<String> = trips[trips.len().saturating_sub(2)..]
+                .iter()
+                .map(|&i| trip_context(node, i))
+                .collect();
+            let which = match several {
+                true => format!("node id {}, ", files.cfg.node_id()),
+                false => String::new(),
+            };
+            format!(
+                "node ({which}{}): {:.0} % of a CPU, {} of {} steps late by more than a step, \
+                 max wake-up delay {} us, {} trips, command receive counters {}; {}",
+                scheduling(self.priority),
+                cpu * 100.0,
+                s["timing"]["late_steps"],
+                s["timing"]["steps"],
+                s["timing"]["max_late_us"],
+                trips.len(),
+                s["node"]["rx"]["ValveCommand"],
+                last.join("; ")
+            )
+        });
+        each.collect::<Vec<_>>().join(" || ")
     }
 
-    /// Stops the node with SIGTERM and reads its outputs; panics unless it
-    /// exits successfully.
-    pub(crate) fn stop(mut self, cfg: &ProtocolConfig) -> NodeView {
+    /// Stops the process with SIGTERM and reads each node's outputs (in the
+    /// order of the node ids); panics unless it exits successfully.
+    pub(crate) fn stop_all(mut self) -> Vec<NodeView> {
         let cpu = self.proc.cpu_share();
         let status = self.terminate();
         assert!(
@@ -186,8 +244,30 @@ impl Plant {
             "ehs-node failed ({status}):\n{}",
             self.proc.log_tail()
         );
-        self.outputs(cfg, cpu)
+        self.outputs(cpu)
     }
+
+    /// [`stop_all`](Self::stop_all) of a process serving one node: its
+    /// outputs.
+    pub(crate) fn stop(self) -> NodeView {
+        let mut views = self.stop_all();
+        assert_eq!(views.len(), 1, "stop() of a process serving several nodes");
+        views.remove(0)
+    }
+}
+
+/// `path` with `-nodeN` before its extension, as ehs-node names the files of
+/// node id N when it serves several.
+fn per_node(path: &Path, node_id: u8) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .expect("UTF-8 name");
+    let ext = path
+        .extension()
+        .and_then(|s| s.to_str())
+        .expect("an extension");
+    path.with_file_name(format!("{stem}-node{node_id}.{ext}"))
 }
 
 /// The text of the file at `path`.

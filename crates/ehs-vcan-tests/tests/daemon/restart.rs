@@ -42,7 +42,7 @@ fn a_restarted_ehsd_comes_up_disabled_and_never_energises_the_valve() {
         let watched = restarted.run_cycles(&first, WATCH_CYCLES);
         let watched_ns = mono_ns();
         let (exit, log) = restarted.terminate();
-        let node = plant.stop(&setup.cfg);
+        let node = plant.stop();
 
         // The restart, whatever the kill's measurement: disabled, no fault,
         // no current, the control loop running; from its start to the end

@@ -27,7 +27,13 @@ pub(crate) struct Setup {
 }
 
 impl Setup {
+    /// One joint (the top-level sections, node id 1).
     pub(crate) fn new(name: &str) -> Self {
+        Self::with_joints(name, "")
+    }
+
+    /// The same configuration with `joints` (`[[joint]]` tables) appended.
+    pub(crate) fn with_joints(name: &str, joints: &str) -> Self {
         let dir = std::env::temp_dir().join(format!("ehs-vcan-daemon-{name}"));
         if dir.exists() {
             std::fs::remove_dir_all(&dir).expect("remove old test directory");
@@ -81,7 +87,7 @@ socket_path = "{socket}"
 # supervisor may look at the control thread's heartbeat before that thread
 # ran again. 0.1 s by default; here more than the stop.
 control_stall_s = 0.5
-"#,
+{joints}"#,
             blackbox = dir.join("blackbox").display(),
             socket = socket.display(),
         );
@@ -96,6 +102,13 @@ control_stall_s = 0.5
             socket,
             cfg,
         }
+    }
+
+    /// The protocol of the joint with node id `node_id` (its CAN IDs and data IDs).
+    pub(crate) fn node_cfg(&self, node_id: u8) -> ProtocolConfig {
+        self.cfg
+            .for_node(node_id)
+            .unwrap_or_else(|e| panic!("node id {node_id}: {e}"))
     }
 
     pub(crate) fn path(&self, name: &str) -> PathBuf {

@@ -30,7 +30,7 @@ fn sigkill_of_a_running_ehsd_makes_the_node_deadman_zero_the_current_within_3_ms
         let status = ehsd.proc.wait(Duration::from_secs(10)).expect("ehsd exits");
         assert_eq!(status.signal(), Some(libc::SIGKILL), "ehsd exit: {status}");
         watch.latched_sensor_frames(LATCHED_PERIODS, Duration::from_secs(10));
-        let node = plant.stop(&setup.cfg);
+        let node = plant.stop();
         let trip = deadman_trip(&node, killed_ns, "SIGKILL")
             .map_err(|e| format!("{e} [{}]", black_box(&setup)))?;
         report(&format!(

@@ -46,7 +46,7 @@ fn sigstop_of_a_running_ehsd_for_100_ms_zeroes_the_current_and_ehsd_resumes_faul
             ehsd.proc.cpu_share() * 100.0
         );
         let (exit, log) = ehsd.terminate();
-        let node = plant.stop(&setup.cfg);
+        let node = plant.stop();
         let trip = deadman_trip(&node, stopped_ns, "SIGSTOP")
             .map_err(|e| format!("{e} [{}]", black_box(&setup)))?;
         let counted: Vec<(u64, ValveCommand, u8)> = node.counted_commands().collect();
