@@ -133,6 +133,8 @@ pub struct Daemon {
     joints: Vec<JointRun>,
     /// Their names, in the same order.
     names: Vec<String>,
+    /// Lines of the live status on the terminal now (0 before the first).
+    live_lines: usize,
     seq: u64,
     sinks: Sinks,
     degraded: bool,
@@ -239,6 +241,7 @@ impl Daemon {
             control: Some(control),
             socket,
             names: joints.iter().map(|j| j.name().to_owned()).collect(),
+            live_lines: 0,
             joints,
             seq: 0,
             sinks,
@@ -384,13 +387,25 @@ impl Daemon {
     }
 
     /// The status line, on the terminal or in the log, and as the systemd status.
-    fn show_status(&self) {
-        let line = self.status_line();
-        let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&line)]);
+    /// The status, a line per joint, on the terminal (rewritten in place) or in the
+    /// log, and as the systemd status (one line: the joints' lines joined by ` | `).
+    fn show_status(&mut self) {
+        let lines = self.status_lines();
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&lines.join(" | "))]);
         if self.options.live {
-            eprint!("\r\x1b[2K{line}");
+            // Back to the first line of the previous status, then each line cleared.
+            let up = self.live_lines.saturating_sub(1);
+            let back = if up > 0 {
+                format!("\x1b[{up}A")
+            } else {
+                String::new()
+            };
+            eprint!("\r{back}\x1b[2K{}", lines.join("\n\x1b[2K"));
+            self.live_lines = lines.len();
         } else {
-            info!("{line}");
+            for line in &lines {
+                info!("{line}");
+            }
         }
     }
 

@@ -8,45 +8,31 @@ use super::Daemon;
 use ehs_loop::telemetry::CycleRecord;
 
 impl Daemon {
-    /// A one-line status for the terminal and the systemd status (with several joints,
-    /// each joint's state, angle, reference and current, by name).
-    pub(super) fn status_line(&self) -> String {
-        let r = self.last();
+    /// The status for the terminal and the log: one line per joint, each with its
+    /// state, angle, reference and current (and, with several joints, its name).
+    pub(super) fn status_lines(&self) -> Vec<String> {
         let degraded = if self.degraded { "  DEGRADED" } else { "" };
-        if let [joint] = self.joints.as_slice() {
-            let r = &joint.record.last;
-            return format!(
-                "{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{degraded}",
-                r.state.name(),
-                r.t_s,
-                r.theta_meas_rad.to_degrees(),
-                r.ref_rad.to_degrees(),
-                r.current_a * 1e3,
-                r.latency_s * 1e6,
-            );
-        }
-        let joints: Vec<String> = self
-            .joints
+        let several = self.joints.len() > 1;
+        self.joints
             .iter()
-            .map(|j| {
-                let r = &j.record.last;
+            .map(|joint| {
+                let r = &joint.record.last;
+                let name = if several {
+                    format!("{:<8} ", joint.name())
+                } else {
+                    String::new()
+                };
                 format!(
-                    "{} {} angle {:.2} deg ref {:.2} deg current {:.2} mA",
-                    j.name(),
+                    "{name}{:<9} t {:7.2} s  angle {:7.2} deg  ref {:7.2} deg  current {:6.2} mA  latency {:5.1} us{degraded}",
                     r.state.name(),
+                    r.t_s,
                     r.theta_meas_rad.to_degrees(),
                     r.ref_rad.to_degrees(),
                     r.current_a * 1e3,
+                    r.latency_s * 1e6,
                 )
             })
-            .collect();
-        format!(
-            "{:<9} t {:7.2} s  {}  latency {:5.1} us{degraded}",
-            self.state().name(),
-            r.t_s,
-            joints.join(" | "),
-            r.latency_s * 1e6,
-        )
+            .collect()
     }
 
     /// The most severe joint's newest record (the first joint's among equals).
