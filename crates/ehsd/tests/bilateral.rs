@@ -108,8 +108,12 @@ fn a_stuck_valve_on_one_hip_stops_both_in_the_same_period() {
         .find(|f| f["joint"] == "right")
         .expect("right");
     assert_ne!(left["code"], 502, "the left joint stops for its own fault");
-    assert_eq!(
-        right["code"], 502,
+    // The right joint for the left's, as strict as the left's category: the stuck valve
+    // trips the estimator (E204, category 0: E502) or, at another gait phase, a limit
+    // (category 1: E501), the phase depending on when the arming ended.
+    let code = right["code"].as_u64().unwrap();
+    assert!(
+        [501, 502].contains(&code),
         "the right joint for the left's: {summary}"
     );
     // In the telemetry: the right joint leaves `running` in the period the left does,

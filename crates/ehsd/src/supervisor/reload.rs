@@ -100,11 +100,11 @@ impl Daemon {
         let mut trajectories = Vec::new();
         for (run, joint) in self.joints.iter().zip(new.joints()) {
             let view = new.joint_view(joint);
-            let (part, t) = self.build_joint_update(run, &view).with_context(|| {
+            let (part, t) = self.build_joint_update(run, &view).map_err(|e| {
                 if several {
-                    format!("joint \"{}\"", joint.name)
+                    e.context(format!("joint \"{}\"", joint.name))
                 } else {
-                    String::new()
+                    e
                 }
             })?;
             update.joints.push(part);

@@ -134,13 +134,19 @@ impl Daemon {
         if let TrajectorySpec::Csv(_) = spec {
             bail!("trajectory '{name}' is a file: ehsd opens no file a client names");
         }
+        let several = self.joints.len() > 1;
         let mut built = Vec::new();
         for &i in &chosen {
             let joint = &self.joints[i];
             let mut view = joint.view.clone();
             view.reference.trajectory = spec.clone();
-            let t =
-                build_trajectory(&view).with_context(|| format!("joint \"{}\"", joint.name()))?;
+            let t = build_trajectory(&view).map_err(|e| {
+                if several {
+                    e.context(format!("joint \"{}\"", joint.name()))
+                } else {
+                    e
+                }
+            })?;
             built.push((i, view, t));
         }
         self.use_trajectories(built.iter().map(|(i, _, t)| (*i, t.clone())).collect())?;
