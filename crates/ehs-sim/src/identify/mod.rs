@@ -8,6 +8,7 @@ pub mod config_out;
 pub mod dead_time;
 pub mod estimate;
 pub mod fit_report;
+mod joints;
 pub mod log;
 pub mod lsq;
 pub mod mechanics;
